@@ -25,7 +25,7 @@ def is_sqlite(url: str) -> bool:
 
 
 def make_engine(url: str, *, echo: bool = False, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> Engine:
-    """An engine for ``url``; for SQLite with WAL, busy_timeout, foreign keys, synchronous=NORMAL."""
+    """An engine for ``url``; SQLite gets WAL, busy_timeout, foreign keys, synchronous=NORMAL."""
     kwargs: dict[str, Any] = {"echo": echo}
     if is_sqlite(url):
         # The service runs sync routes in a thread pool: connections move between threads.

@@ -39,7 +39,6 @@ NAME_LEN = 128
 
 class Base(DeclarativeBase):
     metadata = MetaData(naming_convention=NAMING)
-    type_annotation_map = {dict[str, Any]: JSON, list[Any]: JSON}
 
 
 class ModelRow(Base):
@@ -245,10 +244,12 @@ class TrialRow(Base):
     max_attempts: Mapped[int] = mapped_column(Integer, default=3)
     lease_token: Mapped[str | None] = mapped_column(String(64), nullable=True)
     lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    lease_s: Mapped[float] = mapped_column(Float, default=30.0)
     worker_id: Mapped[str | None] = mapped_column(String(NAME_LEN), nullable=True)
     dead_reason: Mapped[str | None] = mapped_column(Text, nullable=True)
     plan: Mapped[dict[str, Any]] = mapped_column(JSON)
     result: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    result_sha256: Mapped[str | None] = mapped_column(String(64), nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime)
     updated_at: Mapped[datetime] = mapped_column(DateTime)
 

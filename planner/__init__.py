@@ -1,0 +1,90 @@
+"""Belief-space planning over Aspect Transition Graph object models (pure library).
+
+Imports no db, service, sim_worker, sqlalchemy, fastapi, mujoco or cv2.
+"""
+
+from planner.active import ActionChoice, next_action, random_action
+from planner.analysis import Analysis, analyse
+from planner.belief import (
+    Belief,
+    belief_from,
+    entropy_bits,
+    model_entropy_bits,
+    model_probabilities,
+    most_likely,
+    point_belief,
+    predict,
+    uniform_belief,
+    update_appearance,
+    update_likelihood,
+)
+from planner.errors import (
+    CrossModelEdge,
+    DuplicateName,
+    InvalidValue,
+    PlannerError,
+    UnexplainedObservation,
+    UnknownAction,
+    UnknownAspect,
+    UnknownEdge,
+    UnknownModel,
+    UnknownName,
+    UnreachableGoal,
+)
+from planner.examples import screwdriver_model
+from planner.learning import record_outcome
+from planner.model import (
+    Action,
+    ActionEdge,
+    ActionKind,
+    Aspect,
+    ObjectModel,
+    OutcomeStats,
+    Structure,
+)
+from planner.plan import BrokenStep, Plan, PlanStep, plan
+from planner.transition import outcome_distribution
+
+__all__ = [
+    "Action",
+    "ActionChoice",
+    "ActionEdge",
+    "ActionKind",
+    "Analysis",
+    "Aspect",
+    "Belief",
+    "BrokenStep",
+    "CrossModelEdge",
+    "DuplicateName",
+    "InvalidValue",
+    "ObjectModel",
+    "OutcomeStats",
+    "Plan",
+    "PlanStep",
+    "PlannerError",
+    "Structure",
+    "UnexplainedObservation",
+    "UnknownAction",
+    "UnknownAspect",
+    "UnknownEdge",
+    "UnknownModel",
+    "UnknownName",
+    "UnreachableGoal",
+    "analyse",
+    "belief_from",
+    "entropy_bits",
+    "model_entropy_bits",
+    "model_probabilities",
+    "most_likely",
+    "next_action",
+    "outcome_distribution",
+    "plan",
+    "point_belief",
+    "predict",
+    "random_action",
+    "record_outcome",
+    "screwdriver_model",
+    "uniform_belief",
+    "update_appearance",
+    "update_likelihood",
+]

@@ -15,7 +15,7 @@ from typing import TypeVar
 
 V = TypeVar("V")
 
-_MAX_ENTRIES = 256
+_MAX_ENTRIES = 64
 _lock = threading.Lock()
 _entries: OrderedDict[tuple[str, tuple[int, ...]], tuple[tuple[object, ...], object]] = (
     OrderedDict()

@@ -37,7 +37,9 @@ class UnknownName(PlannerError):
         self.name = name
         self.known = sorted(known)
         self.field = field or self.kind
-        super().__init__(f"{self.field}: unknown {self.kind} {name!r}; known: {_choices(self.known)}")
+        super().__init__(
+            f"{self.field}: unknown {self.kind} {name!r}; known: {_choices(self.known)}"
+        )
 
 
 class UnknownAspect(UnknownName):
@@ -50,6 +52,10 @@ class UnknownAction(UnknownName):
 
 class UnknownModel(UnknownName):
     kind = "model"
+
+
+class UnknownEdge(UnknownName):
+    kind = "edge"
 
 
 class DuplicateName(PlannerError):

@@ -23,9 +23,7 @@ from planner.model import ActionEdge, ObjectModel, check_nonnegative
 DEFAULT_ALPHA = 0.5
 
 
-def _categories(
-    source: str, edges: list[ActionEdge], alpha: float
-) -> tuple[list[str], np.ndarray]:
+def _categories(source: str, edges: list[ActionEdge], alpha: float) -> tuple[list[str], np.ndarray]:
     """Targets and Dirichlet-mean probabilities for the edges of one action from one aspect."""
     names = [e.target for e in edges] + [source]
     counts = np.array(
@@ -56,6 +54,26 @@ def outcome_distribution(
     for name, p in zip(names, probs, strict=True):
         out[name] = out.get(name, 0.0) + float(p)
     return out
+
+
+def outcome_probabilities(model: ObjectModel, alpha: float = DEFAULT_ALPHA) -> np.ndarray:
+    """(E,) P(edge.target | edge.source, edge.action) of every edge of the model, in order.
+
+    Vectorised form of `outcome_distribution`; a self-loop edge's value is its own category only
+    (without the stay category).
+    """
+    alpha = check_nonnegative("alpha", alpha)
+    if not model.edges:
+        return np.zeros(0)
+    groups: dict[tuple[str, str], int] = {}
+    group = np.array(
+        [groups.setdefault((e.source, e.action), len(groups)) for e in model.edges], dtype=np.intp
+    )
+    edge_counts = np.array([1.0 + e.stats.successes for e in model.edges]) + alpha
+    failures = np.array([float(e.stats.failures) for e in model.edges])
+    stay = np.bincount(group, weights=failures) + alpha
+    total = np.bincount(group, weights=edge_counts) + stay
+    return edge_counts / total[group]
 
 
 @dataclass(frozen=True, slots=True)

@@ -7,7 +7,7 @@ worker survives a service restart; HTTP error statuses are not retried (they are
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import httpx
@@ -141,15 +141,21 @@ class ServiceClient:
     # -- beliefs ------------------------------------------------------------------------------
 
     def create_belief(
-        self, model_ids: list[int], prior: list[Mapping[str, Any]] | None = None
+        self, model_ids: list[int], prior: Sequence[Mapping[str, Any]] | None = None
     ) -> JsonDict:
-        return self._json("POST", "/beliefs", json={"models": model_ids, "prior": prior})
+        return self._json(
+            "POST",
+            "/beliefs",
+            json={"models": model_ids, "prior": list(prior) if prior is not None else None},
+        )
 
     def predict(self, belief_id: int, action: str) -> JsonDict:
         return self._json("POST", f"/beliefs/{belief_id}/predict", json={"action": action})
 
-    def update_likelihoods(self, belief_id: int, likelihoods: list[Mapping[str, Any]]) -> JsonDict:
-        body = {"likelihoods": likelihoods}
+    def update_likelihoods(
+        self, belief_id: int, likelihoods: Sequence[Mapping[str, Any]]
+    ) -> JsonDict:
+        body = {"likelihoods": list(likelihoods)}
         return self._json("POST", f"/beliefs/{belief_id}/update", json=body)
 
     # -- trials and the worker protocol -------------------------------------------------------

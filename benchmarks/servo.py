@@ -1,0 +1,197 @@
+"""Servo benchmark: iteration speed, and ours (probe-gn) vs the oracle and the paper's controller.
+
+Speed: one process, 320x240, probe-gn running `SPEED_ITERATIONS` iterations with the ε-test off
+(so it keeps iterating at the aspect); per iteration: render (RGB + depth), features (ORB detect +
+match + filter) and control (the maths) in milliseconds, and iterations per second over the wall
+clock of the whole loop.
+
+Convergence: the hand-beside-tool aspect (the scene's READY_Q, hand ~7 cm right of the handle);
+16 start offsets of the hand in the table plane, seeded, uniform in a disc of radius
+`START_RADIUS_M` (inside the paper's 1.5 cm region of attraction); every controller starts from the
+same 16. Ground truth (`hand_relative_to_tool_m`) is read only to report the final X-Y error.
+- ours: probe-gn (14 probe moves, counted as iterations, then Gauss-Newton). "ours_memorised":
+  the same with the J_v learned in the previous run (the paper's memorisation), no probes.
+- oracle: oracle-gn, J_v re-measured by finite differences in the simulator before every step
+  (perturb each joint, re-observe, restore; the probes are not counted as iterations).
+- paper: the paper's controller (random seeded J_v on the first run, memorised across runs,
+  Broyden mu = 0.1, dtau = -c J# phi); the cap is `PAPER_CAP` iterations, not the paper's 1000,
+  to keep the benchmark to a few minutes.
+Convergence means the controller's own ε-test passed (what the paper counts); the true errors
+are reported beside it. The last line printed is one JSON object.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from sim_worker import funnel  # noqa: E402
+from sim_worker.ik import ArmIk  # noqa: E402
+from sim_worker.keypoints import detect  # noqa: E402
+from sim_worker.scene import ARM_JOINT_NAMES, READY_Q, Scene  # noqa: E402
+
+WIDTH, HEIGHT = 320, 240
+SEED = 0
+CASES = 16
+START_RADIUS_M = 0.014
+PREGRASP_RADIUS_M = 0.0045
+EPSILON_RADIUS_M = 0.002  # the screwdriver model's ε radius of both aspects
+SPEED_ITERATIONS = 300
+OURS_CAP = 300
+ORACLE_CAP = 300
+PAPER_CAP = 300
+
+
+def hand_offset_q(ik: ArmIk, q_aspect: np.ndarray, dx_m: float, dy_m: float) -> np.ndarray:
+    pos, rot = ik.forward(q_aspect)
+    return ik.solve(pos + np.array([dx_m, dy_m, 0.0]), rot, q_aspect).q
+
+
+def start_offsets_m(rng: np.random.Generator, n: int, radius_m: float) -> np.ndarray:
+    """n offsets (n, 2) m uniform in a disc of radius_m."""
+    r = radius_m * np.sqrt(rng.uniform(0.0, 1.0, n))
+    a = rng.uniform(0.0, 2.0 * np.pi, n)
+    return np.column_stack([r * np.cos(a), r * np.sin(a)])
+
+
+def speed(scene: Scene, target: funnel.ServoTarget, ik: ArmIk) -> dict[str, float]:
+    scene.reset(q_arm=hand_offset_q(ik, READY_Q, 0.004, 0.0))
+    first = funnel.run_funnel(scene, target, mode="probe-gn", max_iterations=40)
+    scene.reset(q_arm=hand_offset_q(ik, READY_Q, 0.004, 0.0))
+    cfg = funnel.FunnelConfig(epsilon=funnel.Epsilon(potential=0.0, residual_px=0.0))
+    t0 = time.perf_counter()
+    result = funnel.run_funnel(
+        scene, target, jacobian=first.jacobian, mode="probe-gn", max_iterations=SPEED_ITERATIONS,
+        config=cfg,
+    )  # fmt: skip
+    wall_s = time.perf_counter() - t0
+    return {
+        "width": WIDTH,
+        "height": HEIGHT,
+        "iterations_per_s": round(result.iterations / wall_s, 1),
+        "render_ms": round(result.timings_ms["render"], 2),
+        "features_ms": round(result.timings_ms["features"], 2),
+        "control_ms": round(result.timings_ms["control"], 2),
+    }
+
+
+def calibrate(
+    scene: Scene, target: funnel.ServoTarget, ik: ArmIk, q_aspect: np.ndarray
+) -> funnel.Epsilon:
+    """ε thresholds from the aspect and 8 configurations on its ε ring (proprioception + IK)."""
+    ring = [
+        hand_offset_q(ik, q_aspect, EPSILON_RADIUS_M * np.cos(a), EPSILON_RADIUS_M * np.sin(a))
+        for a in np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False)
+    ]
+    eps, _ = funnel.calibrate_epsilon(scene, target, [q_aspect, *ring])
+    return eps
+
+
+def sweep(
+    scene: Scene,
+    target: funnel.ServoTarget,
+    ik: ArmIk,
+    offsets: np.ndarray,
+    mode: str,
+    cap: int,
+    memorise: bool,
+    q_aspect: np.ndarray,
+    epsilon: funnel.Epsilon,
+) -> dict[str, object]:
+    config = funnel.FunnelConfig(epsilon=epsilon)
+    scene.reset(q_arm=q_aspect)
+    truth = scene.hand_relative_to_tool_m()  # evaluation only
+    jac: np.ndarray | None = None
+    converged, iterations, errors_cm = [], [], []
+    t0 = time.perf_counter()
+    for n, (dx, dy) in enumerate(offsets):
+        scene.reset(q_arm=hand_offset_q(ik, q_aspect, float(dx), float(dy)))
+        result = funnel.run_funnel(
+            scene, target, jacobian=jac if memorise else None, mode=mode, max_iterations=cap,
+            rng=np.random.default_rng(SEED + n), config=config,
+        )  # fmt: skip
+        if memorise:
+            jac = result.jacobian
+        converged.append(result.converged)
+        iterations.append(result.iterations)
+        errors_cm.append(
+            100.0 * float(np.linalg.norm((scene.hand_relative_to_tool_m() - truth)[:2]))
+        )
+    conv = np.array(converged)
+    it = np.array(iterations)
+    err = np.array(errors_cm)
+    return {
+        "converged": int(conv.sum()),
+        "iterations_median": float(np.median(it[conv])) if conv.any() else None,
+        "final_error_xy_cm_median": round(float(np.median(err)), 3),
+        "final_error_xy_cm_max": round(float(np.max(err)), 3),
+        "final_error_xy_cm_converged_mean": round(float(np.mean(err[conv])), 3)
+        if conv.any()
+        else None,
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
+
+
+def main() -> None:
+    import mujoco
+
+    scene = Scene(WIDTH, HEIGHT, physics=False)
+    ik = ArmIk(scene.model, "grasp", ARM_JOINT_NAMES)
+    scene.reset(q_arm=READY_Q)
+    rgb, depth = scene.render_rgbd()
+    target = funnel.target_from_keypoints(
+        detect(rgb, depth, background_depth_m=scene.table_depth_m()), rgb
+    )
+    out: dict[str, object] = {"mujoco": mujoco.__version__, "cases": CASES}
+    out.update(speed(scene, target, ik))
+    print(json.dumps({k: out[k] for k in ("width", "height", "iterations_per_s", "render_ms",
+                                          "features_ms", "control_ms")}), flush=True)  # fmt: skip
+    eps_beside = calibrate(scene, target, ik, READY_Q)
+    offsets = start_offsets_m(np.random.default_rng(SEED), CASES, START_RADIUS_M)
+    runs = {
+        "ours": ("probe-gn", OURS_CAP, False),
+        "ours_memorised": ("probe-gn", OURS_CAP, True),
+        "oracle": ("oracle-gn", ORACLE_CAP, False),
+        "paper": ("paper", PAPER_CAP, True),
+    }
+    for name, (mode, cap, memorise) in runs.items():
+        stats = sweep(scene, target, ik, offsets, mode, cap, memorise, READY_Q, eps_beside)
+        print(json.dumps({"aspect": "hand-beside-tool", "run": name, "mode": mode, "cap": cap,
+                          **stats}), flush=True)  # fmt: skip
+        out[f"{name}_converged"] = stats["converged"]
+        out[f"{name}_iterations_median"] = stats["iterations_median"]
+        out[f"{name}_final_error_xy_cm_median"] = stats["final_error_xy_cm_median"]
+    # the pregrasp aspect (hand around the handle, 7 cm left of hand-beside), 0.5 cm funnel
+    q_pre = hand_offset_q(ik, READY_Q, 0.0, 0.07)
+    scene.reset(q_arm=q_pre)
+    rgb, depth = scene.render_rgbd()
+    pre_target = funnel.target_from_keypoints(
+        detect(rgb, depth, background_depth_m=scene.table_depth_m()), rgb
+    )
+    eps_pre = calibrate(scene, pre_target, ik, q_pre)
+    pre_offsets = start_offsets_m(np.random.default_rng(SEED + 1), CASES, PREGRASP_RADIUS_M)
+    for name, (mode, cap, memorise) in runs.items():
+        stats = sweep(scene, pre_target, ik, pre_offsets, mode, cap, memorise, q_pre, eps_pre)
+        print(json.dumps({"aspect": "pregrasp", "run": name, "mode": mode, "cap": cap,
+                          **stats}), flush=True)  # fmt: skip
+        out[f"pregrasp_{name}_converged"] = stats["converged"]
+        out[f"pregrasp_{name}_iterations_median"] = stats["iterations_median"]
+        out[f"pregrasp_{name}_final_error_xy_cm_median"] = stats["final_error_xy_cm_median"]
+    out["epsilon_hand_beside"] = {"potential": round(eps_beside.potential, 3),
+                                  "residual_px": round(eps_beside.residual_px, 3)}  # fmt: skip
+    out["epsilon_pregrasp"] = {"potential": round(eps_pre.potential, 3),
+                               "residual_px": round(eps_pre.residual_px, 3)}  # fmt: skip
+    out["pregrasp_start_radius_m"] = PREGRASP_RADIUS_M
+    out["start_radius_m"] = START_RADIUS_M
+    out["paper_cap"] = PAPER_CAP
+    scene.close()
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

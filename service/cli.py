@@ -1,0 +1,66 @@
+"""`atg-service serve [--host] [--port] [--database-url]` and `atg-service db upgrade`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from db import DbError, upgrade
+from service.settings import Settings
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="atg-service", description="The atg planning service.")
+    sub = p.add_subparsers(dest="command", required=True)
+    serve = sub.add_parser("serve", help="run the HTTP service (uvicorn)")
+    serve.add_argument("--host", default="127.0.0.1")
+    serve.add_argument("--port", type=int, default=8000, help="0 picks a free port")
+    serve.add_argument("--database-url", default=None, help="overrides ATG_DATABASE_URL")
+    serve.add_argument("--log-level", default="info")
+    db = sub.add_parser("db", help="database maintenance")
+    db_sub = db.add_subparsers(dest="db_command", required=True)
+    up = db_sub.add_parser("upgrade", help="apply the migrations up to head")
+    up.add_argument("--database-url", default=None, help="overrides ATG_DATABASE_URL")
+    return p
+
+
+def _settings(database_url: str | None) -> Settings:
+    settings = Settings()
+    if database_url is not None:
+        settings = settings.model_copy(update={"database_url": database_url})
+    return settings
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        settings = _settings(args.database_url)
+        if args.command == "db":
+            upgrade(settings.database_url)
+            print(f"database at {settings.database_url} is at head")
+            return 0
+        import uvicorn
+
+        from service.app import create_app
+
+        uvicorn.run(
+            create_app(settings),
+            host=args.host,
+            port=args.port,
+            log_level=args.log_level,
+            access_log=False,
+        )
+        return 0
+    except (DbError, OSError, ValueError) as exc:
+        print(f"atg-service: {exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # sqlalchemy / alembic failures at start: no traceback for users
+        if type(exc).__module__.startswith(("sqlalchemy", "alembic")):
+            print(f"atg-service: {exc}", file=sys.stderr)
+            return 1
+        raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,377 @@
+"""The one place where ORM rows, API schemas and planner domain types are converted.
+
+Directions: API schema -> planner type (validation by construction), planner type -> rows,
+rows -> planner type (for planning), rows / planner results -> API schema (responses).
+"""
+
+from __future__ import annotations
+
+import base64
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+
+import planner
+from db.tables import (
+    ActionRow,
+    AspectRow,
+    BeliefRow,
+    EdgeRow,
+    JacobianRow,
+    ModelRow,
+    ObservationRow,
+    TrialRow,
+)
+from service import schemas as s
+
+# --- times ------------------------------------------------------------------------------------
+
+
+def utc(t: datetime) -> datetime:
+    """Stored naive UTC -> aware UTC for responses."""
+    return t.replace(tzinfo=UTC) if t.tzinfo is None else t.astimezone(UTC)
+
+
+def naive_utc(t: datetime) -> datetime:
+    return t if t.tzinfo is None else t.astimezone(UTC).replace(tzinfo=None)
+
+
+# --- API -> planner ---------------------------------------------------------------------------
+
+
+def aspect_to_domain(a: s.AspectIn) -> planner.Aspect:
+    return planner.Aspect(a.name, a.epsilon_radius_m, a.roa_radius_m, a.appearance)
+
+
+def action_to_domain(a: s.ActionIn) -> planner.Action:
+    return planner.Action(
+        a.name,
+        planner.ActionKind(a.kind),
+        a.controller,
+        dict(a.parameters),
+        tuple(a.motor_resources),
+    )
+
+
+def edge_to_domain(e: s.EdgeIn) -> planner.ActionEdge:
+    return planner.ActionEdge(
+        e.source,
+        e.target,
+        e.action,
+        e.error_bound_m,
+        planner.OutcomeStats(e.successes, e.failures, ()),
+    )
+
+
+def model_to_domain(m: s.ModelIn) -> planner.ObjectModel:
+    """Validates the whole graph (duplicates, unknown aspects and actions in edges)."""
+    return planner.ObjectModel(
+        m.name,
+        tuple(aspect_to_domain(a) for a in m.aspects),
+        tuple(action_to_domain(a) for a in m.actions),
+        tuple(edge_to_domain(e) for e in m.edges),
+    )
+
+
+# --- planner -> rows --------------------------------------------------------------------------
+
+
+def model_to_row(model: planner.ObjectModel, description: str, now: datetime) -> ModelRow:
+    row = ModelRow(
+        name=model.name, description=description, revision=1, created_at=now, updated_at=now
+    )
+    aspects = {a.name: aspect_row(a) for a in model.aspects}
+    actions = {a.name: action_row(a) for a in model.actions}
+    row.aspects = list(aspects.values())
+    row.actions = list(actions.values())
+    return row
+
+
+def attach_edges(row: ModelRow, model: planner.ObjectModel) -> None:
+    """Add the model's edges to a flushed ModelRow (aspect and action ids must exist)."""
+    aspects = {a.name: a for a in row.aspects}
+    actions = {a.name: a for a in row.actions}
+    for e in model.edges:
+        row.edges.append(edge_row(e, aspects[e.source], aspects[e.target], actions[e.action]))
+
+
+def aspect_row(a: planner.Aspect) -> AspectRow:
+    return AspectRow(
+        name=a.name,
+        epsilon_radius_m=a.epsilon_radius_m,
+        roa_radius_m=a.roa_radius_m,
+        appearance=a.appearance,
+    )
+
+
+def action_row(a: planner.Action) -> ActionRow:
+    return ActionRow(
+        name=a.name,
+        kind=a.kind.value,
+        controller=a.controller,
+        parameters=dict(a.parameters),
+        motor_resources=list(a.motor_resources),
+    )
+
+
+def edge_row(
+    e: planner.ActionEdge, source: AspectRow, target: AspectRow, action: ActionRow
+) -> EdgeRow:
+    return EdgeRow(
+        source_id=source.id,
+        target_id=target.id,
+        action_id=action.id,
+        error_bound_m=e.error_bound_m,
+        successes=e.stats.successes,
+        failures=e.stats.failures,
+        errors_m=list(e.stats.errors_m),
+    )
+
+
+def apply_edge_stats(row: EdgeRow, e: planner.ActionEdge) -> None:
+    row.error_bound_m = e.error_bound_m
+    row.successes = e.stats.successes
+    row.failures = e.stats.failures
+    row.errors_m = list(e.stats.errors_m)
+
+
+# --- rows -> planner --------------------------------------------------------------------------
+
+
+def edge_key(row: EdgeRow, names: dict[int, str], actions: dict[int, str]) -> str:
+    return f"{names[row.source_id]}->{names[row.target_id]}:{actions[row.action_id]}"
+
+
+def row_to_domain(row: ModelRow) -> planner.ObjectModel:
+    names = {a.id: a.name for a in row.aspects}
+    actions = {a.id: a.name for a in row.actions}
+    return planner.ObjectModel(
+        row.name,
+        tuple(
+            planner.Aspect(a.name, a.epsilon_radius_m, a.roa_radius_m, a.appearance)
+            for a in row.aspects
+        ),
+        tuple(
+            planner.Action(
+                a.name,
+                planner.ActionKind(a.kind),
+                a.controller,
+                dict(a.parameters),
+                tuple(a.motor_resources),
+            )
+            for a in row.actions
+        ),
+        tuple(
+            planner.ActionEdge(
+                names[e.source_id],
+                names[e.target_id],
+                actions[e.action_id],
+                e.error_bound_m,
+                planner.OutcomeStats(e.successes, e.failures, tuple(e.errors_m)),
+            )
+            for e in row.edges
+        ),
+    )
+
+
+# --- rows / planner -> API --------------------------------------------------------------------
+
+
+def aspect_out(a: AspectRow, has_observation: bool) -> s.AspectOut:
+    return s.AspectOut(
+        name=a.name,
+        epsilon_radius_m=a.epsilon_radius_m,
+        roa_radius_m=a.roa_radius_m,
+        appearance=a.appearance,
+        has_observation=has_observation,
+    )
+
+
+def action_out(a: ActionRow) -> s.ActionOut:
+    return s.ActionOut(
+        name=a.name,
+        kind=a.kind,
+        controller=a.controller,
+        parameters=dict(a.parameters),
+        motor_resources=list(a.motor_resources),
+    )
+
+
+def edge_out(row: ModelRow, e: EdgeRow) -> s.EdgeOut:
+    names = {a.id: a.name for a in row.aspects}
+    actions = {a.id: a.name for a in row.actions}
+    return _edge_out(e, names, actions)
+
+
+def _edge_out(e: EdgeRow, names: dict[int, str], actions: dict[int, str]) -> s.EdgeOut:
+    return s.EdgeOut(
+        id=e.id,
+        source=names[e.source_id],
+        target=names[e.target_id],
+        action=actions[e.action_id],
+        error_bound_m=e.error_bound_m,
+        successes=e.successes,
+        failures=e.failures,
+        errors_m=list(e.errors_m),
+    )
+
+
+def model_out(row: ModelRow, observed: set[int]) -> s.ModelOut:
+    names = {a.id: a.name for a in row.aspects}
+    actions = {a.id: a.name for a in row.actions}
+    return s.ModelOut(
+        id=row.id,
+        name=row.name,
+        description=row.description,
+        aspects=[aspect_out(a, a.id in observed) for a in row.aspects],
+        actions=[action_out(a) for a in row.actions],
+        edges=[_edge_out(e, names, actions) for e in row.edges],
+        created_at=utc(row.created_at),
+    )
+
+
+def plan_out(p: planner.Plan) -> s.PlanOut:
+    return s.PlanOut(
+        structure=p.structure,
+        start=p.start,
+        goal=p.goal,
+        steps=[
+            s.PlanStepOut(
+                index=st.index,
+                kind=str(st.kind),
+                action=st.action,
+                source=st.source,
+                target=st.target,
+                error_bound_m=st.error_bound_m,
+                target_roa_radius_m=st.target_roa_radius_m,
+                certified=st.certified,
+            )
+            for st in p.steps
+        ],
+        success_probability=float(p.success_probability),
+        guaranteed=bool(p.guaranteed),
+        broken=[s.BrokenStepOut(index=b.index, reason=b.reason) for b in p.broken],
+    )
+
+
+def analysis_out(a: planner.Analysis) -> s.AnalysisOut:
+    return s.AnalysisOut(
+        complete=bool(a.complete),
+        complete_reasons=list(a.complete_reasons),
+        sufficient=bool(a.sufficient),
+        sufficient_reasons=list(a.sufficient_reasons),
+    )
+
+
+# --- observations and jacobians ---------------------------------------------------------------
+
+
+def b64(data: bytes) -> str:
+    return base64.b64encode(data).decode("ascii")
+
+
+def observation_row(
+    o: s.ObservationIn, descriptors: bytes, png: bytes, depth: bytes, now: datetime
+) -> ObservationRow:
+    return ObservationRow(
+        width=o.width,
+        height=o.height,
+        fx=o.intrinsics.fx,
+        fy=o.intrinsics.fy,
+        cx=o.intrinsics.cx,
+        cy=o.intrinsics.cy,
+        descriptor_kind=o.descriptor_kind,
+        keypoints=[list(k) for k in o.keypoints],
+        descriptors=descriptors,
+        rgb_png=png,
+        depth=depth,
+        joint_positions=None if o.joint_positions is None else list(o.joint_positions),
+        hand_pose_truth=None if o.hand_pose_truth is None else o.hand_pose_truth.model_dump(),
+        updated_at=now,
+    )
+
+
+def observation_out(r: ObservationRow) -> s.ObservationOut:
+    return s.ObservationOut(
+        width=r.width,
+        height=r.height,
+        intrinsics={"fx": r.fx, "fy": r.fy, "cx": r.cx, "cy": r.cy},
+        descriptor_kind=r.descriptor_kind,
+        keypoints=r.keypoints,
+        descriptors_b64=b64(r.descriptors),
+        rgb_png_b64=b64(r.rgb_png),
+        depth_b64=b64(r.depth),
+        joint_positions=r.joint_positions,
+        hand_pose_truth=r.hand_pose_truth,
+    )
+
+
+def jacobian_out(r: JacobianRow) -> s.JacobianOut:
+    return s.JacobianOut(rows=r.rows, cols=r.cols, values=r.values, runs=r.runs)
+
+
+# --- beliefs ----------------------------------------------------------------------------------
+
+
+def belief_to_domain(row: BeliefRow, names: dict[int, str]) -> planner.Belief:
+    hyps = tuple((names[int(mid)], str(aspect)) for mid, aspect in row.hypotheses)
+    return planner.Belief(hyps, np.asarray(row.probabilities, dtype=float))
+
+
+def belief_to_row(b: planner.Belief, row: BeliefRow, ids: dict[str, int], now: datetime) -> None:
+    row.hypotheses = [[ids[m], a] for m, a in b.hypotheses]
+    row.probabilities = [float(p) for p in b.probabilities]
+    row.updated_at = now
+
+
+def belief_out(row: BeliefRow, b: planner.Belief, ids: dict[str, int]) -> s.BeliefOut:
+    m, a, p = planner.most_likely(b)
+    return s.BeliefOut(
+        id=row.id,
+        distribution=[
+            s.HypothesisOut(model_id=ids[hm], aspect=ha, p=float(hp))
+            for (hm, ha), hp in zip(b.hypotheses, b.probabilities, strict=True)
+        ],
+        most_likely=s.HypothesisOut(model_id=ids[m], aspect=a, p=float(p)),
+        entropy_bits=float(planner.entropy_bits(b)),
+        model_entropy_bits=float(planner.model_entropy_bits(b)),
+    )
+
+
+def choice_out(c: planner.ActionChoice) -> s.NextActionOut:
+    return s.NextActionOut(
+        action=c.action,
+        expected_entropy_bits=float(c.expected_entropy_bits),
+        candidates={str(k): float(v) for k, v in c.candidates.items()},
+    )
+
+
+# --- trials -----------------------------------------------------------------------------------
+
+
+def stored_result(r: s.TrialResultIn) -> dict[str, Any]:
+    data = r.model_dump(mode="json", exclude={"images"})
+    data["images"] = sorted(r.images)
+    return data
+
+
+def trial_out(t: TrialRow) -> s.TrialOut:
+    return s.TrialOut(
+        id=t.id,
+        model_id=t.model_id,
+        start=t.start,
+        goal=t.goal,
+        structure=t.structure,
+        servo_mode=t.servo_mode,
+        noise=t.noise,
+        seed=t.seed,
+        status=t.status,  # type: ignore[arg-type]
+        attempts=t.attempts,
+        max_attempts=t.max_attempts,
+        plan=s.PlanOut.model_validate(t.plan),
+        result=None if t.result is None else s.TrialResultOut.model_validate(t.result),
+        dead_reason=t.dead_reason,
+        created_at=utc(t.created_at),
+        updated_at=utc(t.updated_at),
+    )

@@ -1,0 +1,118 @@
+"""FastAPI dependencies and their Annotated aliases (SessionDep, ReadSessionDep, NowDep ...)."""
+
+from __future__ import annotations
+
+import hmac
+from collections.abc import Callable, Iterator
+from datetime import UTC, datetime
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request, status
+from fastapi.dependencies.models import Dependant
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy.orm import Session
+
+from db.engine import Sessions
+from service.cache import ModelCache
+from service.errors import TOKEN_MISSING, TOKEN_WRONG, UNKNOWN_QUERY, InvalidInput
+from service.settings import Settings
+
+Clock = Callable[[], datetime]
+
+
+def system_clock() -> datetime:
+    return datetime.now(UTC)
+
+
+def _query_names(dependant: Dependant) -> set[str]:
+    names = {p.alias for p in dependant.query_params}
+    for sub in dependant.dependencies:
+        names |= _query_names(sub)
+    return names
+
+
+def reject_unknown_query(request: Request) -> None:
+    """Unknown query parameters are a client mistake (a typo in `limit`): 422, not ignored."""
+    if not request.query_params:
+        return
+    route = request.scope.get("route")
+    dependant = getattr(route, "dependant", None)
+    if dependant is None:
+        return
+    known = _query_names(dependant)
+    unknown = sorted(set(request.query_params.keys()) - known)
+    if unknown:
+        raise InvalidInput(
+            "query", UNKNOWN_QUERY.format(names=unknown, known=", ".join(sorted(known)) or "(none)")
+        )
+
+
+def get_sessions(request: Request) -> Sessions:
+    sessions: Sessions = request.app.state.sessions
+    return sessions
+
+
+def write_session(request: Request) -> Iterator[Session]:
+    """One write transaction per request (BEGIN IMMEDIATE on SQLite); rolled back on error."""
+    with get_sessions(request).write.begin() as session:
+        yield session
+
+
+def read_session(request: Request) -> Iterator[Session]:
+    with get_sessions(request).read.begin() as session:
+        yield session
+
+
+def get_settings_dep(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+def get_cache(request: Request) -> ModelCache:
+    cache: ModelCache = request.app.state.model_cache
+    return cache
+
+
+def now_utc(request: Request) -> datetime:
+    """The server clock (injectable through create_app) as naive UTC, as stored."""
+    clock: Clock = request.app.state.clock
+    t = clock()
+    return t if t.tzinfo is None else t.astimezone(UTC).replace(tzinfo=None)
+
+
+# scope="function": the transaction commits before the response is sent.
+SessionDep = Annotated[Session, Depends(write_session, scope="function")]
+ReadSessionDep = Annotated[Session, Depends(read_session, scope="function")]
+SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+CacheDep = Annotated[ModelCache, Depends(get_cache)]
+NowDep = Annotated[datetime, Depends(now_utc)]
+
+bearer = HTTPBearer(auto_error=False, description="ATG_API_TOKEN, when the service has one")
+Credentials = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
+
+
+def _check_token(settings: Settings, credentials: HTTPAuthorizationCredentials | None) -> None:
+    if settings.api_token is None:
+        return
+    if credentials is None:
+        raise HTTPException(
+            status.HTTP_401_UNAUTHORIZED, TOKEN_MISSING, headers={"WWW-Authenticate": "Bearer"}
+        )
+    expected = settings.api_token.get_secret_value().encode()
+    if not hmac.compare_digest(credentials.credentials.encode(), expected):
+        raise HTTPException(status.HTTP_403_FORBIDDEN, TOKEN_WRONG)
+
+
+def require_write_token(settings: SettingsDep, credentials: Credentials) -> None:
+    """Every write and every worker call needs the token when one is set."""
+    _check_token(settings, credentials)
+
+
+def require_read_token(settings: SettingsDep, credentials: Credentials) -> None:
+    """Reads need the token only when ATG_PROTECT_READS=true."""
+    if settings.protect_reads:
+        _check_token(settings, credentials)
+
+
+WriteAuth = Depends(require_write_token)
+ReadAuth = Depends(require_read_token)

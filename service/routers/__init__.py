@@ -1,0 +1,36 @@
+"""Routers per resource. Each route: parse, call service.operations or db.repo, return a schema."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from service.schemas import ErrorBody
+
+DESCRIPTIONS = {
+    400: "Bad request",
+    401: "Missing bearer token",
+    403: "Wrong bearer token",
+    404: "Unknown id or name",
+    409: "Conflict with the stored state",
+    413: "Body over ATG_MAX_BODY_BYTES",
+    422: "Invalid input (names the field and the valid choices)",
+    503: "Database busy",
+}
+
+
+def errors(
+    *codes: int, extra: dict[int | str, dict[str, Any]] | None = None
+) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI entries for the error responses a route can give (all share ErrorBody)."""
+    out: dict[int | str, dict[str, Any]] = dict(extra or {})
+    out.update({c: {"model": ErrorBody, "description": DESCRIPTIONS[c]} for c in codes})
+    return out
+
+
+PNG_RESPONSE: dict[int | str, dict[str, Any]] = {
+    200: {"content": {"image/png": {}}, "description": "A PNG image"}
+}
+
+
+READ = (401, 403, 404, 422)
+WRITE = (400, 401, 403, 404, 409, 413, 422, 503)

@@ -1,0 +1,58 @@
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Query, Response, status
+
+from db import repo
+from service import operations as ops
+from service.deps import CacheDep, NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
+from service.routers import READ, WRITE, errors
+from service.schemas import MAX_INT, ModelIn, ModelList, ModelOut, ModelSummary
+
+router = APIRouter(prefix="/models", tags=["models"])
+ModelId = Annotated[int, Path(ge=1, le=MAX_INT)]
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_201_CREATED,
+    response_model=ModelOut,
+    responses=errors(*WRITE),
+    dependencies=[WriteAuth],
+)
+def create_model(body: ModelIn, session: SessionDep, now: NowDep) -> ModelOut:
+    return ops.model_out(session, ops.create_model(session, body, now))
+
+
+@router.get("", response_model=ModelList, responses=errors(*READ), dependencies=[ReadAuth])
+def list_models(
+    session: ReadSessionDep,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0, le=MAX_INT)] = 0,
+) -> ModelList:
+    items, total = repo.list_models(session, limit, offset)
+    return ModelList(
+        items=[ModelSummary(id=i, name=n, aspects=a, edges=e) for i, n, a, e in items],
+        total=total,
+    )
+
+
+@router.get(
+    "/{model_id}", response_model=ModelOut, responses=errors(*READ), dependencies=[ReadAuth]
+)
+def get_model(model_id: ModelId, session: ReadSessionDep) -> ModelOut:
+    return ops.model_out(session, repo.get_model(session, model_id))
+
+
+@router.delete(
+    "/{model_id}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    response_class=Response,
+    responses=errors(*WRITE),
+    dependencies=[WriteAuth],
+)
+def delete_model(model_id: ModelId, session: SessionDep, cache: CacheDep) -> Response:
+    repo.delete_model(session, model_id)
+    cache.drop(model_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

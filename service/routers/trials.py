@@ -1,0 +1,125 @@
+"""Trials and the worker protocol (claim, heartbeat, release, result)."""
+
+from __future__ import annotations
+
+from datetime import timedelta
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Path, Query, Response, status
+
+from db import repo
+from service import convert
+from service import operations as ops
+from service.deps import CacheDep, NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
+from service.routers import PNG_RESPONSE, READ, WRITE, errors
+from service.schemas import (
+    MAX_INT,
+    NAME_PATTERN,
+    ClaimIn,
+    ClaimOut,
+    HeartbeatOut,
+    LeaseIn,
+    ResultIn,
+    TrialIn,
+    TrialList,
+    TrialOut,
+)
+
+router = APIRouter(tags=["trials"])
+TrialId = Annotated[int, Path(ge=1, le=MAX_INT)]
+ImageName = Annotated[str, Path(pattern=NAME_PATTERN, max_length=128)]
+
+
+@router.post(
+    "/trials",
+    status_code=status.HTTP_201_CREATED,
+    response_model=TrialOut,
+    responses=errors(*WRITE),
+    dependencies=[WriteAuth],
+)
+def create_trial(body: TrialIn, session: SessionDep, cache: CacheDep, now: NowDep) -> TrialOut:
+    return convert.trial_out(ops.create_trial(session, cache, body, now))
+
+
+@router.get("/trials", response_model=TrialList, responses=errors(*READ), dependencies=[ReadAuth])
+def list_trials(
+    session: ReadSessionDep,
+    status: Literal["queued", "leased", "done", "dead"] | None = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0, le=MAX_INT)] = 0,
+) -> TrialList:
+    rows, total = repo.list_trials(session, status, limit, offset)
+    return TrialList(items=[convert.trial_out(t) for t in rows], total=total)
+
+
+@router.get(
+    "/trials/{trial_id}", response_model=TrialOut, responses=errors(*READ), dependencies=[ReadAuth]
+)
+def get_trial(trial_id: TrialId, session: ReadSessionDep) -> TrialOut:
+    return convert.trial_out(repo.get_trial(session, trial_id))
+
+
+@router.get(
+    "/trials/{trial_id}/images/{name}.png",
+    response_class=Response,
+    responses=errors(*READ, extra=PNG_RESPONSE),
+    dependencies=[ReadAuth],
+)
+def get_trial_image(trial_id: TrialId, name: ImageName, session: ReadSessionDep) -> Response:
+    return Response(repo.get_trial_image(session, trial_id, name), media_type="image/png")
+
+
+# --- the worker protocol ----------------------------------------------------------------------
+
+
+@router.post(
+    "/workers/claim",
+    response_model=ClaimOut,
+    responses=errors(*WRITE, extra={204: {"description": "Nothing is claimable"}}),
+    dependencies=[WriteAuth],
+    tags=["workers"],
+)
+def claim(body: ClaimIn, session: SessionDep, now: NowDep) -> ClaimOut | Response:
+    claimed = repo.claim(session, body.worker_id, body.lease_s, now)
+    if claimed is None:
+        return Response(status_code=status.HTTP_204_NO_CONTENT)
+    trial, token = claimed
+    return ClaimOut(
+        trial=convert.trial_out(trial),
+        lease_token=token,
+        lease_expires_at=convert.utc(now + timedelta(seconds=body.lease_s)),
+    )
+
+
+@router.post(
+    "/trials/{trial_id}/heartbeat",
+    response_model=HeartbeatOut,
+    responses=errors(*WRITE),
+    dependencies=[WriteAuth],
+    tags=["workers"],
+)
+def heartbeat(trial_id: TrialId, body: LeaseIn, session: SessionDep, now: NowDep) -> HeartbeatOut:
+    expires = repo.heartbeat(session, trial_id, body.lease_token, now)
+    return HeartbeatOut(lease_expires_at=convert.utc(expires))
+
+
+@router.post(
+    "/trials/{trial_id}/release",
+    response_model=TrialOut,
+    responses=errors(*WRITE),
+    dependencies=[WriteAuth],
+    tags=["workers"],
+)
+def release(trial_id: TrialId, body: LeaseIn, session: SessionDep, now: NowDep) -> TrialOut:
+    return convert.trial_out(repo.release(session, trial_id, body.lease_token, now))
+
+
+@router.post(
+    "/trials/{trial_id}/result",
+    response_model=TrialOut,
+    responses=errors(*WRITE),
+    dependencies=[WriteAuth],
+    tags=["workers"],
+)
+def post_result(trial_id: TrialId, body: ResultIn, session: SessionDep, now: NowDep) -> TrialOut:
+    return convert.trial_out(ops.accept_result(session, trial_id, body, now))

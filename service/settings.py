@@ -1,0 +1,26 @@
+"""Service settings: one BaseSettings read through a cached get_settings() (env prefix ATG_)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from pydantic import Field, SecretStr
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+MIB = 1024 * 1024
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="ATG_", extra="ignore")
+
+    database_url: str = "sqlite:///./atg.db"
+    api_token: SecretStr | None = None
+    protect_reads: bool = False
+    max_body_bytes: int = Field(default=16 * MIB, ge=1)
+    migrate_on_start: bool = True
+    model_cache_size: int = Field(default=256, ge=1)
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    return Settings()

@@ -1,0 +1,112 @@
+"""`atg-worker`: the sim worker's command line. One subparser per command.
+
+Every command's errors derive from SimError; `main` catches them once, prints one line on
+stderr and exits 2 (no tracebacks for user mistakes or an unreachable service).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from sim_worker.commands import add_run, add_trial
+from sim_worker.errors import InvalidArgument, SimError
+
+Command = Callable[[argparse.Namespace], int]
+EXIT_ERROR = 2
+
+
+def _demo_build(args: argparse.Namespace) -> int:
+    # Imported here so `atg-worker --help` does not load MuJoCo or create a GL context.
+    from sim_worker.client import ServiceClient
+    from sim_worker.demonstration import (
+        build_demonstration,
+        post_demonstration,
+        save_aspect_images,
+    )
+    from sim_worker.scene import Scene
+
+    with ServiceClient(args.service, token=args.token, retry_s=args.retry_s) as client:
+        # Fail fast on a wrong URL or token before the scene is built.
+        client.health()
+        with Scene(width_px=args.width, height_px=args.height, physics=True) as scene:
+            demo = build_demonstration(
+                scene, kind=args.descriptor, max_features=args.max_features, name=args.name
+            )
+        # Images first: a bad --out fails before anything is created on the service.
+        try:
+            save_aspect_images(demo, Path(args.out))
+        except OSError as exc:
+            raise InvalidArgument("--out", args.out, f"a writable directory ({exc})") from exc
+        model_id = post_demonstration(client, demo, description="built by atg-worker demo-build")
+    print(model_id)
+    return 0
+
+
+def _add_demo_build(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo-build",
+        help="build the screwdriver model by a scripted demonstration and post it",
+        description="Run the scripted demonstration (parked -> hand beside the tool -> "
+        "pregrasp), POST the model and each aspect's observation, save the aspect images, "
+        "print the model id.",
+    )
+    p.add_argument("--service", required=True, help="service base URL, e.g. http://127.0.0.1:8000")
+    p.add_argument(
+        "--token",
+        default=os.environ.get("ATG_API_TOKEN"),
+        help="API token (default: $ATG_API_TOKEN)",
+    )
+    p.add_argument("--name", default="screwdriver", help="model name (default: screwdriver)")
+    p.add_argument(
+        "--out",
+        default="./atg-output/aspects/",
+        help="directory for the aspect PNGs (default: ./atg-output/aspects/)",
+    )
+    p.add_argument("--descriptor", choices=("orb", "sift"), default="orb")
+    p.add_argument("--max-features", type=int, default=500)
+    p.add_argument("--width", type=int, default=320, help="image width, px")
+    p.add_argument("--height", type=int, default=240, help="image height, px")
+    p.add_argument(
+        "--retry-s",
+        type=float,
+        default=2.0,
+        help="how long to retry an unreachable service, s (default: 2)",
+    )
+    p.set_defaults(command=_demo_build)
+
+
+# Other commands (run, trial, demo) register here with their own _add_<command>.
+SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
+    _add_demo_build,
+    add_run,
+    add_trial,
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="atg-worker", description="atg MuJoCo sim worker")
+    sub = parser.add_subparsers(dest="subcommand", required=True, metavar="COMMAND")
+    for add in SUBCOMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    command: Command = args.command
+    try:
+        return command(args)
+    except SimError as exc:
+        print(f"atg-worker {args.subcommand}: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print(f"atg-worker {args.subcommand}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

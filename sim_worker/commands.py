@@ -1,0 +1,170 @@
+"""The `run` and `trial` subcommands of `atg-worker` (the worker loop and a local trial)."""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import os
+from pathlib import Path
+from typing import Any
+
+from sim_worker.errors import InvalidArgument
+
+STRUCTURES = ("funnel-slide-funnel", "slide-slide")
+SERVO_MODES = ("paper", "probe-gn")
+
+
+def parse_xy(text: str, flag: str) -> tuple[float, float]:
+    """'0.01,-0.005' -> (0.01, -0.005) metres."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, y = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise InvalidArgument(flag, text, "DX,DY in metres, e.g. 0.01,0") from None
+    if not all(abs(v) < 1.0 for v in (x, y)):
+        raise InvalidArgument(flag, text, "offsets smaller than 1 m")
+    return x, y
+
+
+def parse_slide_noise(items: list[str] | None) -> dict[str, list[float]]:
+    """['slide-to-beside=0.01,0'] -> {'slide-to-beside': [0.01, 0.0]}."""
+    out: dict[str, list[float]] = {}
+    for item in items or []:
+        name, sep, xy = item.partition("=")
+        if not sep or not name:
+            raise InvalidArgument(
+                "--slide-noise", item, "ACTION=DX,DY, e.g. slide-to-beside=0.01,0"
+            )
+        out[name] = list(parse_xy(xy, "--slide-noise"))
+    return out
+
+
+def _add_noise_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--slide-noise",
+        action="append",
+        metavar="ACTION=DX,DY",
+        help="kinematic noise (m) added to a slide's target in X-Y; repeatable",
+    )
+    p.add_argument(
+        "--object-offset",
+        default="0,0",
+        metavar="DX,DY",
+        help="move the tool stand by DX,DY metres (the paper's second kind of noise)",
+    )
+
+
+def _run(args: argparse.Namespace) -> int:
+    from sim_worker.worker import WorkerConfig, run_workers
+
+    if args.workers < 1:
+        raise InvalidArgument("--workers", args.workers, "a whole number >= 1")
+    if args.lease_s <= 0:
+        raise InvalidArgument("--lease-s", args.lease_s, "a number of seconds > 0")
+    config = WorkerConfig(
+        service_url=args.service,
+        token=args.token,
+        worker_id=args.worker_id or "",
+        lease_s=args.lease_s,
+        max_trials=args.max_trials,
+        exit_when_idle=args.exit_when_idle,
+        output_dir=args.out,
+    )
+    run_workers(config, args.workers)
+    return 0
+
+
+def add_run(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "run",
+        help="claim trials from the service and execute them in simulation",
+        description="Claim queued trials, heartbeat their leases, execute the plan (slides, "
+        "Bayesian filtering in the service, funnels) and post the results.",
+    )
+    p.add_argument("--service", required=True, help="service base URL, e.g. http://127.0.0.1:8000")
+    p.add_argument(
+        "--token", default=os.environ.get("ATG_API_TOKEN"), help="default: $ATG_API_TOKEN"
+    )
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
+    p.add_argument("--worker-id", default=None, help="default: HOST-PID")
+    p.add_argument("--lease-s", type=float, default=60.0, help="lease length asked for, s")
+    p.add_argument("--max-trials", type=int, default=None, help="stop after this many trials")
+    p.add_argument("--exit-when-idle", action="store_true", help="stop when no trial is queued")
+    p.add_argument("--out", default="atg-output", help="output directory (default: atg-output)")
+    p.set_defaults(command=_run)
+
+
+def _trial(args: argparse.Namespace) -> int:
+    import planner
+    from sim_worker.demonstration import build_demonstration
+    from sim_worker.scene import Scene
+    from sim_worker.trial import (
+        LocalFilter,
+        TrialSpec,
+        assets_from_observations,
+        execute_plan,
+        plan_steps,
+    )
+
+    noise = parse_slide_noise(args.slide_noise)
+    object_offset = parse_xy(args.object_offset, "--object-offset")
+    with Scene() as scene:
+        demo = build_demonstration(scene)
+        model = demo.model
+        for name in noise:
+            model.action(name)  # an unknown action names the known ones
+        assets = assets_from_observations(model, {a.name: a.observation for a in demo.aspects})
+
+        def replan(start: str) -> list[dict[str, Any]]:
+            return plan_steps(planner.plan(model, args.goal, args.structure, start=start))
+
+        the_plan = planner.plan(model, args.goal, args.structure, start=args.start)
+        print(
+            f"plan {args.structure} {args.start} -> {args.goal}: "
+            f"p = {the_plan.success_probability:.3f}, guaranteed = {the_plan.guaranteed}"
+        )
+        spec = TrialSpec(
+            start=args.start,
+            goal=args.goal,
+            structure=args.structure,
+            steps=plan_steps(the_plan),
+            servo_mode=args.servo_mode,
+            seed=args.seed,
+            slide_offsets_m=noise,
+            object_offset_m=object_offset,
+            max_iterations=args.max_iterations,
+        )
+        result = execute_plan(scene, assets, spec, LocalFilter(model), replan, log=print)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, png in result["images"].items():
+        (out / f"{name}.png").write_bytes(base64.b64decode(png))
+    final = result["final_error_xy_cm"]
+    print(
+        f"{result['outcome']}: final X-Y error "
+        + (f"{final:.2f} cm" if final is not None else "unknown")
+        + (f" ({result['reason']})" if result["reason"] else "")
+        + f"; pictures in {out}/"
+    )
+    return 0 if result["outcome"] == "succeeded" else 1
+
+
+def add_trial(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "trial",
+        help="run one trial locally, without a service (for debugging)",
+        description="Build the screwdriver model by demonstration in this process, plan with "
+        "the planner library and execute the plan in simulation.",
+    )
+    p.add_argument("--start", default="tool-in-view")
+    p.add_argument("--goal", default="pregrasp")
+    p.add_argument("--structure", choices=STRUCTURES, default=STRUCTURES[0])
+    p.add_argument("--servo-mode", choices=SERVO_MODES, default="paper")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-iterations", type=int, default=1000)
+    p.add_argument("--out", default="atg-output/trial", help="where the pictures go")
+    _add_noise_flags(p)
+    p.set_defaults(command=_trial)
+

@@ -1,0 +1,381 @@
+"""The MuJoCo tool-stand scene: arm, head RGB-D camera, screwdriver on a stand (stateful).
+
+One `Scene` holds one MjModel, one MjData and one `mujoco.Renderer` (creating a renderer costs
+40-70 ms, NOTES.md), reused for every frame: RGB and depth come from one render pass, the
+segmentation (tests only) from the renderer's segmentation mode. Create it after any fork, in
+the process that renders. World frame: X forward, Y left, Z up, metres.
+
+Ground truth (`hand_relative_to_tool_m`, `tool_handle_position_m`, `render_segmentation`) is for
+evaluation and tests only; no controller may read it. `hand_position_m` is the robot's own
+forward kinematics (proprioception) and controllers may use it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from importlib import resources
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # after MUJOCO_GL is set
+
+from sim_worker.camera import (
+    CameraPose,
+    Intrinsics,
+    backproject,
+    intrinsics_from_fovy,
+    plane_depth_m,
+    pose_from_mujoco,
+    to_world,
+)
+from sim_worker.errors import InvalidArgument, SceneError
+from sim_worker.ik import ArmIk, IkResult
+from sim_worker.textures import texture_assets
+
+SCENE_XML = "tool_stand.xml"
+CAMERA_NAME = "head"
+HAND_SITE = "grasp"
+HANDLE_SITE = "handle"
+TOOL_BODY = "tool_stand"
+TABLE_GEOM = "table_top"
+
+ARM_JOINT_NAMES: tuple[str, ...] = (
+    "shoulder_pitch",
+    "shoulder_roll",
+    "shoulder_yaw",
+    "elbow",
+    "wrist_yaw",
+    "wrist_pitch",
+    "wrist_roll",
+)
+
+# The arm hanging at the robot's side, elbow slightly bent: nothing of the robot is in the head
+# camera's view (aspect 1, "tool-in-view").
+PARK_Q = np.array([0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
+
+# A configuration with the hand about 7 cm right of the handle at the grasp orientation; used as
+# an IK seed for moves that start far away (from the park pose).
+READY_Q = np.array([0.501, 0.185, 0.115, 1.201, 0.107, 0.151, -0.174])
+
+# World orientation of the hand frame at pregrasp: hand x forward, palm normal (hand y) to the
+# robot's left (towards the handle, which the hand approaches from the right), hand z up.
+GRASP_ROTATION = np.eye(3)
+
+# Settling of move_joints with physics: stop when every joint is this close to its target and
+# this slow, or after the step cap.
+SETTLE_TOL_RAD = 2e-5
+SETTLE_VEL_RAD_S = 1e-3
+SETTLE_MAX_STEPS = 4000
+
+# Cloud segmentation: keep pixels nearer than the table plane by this margin (rejects the table
+# itself, with its rendering noise, and everything beyond it).
+TABLE_MARGIN_M = 0.008
+
+for _constant in (PARK_Q, READY_Q, GRASP_ROTATION):
+    _constant.setflags(write=False)  # shared module constants: copy before changing
+
+
+class RgbdRenderer(mujoco.Renderer):
+    """mujoco.Renderer that reads colour and depth from one render pass.
+
+    The stock renderer renders the scene twice for RGB then depth (once per mode); the depth
+    buffer of the colour pass holds the same geometry, so one mjr_render and one mjr_readPixels
+    give both, at about half the cost. Uses the stock renderer's GL state (private attributes,
+    checked against mujoco 4.0.1 by tests/sim_worker/test_scene.py, which compares with the
+    stock depth mode).
+    """
+
+    def render_rgbd(self) -> tuple[np.ndarray, np.ndarray]:
+        """rgb (H, W, 3) uint8 and z-depth (H, W) float32 metres of the current scene."""
+        if self._mjr_context is None:
+            raise SceneError("render_rgbd called after close()")
+        if self._gl_context:
+            self._gl_context.make_current()
+        rgb = np.empty((self._height, self._width, 3), np.uint8)
+        raw = np.empty((self._height, self._width), np.float32)
+        mujoco.mjr_render(self._rect, self._scene, self._mjr_context)
+        mujoco.mjr_readPixels(rgb, raw, self._rect, self._mjr_context)
+        # Reversed-Z (mjDEPTH_ZEROFAR) buffer -> metric z-depth, as mujoco.Renderer does it.
+        extent = self._model.stat.extent
+        znear = np.float32(self._model.vis.map.znear * extent)
+        zfar = np.float32(self._model.vis.map.zfar * extent)
+        c_coef = -(zfar + znear) / (zfar - znear)
+        d_coef = -(np.float32(2) * zfar * znear) / (zfar - znear)
+        c_coef = np.float32(-0.5) * c_coef - np.float32(0.5)
+        d_coef = np.float32(-0.5) * d_coef
+        depth = (d_coef / (raw.astype(np.float64) + c_coef)).astype(np.float32)
+        return np.flipud(rgb).copy(), np.flipud(depth).copy()
+
+
+def load_model() -> mujoco.MjModel:
+    """The scene's MjModel, with its generated textures."""
+    xml = resources.files("sim_worker.assets").joinpath(SCENE_XML).read_text(encoding="utf-8")
+    try:
+        return mujoco.MjModel.from_xml_string(xml, assets=texture_assets())
+    except ValueError as exc:
+        raise SceneError(f"cannot load {SCENE_XML}: {exc}") from exc
+
+
+def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
+    index = int(mujoco.mj_name2id(model, kind, name))
+    if index < 0:
+        raise SceneError(f"{SCENE_XML} has no {kind.name.removeprefix('mjOBJ_').lower()} {name!r}")
+    return index
+
+
+class Scene:
+    """The tool-stand scene and its head camera.
+
+    width_px, height_px: rendered image size (must fit offwidth/offheight, 1280x960).
+    physics: True -> move_joints drives the position actuators and steps physics until settled;
+        False -> move_joints sets the joint positions directly (kinematic).
+    """
+
+    arm_joint_names: tuple[str, ...] = ARM_JOINT_NAMES
+
+    def __init__(self, width_px: int = 320, height_px: int = 240, physics: bool = True) -> None:
+        self.model = load_model()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        max_w, max_h = int(m.vis.global_.offwidth), int(m.vis.global_.offheight)
+        if not (0 < width_px <= max_w and 0 < height_px <= max_h):
+            raise InvalidArgument(
+                "width_px x height_px", (width_px, height_px), f"sizes up to {max_w}x{max_h}"
+            )
+        self.width_px = int(width_px)
+        self.height_px = int(height_px)
+        self.physics = physics
+        self.camera_id = _id(m, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
+        self.hand_site_id = _id(m, mujoco.mjtObj.mjOBJ_SITE, HAND_SITE)
+        self.handle_site_id = _id(m, mujoco.mjtObj.mjOBJ_SITE, HANDLE_SITE)
+        tool_body = _id(m, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
+        self.tool_mocap_id = int(m.body_mocapid[tool_body])
+        self.tool_nominal_pos_m = m.body_pos[tool_body].copy()
+        table = _id(m, mujoco.mjtObj.mjOBJ_GEOM, TABLE_GEOM)
+        table_pos = m.geom_pos[table] + m.body_pos[m.geom_bodyid[table]]
+        self.table_top_z_m = float(table_pos[2] + m.geom_size[table][2])
+        half = m.geom_size[table][:2]
+        self.table_xy_bounds_m = (table_pos[:2] - half, table_pos[:2] + half)
+        joint_ids = [_id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ARM_JOINT_NAMES]
+        self._qpos_index = np.array([m.jnt_qposadr[j] for j in joint_ids])
+        self._dof_index = np.array([m.jnt_dofadr[j] for j in joint_ids])
+        self._lower = m.jnt_range[joint_ids, 0].copy()
+        self._upper = m.jnt_range[joint_ids, 1].copy()
+        actuator_ids = [_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in ARM_JOINT_NAMES]
+        self._actuator_index = np.array(actuator_ids)
+        self.intrinsics: Intrinsics = intrinsics_from_fovy(
+            float(m.cam_fovy[self.camera_id]), self.width_px, self.height_px
+        )
+        try:
+            self.renderer = RgbdRenderer(m, self.height_px, self.width_px)
+        except Exception as exc:  # mujoco raises plain Exceptions when no GL context exists
+            raise SceneError(
+                f"cannot create a {self.width_px}x{self.height_px} renderer "
+                f"(MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}; use egl): {exc}"
+            ) from exc
+        self._table_depth: np.ndarray | None = None
+        self.ik = ArmIk(m, HAND_SITE, ARM_JOINT_NAMES)
+        self.reset()
+
+    # -- state ---------------------------------------------------------------------------------
+
+    def reset(
+        self, object_offset_m: Sequence[float] = (0.0, 0.0), q_arm: np.ndarray | None = None
+    ) -> None:
+        """Arm to q_arm (default: PARK_Q) at rest; tool stand moved by (dx, dy) m on the table."""
+        offset = np.asarray(object_offset_m, float).reshape(-1)
+        if offset.shape != (2,) or not np.all(np.isfinite(offset)):
+            raise InvalidArgument("object_offset_m", object_offset_m, "(dx_m, dy_m), finite")
+        q = PARK_Q if q_arm is None else self._check_q("q_arm", q_arm)
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.mocap_pos[self.tool_mocap_id] = self.tool_nominal_pos_m + np.array(
+            [offset[0], offset[1], 0.0]
+        )
+        self.data.qpos[self._qpos_index] = np.clip(q, self._lower, self._upper)
+        self.data.ctrl[self._actuator_index] = self.data.qpos[self._qpos_index]
+        mujoco.mj_forward(self.model, self.data)
+
+    def joint_positions(self) -> np.ndarray:
+        """Arm joint positions (7,) rad, in arm_joint_names order."""
+        return self.data.qpos[self._qpos_index].copy()
+
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower (7,), upper (7,)) rad."""
+        return self._lower.copy(), self._upper.copy()
+
+    def move_joints(self, q_target: np.ndarray) -> np.ndarray:
+        """Move the arm to q_target (7,) rad, clipped to the limits; returns the reached q (7,).
+
+        physics=True: position actuators, physics stepped until settled (every joint within
+        SETTLE_TOL_RAD of the target and slower than SETTLE_VEL_RAD_S) or SETTLE_MAX_STEPS.
+        physics=False: joint positions set directly.
+        """
+        q = np.clip(self._check_q("q_target", q_target), self._lower, self._upper)
+        m, d = self.model, self.data
+        d.ctrl[self._actuator_index] = q
+        if not self.physics:
+            d.qpos[self._qpos_index] = q
+            d.qvel[:] = 0.0
+            mujoco.mj_forward(m, d)
+            return self.joint_positions()
+        for _ in range(SETTLE_MAX_STEPS):
+            mujoco.mj_step(m, d)
+            if (
+                np.max(np.abs(d.qpos[self._qpos_index] - q)) < SETTLE_TOL_RAD
+                and np.max(np.abs(d.qvel[self._dof_index])) < SETTLE_VEL_RAD_S
+            ):
+                break
+        mujoco.mj_forward(m, d)
+        return self.joint_positions()
+
+    def set_joint_positions(self, q: np.ndarray) -> None:
+        """Teleport the arm to q (7,) rad at rest (no physics), e.g. to restore a state."""
+        q = np.clip(self._check_q("q", q), self._lower, self._upper)
+        self.data.qpos[self._qpos_index] = q
+        self.data.qvel[:] = 0.0
+        self.data.ctrl[self._actuator_index] = q
+        mujoco.mj_forward(self.model, self.data)
+
+    def solve_ik(
+        self,
+        target_pos_m: np.ndarray,
+        target_rot: np.ndarray | None = GRASP_ROTATION,
+        q_init: np.ndarray | None = None,
+    ) -> IkResult:
+        """Joint positions (7,) that put the grasp site at target_pos_m (3,) world m with the
+        hand at target_rot (3, 3) (None: position only). Does not move the arm.
+
+        Starts from q_init (default: the current joints); when that does not converge (far
+        moves, e.g. from the park pose), retries from READY_Q and keeps the better result.
+        """
+        start = self.joint_positions() if q_init is None else self._check_q("q_init", q_init)
+        best = self.ik.solve(target_pos_m, target_rot, start)
+        if not best.converged:
+            retry = self.ik.solve(target_pos_m, target_rot, READY_Q)
+            if (retry.converged, -retry.position_error_m) > (
+                best.converged,
+                -best.position_error_m,
+            ):
+                best = retry
+        return best
+
+    def _check_q(self, name: str, q: np.ndarray) -> np.ndarray:
+        arr = np.asarray(q, float).reshape(-1)
+        if arr.shape != (len(ARM_JOINT_NAMES),) or not np.all(np.isfinite(arr)):
+            raise InvalidArgument(name, q, f"{len(ARM_JOINT_NAMES)} finite joint positions (rad)")
+        return arr
+
+    # -- sensing -------------------------------------------------------------------------------
+
+    def render_rgbd(self) -> tuple[np.ndarray, np.ndarray]:
+        """Head camera images: rgb (H, W, 3) uint8 and z-depth (H, W) float32 metres."""
+        self.renderer.update_scene(self.data, camera=self.camera_id)
+        return self.renderer.render_rgbd()
+
+    def render_rgbd_two_pass(self) -> tuple[np.ndarray, np.ndarray]:
+        """The same images through the stock renderer's RGB then depth modes (two passes):
+        the reference that render_rgbd is tested against."""
+        r = self.renderer
+        r.update_scene(self.data, camera=self.camera_id)
+        rgb = r.render()
+        r.enable_depth_rendering()
+        try:
+            depth = r.render()
+        finally:
+            r.disable_depth_rendering()
+        return rgb, depth.astype(np.float32, copy=False)
+
+    def render_segmentation(self) -> np.ndarray:
+        """Body id per pixel (H, W) int32, -1 for background. Ground truth: tests only."""
+        r = self.renderer
+        r.update_scene(self.data, camera=self.camera_id)
+        r.enable_segmentation_rendering()
+        try:
+            seg = r.render()
+        finally:
+            r.disable_segmentation_rendering()
+        geom = seg[..., 0]
+        is_geom = (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom >= 0)
+        body = np.full(geom.shape, -1, np.int32)
+        body[is_geom] = self.model.geom_bodyid[geom[is_geom]]
+        return body
+
+    def body_id(self, name: str) -> int:
+        return _id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+
+    def camera_pose(self) -> CameraPose:
+        """The head camera's pose (optical frame: x right, y down, z forward)."""
+        return pose_from_mujoco(
+            self.data.cam_xpos[self.camera_id], self.data.cam_xmat[self.camera_id]
+        )
+
+    def table_depth_m(self) -> np.ndarray:
+        """Z-depth (H, W) float32 of the table plane per pixel, from the camera pose (cached:
+        the head does not move). The background model of the keypoint depth filter."""
+        if self._table_depth is None:
+            self._table_depth = plane_depth_m(
+                self.intrinsics, self.camera_pose(), self.table_top_z_m
+            )
+        return self._table_depth
+
+    def hand_position_m(self) -> np.ndarray:
+        """World position (3,) of the hand's grasp site: forward kinematics (proprioception)."""
+        return self.data.site_xpos[self.hand_site_id].copy()
+
+    def hand_rotation(self) -> np.ndarray:
+        """World orientation (3, 3) of the hand's grasp site (proprioception)."""
+        return self.data.site_xmat[self.hand_site_id].reshape(3, 3).copy()
+
+    def tool_handle_position_m(self) -> np.ndarray:
+        """World position (3,) of the screwdriver handle site. Ground truth: evaluation only."""
+        return self.data.site_xpos[self.handle_site_id].copy()
+
+    def hand_relative_to_tool_m(self) -> np.ndarray:
+        """Hand grasp site minus handle site (3,) m, world axes. Ground truth: evaluation only."""
+        return self.hand_position_m() - self.tool_handle_position_m()
+
+    def object_offset_m(self) -> np.ndarray:
+        """The tool stand's current (dx, dy) offset from its nominal place (2,) m."""
+        return (self.data.mocap_pos[self.tool_mocap_id] - self.tool_nominal_pos_m)[:2].copy()
+
+    def segment_cloud(self, depth: np.ndarray) -> np.ndarray:
+        """World points (N, 3) of the pixels nearer to the camera than the table plane.
+
+        The paper's "point cloud segmented based on the distance to the camera": a pixel is kept
+        when its depth is smaller than the depth of the table plane along the same ray by
+        TABLE_MARGIN_M, and its point lies above the table's footprint.
+        """
+        depth = np.asarray(depth, np.float32)
+        if depth.shape != (self.height_px, self.width_px):
+            raise InvalidArgument(
+                "depth.shape", depth.shape, f"({self.height_px}, {self.width_px}) metres"
+            )
+        keep = depth < self.table_depth_m() - TABLE_MARGIN_M
+        points = to_world(backproject(depth, self.intrinsics)[keep], self.camera_pose())
+        lo, hi = self.table_xy_bounds_m
+        inside = np.all((points[:, :2] >= lo) & (points[:, :2] <= hi), axis=1)
+        return points[inside]
+
+    def tool_cloud_centre_m(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """Centre (3,) world m of the segmented point cloud (see segment_cloud).
+
+        rgb is accepted for symmetry with the observation and not used: segmentation is by depth.
+        """
+        del rgb
+        points = self.segment_cloud(depth)
+        if len(points) == 0:
+            raise SceneError("no pixel is above the table: the tool is not in the camera's view")
+        return points.mean(axis=0)
+
+    def close(self) -> None:
+        """Free the renderer's GL context."""
+        self.renderer.close()
+
+    def __enter__(self) -> Scene:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,151 @@
+"""Slides: open-loop actions a = φ|τ with memorised parameters σ̃ (the paper, section 3).
+
+σ̃ is the planner Action's parameters {dx_m, dy_m, dz_m}, an offset in world axes, metres:
+- "relative_to_cloud_centre": hand target = centre of the depth-segmented point cloud of the
+  current observation + offset; the hand takes the demonstrated grasp orientation.
+- "relative_to_hand": hand target = current hand position (forward kinematics) + offset; the
+  hand keeps its current orientation (a straight translation).
+Kinematic noise (the paper's first kind) is an (dx, dy) in metres added to the target in the
+table's X-Y plane. Joint targets come from IK; `Scene.move_joints` executes them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+
+from sim_worker.errors import InvalidArgument, SimError, UnknownController
+from sim_worker.scene import GRASP_ROTATION, Scene
+
+PARAMETER_NAMES = ("dx_m", "dy_m", "dz_m")
+
+
+class SlideAction(Protocol):
+    """What a slide needs of planner.model.Action."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def controller(self) -> str: ...
+
+    @property
+    def parameters(self) -> Mapping[str, float]: ...
+
+
+class SlideResult(NamedTuple):
+    """One executed slide. Positions are world metres (3,); joints rad (7,).
+
+    reference_m: the cloud centre or the starting hand position the offset was applied to.
+    target_hand_m: reference + offset + noise, where the hand was sent.
+    reached_hand_m: where the hand ended (forward kinematics after physics settled).
+    ik_error_m: IK residual at q_target; reach_error_m: |reached - target|.
+    """
+
+    action: str
+    controller: str
+    reference_m: np.ndarray
+    target_hand_m: np.ndarray
+    reached_hand_m: np.ndarray
+    noise_xy_m: np.ndarray
+    q_target: np.ndarray
+    q_reached: np.ndarray
+    ik_error_m: float
+    ik_converged: bool
+    reach_error_m: float
+
+
+class SlideFailed(SimError):
+    """IK found no joint configuration for the slide's target."""
+
+
+def slide_offset_m(action: SlideAction) -> np.ndarray:
+    """σ̃ as an offset (3,) m from the action's parameters dx_m, dy_m, dz_m."""
+    params = dict(action.parameters)
+    missing = [k for k in PARAMETER_NAMES if k not in params]
+    if missing:
+        raise InvalidArgument(
+            f"actions[{action.name}].parameters",
+            sorted(params),
+            "dx_m, dy_m, dz_m (metres); missing " + ", ".join(missing),
+        )
+    return np.array([float(params[k]) for k in PARAMETER_NAMES])
+
+
+def _cloud_centre(scene: Scene, rgb_depth: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+    rgb, depth = scene.render_rgbd() if rgb_depth is None else rgb_depth
+    return scene.tool_cloud_centre_m(rgb, depth)
+
+
+def _reference_cloud(
+    scene: Scene, rgb_depth: tuple[np.ndarray, np.ndarray] | None
+) -> tuple[np.ndarray, np.ndarray]:
+    return _cloud_centre(scene, rgb_depth), GRASP_ROTATION
+
+
+def _reference_hand(
+    scene: Scene, rgb_depth: tuple[np.ndarray, np.ndarray] | None
+) -> tuple[np.ndarray, np.ndarray]:
+    del rgb_depth
+    return scene.hand_position_m(), scene.hand_rotation()
+
+
+ReferenceFn = Callable[
+    [Scene, "tuple[np.ndarray, np.ndarray] | None"], "tuple[np.ndarray, np.ndarray]"
+]
+CONTROLLERS: dict[str, ReferenceFn] = {
+    "relative_to_cloud_centre": _reference_cloud,
+    "relative_to_hand": _reference_hand,
+}
+
+
+def execute_slide(
+    scene: Scene,
+    action: SlideAction,
+    noise_xy_m: Sequence[float] = (0.0, 0.0),
+    rgb_depth: tuple[np.ndarray, np.ndarray] | None = None,
+) -> SlideResult:
+    """Run one slide open loop: target from the observation, IK, move_joints.
+
+    rgb_depth: the current observation's (rgb (H, W, 3), depth (H, W)); rendered when None
+    (used by relative_to_cloud_centre only).
+    """
+    reference_fn = CONTROLLERS.get(action.controller)
+    if reference_fn is None:
+        raise UnknownController(action.controller, CONTROLLERS)
+    noise = np.asarray(noise_xy_m, float).reshape(-1)
+    if noise.shape != (2,) or not np.all(np.isfinite(noise)):
+        raise InvalidArgument("noise_xy_m", noise_xy_m, "(dx_m, dy_m), finite")
+    offset = slide_offset_m(action)
+    reference, rotation = reference_fn(scene, rgb_depth)
+    target = reference + offset + np.array([noise[0], noise[1], 0.0])
+    ik = scene.solve_ik(target, rotation)
+    if not ik.converged and ik.position_error_m > 1e-3:
+        raise SlideFailed(
+            f"slide {action.name!r}: no joint configuration reaches the hand target "
+            f"{np.round(target, 4).tolist()} m (IK residual {ik.position_error_m * 1e3:.1f} mm)"
+        )
+    q_reached = scene.move_joints(ik.q)
+    reached = scene.hand_position_m()
+    return SlideResult(
+        action=action.name,
+        controller=action.controller,
+        reference_m=reference,
+        target_hand_m=target,
+        reached_hand_m=reached,
+        noise_xy_m=noise,
+        q_target=ik.q,
+        q_reached=q_reached,
+        ik_error_m=ik.position_error_m,
+        ik_converged=ik.converged,
+        reach_error_m=float(np.linalg.norm(reached - target)),
+    )
+
+
+def slide_result_dict(result: SlideResult) -> dict[str, Any]:
+    """A JSON-friendly dict of a SlideResult (lists instead of arrays)."""
+    return {
+        k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in result._asdict().items()
+    }

@@ -1,0 +1,155 @@
+"""Shared fixtures: a real SQLite file per test, the app over it, a controllable clock, and a
+real `atg-service serve` process on a free loopback port."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+import httpx
+import pytest
+from fastapi.testclient import TestClient
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass
+class FakeClock:
+    """An injectable server clock (aware UTC) that tests move by hand."""
+
+    now: datetime = field(default_factory=lambda: datetime(2026, 1, 1, tzinfo=UTC))
+
+    def __call__(self) -> datetime:
+        return self.now
+
+    def advance(self, seconds: float) -> None:
+        self.now += timedelta(seconds=seconds)
+
+
+def sqlite_url(path: Path) -> str:
+    return f"sqlite:///{path}"
+
+
+@pytest.fixture(scope="session")
+def migrated_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One migrated database file; each test gets a copy (migrating per test is slow)."""
+    from db.migrate import upgrade
+
+    path = tmp_path_factory.mktemp("template") / "template.db"
+    upgrade(sqlite_url(path))
+    # Fold the WAL into the main file so a plain copy holds everything.
+    import sqlite3
+
+    con = sqlite3.connect(path)
+    con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    con.close()
+    return path
+
+
+@pytest.fixture
+def db_path(tmp_path: Path, migrated_template: Path) -> Path:
+    path = tmp_path / "atg.db"
+    shutil.copyfile(migrated_template, path)
+    return path
+
+
+@pytest.fixture
+def db_url(db_path: Path) -> str:
+    return sqlite_url(db_path)
+
+
+@pytest.fixture
+def clock() -> FakeClock:
+    return FakeClock()
+
+
+@pytest.fixture
+def make_client(db_url: str, clock: FakeClock) -> Iterator[Callable[..., TestClient]]:
+    """make_client(**settings) -> TestClient over the test's database file."""
+    from service.app import create_app
+    from service.settings import Settings
+
+    made: list[TestClient] = []
+
+    def make(**overrides: object) -> TestClient:
+        settings = Settings(database_url=db_url, migrate_on_start=False, **overrides)
+        client = TestClient(create_app(settings, clock=clock))
+        made.append(client)
+        return client
+
+    yield make
+    for c in made:
+        c.app.state.sessions.dispose()
+        c.close()
+
+
+@pytest.fixture
+def client(make_client: Callable[..., TestClient]) -> TestClient:
+    return make_client()
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class LiveServer:
+    url: str
+    process: subprocess.Popen[bytes]
+    log: Path
+
+
+def start_server(db_url: str, log: Path, env: dict[str, str] | None = None) -> LiveServer:
+    """Start `atg-service serve` on a free loopback port and wait for /healthz."""
+    port = free_port()
+    full_env = {k: v for k, v in os.environ.items() if not k.startswith("ATG_")}
+    full_env.update(env or {})
+    exe = Path(sys.executable).with_name("atg-service")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "service.cli"]
+    with log.open("wb") as out:  # the child keeps its own copy of the descriptor
+        proc = subprocess.Popen(
+            [*cmd, "serve", "--host", "127.0.0.1", "--port", str(port), "--database-url", db_url],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env=full_env,
+            cwd=ROOT,
+        )
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"atg-service exited with {proc.returncode}: {log.read_text()}")
+        try:
+            if httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
+                return LiveServer(url, proc, log)
+        except httpx.TransportError:
+            pass
+        time.sleep(0.1)
+    proc.kill()
+    raise RuntimeError(f"atg-service did not answer on {url}: {log.read_text()}")
+
+
+def stop_server(server: LiveServer) -> None:
+    server.process.terminate()
+    try:
+        server.process.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        server.process.kill()
+        server.process.wait()
+
+
+@pytest.fixture
+def live_server(tmp_path: Path, db_url: str) -> Iterator[LiveServer]:
+    server = start_server(db_url, tmp_path / "server.log")
+    yield server
+    stop_server(server)

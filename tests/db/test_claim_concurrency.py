@@ -1,0 +1,78 @@
+"""The claim statement under several processes on one SQLite file: no duplicates, no lock errors."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from datetime import datetime
+from pathlib import Path
+
+from sqlalchemy.exc import OperationalError
+
+from db import Sessions, make_engine, repo
+from db.tables import ModelRow, TrialRow
+
+NOW = datetime(2026, 1, 1)
+N_TRIALS = 200
+N_PROCS = 4
+
+
+def _seed(url: str, n: int) -> None:
+    sessions = Sessions(make_engine(url))
+    with sessions.write.begin() as s:
+        model = ModelRow(name="m", description="", revision=1, created_at=NOW, updated_at=NOW)
+        s.add(model)
+        s.flush()
+        for i in range(n):
+            s.add(
+                TrialRow(
+                    model_id=model.id,
+                    start="a",
+                    goal="b",
+                    structure="slide-slide",
+                    servo_mode="paper",
+                    noise={},
+                    seed=i,
+                    status="queued",
+                    attempts=0,
+                    max_attempts=3,
+                    lease_s=30.0,
+                    plan={},
+                    created_at=NOW,
+                    updated_at=NOW,
+                )
+            )
+    sessions.dispose()
+
+
+def _claimer(url: str, worker: str, out: mp.Queue) -> None:  # type: ignore[type-arg]
+    sessions = Sessions(make_engine(url))
+    claimed: list[tuple[int, str]] = []
+    lock_errors = 0
+    while True:
+        try:
+            with sessions.write.begin() as s:
+                got = repo.claim(s, worker, 30.0, NOW)
+                if got is None:
+                    break
+                claimed.append((got[0].id, got[1]))
+        except OperationalError:
+            lock_errors += 1
+    sessions.dispose()
+    out.put((claimed, lock_errors))
+
+
+def test_four_processes_claim_every_trial_exactly_once(db_url: str, db_path: Path) -> None:
+    _seed(db_url, N_TRIALS)
+    ctx = mp.get_context("fork")
+    out = ctx.Queue()
+    procs = [ctx.Process(target=_claimer, args=(db_url, f"w{i}", out)) for i in range(N_PROCS)]
+    for p in procs:
+        p.start()
+    results = [out.get(timeout=120) for _ in procs]
+    for p in procs:
+        p.join(timeout=30)
+        assert p.exitcode == 0
+    ids = [tid for claimed, _ in results for tid, _ in claimed]
+    assert sum(errors for _, errors in results) == 0
+    assert len(ids) == len(set(ids)) == N_TRIALS
+    assert sum(1 for claimed, _ in results if claimed) >= 2, "the claims were not concurrent"

@@ -1,0 +1,162 @@
+"""Request bodies and database probes shared by the service tests."""
+
+from __future__ import annotations
+
+import base64
+import copy
+import io
+import sqlite3
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image
+
+from service.schemas import SCREWDRIVER_EXAMPLE
+
+TABLES = (
+    "models",
+    "aspects",
+    "actions",
+    "edges",
+    "observations",
+    "jacobians",
+    "beliefs",
+    "trials",
+    "trial_images",
+)
+
+
+def screwdriver(name: str = "screwdriver") -> dict[str, Any]:
+    body = copy.deepcopy(SCREWDRIVER_EXAMPLE)
+    body["name"] = name
+    return body
+
+
+def chain_model(name: str, n: int) -> dict[str, Any]:
+    """A chain a0 -> a1 -> ... -> a(n-1) of slides, every aspect with a funnel."""
+    return {
+        "name": name,
+        "aspects": [
+            {
+                "name": f"a{i}",
+                "epsilon_radius_m": 0.002,
+                "roa_radius_m": 0.01,
+                "appearance": f"look{i % 5}",
+            }
+            for i in range(n)
+        ],
+        "actions": [
+            {"name": "slide", "kind": "slide", "controller": "relative_to_hand"},
+            {"name": "servo", "kind": "funnel", "controller": "visual_servo"},
+        ],
+        "edges": [
+            {"source": f"a{i}", "target": f"a{i + 1}", "action": "slide", "error_bound_m": 0.005}
+            for i in range(n - 1)
+        ],
+    }
+
+
+def png_bytes(width: int, height: int, seed: int = 0) -> bytes:
+    rng = np.random.default_rng(seed)
+    img = rng.integers(0, 255, size=(height, width, 3), dtype=np.uint8)
+    buf = io.BytesIO()
+    Image.fromarray(img, "RGB").save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def b64(data: bytes) -> str:
+    return base64.b64encode(data).decode()
+
+
+def observation(width: int = 8, height: int = 6, n_keypoints: int = 3) -> dict[str, Any]:
+    rng = np.random.default_rng(1)
+    descriptors = rng.integers(0, 255, size=(n_keypoints, 32), dtype=np.uint8).tobytes()
+    depth = np.full((height, width), 0.8, dtype="<f4").tobytes()
+    return {
+        "width": width,
+        "height": height,
+        "intrinsics": {"fx": 300.0, "fy": 300.0, "cx": width / 2, "cy": height / 2},
+        "descriptor_kind": "orb",
+        "keypoints": [[1.0, 2.0, 7.0, 90.0, 0.01, 0] for _ in range(n_keypoints)],
+        "descriptors_b64": b64(descriptors),
+        "rgb_png_b64": b64(png_bytes(width, height)),
+        "depth_b64": b64(depth),
+        "joint_positions": [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
+        "hand_pose_truth": {"x_m": 0.1, "y_m": 0.0, "z_m": 0.3},
+    }
+
+
+def trial(model_id: int, **overrides: Any) -> dict[str, Any]:
+    body: dict[str, Any] = {
+        "model_id": model_id,
+        "start": "tool-in-view",
+        "goal": "pregrasp",
+        "structure": "funnel-slide-funnel",
+        "servo_mode": "paper",
+        "noise": {"slide_offsets_m": {"slide-to-beside": [0.001, -0.002]}},
+        "seed": 3,
+        "max_attempts": 3,
+    }
+    body.update(overrides)
+    return body
+
+
+def result(outcome: str = "succeeded", error_m: float = 0.004) -> dict[str, Any]:
+    return {
+        "outcome": outcome,
+        "reason": None,
+        "final_error_xy_cm": 0.3,
+        "steps": [
+            {
+                "index": 0,
+                "kind": "slide",
+                "action": "slide-to-beside",
+                "aspect": "hand-beside-tool",
+                "converged": None,
+                "iterations": None,
+                "error_xy_cm": 0.4,
+                "most_likely_aspect": "hand-beside-tool",
+                "records": [],
+            },
+            {
+                "index": 1,
+                "kind": "funnel",
+                "action": "servo",
+                "aspect": "hand-beside-tool",
+                "converged": True,
+                "iterations": 12,
+                "error_xy_cm": 0.1,
+                "most_likely_aspect": "hand-beside-tool",
+                "records": [[3.0, 120, 0.01], [1.0, 118, 0.005]],
+            },
+        ],
+        "edge_outcomes": [
+            {
+                "source": "tool-in-view",
+                "target": "hand-beside-tool",
+                "action": "slide-to-beside",
+                "landed_in_roa": True,
+                "error_m": error_m,
+            }
+        ],
+        "jacobians": {"hand-beside-tool": {"rows": 2, "cols": 3, "values": [[1, 0, 0], [0, 1, 0]]}},
+        "images": {"final": b64(png_bytes(4, 4))},
+    }
+
+
+def row_counts(db_path: Path) -> dict[str, int]:
+    con = sqlite3.connect(db_path)
+    try:
+        return {t: con.execute(f"SELECT count(*) FROM {t}").fetchone()[0] for t in TABLES}
+    finally:
+        con.close()
+
+
+def table_dump(db_path: Path) -> dict[str, list[tuple[Any, ...]]]:
+    """Every row of every table: a failed request must leave this unchanged."""
+    con = sqlite3.connect(db_path)
+    try:
+        return {t: sorted(con.execute(f"SELECT * FROM {t}").fetchall(), key=repr) for t in TABLES}
+    finally:
+        con.close()

@@ -1,0 +1,189 @@
+"""Aspects, edges, observations and Jacobians of a model."""
+
+from __future__ import annotations
+
+import base64
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from db.repo import ASPECT_IN_USE, DUPLICATE_ASPECT
+from service.errors import BAD_BASE64, DEPTH_SIZE, JACOBIAN_SHAPE
+from tests.service.factories import b64, observation, png_bytes, screwdriver, table_dump
+
+
+@pytest.fixture
+def mid(client: TestClient) -> int:
+    return int(client.post("/models", json=screwdriver()).json()["id"])
+
+
+NEW_ASPECT = {"name": "grasp", "epsilon_radius_m": 0.001, "roa_radius_m": 0.004, "appearance": "g"}
+
+
+def test_aspects_can_be_added_read_patched_and_deleted(client: TestClient, mid: int) -> None:
+    r = client.post(f"/models/{mid}/aspects", json=NEW_ASPECT)
+    assert r.status_code == 201
+    assert r.json() == {**NEW_ASPECT, "has_observation": False}
+    names = [a["name"] for a in client.get(f"/models/{mid}/aspects").json()]
+    assert names == ["tool-in-view", "hand-beside-tool", "pregrasp", "grasp"]
+    r = client.patch(f"/models/{mid}/aspects/grasp", json={"roa_radius_m": 0.006})
+    assert r.status_code == 200 and r.json()["roa_radius_m"] == 0.006
+    assert client.delete(f"/models/{mid}/aspects/grasp").status_code == 204
+    assert client.get(f"/models/{mid}/aspects/grasp").status_code == 404
+
+
+def test_a_duplicate_aspect_is_409(client: TestClient, mid: int) -> None:
+    r = client.post(f"/models/{mid}/aspects", json={**NEW_ASPECT, "name": "pregrasp"})
+    assert r.status_code == 409
+    assert r.json()["detail"] == DUPLICATE_ASPECT.format(model_id=mid, name="pregrasp")
+
+
+def test_an_aspect_used_by_edges_cannot_be_deleted(
+    client: TestClient, mid: int, db_path: Path
+) -> None:
+    before = table_dump(db_path)
+    r = client.delete(f"/models/{mid}/aspects/pregrasp")
+    assert r.status_code == 409
+    assert r.json()["detail"] == ASPECT_IN_USE.format(name="pregrasp", edges=[2])
+    assert table_dump(db_path) == before
+
+
+def test_patching_an_aspect_with_a_negative_radius_is_422(client: TestClient, mid: int) -> None:
+    r = client.patch(f"/models/{mid}/aspects/pregrasp", json={"roa_radius_m": -1})
+    assert r.status_code == 422
+
+
+def test_edges_can_be_added_read_patched_and_deleted(client: TestClient, mid: int) -> None:
+    body = {
+        "source": "pregrasp",
+        "target": "tool-in-view",
+        "action": "slide-to-beside",
+        "error_bound_m": 0.02,
+    }
+    r = client.post(f"/models/{mid}/edges", json=body)
+    assert r.status_code == 201, r.text
+    edge = r.json()
+    assert edge["source"] == "pregrasp" and edge["successes"] == 0
+    assert client.get(f"/models/{mid}/edges/{edge['id']}").json() == edge
+    r = client.patch(f"/models/{mid}/edges/{edge['id']}", json={"successes": 4})
+    assert r.json()["successes"] == 4
+    assert len(client.get(f"/models/{mid}/edges").json()) == 3
+    assert client.delete(f"/models/{mid}/edges/{edge['id']}").status_code == 204
+    assert client.get(f"/models/{mid}/edges/{edge['id']}").status_code == 404
+
+
+def test_an_edge_to_an_unknown_aspect_is_422_with_the_known_ones(
+    client: TestClient, mid: int, db_path: Path
+) -> None:
+    before = table_dump(db_path)
+    body = {"source": "pregrasp", "target": "moon", "action": "servo", "error_bound_m": 0.01}
+    r = client.post(f"/models/{mid}/edges", json=body)
+    assert r.status_code == 422
+    assert r.json()["choices"] == ["hand-beside-tool", "pregrasp", "tool-in-view"]
+    assert table_dump(db_path) == before
+
+
+def test_an_edge_to_another_models_aspect_is_422(client: TestClient, mid: int) -> None:
+    other = screwdriver("other")
+    other["aspects"][0]["name"] = "only-in-other"
+    other["edges"] = []
+    assert client.post("/models", json=other).status_code == 201
+    body = {"source": "pregrasp", "target": "only-in-other", "action": "servo", "error_bound_m": 0}
+    assert client.post(f"/models/{mid}/edges", json=body).status_code == 422
+
+
+def test_a_duplicate_edge_is_409(client: TestClient, mid: int) -> None:
+    body = {
+        "source": "tool-in-view",
+        "target": "hand-beside-tool",
+        "action": "slide-to-beside",
+        "error_bound_m": 0.01,
+    }
+    assert client.post(f"/models/{mid}/edges", json=body).status_code == 409
+
+
+def test_an_observation_round_trips_and_marks_the_aspect(client: TestClient, mid: int) -> None:
+    obs = observation()
+    r = client.put(f"/models/{mid}/aspects/pregrasp/observation", json=obs)
+    assert r.status_code == 200, r.text
+    got = client.get(f"/models/{mid}/aspects/pregrasp/observation").json()
+    assert got == r.json()
+    assert got["rgb_png_b64"] == obs["rgb_png_b64"] and got["depth_b64"] == obs["depth_b64"]
+    assert client.get(f"/models/{mid}/aspects/pregrasp").json()["has_observation"] is True
+    png = client.get(f"/models/{mid}/aspects/pregrasp/image.png")
+    assert png.headers["content-type"] == "image/png" and png.content == png_bytes(8, 6)
+    # a second PUT replaces the first
+    obs2 = observation(n_keypoints=5)
+    assert client.put(f"/models/{mid}/aspects/pregrasp/observation", json=obs2).status_code == 200
+    assert len(client.get(f"/models/{mid}/aspects/pregrasp/observation").json()["keypoints"]) == 5
+
+
+def test_a_missing_observation_is_404(client: TestClient, mid: int) -> None:
+    assert client.get(f"/models/{mid}/aspects/pregrasp/observation").status_code == 404
+    assert client.get(f"/models/{mid}/aspects/pregrasp/image.png").status_code == 404
+    assert (
+        client.put(f"/models/{mid}/aspects/nope/observation", json=observation()).status_code == 404
+    )
+
+
+def _bad(field: str, value: Any) -> dict[str, Any]:
+    obs = observation()
+    obs[field] = value
+    return obs
+
+
+JPEG_LIKE = b64(b"\xff\xd8\xff\xe0" + b"\x00" * 40)
+TRUNCATED_PNG = b64(png_bytes(8, 6)[:40])
+WRONG_SIZE_PNG = b64(png_bytes(9, 6))
+BAD_OBSERVATIONS = {
+    "not a png": ("rgb_png_b64", JPEG_LIKE, "rgb_png_b64"),
+    "truncated png": ("rgb_png_b64", TRUNCATED_PNG, "rgb_png_b64"),
+    "png of the wrong size": ("rgb_png_b64", WRONG_SIZE_PNG, "rgb_png_b64"),
+    "not base64": ("rgb_png_b64", "@@@", "rgb_png_b64"),
+    "depth of the wrong size": ("depth_b64", b64(b"\x00" * 12), "depth_b64"),
+    "nan depth": ("depth_b64", b64(np.full((6, 8), np.nan, "<f4").tobytes()), "depth_b64"),
+    "descriptors of the wrong size": ("descriptors_b64", b64(b"\x01" * 31), "descriptors_b64"),
+    "six joints": ("joint_positions", [0.0] * 6, "joint_positions"),
+    "unknown descriptor kind": ("descriptor_kind", "surf", "descriptor_kind"),
+    "zero width": ("width", 0, "width"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_OBSERVATIONS), ids=list(BAD_OBSERVATIONS))
+def test_bad_observations_are_422_naming_the_field(
+    client: TestClient, mid: int, db_path: Path, case: str
+) -> None:
+    field, value, name = BAD_OBSERVATIONS[case]
+    before = table_dump(db_path)
+    r = client.put(f"/models/{mid}/aspects/pregrasp/observation", json=_bad(field, value))
+    assert r.status_code == 422, r.text
+    assert name in str(r.json()["field"])
+    assert table_dump(db_path) == before
+
+
+def test_messages_name_what_is_wrong(client: TestClient, mid: int) -> None:
+    r = client.put(f"/models/{mid}/aspects/pregrasp/observation", json=_bad("depth_b64", "AAAA"))
+    assert r.json()["detail"] == "depth_b64: " + DEPTH_SIZE.format(got=3, want=8 * 6 * 4)
+    r = client.put(f"/models/{mid}/aspects/pregrasp/observation", json=_bad("depth_b64", "%%"))
+    assert r.json()["detail"] == "depth_b64: " + BAD_BASE64
+
+
+def test_a_jacobian_round_trips_and_a_ragged_one_is_422(client: TestClient, mid: int) -> None:
+    assert client.get(f"/models/{mid}/aspects/pregrasp/jacobian").status_code == 404
+    j = {"rows": 2, "cols": 2, "values": [[1.0, 0.5], [0.0, 1.0]], "runs": 3}
+    assert client.put(f"/models/{mid}/aspects/pregrasp/jacobian", json=j).status_code == 200
+    assert client.get(f"/models/{mid}/aspects/pregrasp/jacobian").json() == j
+    ragged = {"rows": 2, "cols": 2, "values": [[1.0], [0.0, 1.0]]}
+    r = client.put(f"/models/{mid}/aspects/pregrasp/jacobian", json=ragged)
+    assert r.status_code == 422
+    assert r.json()["detail"] == "values: " + JACOBIAN_SHAPE.format(rows=2, cols=2)
+
+
+def test_descriptor_bytes_are_stored_verbatim(client: TestClient, mid: int) -> None:
+    obs = observation()
+    client.put(f"/models/{mid}/aspects/pregrasp/observation", json=obs)
+    got = client.get(f"/models/{mid}/aspects/pregrasp/observation").json()
+    assert base64.b64decode(got["descriptors_b64"]) == base64.b64decode(obs["descriptors_b64"])

@@ -1,0 +1,150 @@
+"""POST/GET/DELETE /models, and the bad inputs every write must refuse without side effects."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from db.repo import DUPLICATE_MODEL, MODEL_BUSY
+from service.errors import BODY_TOO_LARGE
+from tests.service.factories import chain_model, screwdriver, table_dump, trial
+
+
+def test_create_then_get_returns_the_model_with_ids_and_no_observations(
+    client: TestClient,
+) -> None:
+    r = client.post("/models", json=screwdriver())
+    assert r.status_code == 201, r.text
+    model = r.json()
+    assert [a["name"] for a in model["aspects"]] == ["tool-in-view", "hand-beside-tool", "pregrasp"]
+    assert all(a["has_observation"] is False for a in model["aspects"])
+    assert {e["action"] for e in model["edges"]} == {"slide-to-beside", "slide-to-pregrasp"}
+    assert all(isinstance(e["id"], int) for e in model["edges"])
+    got = client.get(f"/models/{model['id']}").json()
+    assert got == model
+
+
+def test_list_models_pages_and_counts(client: TestClient) -> None:
+    for i in range(3):
+        assert client.post("/models", json=chain_model(f"m{i}", 4)).status_code == 201
+    page = client.get("/models", params={"limit": 2, "offset": 1}).json()
+    assert page["total"] == 3
+    assert [m["name"] for m in page["items"]] == ["m1", "m2"]
+    assert page["items"][0] == {"id": 2, "name": "m1", "aspects": 4, "edges": 3}
+
+
+def test_a_duplicate_model_name_is_a_conflict(client: TestClient) -> None:
+    client.post("/models", json=screwdriver())
+    r = client.post("/models", json=screwdriver())
+    assert r.status_code == 409
+    assert r.json()["detail"] == DUPLICATE_MODEL.format(name="screwdriver")
+
+
+def test_a_duplicate_aspect_name_inside_one_model_is_a_conflict(client: TestClient) -> None:
+    body = screwdriver()
+    body["aspects"].append(dict(body["aspects"][0]))
+    r = client.post("/models", json=body)
+    assert r.status_code == 409
+    assert "duplicate name 'tool-in-view'" in r.json()["detail"]
+
+
+def test_unknown_model_id_is_404(client: TestClient) -> None:
+    assert client.get("/models/999").status_code == 404
+    assert client.delete("/models/999").status_code == 404
+
+
+def _with(body: dict[str, Any], path: list[Any], value: Any) -> dict[str, Any]:
+    target: Any = body
+    for key in path[:-1]:
+        target = target[key]
+    target[path[-1]] = value
+    return body
+
+
+BAD_BODIES = {
+    "negative roa radius": (["aspects", 0, "roa_radius_m"], -0.1, "roa_radius_m"),
+    "negative epsilon": (["aspects", 1, "epsilon_radius_m"], -1.0, "epsilon_radius_m"),
+    "string radius": (["aspects", 1, "epsilon_radius_m"], "0.1", "epsilon_radius_m"),
+    "unknown kind": (["actions", 0, "kind"], "teleport", "kind"),
+    "edge to unknown aspect": (["edges", 0, "target"], "nowhere", "edges[0].target"),
+    "edge with unknown action": (["edges", 1, "action"], "fly", "edges[1].action"),
+    "negative successes": (["edges", 0, "successes"], -1, "successes"),
+    "name with a slash": (["name"], "a/b", "name"),
+    "empty aspects": (["aspects"], [], "aspects"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_BODIES), ids=list(BAD_BODIES))
+def test_invalid_model_bodies_are_422_naming_the_field_and_change_nothing(
+    client: TestClient, db_path: Path, case: str
+) -> None:
+    path, value, field = BAD_BODIES[case]
+    before = table_dump(db_path)
+    r = client.post("/models", json=_with(screwdriver(), path, value))
+    assert r.status_code == 422, r.text
+    assert field in json.dumps(r.json())
+    assert table_dump(db_path) == before
+
+
+@pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity"])
+def test_non_finite_numbers_are_422(client: TestClient, db_path: Path, literal: str) -> None:
+    before = table_dump(db_path)
+    text = json.dumps(screwdriver()).replace(
+        '"error_bound_m": 0.015', f'"error_bound_m": {literal}'
+    )
+    r = client.post("/models", content=text, headers={"content-type": "application/json"})
+    assert r.status_code == 422
+    assert r.json()["field"] == "body.edges.0.error_bound_m"
+    assert table_dump(db_path) == before
+
+
+def test_malformed_json_is_422_with_the_position(client: TestClient) -> None:
+    r = client.post("/models", content=b'{"name": ', headers={"content-type": "application/json"})
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["type"] == "json_invalid"
+
+
+def test_a_body_over_the_limit_is_413(make_client: Any, db_path: Path) -> None:
+    client = make_client(max_body_bytes=1000)
+    body = screwdriver()
+    body["description"] = "x" * 2000
+    before = table_dump(db_path)
+    r = client.post("/models", json=body)
+    assert r.status_code == 413
+    assert r.json()["detail"] == BODY_TOO_LARGE.format(limit=1000)
+    assert table_dump(db_path) == before
+
+
+def test_a_chunked_body_over_the_limit_is_413(make_client: Any) -> None:
+    client = make_client(max_body_bytes=1000)
+
+    def chunks() -> Any:
+        for _ in range(5):
+            yield b" " * 400
+
+    r = client.post("/models", content=chunks(), headers={"content-type": "application/json"})
+    assert r.status_code == 413
+
+
+def test_deleting_a_model_with_queued_trials_is_409_and_keeps_it(
+    client: TestClient, db_path: Path
+) -> None:
+    mid = client.post("/models", json=screwdriver()).json()["id"]
+    assert client.post("/trials", json=trial(mid)).status_code == 201
+    before = table_dump(db_path)
+    r = client.delete(f"/models/{mid}")
+    assert r.status_code == 409
+    assert r.json()["detail"] == MODEL_BUSY.format(model_id=mid, n=1)
+    assert table_dump(db_path) == before
+
+
+def test_deleting_a_model_removes_its_rows(client: TestClient, db_path: Path) -> None:
+    before = table_dump(db_path)
+    mid = client.post("/models", json=screwdriver()).json()["id"]
+    assert client.delete(f"/models/{mid}").status_code == 204
+    assert client.get(f"/models/{mid}").status_code == 404
+    assert table_dump(db_path) == before

@@ -1,0 +1,30 @@
+"""Fixtures for the sim_worker tests: one physics scene and one demonstration per session.
+
+MUJOCO_GL must be set before mujoco is imported anywhere; this conftest is imported first.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from collections.abc import Iterator  # after MUJOCO_GL is set
+
+import pytest
+
+from sim_worker.demonstration import Demonstration, build_demonstration
+from sim_worker.scene import Scene
+
+
+@pytest.fixture(scope="session")
+def sim_scene() -> Iterator[Scene]:
+    """A 320x240 scene with physics (one renderer for the whole session). Tests reset it."""
+    with Scene(width_px=320, height_px=240, physics=True) as scene:
+        yield scene
+
+
+@pytest.fixture(scope="session")
+def demo(sim_scene: Scene) -> Demonstration:
+    """The scripted demonstration with the tool at its nominal place."""
+    return build_demonstration(sim_scene)

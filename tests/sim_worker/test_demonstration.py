@@ -1,0 +1,160 @@
+"""The scripted demonstration builds a model the planner certifies; posting is all-or-nothing."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import planner
+from sim_worker import cli
+from sim_worker.demonstration import (
+    ASPECT_NAMES,
+    Demonstration,
+    aspects_figure,
+    model_body,
+    post_demonstration,
+    save_aspect_images,
+)
+from sim_worker.errors import ServiceRejected
+from sim_worker.observation import Observation
+
+pytestmark = pytest.mark.sim
+
+
+def test_the_model_has_the_paper_names_and_demonstrated_parameters(demo: Demonstration) -> None:
+    reference = planner.screwdriver_model()
+    model = demo.model
+    assert model.aspects == reference.aspects
+    assert model.edges == reference.edges
+    assert [a.name for a in model.actions] == [a.name for a in reference.actions]
+    for mine, theirs in zip(model.actions, reference.actions, strict=True):
+        assert (mine.kind, mine.controller, mine.motor_resources) == (
+            theirs.kind,
+            theirs.controller,
+            theirs.motor_resources,
+        )
+    # Slide 2 is the demonstrated straight move: 7 cm to the robot's left.
+    slide2 = model.action("slide-to-pregrasp").parameters
+    np.testing.assert_allclose(
+        [slide2["dx_m"], slide2["dy_m"], slide2["dz_m"]], [0, 0.07, 0], atol=1e-3
+    )
+    # Slide 1 is relative to the cloud centre, which lies below and behind the handle.
+    slide1 = model.action("slide-to-beside").parameters
+    assert slide1["dy_m"] == pytest.approx(-0.07, abs=0.01)
+    assert slide1["dz_m"] > 0.0
+
+
+def test_slide_parameters_are_inferred_from_the_previous_aspect(demo: Demonstration) -> None:
+    a1, a2, a3 = (demo.aspect(n) for n in ASPECT_NAMES)
+    assert a1.cloud_centre_m is not None
+    p1 = demo.model.action("slide-to-beside").parameters
+    p2 = demo.model.action("slide-to-pregrasp").parameters
+    np.testing.assert_allclose([p1["dx_m"], p1["dy_m"], p1["dz_m"]], a2.hand_m - a1.cloud_centre_m)
+    np.testing.assert_allclose([p2["dx_m"], p2["dy_m"], p2["dz_m"]], a3.hand_m - a2.hand_m)
+
+
+def test_the_planner_certifies_the_demonstrated_model(demo: Demonstration) -> None:
+    result = planner.plan(demo.model, "pregrasp", "funnel-slide-funnel", start="tool-in-view")
+    assert result.guaranteed
+    assert [s.action for s in result.steps] == [
+        "slide-to-beside",
+        "servo",
+        "slide-to-pregrasp",
+        "servo",
+    ]
+
+
+def test_the_demonstrated_poses_are_the_intended_ones(demo: Demonstration) -> None:
+    truth = {a.name: a.observation.hand_pose_truth_m for a in demo.aspects}
+    beside, pregrasp = truth["hand-beside-tool"], truth["pregrasp"]
+    assert beside is not None and pregrasp is not None
+    np.testing.assert_allclose(beside, [0.0, -0.07, 0.0], atol=1e-3)
+    np.testing.assert_allclose(pregrasp, [0.0, 0.0, 0.0], atol=1e-3)
+    for a in demo.aspects:
+        assert a.observation.joint_positions is not None
+        assert len(a.observation.keypoints) > 100
+
+
+def test_the_model_body_follows_the_contract(demo: Demonstration) -> None:
+    body = model_body(demo.model, "demo")
+    assert set(body) == {"name", "description", "aspects", "actions", "edges"}
+    assert [a["name"] for a in body["aspects"]] == list(ASPECT_NAMES)
+    assert body["actions"][0]["kind"] == "slide"
+    assert set(body["actions"][0]["parameters"]) == {"dx_m", "dy_m", "dz_m"}
+    assert body["edges"][0] == {
+        "source": "tool-in-view",
+        "target": "hand-beside-tool",
+        "action": "slide-to-beside",
+        "error_bound_m": 0.015,
+        "successes": 0,
+        "failures": 0,
+    }
+
+
+def test_aspect_images_are_saved(demo: Demonstration, tmp_path: Path) -> None:
+    paths = save_aspect_images(demo, tmp_path / "aspects")
+    assert sorted(p.name for p in paths) == sorted(
+        [f"{n}.png" for n in ASPECT_NAMES] + ["aspects.png"]
+    )
+    figure = aspects_figure(demo)
+    assert figure.shape == (240, 3 * 320 + 8, 3)
+
+
+class FakeClient:
+    """Records calls; fails the n-th put_observation when asked."""
+
+    def __init__(self, fail_on_put: int | None = None) -> None:
+        self.fail_on_put = fail_on_put
+        self.calls: list[tuple[str, Any]] = []
+
+    def create_model(self, body: dict[str, Any]) -> dict[str, Any]:
+        self.calls.append(("create", body["name"]))
+        return {"id": 7}
+
+    def put_observation(self, model_id: int, aspect: str, body: dict[str, Any]) -> dict[str, Any]:
+        self.calls.append(("put", aspect))
+        Observation.from_body(body)  # what the service must be able to parse
+        if self.fail_on_put is not None and len(self.calls) - 1 == self.fail_on_put:
+            raise ServiceRejected(
+                "PUT", f"/models/{model_id}/aspects/{aspect}/observation", 413, "too big"
+            )
+        return {}
+
+    def delete_model(self, model_id: int) -> None:
+        self.calls.append(("delete", model_id))
+
+
+def test_posting_creates_the_model_then_each_observation(demo: Demonstration) -> None:
+    client = FakeClient()
+    assert post_demonstration(client, demo) == 7
+    assert client.calls == [("create", "screwdriver")] + [("put", n) for n in ASPECT_NAMES]
+
+
+def test_a_failure_half_way_deletes_the_model(demo: Demonstration) -> None:
+    client = FakeClient(fail_on_put=2)
+    with pytest.raises(ServiceRejected, match="413"):
+        post_demonstration(client, demo)
+    assert client.calls[-1] == ("delete", 7)
+    assert ("put", "pregrasp") not in client.calls
+
+
+def test_demo_build_with_the_service_down_prints_one_line_and_exits_2(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    code = cli.main(
+        ["demo-build", "--service", "http://127.0.0.1:9", "--retry-s", "0", "--out", str(tmp_path)]
+    )
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and "not reachable" in err and "Traceback" not in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_an_unknown_flag_exits_non_zero(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["demo-build", "--service", "http://x", "--frobnicate"])
+    assert exc.value.code != 0
+    assert "unrecognized arguments: --frobnicate" in capsys.readouterr().err

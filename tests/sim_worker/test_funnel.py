@@ -1,0 +1,116 @@
+"""The funnel in the MuJoCo scene: real rendering, real ORB, ground truth only to evaluate."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from sim_worker import funnel
+from sim_worker.errors import InvalidArgument, UnknownChoice
+from sim_worker.scene import READY_Q, Scene
+from tests.sim_worker.servo_scene import hand_offset_q, make_ik, observe_target
+
+pytestmark = pytest.mark.sim
+
+
+@pytest.fixture(scope="module")
+def scene() -> Iterator[Scene]:
+    with Scene(physics=False) as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def beside(scene: Scene) -> funnel.ServoTarget:
+    return observe_target(scene, READY_Q)
+
+
+def xy_error_m(scene: Scene, truth_at_aspect: np.ndarray) -> float:
+    return float(np.linalg.norm((scene.hand_relative_to_tool_m() - truth_at_aspect)[:2]))
+
+
+@pytest.mark.parametrize("offset_m", [(0.005, 0.0), (0.0, -0.005), (-0.0035, 0.0035)])
+def test_probe_gn_converges_from_5_mm_beside_the_tool_and_ends_closer(
+    scene: Scene, beside: funnel.ServoTarget, offset_m: tuple[float, float]
+) -> None:
+    scene.reset(q_arm=READY_Q)
+    truth = scene.hand_relative_to_tool_m()  # evaluation only
+    ik = make_ik(scene)
+    scene.reset(q_arm=hand_offset_q(scene, ik, READY_Q, *offset_m))
+    start_error_m = xy_error_m(scene, truth)
+    result = funnel.run_funnel(scene, beside, mode="probe-gn", max_iterations=300)
+    final_error_m = xy_error_m(scene, truth)
+    assert result.converged, result.reason
+    assert result.reason is None
+    assert final_error_m < start_error_m
+    assert final_error_m < 0.003
+    assert result.records.shape == (result.iterations, 3)
+    assert result.jacobian.shape == (4 * beside.size, 7)
+    assert result.start is not None and result.final is not None
+
+
+def test_memorised_jacobian_skips_the_probes(scene: Scene, beside: funnel.ServoTarget) -> None:
+    scene.reset(q_arm=READY_Q)
+    truth = scene.hand_relative_to_tool_m()
+    ik = make_ik(scene)
+    scene.reset(q_arm=hand_offset_q(scene, ik, READY_Q, 0.004, 0.0))
+    first = funnel.run_funnel(scene, beside, mode="probe-gn", max_iterations=300)
+    scene.reset(q_arm=hand_offset_q(scene, ik, READY_Q, 0.0, 0.004))
+    second = funnel.run_funnel(scene, beside, jacobian=first.jacobian, mode="probe-gn")
+    assert second.converged, second.reason
+    assert second.iterations < first.iterations  # no 14 probe moves
+    assert xy_error_m(scene, truth) < 0.003
+
+
+def test_paper_mode_runs_the_papers_controller_and_stops_within_the_cap(
+    scene: Scene, beside: funnel.ServoTarget
+) -> None:
+    ik = make_ik(scene)
+    scene.reset(q_arm=hand_offset_q(scene, ik, READY_Q, 0.005, 0.0))
+    result = funnel.run_funnel(
+        scene, beside, mode="paper", max_iterations=40, rng=np.random.default_rng(3)
+    )
+    assert result.iterations <= 40
+    assert result.jacobian.shape == (3 * beside.size, 7)
+    assert np.all(result.records[:, 1] >= 0)
+    if not result.converged:
+        assert result.reason is not None
+
+
+def test_a_target_nothing_matches_fails_with_lost_keypoints(
+    scene: Scene, beside: funnel.ServoTarget
+) -> None:
+    rng = np.random.default_rng(4)
+    alien = funnel.ServoTarget(
+        xy_px=beside.xy_px,
+        angle_rad=beside.angle_rad,
+        depth_m=beside.depth_m,
+        descriptors=rng.integers(0, 256, size=beside.descriptors.shape, dtype=np.uint8),
+    )
+    scene.reset(q_arm=READY_Q)
+    result = funnel.run_funnel(scene, alien, mode="probe-gn", max_iterations=1000)
+    assert not result.converged
+    assert result.reason is not None and "lost" in result.reason
+    assert result.iterations < 30
+
+
+def test_the_epsilon_calibration_orders_the_aspect_before_its_ring(
+    scene: Scene, beside: funnel.ServoTarget
+) -> None:
+    ik = make_ik(scene)
+    ring = [
+        hand_offset_q(scene, ik, READY_Q, 0.002 * np.cos(a), 0.002 * np.sin(a))
+        for a in np.linspace(0.0, 2.0 * np.pi, 4, endpoint=False)
+    ]
+    at_aspect, jac = funnel.calibrate_epsilon(scene, beside, [READY_Q])
+    with_ring, _ = funnel.calibrate_epsilon(scene, beside, [READY_Q, *ring], jacobian=jac)
+    assert at_aspect.potential == pytest.approx(0.0, abs=1e-9)
+    assert with_ring.potential > 0.0 and with_ring.residual_px > 0.5
+
+
+def test_bad_arguments_are_refused(scene: Scene, beside: funnel.ServoTarget) -> None:
+    with pytest.raises(UnknownChoice, match="servo_mode"):
+        funnel.run_funnel(scene, beside, mode="surf")
+    with pytest.raises(InvalidArgument, match="jacobian"):
+        funnel.run_funnel(scene, beside, jacobian=np.zeros((3, 7)), mode="paper")

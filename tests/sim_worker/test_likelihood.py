@@ -1,0 +1,76 @@
+"""Observation likelihoods rank the right screwdriver aspect first (real rendering, real ORB)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from sim_worker import funnel, likelihood
+from sim_worker.errors import InvalidArgument
+from sim_worker.scene import Scene
+from tests.sim_worker.servo_scene import aspect_configs, hand_offset_q, make_ik, observe_target
+
+pytestmark = pytest.mark.sim
+
+
+@pytest.fixture(scope="module")
+def scene() -> Iterator[Scene]:
+    with Scene(physics=False) as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def aspects(scene: Scene) -> dict[str, funnel.ServoTarget]:
+    ik = make_ik(scene)
+    return {name: observe_target(scene, q) for name, q in aspect_configs(scene, ik).items()}
+
+
+@pytest.mark.parametrize("name", ["tool-in-view", "hand-beside-tool", "pregrasp"])
+@pytest.mark.parametrize(
+    ("hand_offset_m", "object_offset_m"),
+    [((0.0, 0.0), (0.0, 0.0)), ((0.003, -0.002), (0.0, 0.0)), ((0.0, 0.0), (0.005, 0.004))],
+)
+def test_likelihoods_rank_the_observed_aspect_first(
+    scene: Scene,
+    aspects: dict[str, funnel.ServoTarget],
+    name: str,
+    hand_offset_m: tuple[float, float],
+    object_offset_m: tuple[float, float],
+) -> None:
+    ik = make_ik(scene)
+    q = aspect_configs(scene, ik)[name]
+    if name != "tool-in-view":
+        q = hand_offset_q(scene, ik, q, *hand_offset_m)
+    current = observe_target(scene, q, object_offset_m)
+    values = likelihood.observation_likelihoods(current, aspects)
+    assert set(values) == set(aspects)
+    assert all(v > 0.0 for v in values.values())
+    ranked = sorted(values, key=values.__getitem__, reverse=True)
+    assert ranked[0] == name
+    assert values[ranked[0]] > 5.0 * values[ranked[1]]  # a distinct winner
+
+
+def test_scores_count_inliers_not_just_matches(
+    scene: Scene, aspects: dict[str, funnel.ServoTarget]
+) -> None:
+    from sim_worker.matching import Matcher
+
+    matcher = Matcher("orb")
+    beside = aspects["hand-beside-tool"]
+    same = likelihood.aspect_score(beside, beside, matcher)
+    other = likelihood.aspect_score(beside, aspects["pregrasp"], matcher)
+    assert same.inliers == same.matches == beside.size
+    assert same.score == pytest.approx(1.0)
+    assert other.inliers < other.matches  # the hand's descriptors match, displaced
+
+
+def test_no_aspects_is_refused(aspects: dict[str, funnel.ServoTarget]) -> None:
+    with pytest.raises(InvalidArgument, match="aspects"):
+        likelihood.observation_likelihoods(aspects["pregrasp"], {})
+    with pytest.raises(InvalidArgument, match="sharpness"):
+        likelihood.observation_likelihoods(aspects["pregrasp"], aspects, sharpness=0.0)
+    assert np.isfinite(
+        list(likelihood.observation_likelihoods(aspects["pregrasp"], aspects).values())
+    ).all()
