@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python -m service.demo
+	$(BIN)/atg-worker demo
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

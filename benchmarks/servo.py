@@ -1,9 +1,10 @@
 """Servo benchmark: iteration speed, and ours (probe-gn) vs the oracle and the paper's controller.
 
-Speed: one process, 320x240, probe-gn running `SPEED_ITERATIONS` iterations with the ε-test off
-(so it keeps iterating at the aspect); per iteration: render (RGB + depth), features (ORB detect +
-match + filter) and control (the maths) in milliseconds, and iterations per second over the wall
-clock of the whole loop.
+Speed: one process pinned to one core (sched_setaffinity, cv2.setNumThreads(1)), 320x240,
+probe-gn running `SPEED_ITERATIONS` iterations with the ε-test off (so it keeps iterating at the
+aspect), best of `SPEED_REPEATS` runs (the machine is shared: the load average is printed with
+it); per iteration: render (RGB + depth), features (ORB detect + match + filter) and control (the
+maths) in milliseconds, and iterations per second over the wall clock of the whole loop.
 
 Convergence: the hand-beside-tool aspect (the scene's READY_Q, hand ~7 cm right of the handle);
 16 start offsets of the hand in the table plane, seeded, uniform in a disc of radius
@@ -30,10 +31,10 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from sim_worker import funnel  # noqa: E402
-from sim_worker.ik import ArmIk  # noqa: E402
-from sim_worker.keypoints import detect  # noqa: E402
-from sim_worker.scene import ARM_JOINT_NAMES, READY_Q, Scene  # noqa: E402
+from sim_worker import funnel
+from sim_worker.ik import ArmIk
+from sim_worker.keypoints import detect
+from sim_worker.scene import ARM_JOINT_NAMES, READY_Q, Scene
 
 WIDTH, HEIGHT = 320, 240
 SEED = 0
@@ -42,6 +43,7 @@ START_RADIUS_M = 0.014
 PREGRASP_RADIUS_M = 0.0045
 EPSILON_RADIUS_M = 0.002  # the screwdriver model's ε radius of both aspects
 SPEED_ITERATIONS = 300
+SPEED_REPEATS = 3
 OURS_CAP = 300
 ORACLE_CAP = 300
 PAPER_CAP = 300
@@ -62,22 +64,27 @@ def start_offsets_m(rng: np.random.Generator, n: int, radius_m: float) -> np.nda
 def speed(scene: Scene, target: funnel.ServoTarget, ik: ArmIk) -> dict[str, float]:
     scene.reset(q_arm=hand_offset_q(ik, READY_Q, 0.004, 0.0))
     first = funnel.run_funnel(scene, target, mode="probe-gn", max_iterations=40)
-    scene.reset(q_arm=hand_offset_q(ik, READY_Q, 0.004, 0.0))
     cfg = funnel.FunnelConfig(epsilon=funnel.Epsilon(potential=0.0, residual_px=0.0))
-    t0 = time.perf_counter()
-    result = funnel.run_funnel(
-        scene, target, jacobian=first.jacobian, mode="probe-gn", max_iterations=SPEED_ITERATIONS,
-        config=cfg,
-    )  # fmt: skip
-    wall_s = time.perf_counter() - t0
-    return {
-        "width": WIDTH,
-        "height": HEIGHT,
-        "iterations_per_s": round(result.iterations / wall_s, 1),
-        "render_ms": round(result.timings_ms["render"], 2),
-        "features_ms": round(result.timings_ms["features"], 2),
-        "control_ms": round(result.timings_ms["control"], 2),
-    }
+    best: dict[str, float] = {}
+    for _ in range(SPEED_REPEATS):
+        scene.reset(q_arm=hand_offset_q(ik, READY_Q, 0.004, 0.0))
+        t0 = time.perf_counter()
+        result = funnel.run_funnel(
+            scene, target, jacobian=first.jacobian, mode="probe-gn",
+            max_iterations=SPEED_ITERATIONS, config=cfg,
+        )  # fmt: skip
+        rate = result.iterations / (time.perf_counter() - t0)
+        if rate > best.get("iterations_per_s", 0.0):
+            best = {
+                "width": WIDTH,
+                "height": HEIGHT,
+                "iterations_per_s": round(rate, 1),
+                "render_ms": round(result.timings_ms["render"], 2),
+                "features_ms": round(result.timings_ms["features"], 2),
+                "control_ms": round(result.timings_ms["control"], 2),
+            }
+    best["load_average_1min"] = round(os.getloadavg()[0], 2)
+    return best
 
 
 def calibrate(
@@ -138,7 +145,13 @@ def sweep(
 
 
 def main() -> None:
+    import cv2
     import mujoco
+
+    # "one process on one core": pin before the renderer (llvmpipe) and OpenCV start threads
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    cv2.setNumThreads(1)
 
     scene = Scene(WIDTH, HEIGHT, physics=False)
     ik = ArmIk(scene.model, "grasp", ARM_JOINT_NAMES)
@@ -150,7 +163,8 @@ def main() -> None:
     out: dict[str, object] = {"mujoco": mujoco.__version__, "cases": CASES}
     out.update(speed(scene, target, ik))
     print(json.dumps({k: out[k] for k in ("width", "height", "iterations_per_s", "render_ms",
-                                          "features_ms", "control_ms")}), flush=True)  # fmt: skip
+                                          "features_ms", "control_ms",
+                                          "load_average_1min")}), flush=True)  # fmt: skip
     eps_beside = calibrate(scene, target, ik, READY_Q)
     offsets = start_offsets_m(np.random.default_rng(SEED), CASES, START_RADIUS_M)
     runs = {

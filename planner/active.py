@@ -49,7 +49,7 @@ class SensorTables:
 
     hit: P(stored label | hypothesis); other: P(each other label | hypothesis).
     label_of: (N,) label index of each hypothesis; n_labels: K.
-    label_model: (N, K*M) CSR one-hot of (label, model) per hypothesis.
+    label_model_t: (K*M, N) CSR, 1 where hypothesis n has (label, model) = row.
     model_onehot: (N, M) one-hot of the model per hypothesis.
     """
 
@@ -58,7 +58,7 @@ class SensorTables:
     label_of: np.ndarray
     n_labels: int
     n_models: int
-    label_model: sp.csr_matrix
+    label_model_t: sp.csr_matrix
     model_onehot: np.ndarray
 
 
@@ -67,10 +67,12 @@ def sensor_tables(j: Joint, delta: float) -> SensorTables:
     # With a single label there is nothing else to mistake it for: it is always seen.
     hit, other = (1.0 - delta, delta / (k - 1)) if k > 1 else (1.0, 0.0)
     rows = np.arange(n)
-    label_model = sp.csr_matrix((np.ones(n), (rows, j.label_of * m + j.model_of)), shape=(n, k * m))
+    label_model_t = sp.csr_matrix(
+        (np.ones(n), (j.label_of * m + j.model_of, rows)), shape=(k * m, n)
+    )
     onehot = np.zeros((n, m))
     onehot[rows, j.model_of] = 1.0
-    return SensorTables(hit, other, j.label_of, k, m, label_model, onehot)
+    return SensorTables(hit, other, j.label_of, k, m, label_model_t, onehot)
 
 
 def _scores(beliefs: np.ndarray, j: Joint, t: SensorTables, depth: int) -> np.ndarray:
@@ -83,7 +85,7 @@ def _scores(beliefs: np.ndarray, j: Joint, t: SensorTables, depth: int) -> np.nd
     for ai, action in enumerate(j.actions):
         predicted = np.asarray((j.transitions_t[action] @ beliefs.T).T)  # (B, N)
         # q[b, z, m] = P(z, model m): `other` everywhere plus (hit - other) on the stored label.
-        same = np.asarray((t.label_model.T @ predicted.T).T).reshape(b, t.n_labels, t.n_models)
+        same = np.asarray((t.label_model_t @ predicted.T).T).reshape(b, t.n_labels, t.n_models)
         mass = predicted @ t.model_onehot  # (B, M)
         q = t.other * mass[:, None, :] + (t.hit - t.other) * same  # (B, K, M)
         p_z = q.sum(axis=2)  # (B, K)

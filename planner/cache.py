@@ -3,7 +3,9 @@
 Models hold `MappingProxyType` fields, so they cannot be hashed; hashing a 10,000-edge model on
 every call would also cost more than the work it saves. The cache is therefore keyed by the
 `id()` of the key objects, and each entry keeps a strong reference to them, so an id cannot be
-reused by a new object while its entry lives. The size is bounded (least recently used goes).
+reused by a new object while its entry lives. Each kind of structure has its own bounded
+least-recently-used table, so short-lived keys (beliefs rebuilt per request) cannot evict the
+expensive ones (compiled models).
 """
 
 from __future__ import annotations
@@ -15,34 +17,34 @@ from typing import TypeVar
 
 V = TypeVar("V")
 
-_MAX_ENTRIES = 64
+MAX_ENTRIES_PER_KIND = 32
 _lock = threading.Lock()
-_entries: OrderedDict[tuple[str, tuple[int, ...]], tuple[tuple[object, ...], object]] = (
-    OrderedDict()
-)
+_tables: dict[str, OrderedDict[tuple[int, ...], tuple[tuple[object, ...], object]]] = {}
 
 
 def cached(kind: str, keys: tuple[object, ...], build: Callable[[], V]) -> V:
     """Return `build()` for these key objects, computing it once while they stay cached.
 
-    kind: separates caches of different structures that share key objects.
+    kind: names the table; structures of different kinds never share entries.
     """
-    cache_key = (kind, tuple(id(k) for k in keys))
+    cache_key = tuple(id(k) for k in keys)
     with _lock:
-        hit = _entries.get(cache_key)
+        table = _tables.setdefault(kind, OrderedDict())
+        hit = table.get(cache_key)
         if hit is not None and all(a is b for a, b in zip(hit[0], keys, strict=True)):
-            _entries.move_to_end(cache_key)
+            table.move_to_end(cache_key)
             return hit[1]  # type: ignore[return-value]
+    # Built outside the lock: two threads may both build; either result is correct.
     value = build()
     with _lock:
-        _entries[cache_key] = (keys, value)
-        _entries.move_to_end(cache_key)
-        while len(_entries) > _MAX_ENTRIES:
-            _entries.popitem(last=False)
+        table[cache_key] = (keys, value)
+        table.move_to_end(cache_key)
+        while len(table) > MAX_ENTRIES_PER_KIND:
+            table.popitem(last=False)
     return value
 
 
 def clear() -> None:
     """Forget every compiled structure (benchmarks use it to measure cold calls)."""
     with _lock:
-        _entries.clear()
+        _tables.clear()

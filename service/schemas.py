@@ -279,14 +279,16 @@ class ObservationOut(BaseModel):
     hand_pose_truth: dict[str, float] | None
 
 
+MAX_JACOBIAN_ROWS = 20_000
 Matrix = Annotated[
     list[Annotated[list[Finite], Field(min_length=1, max_length=256)]],
-    Field(min_length=1, max_length=256),
+    # rows: (x, y, angle[, depth]) per target keypoint, so up to 4 x 5000 keypoints.
+    Field(min_length=1, max_length=MAX_JACOBIAN_ROWS),
 ]
 
 
 class JacobianValues(Strict):
-    rows: Annotated[int, Field(ge=1, le=256)]
+    rows: Annotated[int, Field(ge=1, le=MAX_JACOBIAN_ROWS)]
     cols: Annotated[int, Field(ge=1, le=256)]
     values: Matrix
 

@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from sim_worker.commands import add_run, add_trial
+from sim_worker.demo import add_demo
 from sim_worker.errors import InvalidArgument, SimError
 
 Command = Callable[[argparse.Namespace], int]
@@ -84,6 +85,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_demo_build,
     add_run,
     add_trial,
+    add_demo,
 )
 
 

@@ -36,11 +36,13 @@ def figure3_image(
     canvas = np.ascontiguousarray(np.concatenate([target_rgb, current_rgb], axis=1))
     k = len(target_xy_px)
     rng = np.random.default_rng(seed)
-    chosen = np.sort(rng.choice(k, size=min(k, max_lines), replace=False)) if k else []
+    chosen: np.ndarray = (
+        np.sort(rng.choice(k, size=min(k, max_lines), replace=False)) if k else np.zeros(0, int)
+    )
     colours = rng.integers(60, 256, size=(max(k, 1), 3))
     for n in chosen:
-        a = (int(round(target_xy_px[n][0])), int(round(target_xy_px[n][1])))
-        b = (int(round(current_xy_px[n][0])) + w, int(round(current_xy_px[n][1])))
+        a = (round(float(target_xy_px[n][0])), round(float(target_xy_px[n][1])))
+        b = (round(float(current_xy_px[n][0])) + w, round(float(current_xy_px[n][1])))
         colour = tuple(int(c) for c in colours[n])
         cv2.line(canvas, a, b, colour, 1, cv2.LINE_AA)
         cv2.circle(canvas, a, 2, colour, -1, cv2.LINE_AA)
@@ -90,3 +92,75 @@ def save_potential_plot(path: str | Path, records: np.ndarray, title: str = "") 
     fig.savefig(out)
     plt.close(fig)
     return out
+
+
+def save_funnel_figures(
+    directory: str | Path,
+    target_rgb: np.ndarray,
+    target_xy_px: np.ndarray,
+    start: tuple[np.ndarray, np.ndarray, np.ndarray],
+    final: tuple[np.ndarray, np.ndarray, np.ndarray],
+    records: np.ndarray,
+    prefix: str = "servo",
+) -> list[Path]:
+    """Figure 3's pair of image pairs and the potential plot of one funnel run.
+
+    target_xy_px (T, 2) the target aspect's keypoints; start and final are (rgb, current_xy_px
+    (K, 2), target_index (K,)) of the first and last observation. Writes
+    <prefix>-start.png, <prefix>-converged.png and <prefix>-potential.png in directory.
+    """
+    out = Path(directory)
+    paths = []
+    for name, (rgb, xy, index) in (("start", start), ("converged", final)):
+        paths.append(
+            save_figure3(out / f"{prefix}-{name}.png", target_rgb, rgb, target_xy_px[index], xy)
+        )
+    paths.append(save_potential_plot(out / f"{prefix}-potential.png", records, "funnel potential"))
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m sim_worker.figures [DIR]`: servo (probe-gn) into hand-beside-tool from a 1 cm
+    offset in the scene and save Figure 3 (start and converged) and the potential plot."""
+    import argparse
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from sim_worker import funnel
+    from sim_worker.ik import ArmIk
+    from sim_worker.keypoints import detect
+    from sim_worker.scene import ARM_JOINT_NAMES, READY_Q, Scene
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("directory", nargs="?", default="docs/images")
+    parser.add_argument("--dx-m", type=float, default=0.008)
+    parser.add_argument("--dy-m", type=float, default=-0.006)
+    args = parser.parse_args(argv)
+    with Scene(physics=False) as scene:
+        ik = ArmIk(scene.model, "grasp", ARM_JOINT_NAMES)
+        scene.reset(q_arm=READY_Q)
+        rgb, depth = scene.render_rgbd()
+        target = funnel.target_from_keypoints(
+            detect(rgb, depth, background_depth_m=scene.table_depth_m()), rgb
+        )
+        pos, rot = ik.forward(READY_Q)
+        scene.reset(q_arm=ik.solve(pos + np.array([args.dx_m, args.dy_m, 0.0]), rot, READY_Q).q)
+        result = funnel.run_funnel(scene, target, mode="probe-gn", max_iterations=300)
+        if result.start is None or result.final is None:
+            print(f"no observation to draw: {result.reason}")
+            return 1
+        paths = save_funnel_figures(
+            args.directory,
+            rgb,
+            target.xy_px,
+            (result.start.rgb, result.start.current_xy_px, result.start.target_index),
+            (result.final.rgb, result.final.current_xy_px, result.final.target_index),
+            result.records,
+        )
+    state = "converged" if result.converged else f"not converged ({result.reason})"
+    print(f"{state} after {result.iterations} iterations; wrote {', '.join(map(str, paths))}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

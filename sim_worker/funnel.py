@@ -120,6 +120,7 @@ class FunnelConfig:
     gn_online_mu: float | None = None  # probe-gn: online Broyden rate (None: off; it adds noise)
     max_matched: int = 150  # paper: K cap, strongest first (NOTES.md: pairs cost K^2)
     gn_max_matched: int = 500  # probe-gn: the GN step is O(K), the small hand needs every match
+    match_method: str = "ratio"  # "ratio" (one knn pass, ~2x faster) or "crosscheck"
     min_matched: int = 8  # fewer matches than this is "lost"
     lost_patience: int = 5  # consecutive lost iterations before giving up
     max_depth_m: float = 1.5  # depth filter: farther keypoints are background
@@ -130,7 +131,8 @@ class FunnelConfig:
     gn_damping: float = 0.1  # Marquardt damping: lambda in A + lambda diag(A)
     gn_channel_weights: tuple[float, float, float, float] = (1.0, 1.0, 0.0, 1.0)  # x, y, angle, z
     depth_ref_m: float = 0.6  # depth at which one metre of depth counts as fx px
-    # calibrated for hand-beside-tool at 320x240 (calibrate_epsilon, 2 mm ring): recalibrate per aspect
+    # calibrated for hand-beside-tool at 320x240 (calibrate_epsilon, 2 mm ring); per aspect,
+    # calibrate again
     epsilon: Epsilon = field(default_factory=lambda: Epsilon(potential=1.3, residual_px=2.2))
     divergence_factor: float = 50.0  # phi (paper) / residual RMS (gn) above this x start's: stop
 
@@ -191,7 +193,7 @@ class Observer:
         self.scene = scene
         self.target = target
         self.config = config
-        self.matcher = Matcher(target.kind)
+        self.matcher = Matcher(target.kind, method=config.match_method)
         self.max_matched = max_matched
         self.detect_kwargs = dict(detect_kwargs)
         table_depth = getattr(scene, "table_depth_m", None)
@@ -297,6 +299,15 @@ def _rows_per(mode: str) -> int:
     return servo.PAPER_ROWS_PER_KEYPOINT if mode == "paper" else servo.GN_ROWS_PER_KEYPOINT
 
 
+def jacobian_fits(jacobian: np.ndarray | None, target: Any, mode: str, n_joints: int = 7) -> bool:
+    """Whether a memorised J_v can be passed to run_funnel for this target and mode: (3 T, n)
+    for paper, (4 T, n) for probe-gn / oracle-gn (a J_v learned in another mode does not fit)."""
+    if jacobian is None or mode not in MODES:
+        return False
+    rows = _rows_per(mode) * as_target(target).size
+    return tuple(np.shape(jacobian)) == (rows, n_joints)
+
+
 def _check_jacobian(jacobian: np.ndarray | None, mode: str, target: ServoTarget, n: int) -> None:
     if jacobian is None:
         return
@@ -347,9 +358,9 @@ def run_funnel(
         raise UnknownChoice("servo_mode", mode, MODES)
     if max_iterations < 1:
         raise InvalidArgument("max_iterations", max_iterations, "a whole number >= 1")
+    target = as_target(target)
     if target.size < 2:
         raise InvalidArgument("target keypoints", target.size, "at least 2")
-    target = as_target(target)
     cfg = config if config is not None else FunnelConfig()
     rng = rng if rng is not None else np.random.default_rng(0)
     observer = Observer(
@@ -520,8 +531,8 @@ def calibrate_epsilon(
     makes them, e.g. with IK, from proprioception: no ground truth is read here); the first is
     the aspect itself. jacobian: a probe-gn J_v (4 T, 7) for the controllable mask, or None
     (measured by finite differences at the first configuration). Returns (Epsilon with the median
-    potential and residual RMS over the offset configurations, times `margin`; the J_v used). The scene is left at the
-    first configuration.
+    potential and residual RMS over the offset configurations, times `margin`; the J_v used).
+    The scene is left at the first configuration.
     """
     if not joint_configs:
         raise InvalidArgument("joint_configs", [], "at least the aspect's own configuration")

@@ -97,14 +97,21 @@ def potential(
         i, j = i[mask], j[mask]
     if i.size == 0:
         return 0.0
-    s_d = distance_signature_px(current_xy_px, i, j)
-    t_d = distance_signature_px(target_xy_px, i, j)
-    s_a = angle_signature_rad(current_xy_px, current_angle_rad, i, j)
-    t_a = angle_signature_rad(target_xy_px, target_angle_rad, i, j)
+    # one pair difference per image, shared by both signatures (the hot loop's main cost)
+    dc = current_xy_px[j] - current_xy_px[i]
+    dt = target_xy_px[j] - target_xy_px[i]
+    s_d = np.hypot(dc[:, 0], dc[:, 1])
+    t_d = np.hypot(dt[:, 0], dt[:, 1])
+    # (omega - theta_i) - (omega~ - theta~_i), wrapped once: same as wrapping each signature first
+    e_a = wrap_angle_rad(
+        np.arctan2(dc[:, 1], dc[:, 0])
+        - np.arctan2(dt[:, 1], dt[:, 0])
+        - (current_angle_rad - target_angle_rad)[i]
+    )
     total_d = float(t_d.sum())
-    weights = t_d / total_d if total_d > 0.0 else np.full(i.size, 1.0 / i.size)
     distance_term = float(np.mean((s_d - t_d) ** 2))
-    angle_term = float(np.sum(weights * wrap_angle_rad(s_a - t_a) ** 2))
+    squared = e_a * e_a
+    angle_term = float(t_d @ squared) / total_d if total_d > 0.0 else float(np.mean(squared))
     return distance_term + angle_term
 
 

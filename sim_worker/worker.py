@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sim_worker.client import ServiceClient
-from sim_worker.errors import LeaseLost, ServiceUnavailable
+from sim_worker.errors import LeaseLost, ServiceRejected, ServiceUnavailable
 from sim_worker.lease import Lease
 
 Log = Callable[[str], None]
@@ -109,6 +109,11 @@ def _run_one(
             break
         except LeaseLost as exc:
             log(f"[{worker_id}] trial {trial_id}: result refused: {exc}")
+            return False
+        except ServiceRejected as exc:
+            # The service found the result malformed: a worker bug. Keep serving other trials;
+            # this one's lease expires and it is retried, then marked dead after its attempts.
+            log(f"[{worker_id}] trial {trial_id}: result rejected: {exc}")
             return False
         except ServiceUnavailable as exc:
             if time.monotonic() > deadline:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from sim_worker import funnel
+from sim_worker.demonstration import Demonstration
 from sim_worker.errors import InvalidArgument, UnknownChoice
 from sim_worker.scene import READY_Q, Scene
 from tests.sim_worker.servo_scene import hand_offset_q, make_ik, observe_target
@@ -114,3 +115,21 @@ def test_bad_arguments_are_refused(scene: Scene, beside: funnel.ServoTarget) -> 
         funnel.run_funnel(scene, beside, mode="surf")
     with pytest.raises(InvalidArgument, match="jacobian"):
         funnel.run_funnel(scene, beside, jacobian=np.zeros((3, 7)), mode="paper")
+
+
+@pytest.mark.parametrize(
+    ("aspect", "offset_m"), [("hand-beside-tool", (0.006, 0.004)), ("pregrasp", (-0.003, 0.002))]
+)
+def test_probe_gn_servos_into_a_demonstrated_aspect_with_physics(
+    sim_scene: Scene, demo: Demonstration, aspect: str, offset_m: tuple[float, float]
+) -> None:
+    observation = demo.aspect(aspect).observation
+    q_aspect, truth = observation.joint_positions, observation.hand_pose_truth_m
+    assert q_aspect is not None and truth is not None
+    sim_scene.reset(q_arm=q_aspect)
+    ik = make_ik(sim_scene)
+    sim_scene.reset(q_arm=hand_offset_q(sim_scene, ik, q_aspect, *offset_m))
+    start_error_m = xy_error_m(sim_scene, truth)
+    result = funnel.run_funnel(sim_scene, observation, mode="probe-gn", max_iterations=300)
+    assert result.converged, result.reason
+    assert xy_error_m(sim_scene, truth) < min(start_error_m, 0.003)

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from sim_worker import funnel, likelihood
+from sim_worker.demonstration import Demonstration
 from sim_worker.errors import InvalidArgument
+from sim_worker.observation import observe
 from sim_worker.scene import Scene
 from tests.sim_worker.servo_scene import aspect_configs, hand_offset_q, make_ik, observe_target
 
@@ -74,3 +76,18 @@ def test_no_aspects_is_refused(aspects: dict[str, funnel.ServoTarget]) -> None:
     assert np.isfinite(
         list(likelihood.observation_likelihoods(aspects["pregrasp"], aspects).values())
     ).all()
+
+
+@pytest.mark.parametrize("name", ["tool-in-view", "hand-beside-tool", "pregrasp"])
+def test_likelihoods_rank_each_demonstrated_aspect_first(
+    sim_scene: Scene, demo: Demonstration, name: str
+) -> None:
+    targets = {a.name: funnel.as_target(a.observation) for a in demo.aspects}
+    q = demo.aspect(name).observation.joint_positions
+    assert q is not None
+    sim_scene.reset(object_offset_m=(0.003, -0.002), q_arm=q)  # the object moved a little
+    current = funnel.as_target(observe(sim_scene, with_truth=False))
+    values = likelihood.observation_likelihoods(current, targets)
+    ranked = sorted(values, key=values.__getitem__, reverse=True)
+    assert ranked[0] == name
+    assert values[ranked[0]] > 5.0 * values[ranked[1]]

@@ -1,0 +1,225 @@
+"""`atg-worker demo` (what `make demo` runs): the main job on one machine, end to end.
+
+It starts the service on embedded SQLite, builds the screwdriver model by demonstration and
+posts it over HTTP, prints the certified plan, queues trials under the paper's kinematic noise,
+starts a worker process that claims and executes them in MuJoCo, prints each step's outcome and
+the final errors, saves the pictures, and stops everything it started.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from sim_worker.client import ServiceClient
+from sim_worker.commands import SERVO_MODES
+from sim_worker.errors import ServiceUnavailable, SimError
+
+# The paper's protocol magnitudes (section 5): 0.5-1.5 cm on slide 1, 0.1-0.3 cm on slide 2.
+DEMO_NOISE_M = {"slide-to-beside": [0.007, -0.007], "slide-to-pregrasp": [0.002, 0.0]}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _script(name: str) -> str:
+    """A console script of this installation (next to the running interpreter)."""
+    beside = Path(sys.executable).parent / name
+    if beside.exists():
+        return str(beside)
+    found = shutil.which(name)
+    if found is None:
+        raise SimError(f"{name} is not installed (run `make install`)")
+    return found
+
+
+def _wait_healthy(client: ServiceClient, process: subprocess.Popen[bytes], log: Path) -> None:
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            tail = log.read_text(errors="replace")[-2000:]
+            raise SimError(f"the service exited with code {process.returncode}:\n{tail}")
+        try:
+            client.health()
+            return
+        except ServiceUnavailable:
+            time.sleep(0.2)
+    raise SimError("the service did not become healthy within 60 s")
+
+
+def _print_plan(title: str, plan: dict[str, Any]) -> None:
+    print(
+        f"\n{title}: {plan['structure']} {plan['start']} -> {plan['goal']}  "
+        f"success probability {plan['success_probability']:.3f}, "
+        f"guaranteed: {plan['guaranteed']}"
+    )
+    for s in plan["steps"]:
+        if s["kind"] == "slide":
+            check = "ok" if s["certified"] else "BROKEN"
+            print(
+                f"  {s['index']}. slide  {s['action']:<18} {s['source']} -> {s['target']}"
+                f"  ε_u {s['error_bound_m'] * 100:.1f} cm vs region of attraction "
+                f"{s['target_roa_radius_m'] * 100:.1f} cm  [{check}]"
+            )
+        else:
+            print(f"  {s['index']}. funnel {s['action']:<18} into {s['target']}")
+    for b in plan["broken"]:
+        print(f"  broken step {b['index']}: {b['reason']}")
+
+
+def _print_trial(trial: dict[str, Any]) -> None:
+    result = trial.get("result") or {}
+    print(
+        f"\ntrial {trial['id']} ({trial['structure']}, servo {trial['servo_mode']}): "
+        f"{trial['status']}, {result.get('outcome', '-')}"
+    )
+    for s in result.get("steps", []):
+        err = s.get("error_xy_cm")
+        err_text = f", X-Y error {err:.2f} cm" if err is not None else ""
+        if s["kind"] == "slide":
+            print(
+                f"  {s['index']}. slide  {s['action']:<18} -> filter says {s['most_likely_aspect']}"
+                f"{err_text}"
+            )
+        else:
+            state = "converged" if s["converged"] else "did NOT converge"
+            print(
+                f"  {s['index']}. funnel into {s['aspect']:<16} {state} in "
+                f"{s['iterations']} iterations{err_text}"
+            )
+    final = result.get("final_error_xy_cm")
+    if final is not None:
+        print(f"  final hand X-Y error vs the demonstrated pregrasp: {final:.2f} cm")
+    if result.get("reason"):
+        print(f"  reason: {result['reason']}")
+    if trial.get("dead_reason"):
+        print(f"  dead: {trial['dead_reason']}")
+
+
+def _save_images(client: ServiceClient, trial: dict[str, Any], out: Path) -> list[Path]:
+    saved: list[Path] = []
+    for name in (trial.get("result") or {}).get("images", []):
+        response = client.request("GET", f"/trials/{trial['id']}/images/{name}.png")
+        path = out / f"trial{trial['id']}-{name}.png"
+        path.write_bytes(response.content)
+        saved.append(path)
+    return saved
+
+
+def run_demo(out_dir: Path, servo_mode: str, port: int | None) -> int:
+    from sim_worker.demonstration import build_demonstration, post_demonstration, save_aspect_images
+    from sim_worker.scene import Scene
+
+    started = time.monotonic()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    db_path = out_dir / "atg.db"
+    for stale in out_dir.glob("atg.db*"):
+        stale.unlink()
+    port = port or _free_port()
+    url = f"http://127.0.0.1:{port}"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    env.pop("ATG_API_TOKEN", None)  # the demo's own service runs without a token
+    service_log = out_dir / "service.log"
+    processes: list[subprocess.Popen[bytes]] = []
+    try:
+        with service_log.open("wb") as log_file:
+            service = subprocess.Popen(
+                [_script("atg-service"), "serve", "--host", "127.0.0.1", "--port", str(port),
+                 "--database-url", f"sqlite:///{db_path.resolve()}"],
+                stdout=log_file, stderr=subprocess.STDOUT, env=env,
+            )  # fmt: skip
+        processes.append(service)
+        client = ServiceClient(url, retry_s=10.0)
+        _wait_healthy(client, service, service_log)
+        print(f"service: {url} on SQLite {db_path} (log: {service_log})")
+
+        print("demonstration: parked -> hand beside the screwdriver -> pregrasp ...")
+        with Scene() as scene:
+            demo = build_demonstration(scene)
+        images = save_aspect_images(demo, out_dir / "aspects")
+        model_id = post_demonstration(client, demo, description="built by atg-worker demo")
+        model = client.get_model(model_id)
+        print(
+            f"model {model_id} '{model['name']}': {len(model['aspects'])} aspects "
+            f"({', '.join(a['name'] for a in model['aspects'])}), {len(model['edges'])} slides; "
+            f"aspect images: {out_dir / 'aspects'}/"
+        )
+        for name in ("funnel-slide-funnel", "slide-slide"):
+            _print_plan("plan", client.plan(model_id, "pregrasp", name, start="tool-in-view"))
+
+        trial_ids = []
+        for structure in ("funnel-slide-funnel", "slide-slide"):
+            trial = client.create_trial(
+                {
+                    "model_id": model_id,
+                    "start": "tool-in-view",
+                    "goal": "pregrasp",
+                    "structure": structure,
+                    "servo_mode": servo_mode,
+                    "noise": {"slide_offsets_m": DEMO_NOISE_M, "object_offset_m": [0.0, 0.0]},
+                    "seed": 7,
+                }
+            )
+            trial_ids.append(int(trial["id"]))
+        noise_text = ", ".join(
+            f"{k} {v[0] * 100:+.1f},{v[1] * 100:+.1f} cm" for k, v in DEMO_NOISE_M.items()
+        )
+        print(f"\nqueued trials {trial_ids} with kinematic noise {noise_text}")
+        print("worker: atg-worker run (a separate process with its own MuJoCo renderer)")
+        worker = subprocess.Popen(
+            [_script("atg-worker"), "run", "--service", url, "--exit-when-idle",
+             "--max-trials", str(len(trial_ids)), "--out", str(out_dir)],
+            env=env,
+        )  # fmt: skip
+        processes.append(worker)
+        code = worker.wait(timeout=600)
+        if code != 0:
+            raise SimError(f"the worker exited with code {code}")
+
+        pictures: list[Path] = list(images)
+        for trial_id in trial_ids:
+            trial = client.get_trial(trial_id)
+            _print_trial(trial)
+            pictures += _save_images(client, trial, out_dir)
+        print(f"\npictures: {out_dir}/ ({len(pictures)} PNG: aspects, servo match pairs)")
+        print(f"docs page (while the service runs): {url}/docs")
+        print(
+            "to browse this run again: atg-service serve --database-url "
+            f"sqlite:///{db_path.resolve()}  then open http://127.0.0.1:8000/docs"
+        )
+        print(f"demo finished in {time.monotonic() - started:.0f} s")
+        return 0
+    finally:
+        for p in reversed(processes):
+            if p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+
+
+def _demo(args: argparse.Namespace) -> int:
+    return run_demo(Path(args.out), args.servo_mode, args.port)
+
+
+def add_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="the main job: service, demonstration, certified plan, trials in simulation",
+        description=__doc__,
+    )
+    p.add_argument("--out", default="atg-output/demo", help="output directory")
+    p.add_argument("--servo-mode", choices=SERVO_MODES, default="probe-gn")
+    p.add_argument("--port", type=int, default=None, help="service port (default: a free one)")
+    p.set_defaults(command=_demo)
