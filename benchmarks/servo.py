@@ -46,7 +46,7 @@ SPEED_ITERATIONS = 300
 SPEED_REPEATS = 3
 OURS_CAP = 300
 ORACLE_CAP = 300
-PAPER_CAP = 300
+PAPER_CAP = 200
 
 
 def hand_offset_q(ik: ArmIk, q_aspect: np.ndarray, dx_m: float, dy_m: float) -> np.ndarray:
@@ -83,6 +83,14 @@ def speed(scene: Scene, target: funnel.ServoTarget, ik: ArmIk) -> dict[str, floa
                 "features_ms": round(result.timings_ms["features"], 2),
                 "control_ms": round(result.timings_ms["control"], 2),
             }
+    # the paper's controller at the same size (8 potentials per iteration: phi and one per joint)
+    scene.reset(q_arm=hand_offset_q(ik, READY_Q, 0.004, 0.0))
+    t0 = time.perf_counter()
+    paper = funnel.run_funnel(
+        scene, target, mode="paper", max_iterations=100, config=cfg, rng=np.random.default_rng(SEED)
+    )
+    best["paper_iterations_per_s"] = round(paper.iterations / (time.perf_counter() - t0), 1)
+    best["paper_control_ms"] = round(paper.timings_ms["control"], 2)
     best["load_average_1min"] = round(os.getloadavg()[0], 2)
     return best
 
@@ -163,8 +171,9 @@ def main() -> None:
     out: dict[str, object] = {"mujoco": mujoco.__version__, "cases": CASES}
     out.update(speed(scene, target, ik))
     print(json.dumps({k: out[k] for k in ("width", "height", "iterations_per_s", "render_ms",
-                                          "features_ms", "control_ms",
-                                          "load_average_1min")}), flush=True)  # fmt: skip
+                                          "features_ms", "control_ms", "paper_iterations_per_s",
+                                          "paper_control_ms", "load_average_1min")}),
+          flush=True)  # fmt: skip
     eps_beside = calibrate(scene, target, ik, READY_Q)
     offsets = start_offsets_m(np.random.default_rng(SEED), CASES, START_RADIUS_M)
     runs = {

@@ -367,7 +367,7 @@ def heartbeat(session: Session, trial_id: int, token: str, now: datetime) -> dat
             TrialRow.id == trial_id,
             TrialRow.status == TrialStatus.LEASED,
             TrialRow.lease_token == token,
-            TrialRow.lease_expires_at >= now - timedelta(days=1),
+            TrialRow.lease_expires_at >= now,
         )
         .with_for_update()
     ).scalar_one_or_none()

@@ -40,6 +40,7 @@ from planner.model import (
     Aspect,
     ObjectModel,
     OutcomeStats,
+    ServoMode,
     Structure,
 )
 from planner.plan import BrokenStep, Plan, PlanStep, plan
@@ -62,6 +63,7 @@ __all__ = [
     "Plan",
     "PlanStep",
     "PlannerError",
+    "ServoMode",
     "Structure",
     "UnexplainedObservation",
     "UnknownAction",

@@ -24,6 +24,14 @@ class ActionKind(StrEnum):
     FUNNEL = "funnel"
 
 
+class ServoMode(StrEnum):
+    """Which visual-servo funnel a trial runs: the paper's own (section 4), or the improved
+    `probe-gn` (probe-seeded Jacobian, depth, Gauss-Newton steps; see sim_worker/funnel.py)."""
+
+    PAPER = "paper"
+    PROBE_GN = "probe-gn"
+
+
 class Structure(StrEnum):
     """How a plan combines controllers."""
 

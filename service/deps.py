@@ -31,7 +31,7 @@ def _query_names(dependant: Dependant) -> set[str]:
     return names
 
 
-def reject_unknown_query(request: Request) -> None:
+async def reject_unknown_query(request: Request) -> None:
     """Unknown query parameters are a client mistake (a typo in `limit`): 422, not ignored."""
     if not request.query_params:
         return
@@ -52,6 +52,10 @@ def get_sessions(request: Request) -> Sessions:
     return sessions
 
 
+async def sessions_dep(request: Request) -> Sessions:
+    return get_sessions(request)
+
+
 def write_session(request: Request) -> Iterator[Session]:
     """One write transaction per request (BEGIN IMMEDIATE on SQLite); rolled back on error."""
     with get_sessions(request).write.begin() as session:
@@ -63,26 +67,28 @@ def read_session(request: Request) -> Iterator[Session]:
         yield session
 
 
-def get_settings_dep(request: Request) -> Settings:
+async def get_settings_dep(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
 
 
-def get_cache(request: Request) -> ModelCache:
+async def get_cache(request: Request) -> ModelCache:
     cache: ModelCache = request.app.state.model_cache
     return cache
 
 
-def now_utc(request: Request) -> datetime:
+async def now_utc(request: Request) -> datetime:
     """The server clock (injectable through create_app) as naive UTC, as stored."""
     clock: Clock = request.app.state.clock
     t = clock()
     return t if t.tzinfo is None else t.astimezone(UTC).replace(tzinfo=None)
 
 
+# Dependencies that do no I/O are async: FastAPI runs sync ones in the thread pool, one hop each.
 # scope="function": the transaction commits before the response is sent.
 SessionDep = Annotated[Session, Depends(write_session, scope="function")]
 ReadSessionDep = Annotated[Session, Depends(read_session, scope="function")]
+SessionsDep = Annotated[Sessions, Depends(sessions_dep)]
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
 CacheDep = Annotated[ModelCache, Depends(get_cache)]
 NowDep = Annotated[datetime, Depends(now_utc)]
@@ -103,12 +109,12 @@ def _check_token(settings: Settings, credentials: HTTPAuthorizationCredentials |
         raise HTTPException(status.HTTP_403_FORBIDDEN, TOKEN_WRONG)
 
 
-def require_write_token(settings: SettingsDep, credentials: Credentials) -> None:
+async def require_write_token(settings: SettingsDep, credentials: Credentials) -> None:
     """Every write and every worker call needs the token when one is set."""
     _check_token(settings, credentials)
 
 
-def require_read_token(settings: SettingsDep, credentials: Credentials) -> None:
+async def require_read_token(settings: SettingsDep, credentials: Credentials) -> None:
     """Reads need the token only when ATG_PROTECT_READS=true."""
     if settings.protect_reads:
         _check_token(settings, credentials)

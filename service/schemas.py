@@ -11,6 +11,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
+from planner.model import ServoMode
+
 MAX_LENGTH_M = 1000.0
 MAX_INT = 2**62
 NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,127}$"
@@ -420,6 +422,8 @@ XY = Annotated[list[Offset], Field(min_length=2, max_length=2)]
 class Noise(Strict):
     slide_offsets_m: Annotated[dict[Name, XY], Field(max_length=1000)] = {}
     object_offset_m: XY = [0.0, 0.0]
+    # The hand displaced from the start aspect's demonstrated pose (regions of attraction).
+    start_offset_m: XY = [0.0, 0.0]
 
 
 class TrialIn(Strict):
@@ -427,7 +431,7 @@ class TrialIn(Strict):
     start: Name
     goal: Name
     structure: Structure
-    servo_mode: Name = "paper"
+    servo_mode: Annotated[ServoMode, Field(strict=False)] = ServoMode.PAPER
     noise: Noise = Noise()
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
     max_attempts: Annotated[int, Field(ge=1, le=100)] = 3

@@ -8,10 +8,11 @@ import os
 from pathlib import Path
 from typing import Any
 
+from planner.model import ServoMode
 from sim_worker.errors import InvalidArgument
 
 STRUCTURES = ("funnel-slide-funnel", "slide-slide")
-SERVO_MODES = ("paper", "probe-gn")
+SERVO_MODES = tuple(m.value for m in ServoMode)
 
 
 def parse_xy(text: str, flag: str) -> tuple[float, float]:
@@ -53,6 +54,12 @@ def _add_noise_flags(p: argparse.ArgumentParser) -> None:
         default="0,0",
         metavar="DX,DY",
         help="move the tool stand by DX,DY metres (the paper's second kind of noise)",
+    )
+    p.add_argument(
+        "--start-offset",
+        default="0,0",
+        metavar="DX,DY",
+        help="displace the hand by DX,DY metres from the start aspect's demonstrated pose",
     )
 
 
@@ -110,6 +117,7 @@ def _trial(args: argparse.Namespace) -> int:
 
     noise = parse_slide_noise(args.slide_noise)
     object_offset = parse_xy(args.object_offset, "--object-offset")
+    start_offset = parse_xy(args.start_offset, "--start-offset")
     with Scene() as scene:
         demo = build_demonstration(scene)
         model = demo.model
@@ -134,6 +142,7 @@ def _trial(args: argparse.Namespace) -> int:
             seed=args.seed,
             slide_offsets_m=noise,
             object_offset_m=object_offset,
+            start_offset_m=start_offset,
             max_iterations=args.max_iterations,
         )
         result = execute_plan(scene, assets, spec, LocalFilter(model), replan, log=print)
@@ -167,4 +176,3 @@ def add_trial(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="atg-output/trial", help="where the pictures go")
     _add_noise_flags(p)
     p.set_defaults(command=_trial)
-

@@ -9,9 +9,10 @@ Modes (see sim_worker/servo.py for the maths)
   control potential (hand-object pairs stay in).
 - "probe-gn": beyond the paper, measured against it. J_v (4 T, 7) adds the keypoint depth (in
   pixel-equivalent units) against the line-of-sight ambiguity; it is seeded by orthogonal probe
-  moves (one joint at a time, there and back, Broyden with mu = 1) unless a memorised J_v is given,
-  and the step is a damped Gauss-Newton step on the hand keypoints' residuals relative to the
-  static (object) keypoints, with a step-norm limit.
+  moves (one joint at a time from the start, Broyden with mu = 1, then back: 8 observations)
+  unless a memorised J_v is given, and the step is a Levenberg-Marquardt (damped Gauss-Newton)
+  step on the hand keypoints' residuals relative to the static (object) keypoints, with a
+  step-norm limit. No online Broyden update by default (it added noise and drift, measured).
 - "oracle-gn": the evaluation baseline. Like probe-gn, but J_v is re-measured by finite differences
   (perturb each joint, re-observe, restore) before every step. The probes are not counted as
   iterations. Slow; for benchmarks only.
@@ -130,6 +131,8 @@ class FunnelConfig:
     probe_when_memorised: bool = False  # probe-gn: probe even when a J_v is given
     gn_damping: float = 0.1  # Marquardt damping: lambda in A + lambda diag(A)
     gn_channel_weights: tuple[float, float, float, float] = (1.0, 1.0, 0.0, 1.0)  # x, y, angle, z
+    gn_distal_joints: tuple[int, ...] = (4, 5, 6)  # the wrist: what moves the hand, not the forearm
+    gn_proximal_weight: float = 1.0  # weight of keypoints only the other joints move (forearm)
     depth_ref_m: float = 0.6  # depth at which one metre of depth counts as fx px
     # calibrated for hand-beside-tool at 320x240 (calibrate_epsilon, 2 mm ring); per aspect,
     # calibrate again
@@ -275,24 +278,39 @@ def _snapshot(frame: Frame, target: ServoTarget) -> Snapshot:
 
 def relative_residual(
     frame: Frame, target_v: np.ndarray, jacobian: np.ndarray, config: FunnelConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """probe-gn residual (C, 4) of the controllable keypoints and their J_v rows (4 C, n)."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """probe-gn residual (C, 4) of the controllable keypoints, their J_v rows (4 C, n) and
+    keypoint weights (C,): 1 for keypoints the wrist joints move (the hand), and
+    `gn_proximal_weight` for the others (the forearm: it outnumbers the hand's keypoints and,
+    when the object moved, cannot be where the demonstration saw it)."""
+    rows_per = servo.GN_ROWS_PER_KEYPOINT
     controllable = servo.controllable_keypoints(
-        jacobian, frame.target_index, servo.GN_ROWS_PER_KEYPOINT, config.controllable_px_per_rad
+        jacobian, frame.target_index, rows_per, config.controllable_px_per_rad
     )
     residual = servo.relative_residuals(frame.v, target_v[frame.target_index], controllable)
-    rows = servo.keypoint_rows(frame.target_index[controllable], servo.GN_ROWS_PER_KEYPOINT)
-    return residual, jacobian[rows]
+    index = frame.target_index[controllable]
+    distal = servo.distal_keypoints(
+        jacobian, index, rows_per, config.gn_distal_joints, config.controllable_px_per_rad
+    )
+    weights = np.where(distal, 1.0, config.gn_proximal_weight)
+    return residual, jacobian[servo.keypoint_rows(index, rows_per)], weights
 
 
-def residual_rms_px(residual: np.ndarray, weights: tuple[float, ...]) -> float:
-    """RMS over keypoints of the weighted residual norm, trimmed like gn_step (px)."""
+def residual_rms_px(
+    residual: np.ndarray, weights: tuple[float, ...], keypoint_weights: np.ndarray | None = None
+) -> float:
+    """Weighted RMS over keypoints of the channel-weighted residual norm, trimmed like gn_step
+    (px); inf when there is no residual."""
     if residual.shape[0] == 0:
         return float("inf")
     w = np.asarray(weights)
     norms = np.sqrt(np.sum(w * residual**2, axis=1))
     keep = servo.inlier_mask(norms)
-    return float(np.sqrt(np.mean(norms[keep] ** 2)))
+    kw = np.ones(norms.size) if keypoint_weights is None else np.asarray(keypoint_weights)
+    total = float(kw[keep].sum())
+    if total <= 0.0:
+        return float("inf")
+    return float(np.sqrt(float(kw[keep] @ norms[keep] ** 2) / total))
 
 
 def _rows_per(mode: str) -> int:
@@ -318,23 +336,54 @@ def _check_jacobian(jacobian: np.ndarray | None, mode: str, target: ServoTarget,
         )
 
 
-def measure_jacobian(
-    scene: SceneLike, observer: Observer, q: np.ndarray, delta_rad: float, base: Frame | None = None
-) -> np.ndarray:
-    """Finite-difference J_v (4 T, n) at q: perturb each joint by +delta, re-observe, restore.
+def probe_jacobian(
+    scene: SceneLike,
+    observer: Observer,
+    q: np.ndarray,
+    delta_rad: float,
+    base: Frame,
+    jacobian: np.ndarray,
+    control_s: list[float] | None = None,
+) -> tuple[np.ndarray, list[tuple[Frame, float]]]:
+    """J_v by orthogonal probe moves: q + delta e_j for each joint j, each observation compared
+    with `base` (the observation at q) by Broyden's rule with mu = 1 (for a linear map this is
+    exactly the finite difference of the rows matched in both), then back to q.
 
-    Rows of keypoints not matched in both observations stay zero. Used by oracle-gn only.
+    Rows of keypoints never matched in a probe keep their value in `jacobian`. Returns the new J_v
+    and the n + 1 observations with the joint step norm of the move that led to each.
     """
     n = q.shape[0]
-    jac = np.zeros((servo.GN_ROWS_PER_KEYPOINT * observer.target.size, n))
-    base = base if base is not None else observer.observe()
+    jac = np.array(jacobian, np.float64, copy=True)
+    frames: list[tuple[Frame, float]] = []
+    q_prev = q
     for joint in range(n):
         step = np.zeros(n)
         step[joint] = delta_rad
-        q_moved = scene.move_joints(q + step)
+        q_moved = np.asarray(scene.move_joints(q + step), np.float64)
         moved = observer.observe()
+        t0 = time.perf_counter()
         jac = _broyden(jac, base, moved, q_moved - q, servo.GN_ROWS_PER_KEYPOINT, 1.0)
-    scene.move_joints(q)
+        if control_s is not None:
+            control_s[0] += time.perf_counter() - t0
+        frames.append((moved, float(np.linalg.norm(q_moved - q_prev))))
+        q_prev = q_moved
+    q_back = np.asarray(scene.move_joints(q), np.float64)
+    frames.append((observer.observe(), float(np.linalg.norm(q_back - q_prev))))
+    return jac, frames
+
+
+def measure_jacobian(
+    scene: SceneLike, observer: Observer, q: np.ndarray, delta_rad: float, base: Frame | None = None
+) -> np.ndarray:
+    """Finite-difference J_v (4 T, n) at q from zero by `probe_jacobian` (the scene is left at q).
+
+    Rows of keypoints not matched in both observations stay zero. Used by oracle-gn (before every
+    step) and by calibrate_epsilon.
+    """
+    n = q.shape[0]
+    zero = np.zeros((servo.GN_ROWS_PER_KEYPOINT * observer.target.size, n))
+    base = base if base is not None else observer.observe()
+    jac, _ = probe_jacobian(scene, observer, q, delta_rad, base, zero)
     return jac
 
 
@@ -412,27 +461,18 @@ def run_funnel(
     start_error: float | None = None
     lost = 0
 
-    # probe-gn: orthogonal probe moves, one joint at a time, there and back, Broyden mu = 1
+    # probe-gn: orthogonal probe moves from q, one joint at a time (each compared with the
+    # observation at q: Broyden with mu = 1), then back to q: n + 1 observations
     if mode == "probe-gn" and (jacobian is None or cfg.probe_when_memorised):
-        for joint in range(n):
-            for sign in (1.0, -1.0):
-                if len(records) >= max_iterations:
-                    return result(False, "iteration cap reached while probing", start, frame)
-                step = np.zeros(n)
-                step[joint] = sign * cfg.probe_rad
-                q_new = np.asarray(scene.move_joints(q + step), np.float64)
-                new = observer.observe()
-                t0 = time.perf_counter()
-                jac = _broyden(jac, frame, new, q_new - q, rows_per, 1.0)
-                control_s += time.perf_counter() - t0
-                records.append(
-                    (
-                        full_potential(new, target_v),
-                        new.v.shape[0],
-                        float(np.linalg.norm(q_new - q)),
-                    )
-                )
-                q, frame = q_new, new
+        if len(records) + n + 1 > max_iterations:
+            return result(False, "iteration cap too small for the probe moves", start, frame)
+        t_control = [0.0]
+        jac, probes = probe_jacobian(scene, observer, q, cfg.probe_rad, frame, jac, t_control)
+        control_s += t_control[0]
+        for new, step_norm in probes:
+            records.append((full_potential(new, target_v), new.v.shape[0], step_norm))
+        q = np.asarray(scene.joint_positions(), np.float64).copy()
+        frame = probes[-1][0]
         prev = None
 
     while True:
@@ -475,8 +515,8 @@ def run_funnel(
                 if not converged and float(grad @ grad) > 0.0:
                     step = servo.paper_step(phi_c, grad, cfg.step_size, cfg.max_step_rad)
             else:
-                residual, jrows = relative_residual(frame, target_v, jac, cfg)
-                rms = residual_rms_px(residual, cfg.gn_channel_weights)
+                residual, jrows, kw = relative_residual(frame, target_v, jac, cfg)
+                rms = residual_rms_px(residual, cfg.gn_channel_weights, kw)
                 # the potential is outlier-sensitive (one bad match among 150 can add 50);
                 # the trimmed residual with depth is the test here
                 converged = rms < cfg.epsilon.residual_px
@@ -489,6 +529,7 @@ def run_funnel(
                         cfg.step_size,
                         cfg.gn_damping,
                         cfg.max_step_rad,
+                        keypoint_weights=kw,
                     )
                     step = gn.delta_tau_rad
         control_s += time.perf_counter() - t0
@@ -549,8 +590,8 @@ def calibrate_epsilon(
         scene.move_joints(np.asarray(q, np.float64))
         frame = observer.observe()
         potentials.append(full_potential(frame, observer.target_v))
-        residual, _ = relative_residual(frame, observer.target_v, jac, cfg)
-        residuals.append(residual_rms_px(residual, cfg.gn_channel_weights))
+        residual, _, kw = relative_residual(frame, observer.target_v, jac, cfg)
+        residuals.append(residual_rms_px(residual, cfg.gn_channel_weights, kw))
     scene.move_joints(q0)
     # the median over the ring, not the max: one bad match among 150 can add 50 to phi
     ring_p = potentials[1:] or potentials

@@ -266,6 +266,25 @@ def controllable_keypoints(
     return np.asarray(norms >= min_px_per_rad)
 
 
+def distal_keypoints(
+    jacobian: np.ndarray,
+    target_index: np.ndarray,
+    rows_per_keypoint: int,
+    distal_joints: tuple[int, ...],
+    min_px_per_rad: float,
+) -> np.ndarray:
+    """Keypoints that the distal joints (the wrist) move, per J_v: (R,) bool.
+
+    The (x, y) rows restricted to the `distal_joints` columns must reach `min_px_per_rad`: those
+    keypoints are on the hand; controllable ones that fail it are on the forearm.
+    """
+    base = np.asarray(target_index, dtype=np.int64) * rows_per_keypoint
+    cols = np.asarray(distal_joints, dtype=np.int64)
+    xy = jacobian[np.concatenate([base, base + 1])][:, cols]
+    norms = np.sqrt(np.sum(xy.reshape(2, -1, cols.size) ** 2, axis=(0, 2)))
+    return np.asarray(norms >= min_px_per_rad)
+
+
 class GNStep(NamedTuple):
     """A Gauss-Newton step and what it was computed from."""
 

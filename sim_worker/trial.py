@@ -149,6 +149,7 @@ class TrialSpec:
     seed: int = 0
     slide_offsets_m: Mapping[str, Sequence[float]] = field(default_factory=dict)
     object_offset_m: Sequence[float] = (0.0, 0.0)
+    start_offset_m: Sequence[float] = (0.0, 0.0)
     max_iterations: int = 1000
 
 
@@ -192,10 +193,21 @@ def execute_plan(
     """Run the plan in the scene; returns the result body of docs/contract.md."""
     say = log or (lambda _line: None)
     model = assets.model
+    funnel_targets = {s["target"] for s in spec.steps if s["kind"] == "funnel"}
+    missing = sorted(funnel_targets - set(assets.targets))
+    if missing:
+        raise SimError(
+            f"aspect(s) {', '.join(missing)} have no stored observation to servo to; store one "
+            "with PUT /models/{id}/aspects/{aspect}/observation (atg-worker demo-build does)"
+        )
+    if not assets.targets and any(s["kind"] == "slide" for s in spec.steps):
+        raise SimError("no aspect of the model has a stored observation for the Bayesian filter")
     rng = np.random.default_rng(spec.seed)
     start_obs = assets.observations.get(spec.start)
     q_start = start_obs.joint_positions if start_obs is not None else None
     scene.reset(object_offset_m=tuple(spec.object_offset_m), q_arm=q_start)
+    if any(spec.start_offset_m):
+        _displace_hand(scene, spec.start_offset_m)
 
     steps_out: list[dict[str, Any]] = []
     edge_outcomes: list[dict[str, Any]] = []
@@ -203,6 +215,10 @@ def execute_plan(
     learned: dict[str, np.ndarray] = {}
     closed_loop = spec.structure == str(planner.Structure.FUNNEL_SLIDE_FUNNEL)
     queue = list(spec.steps)
+    if closed_loop and model.aspect(spec.start).roa_radius_m > 0.0:
+        # funnel-slide-funnel opens with a funnel when the robot starts inside a region of
+        # attraction (the region-of-attraction experiments start displaced from the aspect).
+        queue.insert(0, _funnel_step(model, spec.start))
     current = spec.start
     replans = 0
     pending_slide: tuple[dict[str, Any], np.ndarray] | None = None
@@ -321,6 +337,25 @@ def execute_plan(
     }
 
 
+def _funnel_step(model: ObjectModel, aspect: str) -> dict[str, Any]:
+    funnels = [a.name for a in model.actions if a.kind == planner.ActionKind.FUNNEL]
+    action = funnels[0] if funnels else "servo"
+    return {"index": -1, "kind": "funnel", "action": action, "source": aspect, "target": aspect}
+
+
+def _displace_hand(scene: Scene, offset_xy_m: Sequence[float]) -> None:
+    """Move the hand by (dx, dy) m in the table plane from where it is, orientation kept."""
+    dx, dy = (float(v) for v in offset_xy_m)
+    target = scene.hand_position_m() + np.array([dx, dy, 0.0])
+    ik = scene.solve_ik(target, scene.hand_rotation())
+    if ik.position_error_m > 1e-3:
+        raise SimError(
+            f"noise.start_offset_m: the hand cannot be displaced by {[dx, dy]} m "
+            f"(IK residual {ik.position_error_m * 1e3:.1f} mm)"
+        )
+    scene.move_joints(ik.q)
+
+
 def _truth(assets: ModelAssets, aspect: str) -> np.ndarray | None:
     obs = assets.observations.get(aspect)
     return None if obs is None else obs.hand_pose_truth_m
@@ -408,6 +443,7 @@ class TrialExecutor:
                 seed=int(trial.get("seed", 0)),
                 slide_offsets_m=noise.get("slide_offsets_m") or {},
                 object_offset_m=noise.get("object_offset_m") or (0.0, 0.0),
+                start_offset_m=noise.get("start_offset_m") or (0.0, 0.0),
             )
 
             def replan(start: str) -> list[dict[str, Any]]:

@@ -5,10 +5,13 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Query
+from starlette.concurrency import run_in_threadpool
 
+from db import Sessions
 from service import convert
 from service import operations as ops
-from service.deps import CacheDep, ReadAuth, ReadSessionDep
+from service.cache import ModelCache
+from service.deps import CacheDep, ReadAuth, ReadSessionDep, SessionsDep
 from service.routers import READ, errors
 from service.schemas import MAX_INT, NAME_PATTERN, AnalysisOut, PlanIn, PlanOut
 
@@ -22,8 +25,14 @@ ModelId = Annotated[int, Path(ge=1, le=MAX_INT)]
     responses=errors(*READ, 400, 413),
     dependencies=[ReadAuth],
 )
-def plan(model_id: ModelId, body: PlanIn, session: ReadSessionDep, cache: CacheDep) -> PlanOut:
-    return convert.plan_out(ops.plan(session, cache, model_id, body))
+async def plan(model_id: ModelId, body: PlanIn, sessions: SessionsDep, cache: CacheDep) -> PlanOut:
+    # The hot path: one thread-pool hop for the whole read transaction (benchmarks/service.py).
+    return await run_in_threadpool(_plan, sessions, cache, model_id, body)
+
+
+def _plan(sessions: Sessions, cache: ModelCache, model_id: int, body: PlanIn) -> PlanOut:
+    with sessions.read.begin() as session:
+        return convert.plan_out(ops.plan(session, cache, model_id, body))
 
 
 @router.get(

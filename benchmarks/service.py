@@ -1,0 +1,222 @@
+"""Service benchmark: plan throughput and the claim path, against a real uvicorn on loopback.
+
+    python -m benchmarks.service [--seconds 10] [--clients 8] [--trials 1000] [--workers 8]
+
+One `atg-service serve` process over a temporary SQLite file. Part 1: a 100-aspect model is
+created through the API and N threads POST /models/{id}/plan for --seconds. Part 2: --trials
+trials are queued and --workers processes claim them over HTTP until nothing is left. Prints one
+JSON line per part and a combined JSON line last.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import multiprocessing as mp
+import os
+import random
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+
+N_ASPECTS = 100
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def start_server(db_url: str, log: Path) -> tuple[subprocess.Popen[bytes], str]:
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ATG_")}
+    cmd = [sys.executable, "-m", "service.cli", "serve", "--port", str(port)]
+    with log.open("wb") as out:
+        proc = subprocess.Popen(
+            [*cmd, "--database-url", db_url, "--log-level", "warning"],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env=env,
+        )
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
+                return proc, url
+        except httpx.TransportError:
+            time.sleep(0.1)
+    proc.kill()
+    raise RuntimeError(f"service did not start: {log.read_text()}")
+
+
+def graph_model(name: str, n: int, seed: int = 0) -> dict[str, Any]:
+    """n aspects on a chain plus random shortcut slides; every aspect has a funnel."""
+    rng = random.Random(seed)
+    edges = [
+        {"source": f"a{i}", "target": f"a{i + 1}", "action": "step", "error_bound_m": 0.004}
+        for i in range(n - 1)
+    ]
+    seen = {(e["source"], e["target"]) for e in edges}
+    while len(edges) < 3 * n:
+        i, j = rng.randrange(n), rng.randrange(n)
+        if i != j and (f"a{i}", f"a{j}") not in seen:
+            seen.add((f"a{i}", f"a{j}"))
+            edges.append(
+                {
+                    "source": f"a{i}",
+                    "target": f"a{j}",
+                    "action": "jump",
+                    "error_bound_m": round(rng.uniform(0.002, 0.03), 4),
+                    "successes": rng.randrange(10),
+                    "failures": rng.randrange(5),
+                }
+            )
+    return {
+        "name": name,
+        "aspects": [
+            {
+                "name": f"a{i}",
+                "epsilon_radius_m": 0.002,
+                "roa_radius_m": 0.01,
+                "appearance": f"look{i % 7}",
+            }
+            for i in range(n)
+        ],
+        "actions": [
+            {"name": "step", "kind": "slide", "controller": "relative_to_hand"},
+            {"name": "jump", "kind": "slide", "controller": "relative_to_cloud_centre"},
+            {"name": "servo", "kind": "funnel", "controller": "visual_servo"},
+        ],
+        "edges": edges,
+    }
+
+
+def bench_plan(url: str, model_id: int, seconds: float, clients: int) -> dict[str, Any]:
+    """`clients` concurrent asyncio tasks sharing one connection pool (one client process)."""
+    latencies: list[float] = []
+    errors = 0
+
+    async def run(k: int, http: httpx.AsyncClient, stop: float) -> None:
+        nonlocal errors
+        rng = random.Random(k)
+        while time.monotonic() < stop:
+            goal = f"a{rng.randrange(1, N_ASPECTS)}"
+            body = {"goal": goal, "structure": "funnel-slide-funnel", "start": "a0"}
+            t0 = time.perf_counter()
+            r = await http.post(f"/models/{model_id}/plan", json=body)
+            latencies.append(time.perf_counter() - t0)
+            if r.status_code != 200:
+                errors += 1
+
+    async def run_all() -> float:
+        limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
+        async with httpx.AsyncClient(base_url=url, timeout=10, limits=limits) as http:
+            await http.get("/healthz")
+            t0 = time.monotonic()
+            stop = t0 + seconds
+            await asyncio.gather(*(run(k, http, stop) for k in range(clients)))
+            return time.monotonic() - t0
+
+    elapsed = asyncio.run(run_all())
+    lat = np.array(latencies) * 1000
+    return {
+        "plan_rps": round(len(lat) / elapsed, 1),
+        "p50_ms": round(float(np.percentile(lat, 50)), 2),
+        "p99_ms": round(float(np.percentile(lat, 99)), 2),
+        "errors": int(errors),
+        "plan_requests": len(lat),
+        "plan_clients": clients,
+    }
+
+
+def _claimer(url: str, worker: str, out: Any) -> None:
+    claimed: list[int] = []
+    lock_errors = 0
+    other_errors = 0
+    with httpx.Client(base_url=url, timeout=30) as http:
+        while True:
+            r = http.post("/workers/claim", json={"worker_id": worker, "lease_s": 600})
+            if r.status_code == 204:
+                break
+            if r.status_code == 200:
+                claimed.append(int(r.json()["trial"]["id"]))
+            elif r.status_code == 503:
+                lock_errors += 1
+            else:
+                other_errors += 1
+                if other_errors > 50:
+                    break
+    out.put((claimed, lock_errors, other_errors))
+
+
+def bench_claims(url: str, n_trials: int, workers: int) -> dict[str, Any]:
+    with httpx.Client(base_url=url, timeout=30) as http:
+        mid = http.post("/models", json=graph_model("claims", 10)).json()["id"]
+        for i in range(n_trials):
+            body = {
+                "model_id": mid,
+                "start": "a0",
+                "goal": "a9",
+                "structure": "funnel-slide-funnel",
+                "seed": i,
+            }
+            r = http.post("/trials", json=body)
+            r.raise_for_status()
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    procs = [ctx.Process(target=_claimer, args=(url, f"w{k}", out)) for k in range(workers)]
+    t0 = time.monotonic()
+    for p in procs:
+        p.start()
+    results = [out.get(timeout=600) for _ in procs]
+    elapsed = time.monotonic() - t0
+    for p in procs:
+        p.join(timeout=30)
+    ids = [i for claimed, _, _ in results for i in claimed]
+    return {
+        "claims_per_s": round(len(ids) / elapsed, 1),
+        "claimed": len(ids),
+        "queued": n_trials,
+        "duplicate_claims": len(ids) - len(set(ids)),
+        "lock_errors": int(sum(le for _, le, _ in results)),
+        "other_errors": int(sum(oe for _, _, oe in results)),
+        "claim_workers": workers,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--clients", type=int, default=8)
+    p.add_argument("--trials", type=int, default=1000)
+    p.add_argument("--workers", type=int, default=8)
+    args = p.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="atg-bench-") as tmp:
+        db_url = f"sqlite:///{Path(tmp) / 'atg.db'}"
+        proc, url = start_server(db_url, Path(tmp) / "server.log")
+        try:
+            r = httpx.post(f"{url}/models", json=graph_model("bench", N_ASPECTS), timeout=30)
+            r.raise_for_status()
+            plan = bench_plan(url, int(r.json()["id"]), args.seconds, args.clients)
+            print(json.dumps(plan), flush=True)
+            claims = bench_claims(url, args.trials, args.workers)
+            print(json.dumps(claims), flush=True)
+        finally:
+            proc.terminate()
+            proc.wait(timeout=10)
+    print(json.dumps({**plan, **claims}), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
