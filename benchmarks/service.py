@@ -11,7 +11,6 @@ JSON line per part and a combined JSON line last.
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
 import multiprocessing as mp
 import os
@@ -20,6 +19,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -102,38 +102,36 @@ def graph_model(name: str, n: int, seed: int = 0) -> dict[str, Any]:
 
 
 def bench_plan(url: str, model_id: int, seconds: float, clients: int) -> dict[str, Any]:
-    """`clients` concurrent asyncio tasks sharing one connection pool (one client process)."""
-    latencies: list[float] = []
-    errors = 0
+    """`clients` threads, each with its own keep-alive httpx.Client, for `seconds`."""
+    latencies: list[list[float]] = [[] for _ in range(clients)]
+    errors = [0] * clients
+    stop = time.monotonic() + seconds
 
-    async def run(k: int, http: httpx.AsyncClient, stop: float) -> None:
-        nonlocal errors
+    def run(k: int) -> None:
         rng = random.Random(k)
-        while time.monotonic() < stop:
-            goal = f"a{rng.randrange(1, N_ASPECTS)}"
-            body = {"goal": goal, "structure": "funnel-slide-funnel", "start": "a0"}
-            t0 = time.perf_counter()
-            r = await http.post(f"/models/{model_id}/plan", json=body)
-            latencies.append(time.perf_counter() - t0)
-            if r.status_code != 200:
-                errors += 1
+        with httpx.Client(base_url=url, timeout=10) as http:
+            while time.monotonic() < stop:
+                goal = f"a{rng.randrange(1, N_ASPECTS)}"
+                body = {"goal": goal, "structure": "funnel-slide-funnel", "start": "a0"}
+                t0 = time.perf_counter()
+                r = http.post(f"/models/{model_id}/plan", json=body)
+                latencies[k].append(time.perf_counter() - t0)
+                if r.status_code != 200:
+                    errors[k] += 1
 
-    async def run_all() -> float:
-        limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
-        async with httpx.AsyncClient(base_url=url, timeout=10, limits=limits) as http:
-            await http.get("/healthz")
-            t0 = time.monotonic()
-            stop = t0 + seconds
-            await asyncio.gather(*(run(k, http, stop) for k in range(clients)))
-            return time.monotonic() - t0
-
-    elapsed = asyncio.run(run_all())
-    lat = np.array(latencies) * 1000
+    t0 = time.monotonic()
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(clients)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    elapsed = time.monotonic() - t0
+    lat = np.array([x for ls in latencies for x in ls]) * 1000
     return {
         "plan_rps": round(len(lat) / elapsed, 1),
         "p50_ms": round(float(np.percentile(lat, 50)), 2),
         "p99_ms": round(float(np.percentile(lat, 99)), 2),
-        "errors": int(errors),
+        "errors": int(sum(errors)),
         "plan_requests": len(lat),
         "plan_clients": clients,
     }

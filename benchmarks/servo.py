@@ -152,9 +152,15 @@ def sweep(
     }
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
     import cv2
     import mujoco
+
+    parser = argparse.ArgumentParser(description="servo benchmark (see the module docstring)")
+    parser.add_argument("--speed-only", action="store_true", help="only the iteration timings")
+    args = parser.parse_args(argv)
 
     # "one process on one core": pin before the renderer (llvmpipe) and OpenCV start threads
     if hasattr(os, "sched_setaffinity"):
@@ -174,6 +180,9 @@ def main() -> None:
                                           "features_ms", "control_ms", "paper_iterations_per_s",
                                           "paper_control_ms", "load_average_1min")}),
           flush=True)  # fmt: skip
+    if args.speed_only:
+        scene.close()
+        return
     eps_beside = calibrate(scene, target, ik, READY_Q)
     offsets = start_offsets_m(np.random.default_rng(SEED), CASES, START_RADIUS_M)
     runs = {

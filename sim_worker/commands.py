@@ -78,6 +78,7 @@ def _run(args: argparse.Namespace) -> int:
         max_trials=args.max_trials,
         exit_when_idle=args.exit_when_idle,
         output_dir=args.out,
+        connect_s=args.connect_s,
     )
     run_workers(config, args.workers)
     return 0
@@ -100,6 +101,12 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-trials", type=int, default=None, help="stop after this many trials")
     p.add_argument("--exit-when-idle", action="store_true", help="stop when no trial is queued")
     p.add_argument("--out", default="atg-output", help="output directory (default: atg-output)")
+    p.add_argument(
+        "--connect-s",
+        type=float,
+        default=30.0,
+        help="how long to wait for the service at start, s (default: 30)",
+    )
     p.set_defaults(command=_run)
 
 

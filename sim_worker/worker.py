@@ -39,6 +39,7 @@ class WorkerConfig:
     max_trials: int | None = None  # stop after this many trials (None: forever)
     exit_when_idle: bool = False  # stop when nothing is queued
     output_dir: str = "atg-output"
+    connect_s: float = 30.0  # how long to wait for the service at start before giving up
 
 
 def default_worker_id() -> str:
@@ -51,6 +52,10 @@ def run_worker(config: WorkerConfig, log: Log = _stderr) -> int:
     from sim_worker.trial import TrialExecutor
 
     worker_id = config.worker_id or default_worker_id()
+    # A service that never answered is a wrong URL: fail within connect_s. Once connected, the
+    # worker outlives outages (the claim loop below backs off and retries).
+    with ServiceClient(config.service_url, token=config.token, retry_s=config.connect_s) as probe:
+        probe.health()
     client = ServiceClient(config.service_url, token=config.token, retry_s=30.0)
     executor = TrialExecutor(client, output_dir=config.output_dir, log=log)
     finished = 0

@@ -1,0 +1,150 @@
+"""The experiments' figures rendered from a stored summary, as PNG bytes (matplotlib, Agg).
+
+- `heatmap` (Figures 7-9): iterations to convergence per grid cell by colour; cells that did not
+  converge within the cap are yellow and crossed; the estimated radius is drawn as a circle.
+- `surface` (the funnel of Figures 7-9, right): the same iterations as a 3-D surface.
+- `scatter` (Figure 10): the slide noise of every case, coloured by the final X-Y error of the
+  slide-funnel-slide-funnel trial; failed cases marked.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+DPI = 110
+
+
+def _png(fig: Figure) -> bytes:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=DPI, bbox_inches="tight")
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def _grid(summary: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(axis_cm (n,), iterations (n, n) with NaN, converged (n, n) bool)."""
+    axis_cm = np.asarray(summary["axis_m"], float) * 100.0
+    iterations = np.array(
+        [[np.nan if v is None else float(v) for v in row] for row in summary["iterations"]]
+    )
+    converged = np.asarray(summary["converged"], dtype=bool)
+    return axis_cm, iterations, converged
+
+
+def _title(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> str:
+    params = experiment.get("params", {})
+    noise = {"relative": "hand-object pose", "object": "object position"}.get(
+        str(params.get("noise")), str(params.get("noise"))
+    )
+    radius = summary["radius_m"] * 100.0
+    bound = ">= " if summary.get("radius_saturated") else ""
+    return (
+        f"{params.get('aspect')}: noise in the {noise} ({experiment.get('servo_mode')})\n"
+        f"region of attraction radius {bound}{radius:.2f} cm"
+    )
+
+
+def _edges(axis_cm: np.ndarray) -> np.ndarray:
+    if len(axis_cm) == 1:
+        return np.array([-0.5, 0.5]) + axis_cm[0]
+    h = axis_cm[1] - axis_cm[0]
+    return np.concatenate([axis_cm - h / 2.0, [axis_cm[-1] + h / 2.0]])
+
+
+def heatmap(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> bytes:
+    axis_cm, iterations, converged = _grid(summary)
+    fig, ax = plt.subplots(figsize=(5.6, 4.8))
+    shown = np.where(converged, iterations, np.nan)
+    edges = _edges(axis_cm)
+    cmap = plt.get_cmap("viridis").copy()
+    mesh = ax.pcolormesh(edges, edges, shown, cmap=cmap, shading="flat")
+    failed = ~converged
+    ax.pcolormesh(
+        edges,
+        edges,
+        np.where(failed, 1.0, np.nan),
+        cmap=matplotlib.colors.ListedColormap(["#f5d90a"]),
+        shading="flat",
+    )
+    fy, fx = np.nonzero(failed)
+    ax.scatter(axis_cm[fx], axis_cm[fy], marker="x", c="k", s=14, linewidths=0.8)
+    ax.add_patch(Circle((0.0, 0.0), summary["radius_m"] * 100.0, fill=False, ec="r", lw=1.5))
+    ax.set_aspect("equal")
+    ax.set_xlabel("X offset, cm")
+    ax.set_ylabel("Y offset, cm")
+    ax.set_title(_title(summary, experiment), fontsize=9)
+    fig.colorbar(mesh, ax=ax, label="iterations to converge (yellow x: did not converge)")
+    return _png(fig)
+
+
+def surface(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> bytes:
+    axis_cm, iterations, converged = _grid(summary)
+    cap = float(experiment.get("params", {}).get("max_iterations", np.nanmax(iterations)))
+    z = np.where(converged, iterations, cap)
+    z = np.where(np.isnan(z), cap, z)
+    gx, gy = np.meshgrid(axis_cm, axis_cm)
+    fig = plt.figure(figsize=(6.0, 4.8))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot_surface(gx, gy, z, cmap="viridis", linewidth=0, antialiased=True)
+    ax.set_xlabel("X offset, cm")
+    ax.set_ylabel("Y offset, cm")
+    ax.set_zlabel("iterations")
+    ax.set_title(_title(summary, experiment), fontsize=9)
+    return _png(fig)
+
+
+def scatter(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> bytes:
+    cases = summary.get("cases_detail", [])
+    fig, axes = plt.subplots(1, 2, figsize=(10.0, 4.6))
+    fsf = [c for c in cases if c["structure"] == "funnel-slide-funnel"]
+    failed = {f["case"] for f in summary.get("failed_cases", [])}
+    errors = [np.nan if c["final_error_xy_cm"] is None else c["final_error_xy_cm"] for c in fsf]
+    vmax = max([e for e in errors if not np.isnan(e)] + [1e-6])
+    mappable = None
+    for ax, key, label in (
+        (axes[0], "slide1_xy_m", "slide 1 noise (to hand-beside-tool)"),
+        (axes[1], "slide2_xy_m", "slide 2 noise (to pregrasp)"),
+    ):
+        xy = np.array([c[key] for c in fsf], float).reshape(-1, 2) * 100.0
+        ok = np.array([c["case"] not in failed for c in fsf], dtype=bool)
+        err = np.asarray(errors, float)
+        mappable = ax.scatter(
+            xy[ok, 0], xy[ok, 1], c=err[ok], cmap="viridis", vmin=0.0, vmax=vmax, s=40
+        )
+        ax.scatter(
+            xy[~ok, 0], xy[~ok, 1], marker="x", c="r", s=70, linewidths=2, label="did not converge"
+        )
+        ax.axhline(0.0, c="0.8", lw=0.5)
+        ax.axvline(0.0, c="0.8", lw=0.5)
+        ax.set_aspect("equal")
+        ax.set_xlabel("X noise, cm")
+        ax.set_ylabel("Y noise, cm")
+        ax.set_title(label, fontsize=9)
+        if (~ok).any():
+            ax.legend(loc="upper right", fontsize=8)
+    if mappable is not None:
+        fig.colorbar(mappable, ax=list(axes), label="final X-Y error (funnel-slide-funnel), cm")
+    rates = ", ".join(f"{a} {100 * r:.1f}%" for a, r in summary["convergence_rate"].items() if r)
+    fig.suptitle(
+        f"Figure 10: {len(fsf)} cases ({experiment.get('servo_mode')}); converged: {rates}",
+        fontsize=10,
+    )
+    return _png(fig)
+
+
+Renderer = Callable[[Mapping[str, Any], Mapping[str, Any]], bytes]
+PLOTS: dict[str, dict[str, Renderer]] = {
+    "roa": {"heatmap": heatmap, "surface": surface},
+    "convergence": {"scatter": scatter},
+}

@@ -1,0 +1,263 @@
+"""Summaries of finished experiments: pure functions over case outcomes (no I/O, no database).
+
+Region of attraction (the paper's definition, section 5: "the set of noise positions that
+corresponds to a non yellow tile connected to the origin"), made a number:
+
+- cell (i, j) has centre c_ij = (axis[j], axis[i]) m and spacing h (service.experiment_cases);
+- the origin cell o is the cell whose centre is nearest (0, 0) (first in row-major order on ties);
+- R is the 4-connected component of converged cells that contains o (empty if o did not
+  converge); every other cell (not converged, or converged but not connected) blocks;
+- radius = max(0, min over blocking cells b of |c_b| - h / 2): the distance from the origin to
+  the nearest blocking cell's centre, less half a cell (a tile is the square of side h around its
+  centre, so the disc stops at the edge of the nearest blocking tile along the axes); radius 0
+  when o did not converge;
+- when nothing blocks, the region reaches past the grid: radius = max|axis| + h / 2, the
+  half-width of the sampled square, and `saturated` is true (a lower bound only).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+from scipy import ndimage
+
+# Table 1 and the convergence rates of the paper (section 5).
+PAPER_TABLE1_CM = {
+    "slide-slide": {"complete": 2.24, "converged": 2.06},
+    "funnel-slide-funnel": {"complete": 0.99, "converged": 0.75},
+}
+PAPER_CONVERGENCE = {"hand-beside-tool": 1.0, "pregrasp": 0.875}
+PAPER_REDUCTION_PCT = 55.8
+PAPER_ROA_RADIUS_M = {"hand-beside-tool": 0.015, "pregrasp": 0.005}
+# The targets of this project in our scene (issue 6).
+TARGETS = {
+    "convergence_pregrasp_min": 0.95,
+    "convergence_beside_min": 1.0,
+    "fsf_complete_error_max_cm": 0.5,
+    "reduction_min_pct": 70.0,
+}
+
+
+class RadiusEstimate(NamedTuple):
+    radius_m: float
+    saturated: bool  # nothing blocks inside the grid: radius is a lower bound
+    region: np.ndarray  # (n, n) bool: the converged cells connected to the origin cell
+
+
+class RoaOutcome(NamedTuple):
+    """One finished region-of-attraction case (grid cell row i = y, column j = x)."""
+
+    row: int
+    col: int
+    dead: bool
+    converged: bool
+    iterations: int | None
+    final_error_xy_cm: float | None
+
+
+class ConvergenceOutcome(NamedTuple):
+    """One finished convergence case: which funnel aspects it converged into, its final error."""
+
+    case: int
+    structure: str
+    slide1_xy_m: tuple[float, float]
+    slide2_xy_m: tuple[float, float]
+    dead: bool
+    converged: Mapping[str, bool]  # aspect -> the last funnel into it converged
+    final_error_xy_cm: float | None
+
+
+def origin_cell(axis_m: np.ndarray) -> tuple[int, int]:
+    """(row, col) of the cell whose centre is nearest the origin; axis_m (n,) m."""
+    k = int(np.argmin(np.abs(axis_m)))
+    return k, k
+
+
+def connected_to_origin(converged: np.ndarray, axis_m: np.ndarray) -> np.ndarray:
+    """(n, n) bool: the 4-connected converged cells reachable from the origin cell."""
+    o = origin_cell(axis_m)
+    if not converged[o]:
+        return np.zeros_like(converged, dtype=bool)
+    labels, _count = ndimage.label(converged, structure=ndimage.generate_binary_structure(2, 1))
+    return np.asarray(labels == labels[o])
+
+
+def roa_radius(converged: np.ndarray, axis_m: np.ndarray, spacing_m: float) -> RadiusEstimate:
+    """The region-of-attraction radius (module docstring). converged (n, n) bool, rows = y."""
+    converged = np.asarray(converged, dtype=bool)
+    n = len(axis_m)
+    if converged.shape != (n, n):
+        raise ValueError(f"converged has shape {converged.shape}; expected ({n}, {n})")
+    region = connected_to_origin(converged, axis_m)
+    if not region.any():
+        return RadiusEstimate(0.0, False, region)
+    gy, gx = np.meshgrid(axis_m, axis_m, indexing="ij")
+    distance_m = np.hypot(gx, gy)
+    blocking = ~region
+    if not blocking.any():
+        return RadiusEstimate(float(np.max(np.abs(axis_m)) + spacing_m / 2.0), True, region)
+    nearest_m = float(distance_m[blocking].min())
+    return RadiusEstimate(max(0.0, nearest_m - spacing_m / 2.0), False, region)
+
+
+def _nan_to_none(a: np.ndarray) -> list[list[float | None]]:
+    return [[None if np.isnan(v) else float(v) for v in row] for row in a]
+
+
+def roa_summary(
+    outcomes: Sequence[RoaOutcome], grid_size: int, axis_m: np.ndarray, spacing_m: float
+) -> dict[str, Any]:
+    """Iterations per cell, the converged mask and the radius. Missing or dead cells count as
+    not converged (they block the region)."""
+    iterations = np.full((grid_size, grid_size), np.nan)
+    converged = np.zeros((grid_size, grid_size), dtype=bool)
+    errors = np.full((grid_size, grid_size), np.nan)
+    dead = 0
+    for o in outcomes:
+        dead += int(o.dead)
+        converged[o.row, o.col] = o.converged and not o.dead
+        if o.iterations is not None:
+            iterations[o.row, o.col] = o.iterations
+        if o.final_error_xy_cm is not None:
+            errors[o.row, o.col] = o.final_error_xy_cm
+    estimate = roa_radius(converged, axis_m, spacing_m)
+    conv_iters = iterations[converged & ~np.isnan(iterations)]
+    return {
+        "grid_size": grid_size,
+        "axis_m": [float(v) for v in axis_m],
+        "cell_spacing_m": spacing_m,
+        "iterations": _nan_to_none(iterations),
+        "converged": converged.astype(int).tolist(),
+        "connected": estimate.region.astype(int).tolist(),
+        "final_error_xy_cm": _nan_to_none(errors),
+        "converged_cases": int(converged.sum()),
+        "connected_cases": int(estimate.region.sum()),
+        "cases": int(len(outcomes)),
+        "dead_cases": dead,
+        "mean_iterations_converged": float(conv_iters.mean()) if conv_iters.size else None,
+        "radius_m": estimate.radius_m,
+        "radius_saturated": estimate.saturated,
+    }
+
+
+def _mean(values: Sequence[float]) -> float | None:
+    return float(np.mean(values)) if len(values) else None
+
+
+def _reduction_pct(baseline: float | None, ours: float | None) -> float | None:
+    if baseline is None or ours is None or baseline <= 0.0:
+        return None
+    return 100.0 * (1.0 - ours / baseline)
+
+
+def convergence_summary(
+    outcomes: Sequence[ConvergenceOutcome], funnel_aspects: Sequence[str]
+) -> dict[str, Any]:
+    """Convergence rates of funnel-slide-funnel into each funnel aspect, and Table 1.
+
+    The converged test set is the cases whose funnel-slide-funnel trial converged into every
+    funnel aspect; both structures are averaged over those same cases (as in the paper's
+    Table 1). Errors are the final hand X-Y errors, cm; dead trials count as not converged and
+    have no error.
+    """
+    fsf = [o for o in outcomes if o.structure == "funnel-slide-funnel"]
+    rates = {
+        a: (sum(bool(o.converged.get(a)) and not o.dead for o in fsf) / len(fsf) if fsf else None)
+        for a in funnel_aspects
+    }
+    converged_cases = {
+        o.case
+        for o in fsf
+        if not o.dead and all(bool(o.converged.get(a)) for a in funnel_aspects)
+    }
+    table: dict[str, dict[str, Any]] = {}
+    for structure in sorted({o.structure for o in outcomes}):
+        rows = [o for o in outcomes if o.structure == structure and o.final_error_xy_cm is not None]
+        complete = [o.final_error_xy_cm for o in rows if o.final_error_xy_cm is not None]
+        conv = [
+            o.final_error_xy_cm
+            for o in rows
+            if o.case in converged_cases and o.final_error_xy_cm is not None
+        ]
+        table[structure] = {
+            "complete_cm": _mean(complete),
+            "converged_cm": _mean(conv),
+            "complete_cases": len(complete),
+            "converged_cases": len(conv),
+            "paper_complete_cm": PAPER_TABLE1_CM.get(structure, {}).get("complete"),
+            "paper_converged_cm": PAPER_TABLE1_CM.get(structure, {}).get("converged"),
+        }
+    ss = table.get("slide-slide", {})
+    ours = table.get("funnel-slide-funnel", {})
+    reduction = _reduction_pct(ss.get("complete_cm"), ours.get("complete_cm"))
+    reduction_conv = _reduction_pct(ss.get("converged_cm"), ours.get("converged_cm"))
+    return {
+        "cases": len({o.case for o in outcomes}),
+        "trials": len(outcomes),
+        "dead_trials": sum(o.dead for o in outcomes),
+        "convergence_rate": rates,
+        "paper_convergence_rate": {a: PAPER_CONVERGENCE.get(a) for a in funnel_aspects},
+        "converged_case_indices": sorted(converged_cases),
+        "table1": table,
+        "reduction_pct": reduction,
+        "reduction_converged_pct": reduction_conv,
+        "paper_reduction_pct": PAPER_REDUCTION_PCT,
+        "failed_cases": [
+            {
+                "case": o.case,
+                "slide1_xy_m": list(o.slide1_xy_m),
+                "slide2_xy_m": list(o.slide2_xy_m),
+                "converged": dict(o.converged),
+            }
+            for o in fsf
+            if o.case not in converged_cases
+        ],
+    }
+
+
+def _cm(v: float | None) -> str:
+    return "-" if v is None else f"{v:.2f} cm"
+
+
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{100.0 * v:.1f}%"
+
+
+def table1_markdown(summary: Mapping[str, Any]) -> str:
+    """Table 1 with the paper's numbers beside ours, and the convergence rates, as markdown."""
+    names = {
+        "slide-slide": '"slide-slide"',
+        "funnel-slide-funnel": '"slide-funnel-slide-funnel"',
+    }
+    lines = [
+        "| structure | complete test set: ours (paper) | converged test set: ours (paper) |",
+        "|---|---|---|",
+    ]
+    for structure in ("slide-slide", "funnel-slide-funnel"):
+        row = summary["table1"].get(structure)
+        if row is None:
+            continue
+        lines.append(
+            f"| {names[structure]} | {_cm(row['complete_cm'])} ({_cm(row['paper_complete_cm'])}, "
+            f"n={row['complete_cases']}) | {_cm(row['converged_cm'])} "
+            f"({_cm(row['paper_converged_cm'])}, n={row['converged_cases']}) |"
+        )
+    red = summary.get("reduction_pct")
+    red_c = summary.get("reduction_converged_pct")
+    lines.append("")
+    lines.append(
+        "Error reduction of slide-funnel-slide-funnel against slide-slide: "
+        + ("-" if red is None else f"{red:.1f}%")
+        + f" on the complete set (paper {summary['paper_reduction_pct']}%), "
+        + ("-" if red_c is None else f"{red_c:.1f}%")
+        + " on the converged set."
+    )
+    lines.append("")
+    for aspect, rate in summary["convergence_rate"].items():
+        paper = summary["paper_convergence_rate"].get(aspect)
+        lines.append(
+            f"- converged to {aspect}: {_pct(rate)} of {summary['cases']} cases (paper {_pct(paper)})"
+        )
+    return "\n".join(lines) + "\n"

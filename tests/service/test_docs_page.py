@@ -1,0 +1,66 @@
+"""/docs works offline: headless Chromium renders Swagger UI from the service's own assets."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from tests.conftest import ROOT, LiveServer
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--virtual-time-budget=5000",
+]
+
+pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="no chromium binary on PATH")
+
+
+def _chromium(args: list[str], profile: Path) -> subprocess.CompletedProcess[str]:
+    assert CHROMIUM is not None
+    return subprocess.run(
+        [CHROMIUM, *FLAGS, f"--user-data-dir={profile}", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+
+
+def test_the_docs_page_renders_offline(live_server: LiveServer, tmp_path: Path) -> None:
+    html = live_server.url + "/docs"
+    page = _chromium(["--dump-dom", html], tmp_path / "profile-dom")
+    assert page.returncode == 0, page.stderr[-2000:]
+    # Swagger UI builds the operation list in JS: these only exist if its bundle ran.
+    assert "opblock" in page.stdout
+    assert "/models/{model_id}/plan" in page.stdout
+    assert "cdn.jsdelivr.net" not in page.stdout
+    shot = tmp_path / "docs.png"
+    done = _chromium(
+        ["--window-size=1280,2000", f"--screenshot={shot}", html], tmp_path / "profile-shot"
+    )
+    assert done.returncode == 0 and shot.exists(), done.stderr[-2000:]
+    pixels = np.asarray(Image.open(shot).convert("L"), dtype=float)
+    assert pixels.std() > 10, "the screenshot is blank"
+    assert (pixels < 128).mean() > 0.005, "no text on the page"
+    target = ROOT / "docs" / "images" / "docs-page.png"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(shot, target)
+
+
+def test_redoc_is_served_from_local_assets(live_server: LiveServer) -> None:
+    import httpx
+
+    page = httpx.get(live_server.url + "/redoc").text
+    assert "redoc" in page.lower() and "cdn.jsdelivr.net" not in page

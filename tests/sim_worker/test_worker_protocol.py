@@ -1,0 +1,119 @@
+"""The worker's side of the lease protocol against a real `atg-service serve` process."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+
+from sim_worker.client import ServiceClient
+from sim_worker.errors import LeaseLost, ServiceRejected, ServiceUnavailable
+from sim_worker.lease import Lease
+from tests.conftest import LiveServer, free_port, start_server, stop_server
+
+WORKER = str(Path(sys.executable).with_name("atg-worker"))
+TOKEN = "a-long-test-token-0123456789"
+MODEL = {
+    "name": "two",
+    "aspects": [
+        {"name": "a", "epsilon_radius_m": 0.002, "roa_radius_m": 0.0, "appearance": "A"},
+        {"name": "b", "epsilon_radius_m": 0.002, "roa_radius_m": 0.02, "appearance": "B"},
+    ],
+    "actions": [{"name": "go", "kind": "slide", "controller": "relative_to_hand"}],
+    "edges": [{"source": "a", "target": "b", "action": "go", "error_bound_m": 0.01}],
+}
+
+
+@pytest.fixture
+def secured(tmp_path: Path, db_url: str) -> Iterator[LiveServer]:
+    server = start_server(db_url, tmp_path / "server.log", env={"ATG_API_TOKEN": TOKEN})
+    yield server
+    stop_server(server)
+
+
+def _queue_trial(client: ServiceClient) -> int:
+    model = client.create_model(MODEL)
+    trial = client.create_trial(
+        {"model_id": model["id"], "start": "a", "goal": "b", "structure": "slide-slide"}
+    )
+    return int(trial["id"])
+
+
+def test_an_unreachable_service_is_reported_after_the_retry_window() -> None:
+    port = free_port()  # nothing listens there
+    started = time.monotonic()
+    with (
+        ServiceClient(f"http://127.0.0.1:{port}", retry_s=0.5) as client,
+        pytest.raises(ServiceUnavailable, match="not reachable"),
+    ):
+        client.health()
+    assert time.monotonic() - started < 3.0
+
+
+def test_a_missing_or_wrong_token_says_what_to_do(secured: LiveServer) -> None:
+    with ServiceClient(secured.url) as anonymous, pytest.raises(ServiceRejected) as no_token:
+        anonymous.create_model(MODEL)
+    assert no_token.value.status == 401 and "--token" in str(no_token.value)
+    with ServiceClient(secured.url, token="wrong") as wrong, pytest.raises(ServiceRejected) as bad:
+        wrong.create_model(MODEL)
+    assert bad.value.status == 403 and "refused" in str(bad.value)
+
+
+def test_the_worker_cli_refuses_a_wrong_token_in_one_line(secured: LiveServer) -> None:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ATG_")}
+    done = subprocess.run(
+        [WORKER, "run", "--service", secured.url, "--token", "wrong", "--connect-s", "2"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "403" in lines[0], done.stderr
+
+
+def test_a_lease_taken_over_by_another_worker_is_noticed_and_its_result_refused(
+    secured: LiveServer,
+) -> None:
+    with (
+        ServiceClient(secured.url, token=TOKEN) as first,
+        ServiceClient(secured.url, token=TOKEN) as second,
+    ):
+        trial_id = _queue_trial(first)
+        mine = first.claim("first", lease_s=0.3)
+        assert mine is not None and int(mine["trial"]["id"]) == trial_id
+        time.sleep(0.6)  # the lease expires on the server's clock
+        theirs = second.claim("second", lease_s=30)
+        assert theirs is not None and int(theirs["trial"]["id"]) == trial_id
+
+        with Lease(first, trial_id, str(mine["lease_token"]), lease_s=0.3) as lease:
+            assert lease.lost.wait(timeout=5.0)
+        assert "lease lost" in lease.lost_reason
+
+        result = {"outcome": "failed", "reason": "late", "steps": [], "edge_outcomes": []}
+        with pytest.raises(LeaseLost):
+            first.post_result(trial_id, str(mine["lease_token"]), result)
+        accepted = {**result, "reason": "on time"}
+        second.post_result(trial_id, str(theirs["lease_token"]), accepted)
+        second.post_result(trial_id, str(theirs["lease_token"]), accepted)  # a repeat: no-op
+        done = httpx.get(f"{secured.url}/trials/{trial_id}").json()
+        assert done["status"] == "done" and done["result"]["reason"] == "on time"
+
+
+def test_heartbeats_keep_a_short_lease_alive(secured: LiveServer) -> None:
+    with ServiceClient(secured.url, token=TOKEN) as client:
+        trial_id = _queue_trial(client)
+        claimed = client.claim("w", lease_s=0.6)
+        assert claimed is not None
+        with Lease(client, trial_id, str(claimed["lease_token"]), lease_s=0.6) as lease:
+            time.sleep(2.0)  # three lease lengths
+            assert not lease.lost.is_set()
+            assert client.claim("thief", lease_s=10) is None
