@@ -19,6 +19,10 @@ services:
       ATG_DATABASE_URL: ${ATG_DATABASE_URL:-sqlite:////data/atg.db}
     volumes:
       - atg-data:/data
+    depends_on:
+      postgres:  # only with --profile postgres: wait for it to accept connections
+        condition: service_healthy
+        required: false
     ports:
       - "${ATG_BIND:-127.0.0.1}:${ATG_PORT:-8000}:8000"
     healthcheck:

@@ -1,11 +1,12 @@
 """Service benchmark: plan throughput and the claim path, against a real uvicorn on loopback.
 
-    python -m benchmarks.service [--seconds 10] [--clients 8] [--trials 1000] [--workers 8]
+    python -m benchmarks.service [--seconds 10] [--clients 4] [--trials 1000] [--workers 8]
 
 One `atg-service serve` process over a temporary SQLite file. Part 1: a 100-aspect model is
-created through the API and N threads POST /models/{id}/plan for --seconds. Part 2: --trials
-trials are queued and --workers processes claim them over HTTP until nothing is left. Prints one
-JSON line per part and a combined JSON line last.
+created through the API and --clients client processes POST /models/{id}/plan for --seconds.
+Part 2: --trials trials are queued and --workers processes claim them over HTTP until nothing is
+left (timed from a common start, after the processes have started). Prints one JSON line per
+part and a combined JSON line last.
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ import socket
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -101,47 +101,62 @@ def graph_model(name: str, n: int, seed: int = 0) -> dict[str, Any]:
     }
 
 
+def _planner_client(
+    url: str, model_id: int, k: int, start_at: float, stop_at: float, out: Any
+) -> None:
+    """One client process: sequential keep-alive requests between start_at and stop_at."""
+    rng = random.Random(k)
+    latencies: list[float] = []
+    errors = 0
+    with httpx.Client(base_url=url, timeout=10) as http:
+        http.get("/healthz")
+        while time.time() < start_at:
+            time.sleep(0.001)
+        while time.time() < stop_at:
+            goal = f"a{rng.randrange(1, N_ASPECTS)}"
+            body = {"goal": goal, "structure": "funnel-slide-funnel", "start": "a0"}
+            t0 = time.perf_counter()
+            r = http.post(f"/models/{model_id}/plan", json=body)
+            latencies.append(time.perf_counter() - t0)
+            if r.status_code != 200:
+                errors += 1
+    out.put((latencies, errors))
+
+
 def bench_plan(url: str, model_id: int, seconds: float, clients: int) -> dict[str, Any]:
-    """`clients` threads, each with its own keep-alive httpx.Client, for `seconds`."""
-    latencies: list[list[float]] = [[] for _ in range(clients)]
-    errors = [0] * clients
-    stop = time.monotonic() + seconds
-
-    def run(k: int) -> None:
-        rng = random.Random(k)
-        with httpx.Client(base_url=url, timeout=10) as http:
-            while time.monotonic() < stop:
-                goal = f"a{rng.randrange(1, N_ASPECTS)}"
-                body = {"goal": goal, "structure": "funnel-slide-funnel", "start": "a0"}
-                t0 = time.perf_counter()
-                r = http.post(f"/models/{model_id}/plan", json=body)
-                latencies[k].append(time.perf_counter() - t0)
-                if r.status_code != 200:
-                    errors[k] += 1
-
-    t0 = time.monotonic()
-    threads = [threading.Thread(target=run, args=(k,)) for k in range(clients)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    elapsed = time.monotonic() - t0
-    lat = np.array([x for ls in latencies for x in ls]) * 1000
+    """`clients` client processes (no GIL shared between clients), each with one connection."""
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    start_at = time.time() + 3.0  # after every process has imported and connected
+    stop_at = start_at + seconds
+    procs = [
+        ctx.Process(target=_planner_client, args=(url, model_id, k, start_at, stop_at, out))
+        for k in range(clients)
+    ]
+    for p in procs:
+        p.start()
+    results = [out.get(timeout=seconds + 120) for _ in procs]
+    for p in procs:
+        p.join(timeout=30)
+    lat = np.array([x for ls, _ in results for x in ls]) * 1000
     return {
-        "plan_rps": round(len(lat) / elapsed, 1),
+        "plan_rps": round(len(lat) / seconds, 1),
         "p50_ms": round(float(np.percentile(lat, 50)), 2),
         "p99_ms": round(float(np.percentile(lat, 99)), 2),
-        "errors": int(sum(errors)),
+        "errors": int(sum(e for _, e in results)),
         "plan_requests": len(lat),
         "plan_clients": clients,
     }
 
 
-def _claimer(url: str, worker: str, out: Any) -> None:
+def _claimer(url: str, worker: str, start_at: float, out: Any) -> None:
     claimed: list[int] = []
     lock_errors = 0
     other_errors = 0
     with httpx.Client(base_url=url, timeout=30) as http:
+        http.get("/healthz")
+        while time.time() < start_at:
+            time.sleep(0.001)
         while True:
             r = http.post("/workers/claim", json={"worker_id": worker, "lease_s": 600})
             if r.status_code == 204:
@@ -154,7 +169,7 @@ def _claimer(url: str, worker: str, out: Any) -> None:
                 other_errors += 1
                 if other_errors > 50:
                     break
-    out.put((claimed, lock_errors, other_errors))
+    out.put((claimed, lock_errors, other_errors, time.time()))
 
 
 def bench_claims(url: str, n_trials: int, workers: int) -> dict[str, Any]:
@@ -172,22 +187,24 @@ def bench_claims(url: str, n_trials: int, workers: int) -> dict[str, Any]:
             r.raise_for_status()
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
-    procs = [ctx.Process(target=_claimer, args=(url, f"w{k}", out)) for k in range(workers)]
-    t0 = time.monotonic()
+    start_at = time.time() + 3.0
+    procs = [
+        ctx.Process(target=_claimer, args=(url, f"w{k}", start_at, out)) for k in range(workers)
+    ]
     for p in procs:
         p.start()
     results = [out.get(timeout=600) for _ in procs]
-    elapsed = time.monotonic() - t0
+    elapsed = max(r[3] for r in results) - start_at
     for p in procs:
         p.join(timeout=30)
-    ids = [i for claimed, _, _ in results for i in claimed]
+    ids = [i for claimed, _, _, _ in results for i in claimed]
     return {
         "claims_per_s": round(len(ids) / elapsed, 1),
         "claimed": len(ids),
         "queued": n_trials,
         "duplicate_claims": len(ids) - len(set(ids)),
-        "lock_errors": int(sum(le for _, le, _ in results)),
-        "other_errors": int(sum(oe for _, _, oe in results)),
+        "lock_errors": int(sum(r[1] for r in results)),
+        "other_errors": int(sum(r[2] for r in results)),
         "claim_workers": workers,
     }
 
@@ -195,7 +212,7 @@ def bench_claims(url: str, n_trials: int, workers: int) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--seconds", type=float, default=10.0)
-    p.add_argument("--clients", type=int, default=8)
+    p.add_argument("--clients", type=int, default=4)
     p.add_argument("--trials", type=int, default=1000)
     p.add_argument("--workers", type=int, default=8)
     args = p.parse_args(argv)

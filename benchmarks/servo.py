@@ -16,7 +16,8 @@ same 16. Ground truth (`hand_relative_to_tool_m`) is read only to report the fin
   (perturb each joint, re-observe, restore; the probes are not counted as iterations).
 - paper: the paper's controller (random seeded J_v on the first run, memorised across runs,
   Broyden mu = 0.1, dtau = -c J# phi); the cap is `PAPER_CAP` iterations, not the paper's 1000,
-  to keep the benchmark to a few minutes.
+  to keep the benchmark to a few minutes. "paper_probe_seeded": the same controller with J_v
+  seeded once by probe moves at the aspect (the paper's remedy), then memorised across runs.
 Convergence means the controller's own ε-test passed (what the paper counts); the true errors
 are reported beside it. The last line printed is one JSON object.
 """
@@ -117,11 +118,16 @@ def sweep(
     memorise: bool,
     q_aspect: np.ndarray,
     epsilon: funnel.Epsilon,
+    seed_by_probes: bool = False,
 ) -> dict[str, object]:
     config = funnel.FunnelConfig(epsilon=epsilon)
     scene.reset(q_arm=q_aspect)
     truth = scene.hand_relative_to_tool_m()  # evaluation only
     jac: np.ndarray | None = None
+    if seed_by_probes:  # the paper's controller, J_v seeded once by probe moves at the aspect
+        observer = funnel.Observer(scene, target, config, {}, config.gn_max_matched)
+        probed = funnel.measure_jacobian(scene, observer, q_aspect, config.probe_rad)
+        jac = funnel.to_paper_layout(probed)
     converged, iterations, errors_cm = [], [], []
     t0 = time.perf_counter()
     for n, (dx, dy) in enumerate(offsets):
@@ -190,9 +196,11 @@ def main(argv: list[str] | None = None) -> None:
         "ours_memorised": ("probe-gn", OURS_CAP, True),
         "oracle": ("oracle-gn", ORACLE_CAP, False),
         "paper": ("paper", PAPER_CAP, True),
+        "paper_probe_seeded": ("paper", PAPER_CAP, True),
     }
     for name, (mode, cap, memorise) in runs.items():
-        stats = sweep(scene, target, ik, offsets, mode, cap, memorise, READY_Q, eps_beside)
+        seeded = name == "paper_probe_seeded"
+        stats = sweep(scene, target, ik, offsets, mode, cap, memorise, READY_Q, eps_beside, seeded)
         print(json.dumps({"aspect": "hand-beside-tool", "run": name, "mode": mode, "cap": cap,
                           **stats}), flush=True)  # fmt: skip
         out[f"{name}_converged"] = stats["converged"]
@@ -208,7 +216,10 @@ def main(argv: list[str] | None = None) -> None:
     eps_pre = calibrate(scene, pre_target, ik, q_pre)
     pre_offsets = start_offsets_m(np.random.default_rng(SEED + 1), CASES, PREGRASP_RADIUS_M)
     for name, (mode, cap, memorise) in runs.items():
-        stats = sweep(scene, pre_target, ik, pre_offsets, mode, cap, memorise, q_pre, eps_pre)
+        seeded = name == "paper_probe_seeded"
+        stats = sweep(
+            scene, pre_target, ik, pre_offsets, mode, cap, memorise, q_pre, eps_pre, seeded
+        )
         print(json.dumps({"aspect": "pregrasp", "run": name, "mode": mode, "cap": cap,
                           **stats}), flush=True)  # fmt: skip
         out[f"pregrasp_{name}_converged"] = stats["converged"]

@@ -19,7 +19,7 @@ from service.cache import ModelCache
 from service.deps import Clock, reject_unknown_query, system_clock
 from service.errors import DATABASE_BUSY, INTEGRITY, ServiceError
 from service.middleware import BodyLimit
-from service.routers import aspects, beliefs, health, models, plans, trials
+from service.routers import aspects, beliefs, experiments, health, models, plans, trials
 from service.settings import Settings, get_settings
 
 DESCRIPTION = """Belief-space planning over Aspect Transition Graph object models.
@@ -46,7 +46,7 @@ def planner_status(exc: planner.PlannerError) -> int:
     return 422
 
 
-def install_error_handlers(app: FastAPI) -> None:
+def install_error_handlers(app: FastAPI, routes: list[APIRoute]) -> None:
     @app.exception_handler(planner.PlannerError)
     async def on_planner_error(_request: Request, exc: planner.PlannerError) -> JSONResponse:
         field = "goal" if isinstance(exc, planner.UnreachableGoal) else getattr(exc, "field", None)
@@ -61,8 +61,8 @@ def install_error_handlers(app: FastAPI) -> None:
         if exc.status_code == 405:
             # Starlette lists only the first matching route's methods; list every route's.
             methods: set[str] = set()
-            for route in app.routes:
-                if isinstance(route, APIRoute) and route.path_regex.match(request.url.path):
+            for route in routes:
+                if route.path_regex.match(request.url.path):
                     methods |= route.methods or set()
             exc.headers = {**(exc.headers or {}), "Allow": ", ".join(sorted(methods))}
         return await http_exception_handler(request, exc)
@@ -126,15 +126,19 @@ def create_app(settings: Settings | None = None, clock: Clock = system_clock) ->
     app.state.sessions = Sessions(make_engine(settings.database_url))
     app.state.model_cache = ModelCache(settings.model_cache_size)
     app.state.clock = clock
-    install_error_handlers(app)
-    for router in (
+    routers = (
         health.router,
         models.router,
         aspects.router,
         plans.router,
         beliefs.router,
         trials.router,
-    ):
+        experiments.router,
+    )
+    install_error_handlers(
+        app, [r for router in routers for r in router.routes if isinstance(r, APIRoute)]
+    )
+    for router in routers:
         app.include_router(router)
     app.add_middleware(BodyLimit, max_body_bytes=settings.max_body_bytes)
     return app

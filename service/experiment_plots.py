@@ -14,13 +14,12 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
 matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.patches import Circle  # noqa: E402
+import matplotlib.pyplot as plt  # after the backend is chosen
 
 DPI = 110
 
@@ -67,14 +66,15 @@ def heatmap(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> bytes:
     fig, ax = plt.subplots(figsize=(5.6, 4.8))
     shown = np.where(converged, iterations, np.nan)
     edges = _edges(axis_cm)
-    cmap = plt.get_cmap("viridis").copy()
+    # Dark blue (fast) to green (slow); yellow is kept for the cells that did not converge.
+    cmap = matplotlib.colors.ListedColormap(plt.get_cmap("viridis")(np.linspace(0.0, 0.75, 256)))
     mesh = ax.pcolormesh(edges, edges, shown, cmap=cmap, shading="flat")
     failed = ~converged
     ax.pcolormesh(
         edges,
         edges,
         np.where(failed, 1.0, np.nan),
-        cmap=matplotlib.colors.ListedColormap(["#f5d90a"]),
+        cmap=matplotlib.colors.ListedColormap(["#fde725"]),
         shading="flat",
     )
     fy, fx = np.nonzero(failed)

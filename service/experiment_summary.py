@@ -134,7 +134,7 @@ def roa_summary(
         "final_error_xy_cm": _nan_to_none(errors),
         "converged_cases": int(converged.sum()),
         "connected_cases": int(estimate.region.sum()),
-        "cases": int(len(outcomes)),
+        "cases": len(outcomes),
         "dead_cases": dead,
         "mean_iterations_converged": float(conv_iters.mean()) if conv_iters.size else None,
         "radius_m": estimate.radius_m,
@@ -168,9 +168,7 @@ def convergence_summary(
         for a in funnel_aspects
     }
     converged_cases = {
-        o.case
-        for o in fsf
-        if not o.dead and all(bool(o.converged.get(a)) for a in funnel_aspects)
+        o.case for o in fsf if not o.dead and all(bool(o.converged.get(a)) for a in funnel_aspects)
     }
     table: dict[str, dict[str, Any]] = {}
     for structure in sorted({o.structure for o in outcomes}):
@@ -204,6 +202,18 @@ def convergence_summary(
         "reduction_pct": reduction,
         "reduction_converged_pct": reduction_conv,
         "paper_reduction_pct": PAPER_REDUCTION_PCT,
+        "cases_detail": [
+            {
+                "case": o.case,
+                "structure": o.structure,
+                "slide1_xy_m": list(o.slide1_xy_m),
+                "slide2_xy_m": list(o.slide2_xy_m),
+                "dead": o.dead,
+                "converged": dict(o.converged),
+                "final_error_xy_cm": o.final_error_xy_cm,
+            }
+            for o in outcomes
+        ],
         "failed_cases": [
             {
                 "case": o.case,
@@ -258,6 +268,7 @@ def table1_markdown(summary: Mapping[str, Any]) -> str:
     for aspect, rate in summary["convergence_rate"].items():
         paper = summary["paper_convergence_rate"].get(aspect)
         lines.append(
-            f"- converged to {aspect}: {_pct(rate)} of {summary['cases']} cases (paper {_pct(paper)})"
+            f"- converged to {aspect}: {_pct(rate)} of {summary['cases']} cases "
+            f"(paper {_pct(paper)})"
         )
     return "\n".join(lines) + "\n"

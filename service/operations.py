@@ -17,7 +17,7 @@ from sqlalchemy.orm import Session
 import planner
 from db import repo
 from db.tables import BeliefRow, EdgeRow, ModelRow, ObservationRow, TrialRow
-from service import convert
+from service import convert, experiment_ops
 from service import schemas as s
 from service.cache import ModelCache
 from service.errors import (
@@ -340,4 +340,6 @@ def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: dateti
         data = decode_b64(f"result.images.{name}", text)
         check_png(f"result.images.{name}", data)
         images[name] = data
-    return repo.finish(session, trial, convert.stored_result(result), digest, images, now)
+    finished = repo.finish(session, trial, convert.stored_result(result), digest, images, now)
+    experiment_ops.on_trial_finished(session, finished, now)  # completes its experiment, if last
+    return finished

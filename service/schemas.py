@@ -349,6 +349,44 @@ class PlanOut(Out):
     guaranteed: bool
     broken: list[BrokenStepOut]
 
+    model_config = ConfigDict(
+        from_attributes=True,
+        json_schema_extra={
+            "examples": [
+                {
+                    "structure": "funnel-slide-funnel",
+                    "start": "tool-in-view",
+                    "goal": "pregrasp",
+                    "steps": [
+                        {
+                            "index": 0,
+                            "kind": "slide",
+                            "action": "slide-to-beside",
+                            "source": "tool-in-view",
+                            "target": "hand-beside-tool",
+                            "error_bound_m": 0.015,
+                            "target_roa_radius_m": 0.015,
+                            "certified": True,
+                        },
+                        {
+                            "index": 1,
+                            "kind": "funnel",
+                            "action": "servo",
+                            "source": "hand-beside-tool",
+                            "target": "hand-beside-tool",
+                            "error_bound_m": 0.002,
+                            "target_roa_radius_m": 0.015,
+                            "certified": True,
+                        },
+                    ],
+                    "success_probability": 0.75,
+                    "guaranteed": True,
+                    "broken": [],
+                }
+            ]
+        },
+    )
+
 
 class AnalysisOut(Out):
     complete: bool
@@ -454,7 +492,9 @@ class TrialIn(Strict):
     )
 
 
-Record = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Record = Annotated[
+    list[Annotated[float, Field(ge=-1e15, le=1e15)]], Field(min_length=3, max_length=3)
+]
 OptionalCm = Annotated[float, Field(ge=0.0, le=1e5)] | None
 
 
@@ -525,7 +565,7 @@ class TrialList(BaseModel):
 
 
 class ClaimIn(Strict):
-    worker_id: Name
+    worker_id: Label
     lease_s: Annotated[float, Field(gt=0.0, le=86_400.0)] = 30.0
 
 
@@ -551,3 +591,5 @@ class ResultIn(Strict):
 class Health(BaseModel):
     status: str
     database: str
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{"status": "ok", "database": "ok"}]})

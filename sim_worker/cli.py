@@ -15,6 +15,7 @@ from pathlib import Path
 from sim_worker.commands import add_run, add_trial
 from sim_worker.demo import add_demo
 from sim_worker.errors import InvalidArgument, SimError
+from sim_worker.experiment import add_experiment
 
 Command = Callable[[argparse.Namespace], int]
 EXIT_ERROR = 2
@@ -86,6 +87,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     add_run,
     add_trial,
     add_demo,
+    add_experiment,
 )
 
 

@@ -100,6 +100,9 @@ def _print_trial(trial: dict[str, Any]) -> None:
     final = result.get("final_error_xy_cm")
     if final is not None:
         print(f"  final hand X-Y error vs the demonstrated pregrasp: {final:.2f} cm")
+    if trial["structure"] == "slide-slide":
+        print("  (open loop: no funnel checks the ε-region, so 'succeeded' means only that")
+        print("   every slide ran and the filter placed the hand in the planned aspect)")
     if result.get("reason"):
         print(f"  reason: {result['reason']}")
     if trial.get("dead_reason"):
@@ -187,10 +190,19 @@ def run_demo(out_dir: Path, servo_mode: str, port: int | None) -> int:
             raise SimError(f"the worker exited with code {code}")
 
         pictures: list[Path] = list(images)
+        finals: dict[str, float | None] = {}
         for trial_id in trial_ids:
             trial = client.get_trial(trial_id)
             _print_trial(trial)
+            finals[trial["structure"]] = (trial.get("result") or {}).get("final_error_xy_cm")
             pictures += _save_images(client, trial, out_dir)
+        closed, opened = finals.get("funnel-slide-funnel"), finals.get("slide-slide")
+        if closed is not None and opened:
+            print(
+                f"\nfunnels cut the final X-Y error from {opened:.2f} cm (slide-slide) to "
+                f"{closed:.2f} cm (slide-funnel-slide-funnel): {100 * (1 - closed / opened):.0f}% "
+                "less (the paper: 2.24 -> 0.99 cm, 55.8%)"
+            )
         print(f"\npictures: {out_dir}/ ({len(pictures)} PNG: aspects, servo match pairs)")
         print(f"docs page (while the service runs): {url}/docs")
         print(

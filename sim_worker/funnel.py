@@ -9,7 +9,7 @@ Modes (see sim_worker/servo.py for the maths)
   control potential (hand-object pairs stay in).
 - "probe-gn": beyond the paper, measured against it. J_v (4 T, 7) adds the keypoint depth (in
   pixel-equivalent units) against the line-of-sight ambiguity; it is seeded by orthogonal probe
-  moves (one joint at a time from the start, Broyden with mu = 1, then back: 8 observations)
+  moves (one joint at a time from the start, Broyden with mu = 1: 7 observations)
   unless a memorised J_v is given, and the step is a Levenberg-Marquardt (damped Gauss-Newton)
   step on the hand keypoints' residuals relative to the static (object) keypoints, with a
   step-norm limit. No online Broyden update by default (it added noise and drift, measured).
@@ -326,6 +326,14 @@ def jacobian_fits(jacobian: np.ndarray | None, target: Any, mode: str, n_joints:
     return tuple(np.shape(jacobian)) == (rows, n_joints)
 
 
+def to_paper_layout(jacobian: np.ndarray) -> np.ndarray:
+    """A probe-gn J_v (4 T, n) without its depth rows: the paper's layout (3 T, n)."""
+    rows, n = np.shape(jacobian)
+    if rows % servo.GN_ROWS_PER_KEYPOINT:
+        raise InvalidArgument("jacobian", f"shape {np.shape(jacobian)}", "(4 T, n) rows")
+    return np.asarray(jacobian).reshape(-1, servo.GN_ROWS_PER_KEYPOINT, n)[:, :3].reshape(-1, n)
+
+
 def _check_jacobian(jacobian: np.ndarray | None, mode: str, target: ServoTarget, n: int) -> None:
     if jacobian is None:
         return
@@ -344,13 +352,15 @@ def probe_jacobian(
     base: Frame,
     jacobian: np.ndarray,
     control_s: list[float] | None = None,
+    return_to_start: bool = True,
 ) -> tuple[np.ndarray, list[tuple[Frame, float]]]:
     """J_v by orthogonal probe moves: q + delta e_j for each joint j, each observation compared
     with `base` (the observation at q) by Broyden's rule with mu = 1 (for a linear map this is
-    exactly the finite difference of the rows matched in both), then back to q.
+    exactly the finite difference of the rows matched in both), then back to q (unless
+    return_to_start is False: the servo then starts from the last probe, one observation less).
 
     Rows of keypoints never matched in a probe keep their value in `jacobian`. Returns the new J_v
-    and the n + 1 observations with the joint step norm of the move that led to each.
+    and the n (+ 1) observations with the joint step norm of the move that led to each.
     """
     n = q.shape[0]
     jac = np.array(jacobian, np.float64, copy=True)
@@ -367,8 +377,9 @@ def probe_jacobian(
             control_s[0] += time.perf_counter() - t0
         frames.append((moved, float(np.linalg.norm(q_moved - q_prev))))
         q_prev = q_moved
-    q_back = np.asarray(scene.move_joints(q), np.float64)
-    frames.append((observer.observe(), float(np.linalg.norm(q_back - q_prev))))
+    if return_to_start:
+        q_back = np.asarray(scene.move_joints(q), np.float64)
+        frames.append((observer.observe(), float(np.linalg.norm(q_back - q_prev))))
     return jac, frames
 
 
@@ -462,12 +473,14 @@ def run_funnel(
     lost = 0
 
     # probe-gn: orthogonal probe moves from q, one joint at a time (each compared with the
-    # observation at q: Broyden with mu = 1), then back to q: n + 1 observations
+    # observation at q: Broyden with mu = 1): n observations; the servo starts from the last one
     if mode == "probe-gn" and (jacobian is None or cfg.probe_when_memorised):
         if len(records) + n + 1 > max_iterations:
             return result(False, "iteration cap too small for the probe moves", start, frame)
         t_control = [0.0]
-        jac, probes = probe_jacobian(scene, observer, q, cfg.probe_rad, frame, jac, t_control)
+        jac, probes = probe_jacobian(
+            scene, observer, q, cfg.probe_rad, frame, jac, t_control, return_to_start=False
+        )
         control_s += t_control[0]
         for new, step_norm in probes:
             records.append((full_potential(new, target_v), new.v.shape[0], step_norm))

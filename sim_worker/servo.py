@@ -204,6 +204,42 @@ def predicted_v(v: np.ndarray, jacobian_rows: np.ndarray, delta_tau: np.ndarray)
     return np.asarray(v + (jacobian_rows @ delta_tau).reshape(v.shape))
 
 
+def potentials(
+    current_xy_px: np.ndarray,
+    current_angle_rad: np.ndarray,
+    target_xy_px: np.ndarray,
+    target_angle_rad: np.ndarray,
+    controllable: np.ndarray | None = None,
+) -> np.ndarray:
+    """`potential` for B candidate observations of the same matched set at once.
+
+    current_xy_px (B, K, 2), current_angle_rad (B, K), target (K, 2), (K,) -> (B,).
+    """
+    b, k = current_angle_rad.shape
+    if k < 2:
+        return np.zeros(b)
+    i, j = pair_indices(k)
+    mask = controllable_pairs(controllable, i, j)
+    if mask is not None:
+        i, j = i[mask], j[mask]
+    if i.size == 0:
+        return np.zeros(b)
+    dc = current_xy_px[:, j] - current_xy_px[:, i]  # (B, P, 2)
+    dt = target_xy_px[j] - target_xy_px[i]  # (P, 2)
+    s_d = np.hypot(dc[..., 0], dc[..., 1])
+    t_d = np.hypot(dt[:, 0], dt[:, 1])
+    e_a = wrap_angle_rad(
+        np.arctan2(dc[..., 1], dc[..., 0])
+        - np.arctan2(dt[:, 1], dt[:, 0])[None, :]
+        - (current_angle_rad - target_angle_rad[None, :])[:, i]
+    )
+    total_d = float(t_d.sum())
+    distance_term = np.mean((s_d - t_d[None, :]) ** 2, axis=1)
+    squared = e_a * e_a
+    angle_term = squared @ t_d / total_d if total_d > 0.0 else np.mean(squared, axis=1)
+    return np.asarray(distance_term + angle_term)
+
+
 def potential_motor_jacobian(
     current_v: np.ndarray,
     target_v: np.ndarray,
@@ -214,21 +250,17 @@ def potential_motor_jacobian(
     """phi and J = dphi/dtau (n,), estimated as the paper does.
 
     For each joint q the keypoints are predicted through dV = J_v dtau with dtau = delta e_q, the
-    potential of the prediction is computed, and J_q = (phi(V + dV) - phi(V)) / delta.
+    potential of the prediction is computed, and J_q = (phi(V + dV) - phi(V)) / delta (all n + 1
+    potentials in one batched evaluation).
     current_v, target_v (K, 3) = (x_px, y_px, angle_rad); jacobian_rows (3 K, n).
     """
-    phi = potential(
-        current_v[:, :2], current_v[:, 2], target_v[:, :2], target_v[:, 2], controllable
-    )
     n = jacobian_rows.shape[1]
-    grad = np.zeros(n)
-    for q in range(n):
-        step = np.zeros(n)
-        step[q] = delta_rad
-        v_q = predicted_v(current_v, jacobian_rows, step)
-        phi_q = potential(v_q[:, :2], v_q[:, 2], target_v[:, :2], target_v[:, 2], controllable)
-        grad[q] = (phi_q - phi) / delta_rad
-    return phi, grad
+    k = current_v.shape[0]
+    # (n + 1, K, 3): the observation itself, then one prediction per joint perturbation
+    dv = (jacobian_rows * delta_rad).T.reshape(n, k, 3)
+    batch = np.concatenate([current_v[None], current_v[None] + dv], axis=0)
+    phis = potentials(batch[..., :2], batch[..., 2], target_v[:, :2], target_v[:, 2], controllable)
+    return float(phis[0]), np.asarray((phis[1:] - phis[0]) / delta_rad)
 
 
 def paper_step(phi: float, grad: np.ndarray, step_size: float, max_step_rad: float) -> np.ndarray:

@@ -444,6 +444,7 @@ class TrialExecutor:
                 slide_offsets_m=noise.get("slide_offsets_m") or {},
                 object_offset_m=noise.get("object_offset_m") or (0.0, 0.0),
                 start_offset_m=noise.get("start_offset_m") or (0.0, 0.0),
+                max_iterations=int(noise.get("max_iterations") or 1000),  # set by experiments
             )
 
             def replan(start: str) -> list[dict[str, Any]]:

@@ -64,7 +64,9 @@ def run_worker(config: WorkerConfig, log: Log = _stderr) -> int:
         while config.max_trials is None or finished < config.max_trials:
             try:
                 claimed = client.claim(worker_id, config.lease_s)
-            except ServiceUnavailable as exc:
+            except (ServiceUnavailable, ServiceRejected) as exc:
+                if isinstance(exc, ServiceRejected) and exc.status < 500:
+                    raise  # a wrong token or URL: an answer, not an outage
                 log(f"[{worker_id}] {exc}; retrying in {backoff_s:.0f} s")
                 time.sleep(backoff_s)
                 backoff_s = min(backoff_s * 2.0, 30.0)
@@ -94,9 +96,14 @@ def _run_one(
     trial_id = int(trial["id"])
     token = str(claimed["lease_token"])
     log(f"[{worker_id}] trial {trial_id}: claimed (attempt {trial.get('attempts', '?')})")
+    from sim_worker.trial import TrialAbandoned  # loaded with the executor already
+
     with Lease(client, trial_id, token, config.lease_s) as lease:
         try:
             result = executor.run(trial, stop=lease.lost)
+        except TrialAbandoned:
+            # The executor noticed the lost lease between steps: the trial is someone else's now.
+            result = None
         except KeyboardInterrupt:
             log(f"[{worker_id}] trial {trial_id}: interrupted, giving the lease back")
             try:
@@ -104,7 +111,7 @@ def _run_one(
             except (LeaseLost, ServiceUnavailable) as exc:
                 log(f"[{worker_id}] trial {trial_id}: release failed: {exc}")
             raise
-    if lease.lost.is_set():
+    if lease.lost.is_set() or result is None:
         log(f"[{worker_id}] trial {trial_id}: abandoned: {lease.lost_reason}")
         return False
     deadline = time.monotonic() + max(config.lease_s, 60.0)
@@ -116,6 +123,9 @@ def _run_one(
             log(f"[{worker_id}] trial {trial_id}: result refused: {exc}")
             return False
         except ServiceRejected as exc:
+            if exc.status >= 500 and time.monotonic() <= deadline:
+                time.sleep(2.0)  # busy (503) or failing: the same result, again, later
+                continue
             # The service found the result malformed: a worker bug. Keep serving other trials;
             # this one's lease expires and it is retried, then marked dead after its attempts.
             log(f"[{worker_id}] trial {trial_id}: result rejected: {exc}")

@@ -237,13 +237,6 @@ def post_trials(http: httpx.Client, model_id: int, bodies: Sequence[dict[str, An
     return ids
 
 
-def all_finished(http: httpx.Client, ids: Sequence[int]) -> bool:
-    for tid in ids:
-        if http.get(f"/trials/{tid}").json()["status"] not in ("done", "dead"):
-            return False
-    return True
-
-
 def iter_lines(texts: Sequence[str]) -> Iterator[str]:
     for t in texts:
         yield from t.splitlines()

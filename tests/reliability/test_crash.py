@@ -204,7 +204,9 @@ def test_a_late_result_on_an_expired_and_retaken_lease_is_refused_over_http(
         assert b["trial"]["id"] == tid and b["trial"]["attempts"] == 2
 
         mine, theirs = result(error_m=0.001), result(error_m=0.002)
-        r = late.post(f"/trials/{tid}/result", json={"lease_token": a["lease_token"], "result": mine})
+        r = late.post(
+            f"/trials/{tid}/result", json={"lease_token": a["lease_token"], "result": mine}
+        )
         assert r.status_code == 409, r.text
         accepted = taker.post(
             f"/trials/{tid}/result", json={"lease_token": b["lease_token"], "result": theirs}
@@ -223,7 +225,10 @@ def test_a_late_result_on_an_expired_and_retaken_lease_is_refused_over_http(
             f"/trials/{tid}/result", json={"lease_token": b["lease_token"], "result": theirs}
         )
         assert again.status_code == 200  # the same result again: a no-op
-        assert late.post(f"/trials/{tid}/release", json={"lease_token": a["lease_token"]}).status_code == 409
+        assert (
+            late.post(f"/trials/{tid}/release", json={"lease_token": a["lease_token"]}).status_code
+            == 409
+        )
         final = late.get(f"/trials/{tid}").json()
 
     assert trial_rows(demo_db.path)[tid] == stored
@@ -238,5 +243,7 @@ def test_an_expired_lease_nobody_took_over_still_accepts_its_result(
         (tid,) = post_trials(http, demo_db.model_id, [{**QUICK, "seed": 6}])
         a = http.post("/workers/claim", json={"worker_id": "slow", "lease_s": 0.3}).json()
         time.sleep(0.6)
-        r = http.post(f"/trials/{tid}/result", json={"lease_token": a["lease_token"], "result": result()})
+        r = http.post(
+            f"/trials/{tid}/result", json={"lease_token": a["lease_token"], "result": result()}
+        )
         assert r.status_code == 200 and r.json()["status"] == "done" and r.json()["attempts"] == 1

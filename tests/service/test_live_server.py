@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import httpx
+from fastapi.testclient import TestClient
 
 from tests.conftest import LiveServer, start_server, stop_server
 from tests.service.factories import result, screwdriver, trial
@@ -60,3 +61,16 @@ def test_a_bad_database_url_exits_non_zero_without_a_traceback(tmp_path: Path) -
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
     assert done.returncode == 1
     assert "Traceback" not in done.stderr and done.stderr.startswith("atg-service:")
+
+
+def test_healthz_is_503_when_the_database_cannot_be_opened(tmp_path: Path) -> None:
+    from service.app import create_app
+    from service.settings import Settings
+
+    missing = tmp_path / "no" / "such" / "dir" / "atg.db"
+    app = create_app(Settings(database_url=f"sqlite:///{missing}", migrate_on_start=False))
+    with TestClient(app) as client:
+        r = client.get("/healthz")
+    app.state.sessions.dispose()
+    assert r.status_code == 503
+    assert r.json()["detail"].startswith("database: ")

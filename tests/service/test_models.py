@@ -10,7 +10,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from db.repo import DUPLICATE_MODEL, MODEL_BUSY
-from service.errors import BODY_TOO_LARGE
+from service.errors import BODY_TOO_LARGE, UNKNOWN_QUERY
 from tests.service.factories import chain_model, screwdriver, table_dump, trial
 
 
@@ -148,3 +148,30 @@ def test_deleting_a_model_removes_its_rows(client: TestClient, db_path: Path) ->
     assert client.delete(f"/models/{mid}").status_code == 204
     assert client.get(f"/models/{mid}").status_code == 404
     assert table_dump(db_path) == before
+
+
+def test_an_unknown_query_parameter_is_422(client: TestClient) -> None:
+    r = client.get("/models", params={"limt": 5})
+    assert r.status_code == 422
+    assert r.json()["detail"] == "query: " + UNKNOWN_QUERY.format(
+        names=["limt"], known="limit, offset"
+    )
+
+
+def test_a_wrong_method_lists_every_allowed_one(client: TestClient) -> None:
+    r = client.put("/models/1")
+    assert r.status_code == 405
+    assert r.headers["allow"] == "DELETE, GET"
+
+
+def test_settings_default_to_a_sqlite_file_in_the_working_directory(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from service.settings import Settings
+
+    monkeypatch.delenv("ATG_DATABASE_URL", raising=False)
+    assert Settings().database_url == "sqlite:///./atg.db"
+    monkeypatch.setenv("ATG_DATABASE_URL", "sqlite:////tmp/x.db")
+    monkeypatch.setenv("ATG_MAX_BODY_BYTES", "123")
+    assert Settings().database_url == "sqlite:////tmp/x.db"
+    assert Settings().max_body_bytes == 123

@@ -79,6 +79,23 @@ def test_paper_mode_runs_the_papers_controller_and_stops_within_the_cap(
         assert result.reason is not None
 
 
+def test_paper_mode_with_a_probed_jacobian_descends_into_the_aspect(
+    scene: Scene, beside: funnel.ServoTarget
+) -> None:
+    scene.reset(q_arm=READY_Q)
+    truth = scene.hand_relative_to_tool_m()
+    observer = funnel.Observer(scene, beside, funnel.FunnelConfig(), {}, 500)
+    probed = funnel.measure_jacobian(scene, observer, READY_Q, 0.01)
+    ik = make_ik(scene)
+    scene.reset(q_arm=hand_offset_q(scene, ik, READY_Q, 0.01, 0.0))
+    start_error_m = xy_error_m(scene, truth)
+    result = funnel.run_funnel(
+        scene, beside, jacobian=funnel.to_paper_layout(probed), mode="paper", max_iterations=200
+    )
+    assert result.converged, result.reason
+    assert xy_error_m(scene, truth) < 0.5 * start_error_m
+
+
 def test_a_target_nothing_matches_fails_with_lost_keypoints(
     scene: Scene, beside: funnel.ServoTarget
 ) -> None:

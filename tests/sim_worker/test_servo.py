@@ -197,3 +197,14 @@ def test_gn_step_solves_a_linear_relative_problem() -> None:
     step = servo.gn_step(residual, jac_hand, np.ones(4), 1.0, 1e-9, 1.0)
     np.testing.assert_allclose(step.delta_tau_rad, -true_offset, atol=1e-8)
     assert step.used_keypoints == n_hand
+
+
+def test_batched_potentials_match_one_at_a_time() -> None:
+    rng = np.random.default_rng(10)
+    txy, tang = keypoints(rng, 30)
+    xy = txy[None] + rng.normal(0, 3, size=(5, 30, 2))
+    ang = tang[None] + rng.normal(0, 0.3, size=(5, 30))
+    controllable = rng.uniform(size=30) < 0.4
+    batch = servo.potentials(xy, ang, txy, tang, controllable)
+    one = [servo.potential(xy[b], ang[b], txy, tang, controllable) for b in range(5)]
+    np.testing.assert_allclose(batch, one, rtol=1e-12)

@@ -1,0 +1,448 @@
+"""What the experiment routes do: validate, fan out one trial per case, track, summarise.
+
+Every function runs inside the caller's transaction. An experiment is created with all its
+trials and case rows in one transaction; it is completed (summary stored, and for a
+region-of-attraction experiment under relative noise the radius written back to the aspect's
+roa_radius_m) exactly once, in the transaction that finishes its last trial or in the first
+GET that finds every trial done or dead.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Sequence
+from datetime import datetime
+from typing import Any
+
+from pydantic import ValidationError
+from sqlalchemy.orm import Session
+
+import planner
+from db import experiment_repo as xrepo
+from db import repo
+from db.experiment_tables import ExperimentRow, ExperimentStatus
+from db.tables import TrialRow, TrialStatus
+from service import convert
+from service import experiment_cases as cases
+from service import experiment_summary as summ
+from service.errors import UNKNOWN_ASPECT, InvalidInput, ServiceError
+from service.experiment_plots import PLOTS
+from service.experiment_schemas import (
+    CaseOut,
+    ConvergenceParams,
+    ExperimentIn,
+    ExperimentOut,
+    Progress,
+    RoaParams,
+)
+
+FUNNEL_STRUCTURE = "funnel-slide-funnel"
+NO_FUNNEL = "aspect {name!r} has no funnel (roa_radius_m is 0); aspects with a funnel: {known}"
+NO_OBSERVATION = "aspect {name!r} has no stored observation to servo to; observed: {known}"
+SLIDE_COUNT = (
+    "the funnel-slide-funnel plan {start} -> {goal} has {n} slide(s) ({slides}); the convergence "
+    "test needs exactly 2"
+)
+NOT_FINISHED = "experiment {id} is still running ({finished} of {total} cases finished)"
+UNKNOWN_PLOT = "unknown plot {name!r} for a {kind} experiment; known: {known}"
+WRITE_BACK_ZERO = "not written: a radius of 0 would remove the aspect's funnel"
+WRITE_BACK_OBJECT = "not written: certificates compare slide errors with kinematic (relative) noise"
+
+
+class ExperimentNotFinished(ServiceError):
+    status_code = 409
+
+
+class UnknownPlot(ServiceError):
+    status_code = 404
+
+
+def _known(names: Sequence[str]) -> str:
+    return ", ".join(sorted(names)) or "(none)"
+
+
+def parse_params(kind: str, params: dict[str, Any]) -> RoaParams | ConvergenceParams:
+    """The kind's params, validated (422 naming params.<field> and what is expected)."""
+    schema: type[RoaParams] | type[ConvergenceParams] = (
+        RoaParams if kind == "roa" else ConvergenceParams
+    )
+    try:
+        return schema.model_validate(params)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ".".join(str(p) for p in first.get("loc", ()))
+        raise InvalidInput(f"params.{loc}" if loc else "params", str(first["msg"])) from None
+
+
+def _trial_row(
+    body: ExperimentIn,
+    start: str,
+    goal: str,
+    structure: str,
+    noise: dict[str, Any],
+    seed: int,
+    plan_json: dict[str, Any],
+    now: datetime,
+) -> TrialRow:
+    return TrialRow(
+        model_id=body.model_id,
+        start=start,
+        goal=goal,
+        structure=structure,
+        servo_mode=str(body.servo_mode),
+        noise=noise,
+        seed=seed,
+        status=TrialStatus.QUEUED,
+        attempts=0,
+        max_attempts=body.max_attempts,
+        lease_s=30.0,
+        plan=plan_json,
+        created_at=now,
+        updated_at=now,
+    )
+
+
+def _plan_json(model: planner.ObjectModel, start: str, goal: str, structure: str) -> Any:
+    return convert.plan_out(planner.plan(model, goal, structure, start=start)).model_dump(
+        mode="json"
+    )
+
+
+def create_experiment(session: Session, body: ExperimentIn, now: datetime) -> ExperimentRow:
+    """Validate, then insert the experiment, one queued trial per case and the case rows."""
+    params = parse_params(body.kind, body.params)
+    model_row = repo.get_model(session, body.model_id)
+    model = convert.row_to_domain(model_row)
+    fanned: list[tuple[dict[str, Any], TrialRow]] = []
+    if isinstance(params, RoaParams):
+        resolved = _roa_fan_out(session, body, params, model_row.id, model, now, fanned)
+    else:
+        resolved = _convergence_fan_out(body, params, model, now, fanned)
+    row = ExperimentRow(
+        model_id=body.model_id,
+        kind=body.kind,
+        servo_mode=str(body.servo_mode),
+        seed=body.seed,
+        params=resolved,
+        status=ExperimentStatus.RUNNING,
+        cases_total=len(fanned),
+        created_at=now,
+        updated_at=now,
+    )
+    return xrepo.add_experiment(session, row, fanned)
+
+
+def _roa_fan_out(
+    session: Session,
+    body: ExperimentIn,
+    params: RoaParams,
+    model_id: int,
+    model: planner.ObjectModel,
+    now: datetime,
+    out: list[tuple[dict[str, Any], TrialRow]],
+) -> dict[str, Any]:
+    names = [a.name for a in model.aspects]
+    if params.aspect not in names:
+        raise InvalidInput(
+            "params.aspect", UNKNOWN_ASPECT.format(name=params.aspect, known=_known(names))
+        )
+    aspect = model.aspect(params.aspect)
+    with_funnel = [a.name for a in model.aspects if a.roa_radius_m > 0.0]
+    if aspect.roa_radius_m <= 0.0:
+        raise InvalidInput(
+            "params.aspect", NO_FUNNEL.format(name=aspect.name, known=_known(with_funnel))
+        )
+    observed_ids = repo.observed_aspect_ids(session, model_id)
+    row = repo.get_model(session, model_id)
+    observed = [a.name for a in row.aspects if a.id in observed_ids]
+    if aspect.name not in observed:
+        raise InvalidInput(
+            "params.aspect", NO_OBSERVATION.format(name=aspect.name, known=_known(observed))
+        )
+    half_range_m = params.half_range_m or cases.default_half_range_m(
+        aspect.name, aspect.roa_radius_m
+    )
+    plan_json = _plan_json(model, aspect.name, aspect.name, FUNNEL_STRUCTURE)
+    for i, case in enumerate(cases.roa_cases(half_range_m, params.grid_size)):
+        noise = {
+            **cases.roa_trial_noise(case, params.noise),
+            "max_iterations": params.max_iterations,
+        }
+        trial = _trial_row(
+            body, aspect.name, aspect.name, FUNNEL_STRUCTURE, noise, body.seed + i, plan_json, now
+        )
+        out.append((case, trial))
+    return {
+        **params.model_dump(mode="json"),
+        "half_range_m": half_range_m,
+        "cell_spacing_m": cases.cell_spacing_m(half_range_m, params.grid_size),
+        "previous_roa_radius_m": aspect.roa_radius_m,
+    }
+
+
+def _convergence_fan_out(
+    body: ExperimentIn,
+    params: ConvergenceParams,
+    model: planner.ObjectModel,
+    now: datetime,
+    out: list[tuple[dict[str, Any], TrialRow]],
+) -> dict[str, Any]:
+    names = [a.name for a in model.aspects]
+    for field, name in (("params.start", params.start), ("params.goal", params.goal)):
+        if name not in names:
+            raise InvalidInput(field, UNKNOWN_ASPECT.format(name=name, known=_known(names)))
+    fsf = planner.plan(model, params.goal, FUNNEL_STRUCTURE, start=params.start)
+    slides = [s.action for s in fsf.steps if str(s.kind) == "slide"]
+    if len(slides) != 2:
+        raise InvalidInput(
+            "params.goal",
+            SLIDE_COUNT.format(
+                start=params.start, goal=params.goal, n=len(slides), slides=", ".join(slides)
+            ),
+        )
+    funnel_aspects = [s.target for s in fsf.steps if str(s.kind) == "funnel"]
+    structures = list(dict.fromkeys(params.structures))
+    plans = {s: _plan_json(model, params.start, params.goal, s) for s in structures}
+    generated = cases.convergence_cases(
+        params.slide1_magnitudes_m,
+        params.slide2_magnitudes_m,
+        params.directions,
+        params.direction_phase_rad,
+        structures,
+    )
+    for case in generated:
+        noise = {
+            **cases.convergence_trial_noise(case, slides),
+            "max_iterations": params.max_iterations,
+        }
+        structure = case["structure"]
+        trial = _trial_row(
+            body,
+            params.start,
+            params.goal,
+            structure,
+            noise,
+            body.seed + int(case["case"]),  # the same seed for every structure of a case
+            plans[structure],
+            now,
+        )
+        out.append((case, trial))
+    return {
+        **params.model_dump(mode="json"),
+        "structures": structures,
+        "slide_actions": slides,
+        "funnel_aspects": funnel_aspects,
+    }
+
+
+# --- reading results --------------------------------------------------------------------------
+
+
+def funnels_of(trial: TrialRow) -> list[dict[str, Any]]:
+    """[{"aspect", "converged", "iterations"}] of the trial's funnel steps, in order."""
+    steps = (trial.result or {}).get("steps", [])
+    return [
+        {
+            "aspect": s.get("aspect"),
+            "converged": bool(s.get("converged")),
+            "iterations": s.get("iterations"),
+        }
+        for s in steps
+        if s.get("kind") == "funnel"
+    ]
+
+
+def _final_error(trial: TrialRow) -> float | None:
+    value = (trial.result or {}).get("final_error_xy_cm")
+    return None if value is None else float(value)
+
+
+def roa_outcomes(pairs: Sequence[tuple[Any, TrialRow]]) -> list[summ.RoaOutcome]:
+    out = []
+    for case, trial in pairs:
+        funnels = funnels_of(trial)
+        first = funnels[0] if funnels else None
+        out.append(
+            summ.RoaOutcome(
+                row=int(case.params["row"]),
+                col=int(case.params["col"]),
+                dead=trial.status == TrialStatus.DEAD,
+                converged=bool(first and first["converged"]),
+                iterations=None if first is None else first["iterations"],
+                final_error_xy_cm=_final_error(trial),
+            )
+        )
+    return out
+
+
+def convergence_outcomes(pairs: Sequence[tuple[Any, TrialRow]]) -> list[summ.ConvergenceOutcome]:
+    out = []
+    for case, trial in pairs:
+        converged: dict[str, bool] = {}
+        for f in funnels_of(trial):
+            converged[str(f["aspect"])] = f["converged"]  # the last funnel into an aspect counts
+        p = case.params
+        out.append(
+            summ.ConvergenceOutcome(
+                case=int(p["case"]),
+                structure=str(p["structure"]),
+                slide1_xy_m=(float(p["slide1_xy_m"][0]), float(p["slide1_xy_m"][1])),
+                slide2_xy_m=(float(p["slide2_xy_m"][0]), float(p["slide2_xy_m"][1])),
+                dead=trial.status == TrialStatus.DEAD,
+                converged=converged,
+                final_error_xy_cm=_final_error(trial),
+            )
+        )
+    return out
+
+
+def summarise(row: ExperimentRow, pairs: Sequence[tuple[Any, TrialRow]]) -> dict[str, Any]:
+    p = row.params
+    if row.kind == "roa":
+        axis = cases.grid_axis_m(float(p["half_range_m"]), int(p["grid_size"]))
+        return summ.roa_summary(
+            roa_outcomes(pairs), int(p["grid_size"]), axis, float(p["cell_spacing_m"])
+        )
+    result = summ.convergence_summary(convergence_outcomes(pairs), list(p["funnel_aspects"]))
+    result["table1_markdown"] = summ.table1_markdown(result)
+    return result
+
+
+# --- progress and completion ------------------------------------------------------------------
+
+
+def progress(session: Session, row: ExperimentRow) -> Progress:
+    c = xrepo.status_counts(session, row.id)
+    done, dead = c[TrialStatus.DONE], c[TrialStatus.DEAD]
+    return Progress(
+        total=row.cases_total,
+        queued=c[TrialStatus.QUEUED],
+        leased=c[TrialStatus.LEASED],
+        done=done,
+        dead=dead,
+        finished=done + dead,
+    )
+
+
+def _write_back(session: Session, row: ExperimentRow, radius_m: float, now: datetime) -> str:
+    """Set the aspect's roa_radius_m to the measured radius; returns what was done."""
+    if row.params.get("noise") != "relative":
+        return WRITE_BACK_OBJECT
+    if radius_m <= 0.0:
+        return WRITE_BACK_ZERO
+    model_row = repo.get_model(session, row.model_id)
+    aspect = repo.find_aspect(model_row, str(row.params["aspect"]))
+    if aspect is None:
+        return f"not written: aspect {row.params['aspect']!r} no longer exists"
+    aspect.roa_radius_m = radius_m
+    repo.touch_model(model_row, now)
+    row.written_roa_radius_m = radius_m
+    return f"written: roa_radius_m = {radius_m:.4f} m (was {row.params['previous_roa_radius_m']})"
+
+
+def complete_if_finished(session: Session, row: ExperimentRow, now: datetime) -> bool:
+    """Store the summary (and write the radius back) once every trial is done or dead."""
+    if row.status != ExperimentStatus.RUNNING:
+        return False
+    if progress(session, row).finished < row.cases_total:
+        return False
+    summary = summarise(row, xrepo.cases_with_trials(session, row.id))
+    if row.kind == "roa":
+        summary["write_back"] = _write_back(session, row, float(summary["radius_m"]), now)
+    row.summary = summary
+    row.status = ExperimentStatus.DONE
+    row.completed_at = now
+    row.updated_at = now
+    session.flush()
+    return True
+
+
+def on_trial_finished(session: Session, trial: TrialRow, now: datetime) -> None:
+    """Hook for accept_result: complete the trial's experiment if this was its last case."""
+    row = xrepo.experiment_of_trial(session, trial.id)
+    if row is not None:
+        complete_if_finished(session, row, now)
+
+
+# --- output -----------------------------------------------------------------------------------
+
+
+def experiment_out(
+    session: Session, row: ExperimentRow, with_summary: bool = True
+) -> ExperimentOut:
+    done = row.status == ExperimentStatus.DONE
+    return ExperimentOut(
+        id=row.id,
+        model_id=row.model_id,
+        kind=row.kind,
+        servo_mode=row.servo_mode,
+        seed=row.seed,
+        params=row.params,
+        status=row.status,  # type: ignore[arg-type]
+        progress=progress(session, row),
+        summary=row.summary if with_summary else None,
+        written_roa_radius_m=row.written_roa_radius_m,
+        plots=sorted(PLOTS[row.kind]) if done else [],
+        created_at=convert.utc(row.created_at),
+        updated_at=convert.utc(row.updated_at),
+        completed_at=None if row.completed_at is None else convert.utc(row.completed_at),
+    )
+
+
+def case_outs(session: Session, row: ExperimentRow) -> list[CaseOut]:
+    out = []
+    for case, trial in xrepo.cases_with_trials(session, row.id):
+        funnels = funnels_of(trial)
+        out.append(
+            CaseOut(
+                case_index=case.case_index,
+                trial_id=trial.id,
+                status=trial.status,
+                params=case.params,
+                outcome=(trial.result or {}).get("outcome"),
+                converged=all(f["converged"] for f in funnels) if funnels else None,
+                iterations=funnels[0]["iterations"] if funnels else None,
+                final_error_xy_cm=_final_error(trial),
+                funnels=funnels,
+            )
+        )
+    return out
+
+
+class PlotCache:
+    """Rendered PNGs of finished experiments (immutable once done), least recently used out."""
+
+    def __init__(self, size: int = 64) -> None:
+        self.size = size
+        self._items: OrderedDict[tuple[int, str], bytes] = OrderedDict()
+
+    def get(self, key: tuple[int, str]) -> bytes | None:
+        png = self._items.get(key)
+        if png is not None:
+            self._items.move_to_end(key)
+        return png
+
+    def put(self, key: tuple[int, str], png: bytes) -> None:
+        self._items[key] = png
+        self._items.move_to_end(key)
+        while len(self._items) > self.size:
+            self._items.popitem(last=False)
+
+
+def plot_png(row: ExperimentRow, name: str, finished: int, cache: PlotCache) -> bytes:
+    known = PLOTS[row.kind]
+    if name not in known:
+        raise UnknownPlot(
+            "name", UNKNOWN_PLOT.format(name=name, kind=row.kind, known=_known(list(known)))
+        )
+    if row.status != ExperimentStatus.DONE or row.summary is None:
+        raise ExperimentNotFinished(
+            "status", NOT_FINISHED.format(id=row.id, finished=finished, total=row.cases_total)
+        )
+    key = (row.id, name)
+    png = cache.get(key)
+    if png is None:
+        experiment = {"params": row.params, "servo_mode": row.servo_mode, "kind": row.kind}
+        png = known[name](row.summary, experiment)
+        cache.put(key, png)
+    return png

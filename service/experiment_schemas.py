@@ -1,0 +1,123 @@
+"""API schemas of experiments (POST /experiments ...). Requests strict, as in service/schemas.py."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from planner.model import ServoMode
+from service.experiment_cases import (
+    PAPER_DIRECTIONS,
+    PAPER_GRID_SIZE,
+    PAPER_SLIDE1_MAGNITUDES_M,
+    PAPER_SLIDE2_MAGNITUDES_M,
+)
+from service.schemas import Id, Name, Strict, Structure
+
+ExperimentKind = Literal["roa", "convergence"]
+KINDS: tuple[str, ...] = ("roa", "convergence")
+MAX_GRID_SIZE = 41
+MaxIterations = Annotated[int, Field(ge=1, le=10_000)]
+NoiseMagnitude = Annotated[float, Field(ge=0.0, le=0.1)]
+DEFAULT_STRUCTURES: list[Structure] = ["funnel-slide-funnel", "slide-slide"]
+Magnitudes = Annotated[list[NoiseMagnitude], Field(min_length=1, max_length=10)]
+
+
+class ExperimentIn(Strict):
+    kind: ExperimentKind
+    model_id: Id
+    params: dict[str, Any] = Field(default_factory=dict)
+    seed: Annotated[int, Field(ge=0, le=2**31 - 1)] = 0
+    servo_mode: Annotated[ServoMode, Field(strict=False)] = ServoMode.PAPER
+    max_attempts: Annotated[int, Field(ge=1, le=100)] = 3
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "kind": "roa",
+                    "model_id": 1,
+                    "params": {"aspect": "hand-beside-tool", "noise": "relative", "grid_size": 17},
+                    "seed": 0,
+                    "servo_mode": "probe-gn",
+                },
+                {"kind": "convergence", "model_id": 1, "seed": 0, "servo_mode": "probe-gn"},
+            ]
+        }
+    )
+
+
+class RoaParams(Strict):
+    """Region of attraction (Figures 7-9): a grid_size² grid of X-Y offsets, one trial each."""
+
+    aspect: Name
+    noise: Literal["relative", "object"]
+    # Default: 0.03 m for hand-beside-tool, 0.01 m for pregrasp, else twice the stored radius.
+    half_range_m: Annotated[float, Field(gt=0.0, le=0.2)] | None = None
+    grid_size: Annotated[int, Field(ge=1, le=MAX_GRID_SIZE)] = PAPER_GRID_SIZE
+    max_iterations: MaxIterations = 1000
+
+
+class ConvergenceParams(Strict):
+    """Convergence (Figure 10, Table 1): magnitudes x magnitudes x directions, every structure."""
+
+    start: Name = "tool-in-view"
+    goal: Name = "pregrasp"
+    slide1_magnitudes_m: Magnitudes = Field(default_factory=lambda: list(PAPER_SLIDE1_MAGNITUDES_M))
+    slide2_magnitudes_m: Magnitudes = Field(default_factory=lambda: list(PAPER_SLIDE2_MAGNITUDES_M))
+    directions: Annotated[int, Field(ge=1, le=64)] = PAPER_DIRECTIONS
+    direction_phase_rad: Annotated[float, Field(ge=-7.0, le=7.0)] = 0.0
+    structures: Annotated[list[Structure], Field(min_length=1, max_length=2)] = Field(
+        default_factory=lambda: list(DEFAULT_STRUCTURES)
+    )
+    max_iterations: MaxIterations = 1000
+
+
+class Progress(BaseModel):
+    total: int
+    queued: int
+    leased: int
+    done: int
+    dead: int
+    finished: int  # done + dead
+
+
+class ExperimentOut(BaseModel):
+    id: int
+    model_id: int
+    kind: str
+    servo_mode: str
+    seed: int
+    params: dict[str, Any]
+    status: Literal["running", "done"]
+    progress: Progress
+    summary: dict[str, Any] | None
+    written_roa_radius_m: float | None
+    plots: list[str]  # names for GET /experiments/{id}/plots/{name}.png (when done)
+    created_at: datetime
+    updated_at: datetime
+    completed_at: datetime | None
+
+
+class ExperimentList(BaseModel):
+    items: list[ExperimentOut]  # without the summary (GET one experiment for it)
+    total: int
+
+
+class CaseOut(BaseModel):
+    case_index: int
+    trial_id: int
+    status: str
+    params: dict[str, Any]
+    outcome: str | None
+    converged: bool | None  # every funnel of the trial converged (None: no funnel ran)
+    iterations: int | None  # of the first funnel
+    final_error_xy_cm: float | None
+    funnels: list[dict[str, Any]]  # [{"aspect", "converged", "iterations"}] in step order
+
+
+class CaseList(BaseModel):
+    items: list[CaseOut]
+    total: int

@@ -1,0 +1,80 @@
+"""The claim is one UPDATE ... WHERE id = (SELECT ... LIMIT 1) RETURNING statement."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import event
+
+from db import Sessions, make_engine, repo
+from tests.db.test_claim_concurrency import _seed
+
+NOW = datetime(2026, 1, 1)
+
+
+def test_the_claim_is_a_single_update_returning(db_url: str) -> None:
+    _seed(db_url, 2)
+    engine = make_engine(db_url)
+    statements: list[str] = []
+
+    @event.listens_for(engine, "before_cursor_execute")
+    def capture(_conn: Any, _cursor: Any, statement: str, *_args: Any) -> None:
+        statements.append(" ".join(statement.split()))
+
+    sessions = Sessions(engine)
+    with sessions.write.begin() as s:
+        got = repo.claim(s, "w", 30.0, NOW)
+    assert got is not None and got[0].id == 1
+    updates = [q for q in statements if q.startswith("UPDATE trials")]
+    claim = [q for q in updates if "RETURNING" in q]
+    assert len(claim) == 1
+    assert "WHERE trials.id = (SELECT trials.id FROM trials WHERE" in claim[0]
+    assert "LIMIT" in claim[0]
+    assert statements[0] == "BEGIN IMMEDIATE"
+    engine.dispose()
+
+
+def test_postgres_gets_for_update_skip_locked() -> None:
+    from sqlalchemy import select
+    from sqlalchemy.dialects import postgresql
+
+    from db.tables import TrialRow
+
+    q = select(TrialRow.id).limit(1).with_for_update(skip_locked=True)
+    assert "FOR UPDATE SKIP LOCKED" in str(q.compile(dialect=postgresql.dialect()))
+
+
+def test_the_database_refuses_an_edge_between_two_models_aspects(db_url: str) -> None:
+    """The composite foreign keys (model_id, aspect id) hold even if the service had a bug."""
+    import pytest
+    from sqlalchemy.exc import IntegrityError
+
+    from db.tables import ActionRow, AspectRow, EdgeRow, ModelRow
+
+    sessions = Sessions(make_engine(db_url))
+    with sessions.write.begin() as s:
+        rows = []
+        for name in ("one", "two"):
+            m = ModelRow(name=name, description="", revision=1, created_at=NOW, updated_at=NOW)
+            m.aspects = [AspectRow(name="a", epsilon_radius_m=0, roa_radius_m=0, appearance="a")]
+            m.actions = [ActionRow(name="go", kind="slide", parameters={}, motor_resources=[])]
+            s.add(m)
+            rows.append(m)
+        s.flush()
+        one, two = rows
+        ids = (one.id, one.aspects[0].id, two.aspects[0].id, one.actions[0].id)
+    with pytest.raises(IntegrityError), sessions.write.begin() as s:
+        s.add(
+            EdgeRow(
+                model_id=ids[0],
+                source_id=ids[1],
+                target_id=ids[2],
+                action_id=ids[3],
+                error_bound_m=0.0,
+                successes=0,
+                failures=0,
+                errors_m=[],
+            )
+        )
+    sessions.dispose()

@@ -1,0 +1,191 @@
+"""The experiment summaries on synthetic results with known answers (pure functions)."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from service.experiment_cases import cell_spacing_m, convergence_cases, grid_axis_m, roa_cases
+from service.experiment_summary import (
+    ConvergenceOutcome,
+    RoaOutcome,
+    convergence_summary,
+    roa_radius,
+    roa_summary,
+    table1_markdown,
+)
+
+AXIS_5 = np.array([-2.0, -1.0, 0.0, 1.0, 2.0])  # spacing 1
+
+
+def slow_radius(converged: np.ndarray, axis: np.ndarray, h: float) -> float:
+    """Obviously right: breadth-first search from the origin cell, then every cell checked."""
+    n = len(axis)
+    o = int(np.argmin(np.abs(axis)))
+    if not converged[o, o]:
+        return 0.0
+    seen = {(o, o)}
+    todo = deque([(o, o)])
+    while todo:
+        i, j = todo.popleft()
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            a, b = i + di, j + dj
+            if 0 <= a < n and 0 <= b < n and converged[a, b] and (a, b) not in seen:
+                seen.add((a, b))
+                todo.append((a, b))
+    blocking = [
+        math.hypot(axis[j], axis[i]) for i in range(n) for j in range(n) if (i, j) not in seen
+    ]
+    if not blocking:
+        return float(np.max(np.abs(axis)) + h / 2)
+    return max(0.0, min(blocking) - h / 2)
+
+
+def test_a_fully_converged_grid_reaches_the_edge_of_the_sampled_square() -> None:
+    est = roa_radius(np.ones((5, 5), bool), AXIS_5, 1.0)
+    assert est.radius_m == pytest.approx(2.5) and est.saturated
+    assert est.region.all()
+
+
+def test_one_failed_cell_on_the_x_axis_limits_the_radius_to_its_distance_less_half_a_cell() -> None:
+    grid = np.ones((5, 5), bool)
+    grid[2, 4] = False  # (x=2, y=0)
+    assert roa_radius(grid, AXIS_5, 1.0).radius_m == pytest.approx(1.5)
+    grid[3, 3] = False  # (x=1, y=1): sqrt(2) - 0.5
+    assert roa_radius(grid, AXIS_5, 1.0).radius_m == pytest.approx(math.sqrt(2) - 0.5)
+
+
+def test_a_failed_origin_gives_radius_zero() -> None:
+    grid = np.ones((5, 5), bool)
+    grid[2, 2] = False
+    est = roa_radius(grid, AXIS_5, 1.0)
+    assert est.radius_m == 0.0 and not est.saturated and not est.region.any()
+
+
+def test_converged_cells_cut_off_from_the_origin_block_like_failures() -> None:
+    grid = np.zeros((5, 5), bool)
+    grid[2, 2] = True  # the origin, walled in by failures ...
+    grid[0, :] = True  # ... and a converged but disconnected outer row (y = -2)
+    est = roa_radius(grid, AXIS_5, 1.0)
+    assert est.radius_m == pytest.approx(0.5)
+    assert est.region.sum() == 1
+
+
+def test_the_region_connects_along_edges_only_not_corners() -> None:
+    grid = np.zeros((5, 5), bool)
+    grid[2, 2] = grid[3, 3] = grid[4, 4] = True  # diagonal: not connected
+    est = roa_radius(grid, AXIS_5, 1.0)
+    assert est.region.sum() == 1 and est.radius_m == pytest.approx(0.5)
+
+
+def test_a_single_cell_grid_spans_the_whole_square() -> None:
+    axis = grid_axis_m(0.01, 1)
+    h = cell_spacing_m(0.01, 1)
+    assert roa_radius(np.ones((1, 1), bool), axis, h).radius_m == pytest.approx(0.01)
+    assert roa_radius(np.zeros((1, 1), bool), axis, h).radius_m == 0.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    n=st.integers(1, 9),
+    data=st.data(),
+)
+def test_the_radius_matches_a_breadth_first_reference_on_random_grids(
+    n: int, data: st.DataObject
+) -> None:
+    cells = data.draw(st.lists(st.booleans(), min_size=n * n, max_size=n * n))
+    grid = np.array(cells, bool).reshape(n, n)
+    axis, h = grid_axis_m(0.02, n), cell_spacing_m(0.02, n)
+    assert roa_radius(grid, axis, h).radius_m == pytest.approx(slow_radius(grid, axis, h))
+
+
+def test_roa_cases_cover_the_grid_row_major_with_y_slowest() -> None:
+    cases = roa_cases(0.03, 17)
+    assert len(cases) == 289
+    assert cases[0] == {"row": 0, "col": 0, "dx_m": -0.03, "dy_m": -0.03}
+    assert cases[1]["dx_m"] > cases[0]["dx_m"] and cases[1]["dy_m"] == cases[0]["dy_m"]
+    centre = cases[144]
+    assert (centre["row"], centre["col"]) == (8, 8)
+    assert centre["dx_m"] == pytest.approx(0.0) and centre["dy_m"] == pytest.approx(0.0)
+
+
+def test_roa_summary_counts_dead_and_missing_cells_as_not_converged() -> None:
+    axis, h = grid_axis_m(0.01, 3), cell_spacing_m(0.01, 3)
+    outcomes = [
+        RoaOutcome(i, j, dead=(i, j) == (1, 2), converged=True, iterations=5 + i + j,
+                   final_error_xy_cm=0.1)
+        for i in range(3) for j in range(3) if (i, j) != (0, 0)
+    ]  # fmt: skip
+    s = roa_summary(outcomes, 3, axis, h)
+    assert s["converged"] == [[0, 1, 1], [1, 1, 0], [1, 1, 1]]
+    assert s["dead_cases"] == 1 and s["cases"] == 8
+    assert s["iterations"][0][0] is None and s["iterations"][2][2] == 9
+    assert s["radius_m"] == pytest.approx(0.005)  # (x=+1 cm, y=0) is dead: 1 cm - 0.5 cm
+    assert s["converged_cases"] == 7 and s["connected_cases"] == 7
+
+
+def test_convergence_cases_are_the_papers_72_per_structure() -> None:
+    cases = convergence_cases()
+    assert len(cases) == 144
+    assert [c["structure"] for c in cases[:2]] == ["funnel-slide-funnel", "slide-slide"]
+    fsf = [c for c in cases if c["structure"] == "funnel-slide-funnel"]
+    assert [c["case"] for c in fsf] == list(range(72))
+    norms = {
+        (round(float(np.hypot(*c["slide1_xy_m"])), 6), round(float(np.hypot(*c["slide2_xy_m"])), 6))
+        for c in fsf
+    }
+    assert len(norms) == 9
+    angles = sorted({round(c["direction_rad"], 6) for c in fsf})
+    assert np.allclose(np.diff(angles), 2 * np.pi / 8)
+
+
+def _outcome(
+    case: int, structure: str, beside: bool, pregrasp: bool, err: float
+) -> ConvergenceOutcome:
+    converged = (
+        {} if structure == "slide-slide" else {"hand-beside-tool": beside, "pregrasp": pregrasp}
+    )
+    return ConvergenceOutcome(case, structure, (0.01, 0.0), (0.002, 0.0), False, converged, err)
+
+
+ASPECTS = ["hand-beside-tool", "pregrasp"]
+
+
+def test_table1_averages_both_structures_over_the_complete_and_the_converged_set() -> None:
+    outcomes = [
+        _outcome(0, "funnel-slide-funnel", True, True, 0.2),
+        _outcome(0, "slide-slide", False, False, 2.0),
+        _outcome(1, "funnel-slide-funnel", True, True, 0.4),
+        _outcome(1, "slide-slide", False, False, 3.0),
+        _outcome(2, "funnel-slide-funnel", True, False, 1.2),  # not into pregrasp
+        _outcome(2, "slide-slide", False, False, 1.0),
+        _outcome(3, "funnel-slide-funnel", False, False, 2.0),
+        _outcome(3, "slide-slide", False, False, 2.0),
+    ]
+    s = convergence_summary(outcomes, ASPECTS)
+    assert s["convergence_rate"] == {"hand-beside-tool": 0.75, "pregrasp": 0.5}
+    assert s["converged_case_indices"] == [0, 1]
+    fsf, ss = s["table1"]["funnel-slide-funnel"], s["table1"]["slide-slide"]
+    assert fsf["complete_cm"] == pytest.approx(0.95) and fsf["converged_cm"] == pytest.approx(0.3)
+    assert ss["complete_cm"] == pytest.approx(2.0) and ss["converged_cm"] == pytest.approx(2.5)
+    assert s["reduction_pct"] == pytest.approx(52.5)
+    assert s["reduction_converged_pct"] == pytest.approx(88.0)
+    assert [f["case"] for f in s["failed_cases"]] == [2, 3]
+    md = table1_markdown(s)
+    assert '| "slide-slide" | 2.00 cm (2.24 cm, n=4) | 2.50 cm (2.06 cm, n=2) |' in md
+    assert '| "slide-funnel-slide-funnel" | 0.95 cm (0.99 cm, n=4) | 0.30 cm (0.75 cm, n=2) |' in md
+    assert "52.5% on the complete set (paper 55.8%)" in md
+    assert "- converged to pregrasp: 50.0% of 4 cases (paper 87.5%)" in md
+
+
+def test_dead_trials_count_as_not_converged_and_have_no_error() -> None:
+    dead = ConvergenceOutcome(0, "funnel-slide-funnel", (0, 0), (0, 0), True, {}, None)
+    s = convergence_summary([dead, _outcome(0, "slide-slide", False, False, 2.0)], ASPECTS)
+    assert s["convergence_rate"]["pregrasp"] == 0.0 and s["dead_trials"] == 1
+    assert s["table1"]["funnel-slide-funnel"]["complete_cm"] is None
+    assert s["reduction_pct"] is None

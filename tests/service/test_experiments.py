@@ -1,0 +1,292 @@
+"""Experiments: the fan-out into trials, progress, completion with the radius written back, plots,
+and the 422s for bad parameters (TestClient over a temporary SQLite file)."""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from service.experiment_ops import NO_FUNNEL, NOT_FINISHED, UNKNOWN_PLOT, WRITE_BACK_OBJECT
+from tests.service.factories import observation, screwdriver
+
+ASPECTS = ("tool-in-view", "hand-beside-tool", "pregrasp")
+
+
+def _model(client: TestClient, observed: tuple[str, ...] = ASPECTS) -> int:
+    r = client.post("/models", json=screwdriver())
+    assert r.status_code == 201, r.text
+    mid = int(r.json()["id"])
+    for aspect in observed:
+        r = client.put(f"/models/{mid}/aspects/{aspect}/observation", json=observation())
+        assert r.status_code == 200, r.text
+    return mid
+
+
+def _roa(mid: int, **params: Any) -> dict[str, Any]:
+    p = {"aspect": "hand-beside-tool", "noise": "relative", "grid_size": 3, "half_range_m": 0.01}
+    p.update(params)
+    return {"kind": "roa", "model_id": mid, "params": p, "seed": 5, "servo_mode": "probe-gn"}
+
+
+def _funnel_result(converged: bool, iterations: int, error_cm: float = 0.2) -> dict[str, Any]:
+    return {
+        "outcome": "succeeded" if converged else "failed",
+        "reason": None if converged else "funnel did not converge",
+        "final_error_xy_cm": error_cm,
+        "steps": [
+            {
+                "index": 0,
+                "kind": "funnel",
+                "action": "servo",
+                "aspect": "hand-beside-tool",
+                "converged": converged,
+                "iterations": iterations,
+                "error_xy_cm": error_cm,
+                "most_likely_aspect": None,
+                "records": [],
+            }
+        ],
+        "edge_outcomes": [],
+        "jacobians": {},
+        "images": {},
+    }
+
+
+def _run_all(client: TestClient, results: dict[tuple[float, float], dict[str, Any]]) -> None:
+    """Claim every queued trial and post the result chosen by its start offset."""
+    while True:
+        r = client.post("/workers/claim", json={"worker_id": "w", "lease_s": 30})
+        if r.status_code == 204:
+            return
+        claimed = r.json()
+        trial = claimed["trial"]
+        key = tuple(round(v, 6) for v in trial["noise"]["start_offset_m"])
+        body = {"lease_token": claimed["lease_token"], "result": results[key]}
+        assert client.post(f"/trials/{trial['id']}/result", json=body).status_code == 200
+
+
+def test_a_roa_experiment_fans_out_one_trial_per_grid_cell_with_its_noise(
+    client: TestClient, db_path: Path
+) -> None:
+    mid = _model(client)
+    r = client.post("/experiments", json=_roa(mid))
+    assert r.status_code == 201, r.text
+    e = r.json()
+    assert e["status"] == "running" and e["progress"]["total"] == 9
+    assert e["progress"]["queued"] == 9 and e["progress"]["finished"] == 0
+    assert e["params"]["cell_spacing_m"] == pytest.approx(0.01)
+    trials = client.get("/trials", params={"limit": 100}).json()["items"]
+    assert len(trials) == 9
+    offsets = sorted(tuple(t["noise"]["start_offset_m"]) for t in trials)
+    grid = [-0.01, 0.0, 0.01]
+    assert offsets == sorted((x, y) for x in grid for y in grid)
+    for t in trials:
+        assert (t["start"], t["goal"], t["structure"]) == ("hand-beside-tool",) * 2 + (
+            "funnel-slide-funnel",
+        )
+        assert t["noise"]["object_offset_m"] == [0.0, 0.0]
+        assert t["noise"]["max_iterations"] == 1000
+        assert t["servo_mode"] == "probe-gn"
+    assert sorted(t["seed"] for t in trials) == list(range(5, 14))
+    cases = client.get(f"/experiments/{e['id']}/cases").json()
+    assert cases["total"] == 9
+    assert [c["params"]["row"] for c in cases["items"]] == [0, 0, 0, 1, 1, 1, 2, 2, 2]
+    con = sqlite3.connect(db_path)
+    assert con.execute("SELECT count(*) FROM experiment_cases").fetchone()[0] == 9
+    con.close()
+
+
+def test_object_noise_moves_the_object_not_the_hand(client: TestClient) -> None:
+    mid = _model(client)
+    r = client.post("/experiments", json=_roa(mid, noise="object", grid_size=2))
+    assert r.status_code == 201, r.text
+    trials = client.get("/trials").json()["items"]
+    assert len(trials) == 4
+    assert all(t["noise"]["start_offset_m"] == [0.0, 0.0] for t in trials)
+    assert sorted(tuple(t["noise"]["object_offset_m"]) for t in trials) == [
+        (-0.01, -0.01),
+        (-0.01, 0.01),
+        (0.01, -0.01),
+        (0.01, 0.01),
+    ]
+
+
+def test_the_default_half_range_depends_on_the_aspect(client: TestClient) -> None:
+    mid = _model(client)
+    body = _roa(mid, aspect="pregrasp", grid_size=1)
+    del body["params"]["half_range_m"]
+    e = client.post("/experiments", json=body).json()
+    assert e["params"]["half_range_m"] == 0.01
+    body = _roa(mid, grid_size=1)
+    del body["params"]["half_range_m"]
+    assert client.post("/experiments", json=body).json()["params"]["half_range_m"] == 0.03
+
+
+def test_a_finished_roa_experiment_summarises_and_writes_the_radius_back_once(
+    client: TestClient,
+) -> None:
+    mid = _model(client)
+    e = client.post("/experiments", json=_roa(mid)).json()
+    # Everything converges except the cell at (+1 cm, 0): radius = 1 cm - half a cell = 0.5 cm.
+    results = {
+        (x, y): _funnel_result(not (x == 0.01 and y == 0.0), 10 + int(abs(x + y) * 1000))
+        for x in (-0.01, 0.0, 0.01)
+        for y in (-0.01, 0.0, 0.01)
+    }
+    before = client.get(f"/models/{mid}").json()
+    _run_all(client, results)
+    done = client.get(f"/experiments/{e['id']}").json()
+    assert done["status"] == "done"
+    assert done["progress"] == {
+        "total": 9,
+        "queued": 0,
+        "leased": 0,
+        "done": 9,
+        "dead": 0,
+        "finished": 9,
+    }
+    s = done["summary"]
+    assert s["radius_m"] == pytest.approx(0.005)
+    assert s["converged"] == [[1, 1, 1], [1, 1, 0], [1, 1, 1]]
+    assert s["iterations"][1][1] == 10
+    assert done["written_roa_radius_m"] == pytest.approx(0.005)
+    model = client.get(f"/models/{mid}").json()
+    radius = {a["name"]: a["roa_radius_m"] for a in model["aspects"]}
+    assert radius["hand-beside-tool"] == pytest.approx(0.005)
+    assert radius["pregrasp"] == 0.005
+    assert {a["name"]: a["roa_radius_m"] for a in before["aspects"]}["hand-beside-tool"] == 0.015
+    # Changing the aspect afterwards is not undone by reading the experiment again.
+    r = client.patch(f"/models/{mid}/aspects/hand-beside-tool", json={"roa_radius_m": 0.02})
+    assert r.status_code == 200, r.text
+    assert client.get(f"/experiments/{e['id']}").json()["completed_at"] == done["completed_at"]
+    model = client.get(f"/models/{mid}").json()
+    assert {a["name"]: a["roa_radius_m"] for a in model["aspects"]}["hand-beside-tool"] == 0.02
+    assert sorted(done["plots"]) == ["heatmap", "surface"]
+    for name in done["plots"]:
+        r = client.get(f"/experiments/{e['id']}/plots/{name}.png")
+        assert r.status_code == 200
+        assert r.headers["content-type"] == "image/png"
+        assert r.content.startswith(b"\x89PNG")
+    r = client.get(f"/experiments/{e['id']}/plots/scatter.png")
+    assert r.status_code == 404
+    assert r.json()["detail"].endswith(
+        UNKNOWN_PLOT.format(name="scatter", kind="roa", known="heatmap, surface")
+    )
+
+
+def test_object_noise_is_not_written_back(client: TestClient) -> None:
+    mid = _model(client)
+    e = client.post("/experiments", json=_roa(mid, noise="object", grid_size=1)).json()
+    r = client.post("/workers/claim", json={"worker_id": "w", "lease_s": 30}).json()
+    body = {"lease_token": r["lease_token"], "result": _funnel_result(True, 7)}
+    assert client.post(f"/trials/{r['trial']['id']}/result", json=body).status_code == 200
+    done = client.get(f"/experiments/{e['id']}").json()
+    assert done["status"] == "done" and done["written_roa_radius_m"] is None
+    assert done["summary"]["write_back"] == WRITE_BACK_OBJECT
+    assert done["summary"]["radius_saturated"] is True
+
+
+def test_a_running_experiment_has_no_plots_yet(client: TestClient) -> None:
+    mid = _model(client)
+    e = client.post("/experiments", json=_roa(mid)).json()
+    r = client.get(f"/experiments/{e['id']}/plots/heatmap.png")
+    assert r.status_code == 409
+    assert NOT_FINISHED.format(id=e["id"], finished=0, total=9) in r.json()["detail"]
+
+
+def test_a_convergence_experiment_runs_every_case_with_both_structures_on_the_same_seeds(
+    client: TestClient,
+) -> None:
+    mid = _model(client)
+    body = {"kind": "convergence", "model_id": mid, "seed": 100, "servo_mode": "paper"}
+    r = client.post("/experiments", json=body)
+    assert r.status_code == 201, r.text
+    e = r.json()
+    assert e["progress"]["total"] == 144
+    assert e["params"]["slide_actions"] == ["slide-to-beside", "slide-to-pregrasp"]
+    assert e["params"]["funnel_aspects"] == ["hand-beside-tool", "pregrasp"]
+    trials = client.get("/trials", params={"limit": 500}).json()["items"]
+    assert len(trials) == 144
+    by_structure: dict[str, list[dict[str, Any]]] = {}
+    for t in trials:
+        by_structure.setdefault(t["structure"], []).append(t)
+    assert sorted(by_structure) == ["funnel-slide-funnel", "slide-slide"]
+    fsf, ss = by_structure["funnel-slide-funnel"], by_structure["slide-slide"]
+    assert [t["seed"] for t in fsf] == [t["seed"] for t in ss] == list(range(100, 172))
+    assert [t["noise"] for t in fsf] == [t["noise"] for t in ss]
+    magnitudes = sorted(
+        {
+            (
+                round(float(sum(v**2 for v in t["noise"]["slide_offsets_m"]["slide-to-beside"]))
+                ** 0.5, 6),
+                round(float(sum(v**2 for v in t["noise"]["slide_offsets_m"]["slide-to-pregrasp"]))
+                ** 0.5, 6),
+            )
+            for t in fsf
+        }
+    )  # fmt: skip
+    assert magnitudes == [(a, b) for a in (0.005, 0.01, 0.015) for b in (0.001, 0.002, 0.003)]
+
+
+def _params(**kw: Any) -> dict[str, Any]:
+    return {"params": {"aspect": "hand-beside-tool", "noise": "relative", **kw}}
+
+
+@pytest.mark.parametrize(
+    ("body_change", "field"),
+    [
+        ({"kind": "sweep"}, "body.kind"),
+        ({"servo_mode": "fast"}, "body.servo_mode"),
+        ({"params": {"aspect": "elbow", "noise": "relative"}}, "params.aspect"),
+        ({"params": {"aspect": "hand-beside-tool", "noise": "wind"}}, "params.noise"),
+        (_params(grid_size=0), "params.grid_size"),
+        (_params(grid_size=42), "params.grid_size"),
+        (_params(half_range_m=-0.01), "params.half_range_m"),
+        (_params(max_iterations=0), "params.max_iterations"),
+        (_params(colour=1), "params.colour"),
+    ],
+)
+def test_bad_experiment_parameters_are_422_naming_the_field(
+    client: TestClient, body_change: dict[str, Any], field: str
+) -> None:
+    mid = _model(client)
+    body = {**_roa(mid), **body_change}
+    r = client.post("/experiments", json=body)
+    assert r.status_code == 422, r.text
+    assert r.json()["field"] == field
+    assert client.get("/trials").json()["total"] == 0
+    assert client.get("/experiments").json()["total"] == 0
+
+
+def test_an_aspect_without_a_funnel_is_422_listing_those_with_one(client: TestClient) -> None:
+    mid = _model(client)
+    r = client.post("/experiments", json=_roa(mid, aspect="tool-in-view"))
+    assert r.status_code == 422
+    assert r.json()["detail"].endswith(
+        NO_FUNNEL.format(name="tool-in-view", known="hand-beside-tool, pregrasp")
+    )
+
+
+def test_an_aspect_without_an_observation_is_422(client: TestClient) -> None:
+    mid = _model(client, observed=("tool-in-view",))
+    r = client.post("/experiments", json=_roa(mid))
+    assert r.status_code == 422 and r.json()["field"] == "params.aspect"
+
+
+def test_an_unknown_model_is_404(client: TestClient) -> None:
+    r = client.post("/experiments", json=_roa(99))
+    assert r.status_code == 404
+
+
+def test_experiments_are_listed_in_pages(client: TestClient) -> None:
+    mid = _model(client)
+    for _ in range(3):
+        assert client.post("/experiments", json=_roa(mid, grid_size=1)).status_code == 201
+    page = client.get("/experiments", params={"limit": 2, "offset": 1}).json()
+    assert page["total"] == 3 and [e["id"] for e in page["items"]] == [2, 3]
+    assert all(e["summary"] is None for e in page["items"])
+    assert client.get("/experiments/9").status_code == 404
