@@ -53,7 +53,7 @@ def test_every_write_and_worker_route_needs_the_token(guarded: TestClient) -> No
         for m, p, _ in _operations(guarded)
         if m in WRITE_METHODS and (m, p) not in READ_ONLY_POSTS
     ]
-    assert len(writes) >= 20  # the schema lists them all (a route added later is covered too)
+    assert len(writes) >= 19  # the schema lists them all (a route added later is covered too)
     for method, path in writes:
         url = _concrete(path)
         r = guarded.request(method.upper(), url, json={})

@@ -111,9 +111,8 @@ def test_experiment_roa_downloads_figures_and_a_csv_of_every_case(
     assert child.returncode == 0, output
     # x = +1 cm fails; the origin cell (nearest 0 on a 2x2 grid) is (-1, -1) cm: sqrt(2) - 1 cm.
     assert "region of attraction radius 0.41 cm (2 of 4 cells converged, 0 dead)" in output
-    rows = list(
-        csv.DictReader((tmp_path / "roa-hand-beside-tool-relative-probe-gn-cases.csv").open())
-    )
+    with (tmp_path / "roa-hand-beside-tool-relative-probe-gn-cases.csv").open() as f:
+        rows = list(csv.DictReader(f))
     assert len(rows) == 4
     assert {r["converged"] for r in rows} == {"True", "False"}
     for name in ("heatmap", "surface"):

@@ -1,0 +1,48 @@
+"""`make demo` is the main job: it must keep working and keep telling the truth."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import httpx
+import pytest
+
+pytestmark = pytest.mark.sim
+
+WORKER = str(Path(sys.executable).with_name("atg-worker"))
+
+
+def test_the_demo_runs_the_whole_job_and_stops_what_it_started(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ATG_")}
+    env["MUJOCO_GL"] = "egl"
+    out = tmp_path / "demo"
+    done = subprocess.run(
+        [WORKER, "demo", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    text = done.stdout
+    assert "funnel-slide-funnel tool-in-view -> pregrasp" in text
+    assert re.search(r"funnel-slide-funnel .*guaranteed: True", text)
+    assert re.search(r"slide-slide .*guaranteed: False", text)
+    assert text.count("converged in") == 2, text
+    finals = [float(x) for x in re.findall(r"vs the demonstrated pregrasp: ([0-9.]+) cm", text)]
+    assert len(finals) == 2
+    closed, opened = finals
+    assert closed < opened
+    assert "/docs" in text
+    pngs = sorted(p.name for p in out.rglob("*.png"))
+    assert len(pngs) >= 7, pngs  # 3 aspects + the figure + 2 funnels x (start, converged)
+    # Everything it started is gone: the service's port no longer answers.
+    port = re.search(r"service: http://127\.0\.0\.1:(\d+)", text)
+    assert port is not None
+    with pytest.raises(httpx.TransportError):
+        httpx.get(f"http://127.0.0.1:{port.group(1)}/healthz", timeout=1)
