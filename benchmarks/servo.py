@@ -4,7 +4,8 @@ Speed: one process pinned to one core (sched_setaffinity, cv2.setNumThreads(1)),
 probe-gn running `SPEED_ITERATIONS` iterations with the ε-test off (so it keeps iterating at the
 aspect), best of `SPEED_REPEATS` runs (the machine is shared: the load average is printed with
 it); per iteration: render (RGB + depth), features (ORB detect + match + filter) and control (the
-maths) in milliseconds, and iterations per second over the wall clock of the whole loop.
+maths) in milliseconds, iterations per second over the wall clock of the whole loop, and
+iterations per second of this process's CPU time (load-independent).
 
 Convergence: the hand-beside-tool aspect (the scene's READY_Q, hand ~7 cm right of the handle);
 16 start offsets of the hand in the table plane, seeded, uniform in a disc of radius
@@ -28,9 +29,14 @@ import json
 import os
 import time
 
-import numpy as np
-
+# One core: OpenBLAS's worker threads spin-wait, and pinned to one core with the loop they made
+# the 7-column least squares 10x slower (measured: control 22 ms -> 2.4 ms per iteration).
+# Must be set before numpy is imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
 
 from sim_worker import funnel
 from sim_worker.ik import ArmIk
@@ -69,12 +75,13 @@ def speed(scene: Scene, target: funnel.ServoTarget, ik: ArmIk) -> dict[str, floa
     best: dict[str, float] = {}
     for _ in range(SPEED_REPEATS):
         scene.reset(q_arm=hand_offset_q(ik, READY_Q, 0.004, 0.0))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = funnel.run_funnel(
             scene, target, jacobian=first.jacobian, mode="probe-gn",
             max_iterations=SPEED_ITERATIONS, config=cfg,
         )  # fmt: skip
         rate = result.iterations / (time.perf_counter() - t0)
+        cpu_rate = result.iterations / max(time.process_time() - c0, 1e-9)
         if rate > best.get("iterations_per_s", 0.0):
             best = {
                 "width": WIDTH,
@@ -83,6 +90,9 @@ def speed(scene: Scene, target: funnel.ServoTarget, ik: ArmIk) -> dict[str, floa
                 "render_ms": round(result.timings_ms["render"], 2),
                 "features_ms": round(result.timings_ms["features"], 2),
                 "control_ms": round(result.timings_ms["control"], 2),
+                # CPU time of this process (all its threads, pinned to one core): what the
+                # loop costs when it has the core to itself, whatever else the machine runs
+                "iterations_per_cpu_s": round(cpu_rate, 1),
             }
     # the paper's controller at the same size (8 potentials per iteration: phi and one per joint)
     scene.reset(q_arm=hand_offset_q(ik, READY_Q, 0.004, 0.0))
@@ -183,7 +193,8 @@ def main(argv: list[str] | None = None) -> None:
     out: dict[str, object] = {"mujoco": mujoco.__version__, "cases": CASES}
     out.update(speed(scene, target, ik))
     print(json.dumps({k: out[k] for k in ("width", "height", "iterations_per_s", "render_ms",
-                                          "features_ms", "control_ms", "paper_iterations_per_s",
+                                          "features_ms", "control_ms", "iterations_per_cpu_s",
+                                          "paper_iterations_per_s",
                                           "paper_control_ms", "load_average_1min")}),
           flush=True)  # fmt: skip
     if args.speed_only:

@@ -17,8 +17,9 @@ from typing import Any
 import numpy as np
 
 ROA_NOISE_KINDS = ("relative", "object")
-#: Grid half-ranges that show the edge of each aspect's region in our scene, m.
-DEFAULT_HALF_RANGE_M = {"hand-beside-tool": 0.03, "pregrasp": 0.01}
+#: Grid half-ranges that show the edge of each aspect's region in our scene (probe-gn, measured
+#: on 5 x 5 scouting grids: the edge is at about 5 cm for both aspects), m.
+DEFAULT_HALF_RANGE_M = {"hand-beside-tool": 0.06, "pregrasp": 0.06}
 PAPER_SLIDE1_MAGNITUDES_M = (0.005, 0.010, 0.015)
 PAPER_SLIDE2_MAGNITUDES_M = (0.001, 0.002, 0.003)
 PAPER_DIRECTIONS = 8
@@ -27,10 +28,10 @@ STRUCTURES = ("funnel-slide-funnel", "slide-slide")
 
 
 def default_half_range_m(aspect: str, roa_radius_m: float) -> float:
-    """The grid half-range for an aspect: the tuned default, else twice its stored radius."""
+    """The grid half-range for an aspect: the tuned default, else four times its stored radius."""
     if aspect in DEFAULT_HALF_RANGE_M:
         return DEFAULT_HALF_RANGE_M[aspect]
-    return 2.0 * roa_radius_m if roa_radius_m > 0.0 else 0.02
+    return 4.0 * roa_radius_m if roa_radius_m > 0.0 else 0.02
 
 
 def grid_axis_m(half_range_m: float, grid_size: int) -> np.ndarray:

@@ -301,7 +301,11 @@ def summarise(row: ExperimentRow, pairs: Sequence[tuple[Any, TrialRow]]) -> dict
     if row.kind == "roa":
         axis = cases.grid_axis_m(float(p["half_range_m"]), int(p["grid_size"]))
         return summ.roa_summary(
-            roa_outcomes(pairs), int(p["grid_size"]), axis, float(p["cell_spacing_m"])
+            roa_outcomes(pairs),
+            int(p["grid_size"]),
+            axis,
+            float(p["cell_spacing_m"]),
+            float(p.get("accuracy_tolerance_cm", 1.0)),
         )
     result = summ.convergence_summary(convergence_outcomes(pairs), list(p["funnel_aspects"]))
     result["table1_markdown"] = summ.table1_markdown(result)
@@ -348,7 +352,8 @@ def complete_if_finished(session: Session, row: ExperimentRow, now: datetime) ->
         return False
     summary = summarise(row, xrepo.cases_with_trials(session, row.id))
     if row.kind == "roa":
-        summary["write_back"] = _write_back(session, row, float(summary["radius_m"]), now)
+        # The certified radius must be a pose region: the accurate one (<= the visual one).
+        summary["write_back"] = _write_back(session, row, float(summary["accurate_radius_m"]), now)
     row.summary = summary
     row.status = ExperimentStatus.DONE
     row.completed_at = now

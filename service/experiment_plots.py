@@ -48,9 +48,13 @@ def _title(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> str:
     )
     radius = summary["radius_m"] * 100.0
     bound = ">= " if summary.get("radius_saturated") else ""
+    accurate = ""
+    if "accurate_radius_m" in summary:
+        a_bound = ">= " if summary.get("accurate_radius_saturated") else ""
+        accurate = f"; accurate (dashed) {a_bound}{summary['accurate_radius_m'] * 100.0:.2f} cm"
     return (
         f"{params.get('aspect')}: noise in the {noise} ({experiment.get('servo_mode')})\n"
-        f"region of attraction radius {bound}{radius:.2f} cm"
+        f"region of attraction radius {bound}{radius:.2f} cm{accurate}"
     )
 
 
@@ -79,6 +83,18 @@ def heatmap(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> bytes:
     )
     fy, fx = np.nonzero(failed)
     ax.scatter(axis_cm[fx], axis_cm[fy], marker="x", c="k", s=14, linewidths=0.8)
+    if "accurate" in summary:
+        wrong = converged & ~np.asarray(summary["accurate"], dtype=bool)
+        wy, wx = np.nonzero(wrong)
+        tol = summary.get("accuracy_tolerance_cm")
+        ax.scatter(
+            axis_cm[wx], axis_cm[wy], marker="o", facecolors="none", edgecolors="r", s=30,
+            label=f"converged, but > {tol} cm from the pose",
+        )  # fmt: skip
+        if wrong.any():
+            ax.legend(loc="lower left", fontsize=7)
+        accurate_cm = summary["accurate_radius_m"] * 100.0
+        ax.add_patch(Circle((0.0, 0.0), accurate_cm, fill=False, ec="r", lw=1.0, ls="--"))
     ax.add_patch(Circle((0.0, 0.0), summary["radius_m"] * 100.0, fill=False, ec="r", lw=1.5))
     ax.set_aspect("equal")
     ax.set_xlabel("X offset, cm")

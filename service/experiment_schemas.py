@@ -54,10 +54,12 @@ class RoaParams(Strict):
 
     aspect: Name
     noise: Literal["relative", "object"]
-    # Default: 0.03 m for hand-beside-tool, 0.01 m for pregrasp, else twice the stored radius.
+    # Default: 0.06 m for hand-beside-tool and pregrasp, else four times the stored radius.
     half_range_m: Annotated[float, Field(gt=0.0, le=0.2)] | None = None
     grid_size: Annotated[int, Field(ge=1, le=MAX_GRID_SIZE)] = PAPER_GRID_SIZE
     max_iterations: MaxIterations = 1000
+    # A converged cell counts towards accurate_radius_m when it ends within this X-Y error.
+    accuracy_tolerance_cm: Annotated[float, Field(gt=0.0, le=100.0)] = 1.0
 
 
 class ConvergenceParams(Strict):

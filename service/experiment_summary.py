@@ -107,10 +107,20 @@ def _nan_to_none(a: np.ndarray) -> list[list[float | None]]:
 
 
 def roa_summary(
-    outcomes: Sequence[RoaOutcome], grid_size: int, axis_m: np.ndarray, spacing_m: float
+    outcomes: Sequence[RoaOutcome],
+    grid_size: int,
+    axis_m: np.ndarray,
+    spacing_m: float,
+    tolerance_cm: float = 1.0,
 ) -> dict[str, Any]:
     """Iterations per cell, the converged mask and the radius. Missing or dead cells count as
-    not converged (they block the region)."""
+    not converged (they block the region).
+
+    `radius_m` is the paper's region (the funnel's own ε-test passed). `accurate_radius_m` is the
+    same estimate over the cells that converged AND ended within tolerance_cm of the aspect's
+    demonstrated pose (ground truth, for evaluation): a visually similar but wrong pose (the
+    paper's "false estimate of convergence") does not count there.
+    """
     iterations = np.full((grid_size, grid_size), np.nan)
     converged = np.zeros((grid_size, grid_size), dtype=bool)
     errors = np.full((grid_size, grid_size), np.nan)
@@ -123,6 +133,8 @@ def roa_summary(
         if o.final_error_xy_cm is not None:
             errors[o.row, o.col] = o.final_error_xy_cm
     estimate = roa_radius(converged, axis_m, spacing_m)
+    accurate = converged & ~np.isnan(errors) & (np.nan_to_num(errors, nan=np.inf) <= tolerance_cm)
+    accurate_estimate = roa_radius(accurate, axis_m, spacing_m)
     conv_iters = iterations[converged & ~np.isnan(iterations)]
     return {
         "grid_size": grid_size,
@@ -139,6 +151,14 @@ def roa_summary(
         "mean_iterations_converged": float(conv_iters.mean()) if conv_iters.size else None,
         "radius_m": estimate.radius_m,
         "radius_saturated": estimate.saturated,
+        "accuracy_tolerance_cm": tolerance_cm,
+        "accurate": accurate.astype(int).tolist(),
+        "accurate_cases": int(accurate.sum()),
+        "accurate_radius_m": accurate_estimate.radius_m,
+        "accurate_radius_saturated": accurate_estimate.saturated,
+        "mean_final_error_converged_cm": (
+            float(np.nanmean(errors[converged])) if np.isfinite(errors[converged]).any() else None
+        ),
     }
 
 

@@ -492,8 +492,10 @@ class TrialIn(Strict):
     )
 
 
+# [potential, matched keypoints, joint step norm rad] per servo iteration; null where the
+# iteration had no value (no keypoints matched, so no potential).
 Record = Annotated[
-    list[Annotated[float, Field(ge=-1e15, le=1e15)]], Field(min_length=3, max_length=3)
+    list[Annotated[float, Field(ge=-1e15, le=1e15)] | None], Field(min_length=3, max_length=3)
 ]
 OptionalCm = Annotated[float, Field(ge=0.0, le=1e5)] | None
 

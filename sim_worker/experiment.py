@@ -243,6 +243,10 @@ def _cm(v: float | None, bound: bool = False) -> str:
     return "-" if v is None else ((">= " if bound else "") + f"{100 * v:.2f} cm")
 
 
+def _num(v: float | None, unit: str = "", digits: int = 0) -> str:
+    return "-" if v is None else f"{v:.{digits}f}{unit}"
+
+
 PAPER_ROA_CM = {
     ("hand-beside-tool", "relative"): "about 1.5 cm",
     ("pregrasp", "relative"): "about 0.5 cm",
@@ -287,9 +291,14 @@ def report_markdown(
         "converge or is not connected (4-neighbours) to the origin's converged region, less half "
         "a cell (`service/experiment_summary.py`). `>=` means the whole grid converged.",
         "",
+        "`accurate` repeats the estimate over the cells that converged and ended within "
+        "the tolerance (X-Y, ground truth) of the demonstrated pose; that radius is the one "
+        "written back to the aspect's roa_radius_m (relative noise only).",
+        "",
         "| aspect | noise | servo mode | grid | half-range | iteration cap | converged cells "
-        "| radius (ours) | paper | target | written back |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| mean iterations (converged) | mean final error (converged) | radius (ours) "
+        "| accurate radius | paper | target | written back |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in sorted(
         roa, key=lambda e: (e["params"]["aspect"], e["params"]["noise"], e["servo_mode"])
@@ -301,7 +310,11 @@ def report_markdown(
             f"| {p['aspect']} | {p['noise']} | {e['servo_mode']} | {p['grid_size']}x"
             f"{p['grid_size']} | {100 * p['half_range_m']:.1f} cm | {p['max_iterations']} | "
             f"{s['converged_cases']}/{s['cases']} ({s['dead_cases']} dead) | "
+            f"{_num(s.get('mean_iterations_converged'))} | "
+            f"{_num(s.get('mean_final_error_converged_cm'), ' cm', 2)} | "
             f"{_cm(s['radius_m'], s['radius_saturated'])} | "
+            f"{_cm(s.get('accurate_radius_m'), bool(s.get('accurate_radius_saturated')))} "
+            f"(tol {s.get('accuracy_tolerance_cm')} cm, {s.get('accurate_cases')} cells) | "
             f"{PAPER_ROA_CM.get((p['aspect'], p['noise']), 'larger than relative')} | "
             f"{_cm(target)}{ok} | {_cm(e['written_roa_radius_m'])} |"
         )
@@ -433,6 +446,12 @@ def experiment_bodies(
     return bodies
 
 
+def _priority(body: Mapping[str, Any]) -> int:
+    if body["kind"] == "convergence":
+        return 0
+    return 1 if body["params"]["noise"] == "relative" else 2
+
+
 def _all(args: argparse.Namespace) -> int:
     from sim_worker.demo import _free_port, _script, _wait_healthy
 
@@ -465,7 +484,7 @@ def _all(args: argparse.Namespace) -> int:
         client = ServiceClient(url, retry_s=30.0)
         _wait_healthy(client, service, log)
         print(f"service: {url} on SQLite {db_path} (log: {log})")
-        ids: list[int] = []
+        bodies: list[JsonDict] = []
         for mode in modes:
             built = subprocess.run(
                 [_script("atg-worker"), "demo-build", "--service", url, "--name",
@@ -476,7 +495,7 @@ def _all(args: argparse.Namespace) -> int:
                 raise SimError(f"demo-build failed: {built.stderr.strip()[-500:]}")
             model_id = int(built.stdout.strip().splitlines()[-1])
             paper = mode == "paper"
-            bodies = experiment_bodies(
+            bodies += experiment_bodies(
                 model_id,
                 mode,
                 args.grid_size if not paper else args.paper_grid_size,
@@ -485,13 +504,17 @@ def _all(args: argparse.Namespace) -> int:
                 roa=not (paper and args.paper_grid_size == 0),
                 seed=args.seed,
             )
-            for body in bodies:
-                created = submit(client, body)
-                ids.append(int(created["id"]))
-                print(
-                    f"model {model_id} ({mode}): experiment {created['id']} "
-                    f"{experiment_slug(created)}: {created['progress']['total']} cases"
-                )
+        # Workers claim the oldest trial first: the convergence tests, then the relative-noise
+        # grids, then the object-noise grids.
+        bodies.sort(key=_priority)
+        ids: list[int] = []
+        for body in bodies:
+            created = submit(client, body)
+            ids.append(int(created["id"]))
+            print(
+                f"model {body['model_id']}: experiment {created['id']} "
+                f"{experiment_slug(created)}: {created['progress']['total']} cases"
+            )
         workers_log = (out / "workers.log").open("wb")
         worker = subprocess.Popen(
             [_script("atg-worker"), "run", "--service", url, "--workers", str(args.workers),

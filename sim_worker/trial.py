@@ -171,7 +171,8 @@ def _xy_error_cm(scene: Scene, truth_m: np.ndarray | None) -> float | None:
     if truth_m is None:
         return None
     delta = scene.hand_relative_to_tool_m() - np.asarray(truth_m, float)
-    return float(np.linalg.norm(delta[:2]) * 100.0)
+    error_cm = float(np.linalg.norm(delta[:2]) * 100.0)
+    return error_cm if np.isfinite(error_cm) else None
 
 
 def _figure(target: ServoTarget, result: FunnelResult, which: str) -> np.ndarray | None:
@@ -287,7 +288,7 @@ def execute_plan(
             converged=bool(result.converged),
             iterations=int(result.iterations),
             error_xy_cm=_xy_error_cm(scene, _truth(assets, target)),
-            records=np.asarray(result.records, float).round(6).tolist(),
+            records=_finite_or_none(result.records),
         )
         if not result.converged:
             failures.append(f"funnel into {target} did not converge: {result.reason}")
@@ -335,6 +336,12 @@ def execute_plan(
         },
         "images": images,
     }
+
+
+def _finite_or_none(records: np.ndarray) -> list[list[float | None]]:
+    """Per-iteration records as JSON: a value that is not finite (no potential) is null."""
+    rows = np.asarray(records, float).reshape(-1, 3).round(6)
+    return [[float(v) if np.isfinite(v) else None for v in row] for row in rows]
 
 
 def _funnel_step(model: ObjectModel, aspect: str) -> dict[str, Any]:

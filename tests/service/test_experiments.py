@@ -120,10 +120,10 @@ def test_the_default_half_range_depends_on_the_aspect(client: TestClient) -> Non
     body = _roa(mid, aspect="pregrasp", grid_size=1)
     del body["params"]["half_range_m"]
     e = client.post("/experiments", json=body).json()
-    assert e["params"]["half_range_m"] == 0.01
+    assert e["params"]["half_range_m"] == 0.06
     body = _roa(mid, grid_size=1)
     del body["params"]["half_range_m"]
-    assert client.post("/experiments", json=body).json()["params"]["half_range_m"] == 0.03
+    assert client.post("/experiments", json=body).json()["params"]["half_range_m"] == 0.06
 
 
 def test_a_finished_roa_experiment_summarises_and_writes_the_radius_back_once(

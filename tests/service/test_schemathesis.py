@@ -9,6 +9,8 @@ schema is loaded at import.)
 
 from __future__ import annotations
 
+import atexit
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -31,6 +33,9 @@ with TestClient(_APP, headers=_AUTH) as _client:
     _mid = _client.post("/models", json=screwdriver()).json()["id"]
     _client.post("/trials", json=trial(_mid))
     _client.post("/beliefs", json={"models": [_mid]})
+
+atexit.register(shutil.rmtree, _DIR, True)
+atexit.register(_APP.state.sessions.dispose)
 
 schema = schemathesis.openapi.from_asgi("/openapi.json", _APP)
 

@@ -91,3 +91,23 @@ def test_likelihoods_rank_each_demonstrated_aspect_first(
     ranked = sorted(values, key=values.__getitem__, reverse=True)
     assert ranked[0] == name
     assert values[ranked[0]] > 5.0 * values[ranked[1]]
+
+
+@pytest.mark.parametrize("method", ["crosscheck", "ratio"])
+def test_matcher_finds_shuffled_descriptors_once_each(method: str) -> None:
+    from sim_worker.errors import UnknownChoice
+    from sim_worker.matching import Matcher
+
+    rng = np.random.default_rng(11)
+    target = rng.integers(0, 256, size=(200, 32), dtype=np.uint8)
+    order = rng.permutation(200)
+    current = target[order].copy()
+    current[:, 0] ^= 1  # one flipped bit: still the nearest neighbour
+    m = Matcher("orb", method=method).match(current, target)
+    assert m.current_index.size == 200
+    np.testing.assert_array_equal(order[m.current_index], m.target_index)
+    assert len(set(m.target_index.tolist())) == m.target_index.size
+    with pytest.raises(InvalidArgument, match="current_descriptors"):
+        Matcher("orb", method=method).match(current.astype(np.float32), target)
+    with pytest.raises(UnknownChoice, match="surf"):
+        Matcher("surf")

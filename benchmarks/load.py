@@ -1,0 +1,249 @@
+"""Load benchmark: concurrent clients against one real uvicorn process on loopback.
+
+    python -m benchmarks.load [--duration-s 60] [--clients 64] [--soak-s 0]
+
+One `atg-service serve` process over a temporary SQLite file holds the screwdriver model and one
+belief per client. --clients asyncio clients (httpx, one connection each, in one process) loop
+for --duration-s over a mix of requests: POST /models/{id}/plan (40 %), POST /beliefs/{id}/update
+with likelihoods (a write transaction, 30 %) and GET /models/{id} (30 %). Latency is measured per
+request, from send to the end of the body. With --soak-s S the run lasts S seconds instead and
+the service's resident memory (VmRSS) is reported at the start and the end.
+
+Prints one JSON line per phase, the summary last:
+{"rps", "p50_ms", "p99_ms", "errors", "requests", "clients", "duration_s", "by_kind", ...}.
+Targets: rps >= 300 with p99_ms <= 100 and errors == 0 (exit status 1 when errors > 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import random
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+
+from service.schemas import SCREWDRIVER_EXAMPLE
+
+MIX = (("plan", 0.4), ("belief_update", 0.3), ("model_read", 0.3))
+ASPECTS = ("tool-in-view", "hand-beside-tool", "pregrasp")
+PLAN_BODIES = (
+    {"goal": "pregrasp", "structure": "funnel-slide-funnel", "start": "tool-in-view"},
+    {"goal": "pregrasp", "structure": "slide-slide", "start": "tool-in-view"},
+    {"goal": "hand-beside-tool", "structure": "funnel-slide-funnel", "start": "tool-in-view"},
+    {
+        "goal": "pregrasp",
+        "structure": "funnel-slide-funnel",
+        "belief": {"tool-in-view": 0.5, "hand-beside-tool": 0.3, "pregrasp": 0.2},
+    },
+)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def start_service(db_url: str, log: Path) -> tuple[subprocess.Popen[bytes], str]:
+    """`atg-service serve` (one uvicorn process) on a free loopback port, once /healthz answers."""
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ATG_")}
+    cmd = [sys.executable, "-m", "service.cli", "serve", "--host", "127.0.0.1"]
+    with log.open("wb") as out:
+        proc = subprocess.Popen(
+            [*cmd, "--port", str(port), "--database-url", db_url, "--log-level", "warning"],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env=env,
+        )
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"the service exited with {proc.returncode}: {log.read_text()}")
+        try:
+            if httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
+                return proc, url
+        except httpx.TransportError:
+            pass
+        time.sleep(0.1)
+    proc.kill()
+    raise RuntimeError(f"the service did not answer on {url}: {log.read_text()}")
+
+
+def rss_mb(pid: int) -> float:
+    """Resident set size of a process, MiB (Linux /proc)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    raise RuntimeError(f"no VmRSS for pid {pid}")
+
+
+@dataclass
+class Tally:
+    latencies_s: dict[str, list[float]] = field(default_factory=lambda: {k: [] for k, _ in MIX})
+    errors: dict[str, int] = field(default_factory=dict)
+    error_examples: list[str] = field(default_factory=list)
+
+    def error(self, what: str) -> None:
+        self.errors[what] = self.errors.get(what, 0) + 1
+        if len(self.error_examples) < 5:
+            self.error_examples.append(what)
+
+
+async def one_client(
+    url: str, model_id: int, belief_id: int, seed: int, stop_at: float, tally: Tally
+) -> None:
+    rng = random.Random(seed)
+    kinds = [k for k, _ in MIX]
+    weights = [w for _, w in MIX]
+    limits = httpx.Limits(max_connections=1, max_keepalive_connections=1)
+    async with httpx.AsyncClient(base_url=url, timeout=30.0, limits=limits) as http:
+        while time.monotonic() < stop_at:
+            kind = rng.choices(kinds, weights)[0]
+            if kind == "plan":
+                method, path = "POST", f"/models/{model_id}/plan"
+                body: Any = rng.choice(PLAN_BODIES)
+            elif kind == "belief_update":
+                method, path = "POST", f"/beliefs/{belief_id}/update"
+                body = {
+                    "likelihoods": [
+                        {"model_id": model_id, "aspect": a, "likelihood": rng.uniform(0.2, 1.0)}
+                        for a in ASPECTS
+                    ]
+                }
+            else:
+                method, path, body = "GET", f"/models/{model_id}", None
+            t0 = time.perf_counter()
+            try:
+                r = await http.request(method, path, json=body)
+                elapsed = time.perf_counter() - t0
+                if r.status_code >= 400:
+                    tally.error(f"{kind}: {r.status_code} {r.text[:120]}")
+                    continue
+            except httpx.HTTPError as exc:
+                tally.error(f"{kind}: {type(exc).__name__}: {exc}")
+                continue
+            tally.latencies_s[kind].append(elapsed)
+
+
+async def drive(
+    url: str, model_id: int, belief_ids: Sequence[int], duration_s: float, seed: int
+) -> Tally:
+    tally = Tally()
+    stop_at = time.monotonic() + duration_s
+    await asyncio.gather(
+        *(one_client(url, model_id, b, seed + i, stop_at, tally) for i, b in enumerate(belief_ids))
+    )
+    return tally
+
+
+def summarise(tally: Tally, duration_s: float, clients: int) -> dict[str, Any]:
+    every = np.concatenate([np.asarray(v, float) for v in tally.latencies_s.values()])
+    n_err = sum(tally.errors.values())
+
+    def ms(values: np.ndarray, q: float) -> float | None:
+        return round(float(np.quantile(values, q)) * 1000.0, 2) if values.size else None
+
+    by_kind = {
+        k: {
+            "requests": len(v),
+            "p50_ms": ms(np.asarray(v, float), 0.5),
+            "p99_ms": ms(np.asarray(v, float), 0.99),
+        }
+        for k, v in tally.latencies_s.items()
+    }
+    return {
+        "rps": round((every.size + n_err) / duration_s, 1),
+        "p50_ms": ms(every, 0.5),
+        "p99_ms": ms(every, 0.99),
+        "max_ms": ms(every, 1.0),
+        "errors": n_err,
+        "requests": int(every.size + n_err),
+        "clients": clients,
+        "duration_s": duration_s,
+        "by_kind": by_kind,
+        "error_examples": tally.error_examples,
+    }
+
+
+def seed_service(url: str, clients: int, name: str = "screwdriver") -> tuple[int, list[int]]:
+    with httpx.Client(base_url=url, timeout=30) as http:
+        r = http.post("/models", json={**SCREWDRIVER_EXAMPLE, "name": name})
+        r.raise_for_status()
+        model_id = int(r.json()["id"])
+        beliefs = []
+        for _ in range(clients):
+            b = http.post("/beliefs", json={"models": [model_id]})
+            b.raise_for_status()
+            beliefs.append(int(b.json()["id"]))
+    return model_id, beliefs
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.load", description=__doc__)
+    parser.add_argument("--duration-s", type=float, default=60.0, help="measured run, s")
+    parser.add_argument("--clients", type=int, default=64, help="concurrent clients")
+    parser.add_argument("--warmup-s", type=float, default=3.0, help="unmeasured warm-up, s")
+    parser.add_argument(
+        "--soak-s",
+        type=float,
+        default=0.0,
+        help="run this long instead and report the service's memory growth (e.g. 600)",
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    if args.clients < 1 or args.duration_s <= 0 or args.soak_s < 0:
+        parser.error("--clients >= 1, --duration-s > 0 and --soak-s >= 0")
+
+    with tempfile.TemporaryDirectory(prefix="atg-load-") as tmp:
+        db_url = f"sqlite:///{Path(tmp) / 'atg.db'}"
+        proc, url = start_service(db_url, Path(tmp) / "service.log")
+        try:
+            model_id, beliefs = seed_service(url, args.clients)
+            if args.warmup_s > 0:
+                asyncio.run(drive(url, model_id, beliefs, args.warmup_s, args.seed + 10_000))
+            measured_s = args.soak_s or args.duration_s
+            rss_start = rss_mb(proc.pid)
+            t0 = time.monotonic()
+            tally = asyncio.run(drive(url, model_id, beliefs, measured_s, args.seed))
+            wall_s = time.monotonic() - t0
+            rss_end = rss_mb(proc.pid)
+            if proc.poll() is not None:
+                raise RuntimeError("the service died during the run")
+            log = (Path(tmp) / "service.log").read_text(errors="replace")
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    summary = summarise(tally, wall_s, args.clients)
+    summary.update(
+        benchmark="load",
+        mix={k: w for k, w in MIX},
+        rss_start_mb=round(rss_start, 1),
+        rss_end_mb=round(rss_end, 1),
+        rss_growth_mb=round(rss_end - rss_start, 1),
+        soak=bool(args.soak_s),
+        service_log_errors=sum(1 for line in log.splitlines() if "Traceback" in line),
+        targets={"rps": 300, "p99_ms": 100, "errors": 0},
+    )
+    print(json.dumps(summary), flush=True)
+    return 1 if summary["errors"] or summary["service_log_errors"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
