@@ -121,42 +121,66 @@ def surface(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> bytes:
 
 
 def scatter(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> bytes:
+    """Left: every case at its total slide noise (slide 1 + slide 2, X-Y), coloured by the final
+    error of its funnel-slide-funnel trial, failures crossed. Right: the final error per case of
+    both structures (the numbers behind Table 1)."""
     cases = summary.get("cases_detail", [])
-    fig, axes = plt.subplots(1, 2, figsize=(10.0, 4.6))
-    fsf = [c for c in cases if c["structure"] == "funnel-slide-funnel"]
     failed = {f["case"] for f in summary.get("failed_cases", [])}
-    errors = [np.nan if c["final_error_xy_cm"] is None else c["final_error_xy_cm"] for c in fsf]
-    vmax = max([e for e in errors if not np.isnan(e)] + [1e-6])
-    mappable = None
-    for ax, key, label in (
-        (axes[0], "slide1_xy_m", "slide 1 noise (to hand-beside-tool)"),
-        (axes[1], "slide2_xy_m", "slide 2 noise (to pregrasp)"),
+    fsf = sorted((c for c in cases if c["structure"] == "funnel-slide-funnel"), key=_case)
+    ss = sorted((c for c in cases if c["structure"] == "slide-slide"), key=_case)
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11.0, 4.6), width_ratios=(1.0, 1.3))
+    xy = np.array([np.add(c["slide1_xy_m"], c["slide2_xy_m"]) for c in fsf], float) * 100.0
+    xy = xy.reshape(-1, 2)
+    err = np.array([_err(c) for c in fsf], float)
+    ok = np.array([c["case"] not in failed for c in fsf], dtype=bool)
+    vmax = float(np.nanmax(err)) if np.isfinite(err).any() else 1.0
+    points = left.scatter(
+        xy[ok, 0], xy[ok, 1], c=err[ok], cmap="viridis", vmin=0.0, vmax=vmax, s=36
+    )
+    left.scatter(xy[~ok, 0], xy[~ok, 1], c=err[~ok], cmap="viridis", vmin=0.0, vmax=vmax, s=36)
+    left.scatter(
+        xy[~ok, 0], xy[~ok, 1], marker="x", c="r", s=80, linewidths=1.8,
+        label=f"did not converge ({int((~ok).sum())})",
+    )  # fmt: skip
+    left.axhline(0.0, c="0.85", lw=0.5)
+    left.axvline(0.0, c="0.85", lw=0.5)
+    left.set_aspect("equal")
+    left.set_xlabel("total slide noise X (slide 1 + slide 2), cm")
+    left.set_ylabel("total slide noise Y, cm")
+    left.legend(loc="upper right", fontsize=8)
+    fig.colorbar(points, ax=left, label="final X-Y error, funnel-slide-funnel, cm", shrink=0.85)
+    for rows, label, marker in (
+        (ss, "slide-slide", "s"),
+        (fsf, "slide-funnel-slide-funnel", "o"),
     ):
-        xy = np.array([c[key] for c in fsf], float).reshape(-1, 2) * 100.0
-        ok = np.array([c["case"] not in failed for c in fsf], dtype=bool)
-        err = np.asarray(errors, float)
-        mappable = ax.scatter(
-            xy[ok, 0], xy[ok, 1], c=err[ok], cmap="viridis", vmin=0.0, vmax=vmax, s=40
+        right.scatter(
+            [c["case"] for c in rows], [_err(c) for c in rows], s=14, marker=marker, label=label
         )
-        ax.scatter(
-            xy[~ok, 0], xy[~ok, 1], marker="x", c="r", s=70, linewidths=2, label="did not converge"
-        )
-        ax.axhline(0.0, c="0.8", lw=0.5)
-        ax.axvline(0.0, c="0.8", lw=0.5)
-        ax.set_aspect("equal")
-        ax.set_xlabel("X noise, cm")
-        ax.set_ylabel("Y noise, cm")
-        ax.set_title(label, fontsize=9)
-        if (~ok).any():
-            ax.legend(loc="upper right", fontsize=8)
-    if mappable is not None:
-        fig.colorbar(mappable, ax=list(axes), label="final X-Y error (funnel-slide-funnel), cm")
-    rates = ", ".join(f"{a} {100 * r:.1f}%" for a, r in summary["convergence_rate"].items() if r)
+    bad = [c for c in fsf if c["case"] in failed]
+    right.scatter(
+        [c["case"] for c in bad], [_err(c) for c in bad], marker="x", c="r", s=60,
+        label="funnel-slide-funnel, did not converge",
+    )  # fmt: skip
+    right.set_xlabel("case (slide-1 magnitude, slide-2 magnitude, direction)")
+    right.set_ylabel("final X-Y error, cm")
+    right.legend(fontsize=8)
+    rates = ", ".join(
+        f"{a} {100 * r:.1f}%" for a, r in summary["convergence_rate"].items() if r is not None
+    )
     fig.suptitle(
-        f"Figure 10: {len(fsf)} cases ({experiment.get('servo_mode')}); converged: {rates}",
+        f"Figure 10: {len(fsf)} cases, servo mode {experiment.get('servo_mode')}; "
+        f"converged: {rates}",
         fontsize=10,
     )
     return _png(fig)
+
+
+def _case(c: Mapping[str, Any]) -> int:
+    return int(c["case"])
+
+
+def _err(c: Mapping[str, Any]) -> float:
+    return np.nan if c["final_error_xy_cm"] is None else float(c["final_error_xy_cm"])
 
 
 Renderer = Callable[[Mapping[str, Any], Mapping[str, Any]], bytes]

@@ -118,6 +118,7 @@ def _trial(args: argparse.Namespace) -> int:
         LocalFilter,
         TrialSpec,
         assets_from_observations,
+        calibrate_epsilons,
         execute_plan,
         plan_steps,
     )
@@ -131,6 +132,7 @@ def _trial(args: argparse.Namespace) -> int:
         for name in noise:
             model.action(name)  # an unknown action names the known ones
         assets = assets_from_observations(model, {a.name: a.observation for a in demo.aspects})
+        calibrate_epsilons(scene, assets)
 
         def replan(start: str) -> list[dict[str, Any]]:
             return plan_steps(planner.plan(model, args.goal, args.structure, start=start))

@@ -11,6 +11,7 @@ only to report errors, never to decide.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import threading
 import traceback
 from collections.abc import Callable, Mapping, Sequence
@@ -25,7 +26,16 @@ from planner import ObjectModel
 from sim_worker.client import ServiceClient
 from sim_worker.errors import SimError
 from sim_worker.figures import figure3_image
-from sim_worker.funnel import FunnelResult, ServoTarget, as_target, run_funnel
+from sim_worker.funnel import (
+    Epsilon,
+    FunnelConfig,
+    FunnelResult,
+    ServoTarget,
+    as_target,
+    calibrate_epsilon,
+    jacobian_fits,
+    run_funnel,
+)
 from sim_worker.likelihood import observation_likelihoods
 from sim_worker.observation import Observation, observe, rgb_png
 from sim_worker.scene import Scene
@@ -161,6 +171,7 @@ class ModelAssets:
     observations: dict[str, Observation]
     targets: dict[str, ServoTarget]
     jacobians: dict[str, np.ndarray]
+    epsilons: dict[str, Epsilon] = field(default_factory=dict)
 
 
 def _png_b64(rgb: np.ndarray) -> str:
@@ -274,13 +285,19 @@ def execute_plan(
         servo_target = assets.targets.get(target)
         if servo_target is None:
             raise SimError(f"aspect {target!r} has no stored observation to servo to")
+        memorised = assets.jacobians.get(target)
+        if not jacobian_fits(memorised, servo_target, spec.servo_mode):
+            memorised = None  # learned in the other servo mode (another layout): start afresh
+        epsilon = assets.epsilons.get(target)
+        config = dataclasses.replace(FunnelConfig(), epsilon=epsilon) if epsilon else None
         result = run_funnel(
             scene,
             servo_target,
-            jacobian=assets.jacobians.get(target),
+            jacobian=memorised,
             mode=spec.servo_mode,
             max_iterations=spec.max_iterations,
             rng=rng,
+            config=config,
         )
         learned[target] = result.jacobian
         assets.jacobians[target] = result.jacobian
@@ -393,6 +410,30 @@ def assets_from_observations(
     )
 
 
+RING_DIRECTIONS = 8
+
+
+def calibrate_epsilons(scene: Scene, assets: ModelAssets) -> None:
+    """Each funnel aspect's ε thresholds, from observations at the aspect and on a ring of its
+    ε radius (the hand moved there by IK: proprioception, no ground truth). The ε-region is
+    task dependent (the paper), so it is measured per aspect rather than assumed."""
+    for aspect in assets.model.aspects:
+        obs = assets.observations.get(aspect.name)
+        if aspect.roa_radius_m <= 0.0 or obs is None or obs.joint_positions is None:
+            continue
+        scene.reset(q_arm=obs.joint_positions)
+        hand, rotation = scene.hand_position_m(), scene.hand_rotation()
+        configs = [np.asarray(obs.joint_positions, float)]
+        for k in range(RING_DIRECTIONS):
+            angle = 2.0 * np.pi * k / RING_DIRECTIONS
+            offset = aspect.epsilon_radius_m * np.array([np.cos(angle), np.sin(angle), 0.0])
+            ik = scene.solve_ik(hand + offset, rotation)
+            if ik.position_error_m <= 1e-4:
+                configs.append(ik.q)
+        epsilon, _ = calibrate_epsilon(scene, assets.targets[aspect.name], configs)
+        assets.epsilons[aspect.name] = epsilon
+
+
 class TrialExecutor:
     """Runs claimed trials for `atg-worker run`: one Scene per process, assets cached per model."""
 
@@ -416,14 +457,21 @@ class TrialExecutor:
         return self._scene
 
     def _load(self, model_id: int) -> ModelAssets:
+        """The model (fetched every trial: its statistics change) and its aspects' observations
+        and ε thresholds (fetched and calibrated once per model for this worker's lifetime)."""
         body = self.client.get_model(model_id)
         model = model_from_body(body)
+        cached = self._assets.get(model_id)
+        if cached is not None:
+            cached.model = model
+            return cached
         observations: dict[str, Observation] = {}
         for a in body["aspects"]:
             if a.get("has_observation"):
                 obs_body = self.client.get_observation(model_id, a["name"])
                 observations[a["name"]] = Observation.from_body(obs_body)
         assets = assets_from_observations(model, observations)
+        calibrate_epsilons(self.scene, assets)
         self._assets[model_id] = assets
         return assets
 

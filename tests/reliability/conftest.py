@@ -15,8 +15,6 @@ import pytest
 
 from tests.reliability.harness import BIN, Service, Worker, clean_env, stop_all
 
-pytestmark = pytest.mark.sim
-
 
 @dataclass(frozen=True)
 class Template:

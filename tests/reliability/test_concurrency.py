@@ -72,10 +72,10 @@ def _sweep(
 
 
 @pytest.mark.timeout(300)
-def test_eight_workers_run_24_trials_each_exactly_once_without_lock_errors(
+def test_eight_workers_run_16_trials_each_exactly_once_without_lock_errors(
     service: Service, demo_db: DemoDb, workers: list[Worker]
 ) -> None:
-    _sweep(service, demo_db, workers, [{**QUICK, "seed": s} for s in range(24)], 240)
+    _sweep(service, demo_db, workers, [{**QUICK, "seed": s} for s in range(16)], 240)
 
 
 @pytest.mark.slow

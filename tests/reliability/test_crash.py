@@ -122,9 +122,11 @@ def test_a_trial_that_kills_every_worker_holding_it_ends_dead_with_the_reason(
 def test_the_service_killed_and_restarted_mid_sweep_loses_nothing(
     service: Service, demo_db: DemoDb, workers: list[Worker]
 ) -> None:
-    n = 10
+    n = 6
     with service.client() as http:
-        ids = post_trials(http, demo_db.model_id, [{**QUICK, "seed": s} for s in range(n)])
+        # Quick ones first, slow ones last: a trial is surely in flight when the service dies.
+        bodies = [{**(QUICK if s < n - 2 else SLOW), "seed": s} for s in range(n)]
+        ids = post_trials(http, demo_db.model_id, bodies)
     for name in ("a", "b"):
         workers.append(start_worker(service.url, service.log.parent, name, lease_s=30))
 

@@ -40,10 +40,13 @@ from tests.reliability.harness import (
 from tests.service.factories import result, screwdriver, trial
 
 POSTGRES_URL = os.environ.get("ATG_TEST_POSTGRES_URL")
-needs_postgres = pytest.mark.skipif(
-    not POSTGRES_URL,
-    reason="ATG_TEST_POSTGRES_URL is unset: no PostgreSQL server (.ci/run starts one)",
-)
+NO_SERVER = "ATG_TEST_POSTGRES_URL is unset: no PostgreSQL server (.ci/run starts one)"
+
+
+def needs_postgres(test: Any) -> Any:
+    return pytest.mark.postgres(pytest.mark.skipif(not POSTGRES_URL, reason=NO_SERVER)(test))
+
+
 NOW = datetime(2026, 1, 1)
 
 
@@ -149,7 +152,7 @@ def test_the_claim_sent_to_postgres_carries_for_update_skip_locked(pg_url: str) 
 def test_four_processes_claim_every_trial_exactly_once_on_postgres(pg_url: str) -> None:
     n = 200
     _seed(pg_url, n)
-    ctx = mp.get_context("spawn")
+    ctx = mp.get_context("fork")  # nothing is connected in this process yet
     out = ctx.Queue()
     procs = [ctx.Process(target=_claimer, args=(pg_url, f"w{i}", out)) for i in range(4)]
     for p in procs:
@@ -190,6 +193,7 @@ def test_the_worker_protocol_over_http_on_postgres(pg_url: str, tmp_path: Path) 
 
 @needs_postgres
 @pytest.mark.sim
+@pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_four_real_workers_on_a_postgres_service_run_each_trial_once(
     pg_url: str, tmp_path: Path
