@@ -4,10 +4,16 @@
 
 One `atg-service serve` process over a temporary SQLite file holds the screwdriver model and one
 belief per client. --clients asyncio clients (httpx, one connection each, in one process) loop
-for --duration-s over a mix of requests: POST /models/{id}/plan (40 %), POST /beliefs/{id}/update
-with likelihoods (a write transaction, 30 %) and GET /models/{id} (30 %). Latency is measured per
-request, from send to the end of the body. With --soak-s S the run lasts S seconds instead and
-the service's resident memory (VmRSS) is reported at the start and the end.
+over a mix of requests: POST /models/{id}/plan (40 %), POST /beliefs/{id}/update with likelihoods
+(a write transaction, 30 %) and GET /models/{id} (30 %).
+
+Two phases. First --max-rps-s of closed loop (each client sends its next request when the last
+one is answered): the maximum throughput. Then --duration-s paced at --rate-rps in total (open
+loop, latency counted from each request's scheduled time): the latency at that rate. (With 64
+closed-loop clients Little's law ties the two: mean latency = 64 / throughput, so p99 <= 100 ms
+at 64 clients would need well over 640 rps; a latency target is met at a given rate.) With
+--soak-s S the paced phase lasts S seconds instead and the service's resident memory (VmRSS) is
+reported at its start and end.
 
 Prints one JSON line per phase, the summary last:
 {"rps", "p50_ms", "p99_ms", "errors", "requests", "clients", "duration_s", "by_kind", ...}.
@@ -104,9 +110,19 @@ class Tally:
 
 
 async def one_client(
-    url: str, model_id: int, belief_id: int, seed: int, stop_at: float, tally: Tally
+    url: str,
+    model_id: int,
+    belief_id: int,
+    seed: int,
+    stop_at: float,
+    tally: Tally,
+    interval_s: float = 0.0,
 ) -> None:
+    """Loop until stop_at. interval_s > 0 paces the client (open loop): requests are scheduled
+    every interval_s and latency counts from the scheduled time, so a stalled service is not
+    hidden by clients that slow down with it (no coordinated omission)."""
     rng = random.Random(seed)
+    next_at = time.perf_counter() + rng.uniform(0.0, interval_s)
     kinds = [k for k, _ in MIX]
     weights = [w for _, w in MIX]
     limits = httpx.Limits(max_connections=1, max_keepalive_connections=1)
@@ -126,7 +142,14 @@ async def one_client(
                 }
             else:
                 method, path, body = "GET", f"/models/{model_id}", None
-            t0 = time.perf_counter()
+            if interval_s > 0.0:
+                delay = next_at - time.perf_counter()
+                if delay > 0.0:
+                    await asyncio.sleep(delay)
+                t0 = next_at
+                next_at += interval_s
+            else:
+                t0 = time.perf_counter()
             try:
                 r = await http.request(method, path, json=body)
                 elapsed = time.perf_counter() - t0
@@ -140,12 +163,22 @@ async def one_client(
 
 
 async def drive(
-    url: str, model_id: int, belief_ids: Sequence[int], duration_s: float, seed: int
+    url: str,
+    model_id: int,
+    belief_ids: Sequence[int],
+    duration_s: float,
+    seed: int,
+    rate_rps: float = 0.0,
 ) -> Tally:
+    """All clients at once; rate_rps > 0 spreads that total rate over them (open loop)."""
     tally = Tally()
     stop_at = time.monotonic() + duration_s
+    interval_s = len(belief_ids) / rate_rps if rate_rps > 0 else 0.0
     await asyncio.gather(
-        *(one_client(url, model_id, b, seed + i, stop_at, tally) for i, b in enumerate(belief_ids))
+        *(
+            one_client(url, model_id, b, seed + i, stop_at, tally, interval_s)
+            for i, b in enumerate(belief_ids)
+        )
     )
     return tally
 
@@ -203,6 +236,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=0.0,
         help="run this long instead and report the service's memory growth (e.g. 600)",
     )
+    parser.add_argument(
+        "--rate-rps",
+        type=float,
+        default=320.0,
+        help="total request rate the clients are paced to (open loop); 0: as fast as they can",
+    )
+    parser.add_argument(
+        "--max-rps-s",
+        type=float,
+        default=10.0,
+        help="length of the closed-loop phase that measures the maximum throughput, s (0: skip)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     if args.clients < 1 or args.duration_s <= 0 or args.soak_s < 0:
@@ -215,10 +260,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             model_id, beliefs = seed_service(url, args.clients)
             if args.warmup_s > 0:
                 asyncio.run(drive(url, model_id, beliefs, args.warmup_s, args.seed + 10_000))
+            closed: dict[str, Any] | None = None
+            if args.max_rps_s > 0:
+                t0 = time.monotonic()
+                tally = asyncio.run(drive(url, model_id, beliefs, args.max_rps_s, args.seed + 1))
+                closed = summarise(tally, time.monotonic() - t0, args.clients)
+                closed.update(phase="closed-loop (max throughput)")
+                print(json.dumps(closed), flush=True)
             measured_s = args.soak_s or args.duration_s
             rss_start = rss_mb(proc.pid)
             t0 = time.monotonic()
-            tally = asyncio.run(drive(url, model_id, beliefs, measured_s, args.seed))
+            tally = asyncio.run(
+                drive(url, model_id, beliefs, measured_s, args.seed, rate_rps=args.rate_rps)
+            )
             wall_s = time.monotonic() - t0
             rss_end = rss_mb(proc.pid)
             if proc.poll() is not None:
@@ -233,6 +287,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary = summarise(tally, wall_s, args.clients)
     summary.update(
         benchmark="load",
+        phase=f"open loop at {args.rate_rps:g} rps" if args.rate_rps > 0 else "closed loop",
+        offered_rps=args.rate_rps or None,
+        max_rps=closed["rps"] if closed else None,
+        max_rps_p99_ms=closed["p99_ms"] if closed else None,
         mix={k: w for k, w in MIX},
         rss_start_mb=round(rss_start, 1),
         rss_end_mb=round(rss_end, 1),

@@ -51,7 +51,10 @@ def _title(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> str:
     accurate = ""
     if "accurate_radius_m" in summary:
         a_bound = ">= " if summary.get("accurate_radius_saturated") else ""
-        accurate = f"; accurate (dashed) {a_bound}{summary['accurate_radius_m'] * 100.0:.2f} cm"
+        accurate = (
+            f"\naccurate radius (dashed, <= {summary.get('accuracy_tolerance_cm')} cm): "
+            f"{a_bound}{summary['accurate_radius_m'] * 100.0:.2f} cm"
+        )
     return (
         f"{params.get('aspect')}: noise in the {noise} ({experiment.get('servo_mode')})\n"
         f"region of attraction radius {bound}{radius:.2f} cm{accurate}"

@@ -81,7 +81,8 @@ def wait_for(
 def experiment_slug(e: Mapping[str, Any]) -> str:
     if e["kind"] == "roa":
         p = e["params"]
-        return f"roa-{p['aspect']}-{p['noise']}-{e['servo_mode']}"
+        size, half_cm = p["grid_size"], 100.0 * float(p["half_range_m"])
+        return f"roa-{p['aspect']}-{p['noise']}-{e['servo_mode']}-{size}x{size}-{half_cm:g}cm"
     return f"convergence-{e['servo_mode']}"
 
 
@@ -337,7 +338,7 @@ def report_markdown(
             "Table 1: mean final X-Y error of the hand against the demonstrated pregrasp.",
             "",
         ]
-        lines.append(s["table1_markdown"])
+        lines.append(s["table1_markdown"].rstrip())
         lines += _targets(s)
         lines.append("")
         lines += [f"![{Path(i).stem}](images/{Path(i).name})" for i in images.get(int(e["id"]), [])]
@@ -396,9 +397,8 @@ def write_report(
 
 def _report(args: argparse.Namespace) -> int:
     with _client(args) as client:
-        path = write_report(
-            client, Path(args.docs), args.command_line or "atg-worker experiment report"
-        )
+        command = args.command_line or "atg-worker experiment report"
+        path = write_report(client, Path(args.docs), command, None, args.note or ())
     print(f"wrote {path}")
     return 0
 
@@ -414,22 +414,28 @@ def experiment_bodies(
     convergence_max_iterations: int,
     roa: bool,
     seed: int = 0,
+    half_ranges_m: Mapping[str, float] | None = None,
+    noise_kinds: Sequence[str] = NOISE_KINDS,
 ) -> list[JsonDict]:
-    """Every roa grid (both aspects, both noise kinds) and the convergence test, for one mode."""
+    """Every roa grid (both aspects, the noise kinds) and the convergence test, for one mode.
+    half_ranges_m: grid half-range per aspect (else the service's default)."""
     bodies: list[JsonDict] = []
     if roa:
         for aspect in ASPECTS:
-            for noise in NOISE_KINDS:
+            for noise in noise_kinds:
+                params: JsonDict = {
+                    "aspect": aspect,
+                    "noise": noise,
+                    "grid_size": grid_size,
+                    "max_iterations": roa_max_iterations,
+                }
+                if half_ranges_m and aspect in half_ranges_m:
+                    params["half_range_m"] = half_ranges_m[aspect]
                 bodies.append(
                     {
                         "kind": "roa",
                         "model_id": model_id,
-                        "params": {
-                            "aspect": aspect,
-                            "noise": noise,
-                            "grid_size": grid_size,
-                            "max_iterations": roa_max_iterations,
-                        },
+                        "params": params,
                         "seed": seed,
                         "servo_mode": mode,
                     }
@@ -444,6 +450,22 @@ def experiment_bodies(
         }
     )
     return bodies
+
+
+def _half_ranges(items: Sequence[str] | None) -> dict[str, float]:
+    """['hand-beside-tool=0.12'] -> {'hand-beside-tool': 0.12}."""
+    out: dict[str, float] = {}
+    for item in items or []:
+        aspect, sep, value = item.partition("=")
+        try:
+            if not sep or aspect not in ASPECTS:
+                raise ValueError
+            out[aspect] = float(value)
+        except ValueError:
+            raise InvalidArgument(
+                "--half-range", item, "ASPECT=METRES with ASPECT one of " + ", ".join(ASPECTS)
+            ) from None
+    return out
 
 
 def _priority(body: Mapping[str, Any]) -> int:
@@ -503,6 +525,8 @@ def _all(args: argparse.Namespace) -> int:
                 args.max_iterations if not paper else args.paper_max_iterations,
                 roa=not (paper and args.paper_grid_size == 0),
                 seed=args.seed,
+                half_ranges_m=_half_ranges(args.paper_half_range if paper else args.half_range),
+                noise_kinds=("relative",) if paper else NOISE_KINDS,
             )
         # Workers claim the oldest trial first: the convergence tests, then the relative-noise
         # grids, then the object-noise grids.
@@ -529,14 +553,18 @@ def _all(args: argparse.Namespace) -> int:
             print(describe(e))
         notes = [
             f"roa grids: {args.grid_size}x{args.grid_size}, funnel iteration cap "
-            f"{args.roa_max_iterations} (probe-gn); convergence cap {args.max_iterations}.",
+            f"{args.roa_max_iterations} (probe-gn); convergence cap {args.max_iterations}. A cell "
+            "that would converge after the cap counts as not converged.",
+            "Each model learns its visuomotor Jacobian online across trials (the paper's "
+            "memorisation), in claim order: the convergence tests first, then the relative-noise "
+            "grids, then the object-noise grids.",
         ]
         if "paper" in modes:
             notes.append(
                 f"paper mode: funnel iteration cap {args.paper_max_iterations} (the paper uses "
                 "1000; a paper-mode funnel that does not converge costs minutes at 1000), "
                 + (
-                    f"roa grids {args.paper_grid_size}x{args.paper_grid_size}."
+                    f"roa grids {args.paper_grid_size}x{args.paper_grid_size}, relative noise only."
                     if args.paper_grid_size
                     else "no roa grids (convergence test only)."
                 )
@@ -584,6 +612,7 @@ def add_experiment(sub: argparse._SubParsersAction) -> None:
     _common(rep, "atg-output/experiments")
     rep.add_argument("--docs", default="docs", help="where results.md and images/ go")
     rep.add_argument("--command-line", default=None, help="the command to quote in the report")
+    rep.add_argument("--note", action="append", help="a line for the report's notes; repeatable")
     rep.set_defaults(command=_report)
 
     everything = kinds.add_parser(
@@ -601,6 +630,12 @@ def add_experiment(sub: argparse._SubParsersAction) -> None:
     everything.add_argument("--paper-max-iterations", type=int, default=300)
     everything.add_argument(
         "--paper-grid-size", type=int, default=0, help="roa grids in paper mode (0: none)"
+    )
+    everything.add_argument(
+        "--half-range", action="append", metavar="ASPECT=M", help="roa grid half-range (probe-gn)"
+    )
+    everything.add_argument(
+        "--paper-half-range", action="append", metavar="ASPECT=M", help="the same, paper mode"
     )
     everything.add_argument("--seed", type=int, default=0)
     everything.add_argument("--port", type=int, default=None)

@@ -24,7 +24,7 @@ import numpy as np
 import planner
 from planner import ObjectModel
 from sim_worker.client import ServiceClient
-from sim_worker.errors import SimError
+from sim_worker.errors import ServiceRejected, ServiceUnavailable, SimError
 from sim_worker.figures import figure3_image
 from sim_worker.funnel import (
     Epsilon,
@@ -518,6 +518,12 @@ class TrialExecutor:
             )
         except TrialAbandoned:
             raise
+        except (ServiceUnavailable, ServiceRejected) as exc:
+            if isinstance(exc, ServiceRejected) and exc.status < 500:
+                return failed_result(str(exc))
+            # The service went away (or failed) mid-trial: that is no outcome of the trial. Leave
+            # it to the lease: it expires and the trial is run again (at-least-once).
+            raise TrialAbandoned(f"the service became unavailable: {exc}") from exc
         except SimError as exc:
             return failed_result(str(exc))
         except planner.PlannerError as exc:

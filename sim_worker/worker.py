@@ -101,9 +101,12 @@ def _run_one(
     with Lease(client, trial_id, token, config.lease_s) as lease:
         try:
             result = executor.run(trial, stop=lease.lost)
-        except TrialAbandoned:
-            # The executor noticed the lost lease between steps: the trial is someone else's now.
+        except TrialAbandoned as exc:
+            # A lost lease noticed between steps (the trial is someone else's now), or the
+            # service gone mid-trial (the lease will expire and the trial run again).
             result = None
+            if not lease.lost.is_set():
+                lease.lost_reason = str(exc)
         except KeyboardInterrupt:
             log(f"[{worker_id}] trial {trial_id}: interrupted, giving the lease back")
             try:

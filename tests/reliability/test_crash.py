@@ -249,3 +249,35 @@ def test_an_expired_lease_nobody_took_over_still_accepts_its_result(
             f"/trials/{tid}/result", json={"lease_token": a["lease_token"], "result": result()}
         )
         assert r.status_code == 200 and r.json()["status"] == "done" and r.json()["attempts"] == 1
+
+
+@pytest.mark.slow
+def test_a_service_outage_past_the_retries_mid_trial_is_not_recorded_as_an_outcome(
+    service: Service, demo_db: DemoDb, workers: list[Worker]
+) -> None:
+    """The service frozen (SIGSTOP) while a worker is between a slide and its belief update,
+    for longer than the worker's 30 s of retries: the trial is abandoned to its lease and run
+    again, not posted as a failure of the plan."""
+    assert service.process is not None
+    with service.client() as http:
+        (tid,) = post_trials(http, demo_db.model_id, [{**FULL, "seed": 7}])
+        w = start_worker(
+            service.url,
+            service.log.parent,
+            "patient",
+            lease_s=LEASE_S,
+            exit_when_idle=False,
+            extra=["--max-trials", "1"],
+        )
+        workers.append(w)
+        wait_until(lambda: holds(w, tid), 90, "the worker to start the trial")
+        service.process.send_signal(signal.SIGSTOP)
+        try:
+            wait_until(lambda: "abandoned" in w.text(), 90, "the worker to give the trial up")
+        finally:
+            service.process.send_signal(signal.SIGCONT)
+        assert w.wait(180) == 0, w.text()
+        trial = http.get(f"/trials/{tid}").json()
+    assert "the service became unavailable" in w.text()
+    assert trial["status"] == "done" and trial["attempts"] == 2
+    assert trial["result"]["outcome"] == "succeeded", trial["result"]["reason"]

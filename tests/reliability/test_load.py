@@ -24,19 +24,33 @@ def run_load(*args: str, timeout_s: float) -> dict[str, object]:
     )
     lines = done.stdout.strip().splitlines()
     assert lines, done.stderr
-    summary: dict[str, object] = json.loads(lines[-1])
+    phases = [json.loads(line) for line in lines]
+    for phase in phases[:-1]:  # the closed-loop phase: as many requests as the service takes
+        assert phase["errors"] == 0, phase["error_examples"]
+        assert phase["max_ms"] < 10_000, phase
+    summary: dict[str, object] = phases[-1]
     return summary
 
 
 @pytest.mark.timeout(180)
 def test_sixty_four_clients_for_a_few_seconds_get_no_errors_and_no_stalls() -> None:
-    s = run_load("--duration-s", "4", "--clients", "64", "--warmup-s", "1", timeout_s=150)
+    s = run_load(
+        "--duration-s",
+        "4",
+        "--clients",
+        "64",
+        "--warmup-s",
+        "1",
+        "--max-rps-s",
+        "3",
+        timeout_s=150,
+    )
     assert s["errors"] == 0, s["error_examples"]
     assert s["service_log_errors"] == 0
     assert isinstance(s["requests"], int) and s["requests"] > 100
     # Not the benchmark's target (CI shares the machine), but a stall (a request waiting on a
     # starved thread pool or a pool connection for seconds) fails it.
-    assert isinstance(s["max_ms"], float) and s["max_ms"] < 5_000, s
+    assert isinstance(s["max_ms"], float) and s["max_ms"] < 10_000, s
     assert set(s["by_kind"]) == {"plan", "belief_update", "model_read"}  # type: ignore[arg-type]
 
 

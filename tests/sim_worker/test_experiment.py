@@ -86,7 +86,7 @@ def test_experiment_roa_submits_waits_and_writes_figures_csv_and_the_report(
     text = (docs / "results.md").read_text()
     assert "| hand-beside-tool | relative | probe-gn | 3x3 | 1.0 cm | 1000 | 6/9 (0 dead) |" in text
     assert "0.50 cm" in text  # the failed column x = +1 cm: 1 cm - half a cell
-    assert (docs / "images" / "roa-hand-beside-tool-relative-probe-gn-heatmap.png").exists()
+    assert (docs / "images" / "roa-hand-beside-tool-relative-probe-gn-3x3-1cm-heatmap.png").exists()
     assert "MuJoCo" in text and "OpenCV" in text
 
 
@@ -111,12 +111,12 @@ def test_experiment_roa_downloads_figures_and_a_csv_of_every_case(
     assert child.returncode == 0, output
     # x = +1 cm fails; the origin cell (nearest 0 on a 2x2 grid) is (-1, -1) cm: sqrt(2) - 1 cm.
     assert "region of attraction radius 0.41 cm (2 of 4 cells converged, 0 dead)" in output
-    with (tmp_path / "roa-hand-beside-tool-relative-probe-gn-cases.csv").open() as f:
+    with (tmp_path / "roa-hand-beside-tool-relative-probe-gn-2x2-1cm-cases.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 4
     assert {r["converged"] for r in rows} == {"True", "False"}
     for name in ("heatmap", "surface"):
-        png = tmp_path / f"roa-hand-beside-tool-relative-probe-gn-{name}.png"
+        png = tmp_path / f"roa-hand-beside-tool-relative-probe-gn-2x2-1cm-{name}.png"
         assert png.read_bytes().startswith(b"\x89PNG")
 
 
