@@ -21,8 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from sim_worker.client import ServiceClient
-from sim_worker.demo import _free_port, _script, _wait_healthy
+from sim_worker.local import LocalStack, console_script
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,117 +35,75 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--servo-mode", default="probe-gn")
     args = parser.parse_args(argv)
 
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    env.pop("ATG_API_TOKEN", None)
-    processes: list[subprocess.Popen[bytes]] = []
-    with tempfile.TemporaryDirectory(prefix="atg-bench-roa-") as tmp:
+    with (
+        tempfile.TemporaryDirectory(prefix="atg-bench-roa-") as tmp,
+        LocalStack(Path(tmp)) as stack,
+    ):
         out = Path(tmp)
-        port = _free_port()
-        url = f"http://127.0.0.1:{port}"
-        log = out / "service.log"
-        try:
-            with log.open("wb") as log_file:
-                processes.append(
-                    subprocess.Popen(
-                        [
-                            _script("atg-service"),
-                            "serve",
-                            "--host",
-                            "127.0.0.1",
-                            "--port",
-                            str(port),
-                            "--database-url",
-                            f"sqlite:///{out / 'atg.db'}",
-                        ],
-                        stdout=log_file,
-                        stderr=subprocess.STDOUT,
-                        env=env,
-                    )
-                )
-            client = ServiceClient(url, retry_s=30.0)
-            _wait_healthy(client, processes[0], log)
-            built = subprocess.run(
-                [_script("atg-worker"), "demo-build", "--service", url, "--out", str(out / "a")],
-                env=env,
-                capture_output=True,
-                text=True,
-                check=True,
+        client = stack.start_service()
+        url = stack.url
+        built = subprocess.run(
+            [console_script("atg-worker"), "demo-build", "--service", url, "--out", str(out / "a")],
+            env=stack.env,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        model_id = int(built.stdout.strip().splitlines()[-1])
+        params: dict[str, object] = {
+            "aspect": args.aspect,
+            "noise": args.noise,
+            "grid_size": args.grid_size,
+            "max_iterations": args.max_iterations,
+        }
+        if args.half_range_m is not None:
+            params["half_range_m"] = args.half_range_m
+        body = {
+            "kind": "roa",
+            "model_id": model_id,
+            "params": params,
+            "servo_mode": args.servo_mode,
+        }
+        created = client._json("POST", "/experiments", json=body)
+        experiment_id = int(created["id"])
+        started = time.monotonic()
+        with (out / "workers.log").open("wb") as wlog:
+            worker = subprocess.Popen(
+                [console_script("atg-worker"), "run", "--service", url, "--workers",
+                 str(args.workers), "--exit-when-idle", "--out", str(out / "w")],
+                stdout=wlog, stderr=subprocess.STDOUT, env=stack.env,
+            )  # fmt: skip
+        stack.processes.append(worker)
+        while True:
+            e = client._json("GET", f"/experiments/{experiment_id}")
+            if e["status"] == "done":
+                break
+            time.sleep(1.0)
+        wall_s = time.monotonic() - started
+        s = e["summary"]
+        print(
+            f"roa grid {args.aspect} {args.noise} {args.grid_size}x{args.grid_size} "
+            f"±{100 * e['params']['half_range_m']:.1f} cm: radius "
+            f"{100 * s['radius_m']:.2f} cm, {s['converged_cases']}/{s['cases']} converged, "
+            f"load average {os.getloadavg()[0]:.1f}",
+            file=sys.stderr,
+        )
+        print(
+            json.dumps(
+                {
+                    "cases": int(e["progress"]["total"]),
+                    "workers": args.workers,
+                    "wall_s": round(wall_s, 1),
+                    "cases_per_s": round(e["progress"]["total"] / wall_s, 3),
+                    "aspect": args.aspect,
+                    "noise": args.noise,
+                    "max_iterations": args.max_iterations,
+                    "converged_cases": s["converged_cases"],
+                    "radius_m": s["radius_m"],
+                    "nproc": os.cpu_count(),
+                }
             )
-            model_id = int(built.stdout.strip().splitlines()[-1])
-            params: dict[str, object] = {
-                "aspect": args.aspect,
-                "noise": args.noise,
-                "grid_size": args.grid_size,
-                "max_iterations": args.max_iterations,
-            }
-            if args.half_range_m is not None:
-                params["half_range_m"] = args.half_range_m
-            body = {
-                "kind": "roa",
-                "model_id": model_id,
-                "params": params,
-                "servo_mode": args.servo_mode,
-            }
-            created = client._json("POST", "/experiments", json=body)
-            experiment_id = int(created["id"])
-            started = time.monotonic()
-            with (out / "workers.log").open("wb") as wlog:
-                processes.append(
-                    subprocess.Popen(
-                        [
-                            _script("atg-worker"),
-                            "run",
-                            "--service",
-                            url,
-                            "--workers",
-                            str(args.workers),
-                            "--exit-when-idle",
-                            "--out",
-                            str(out / "w"),
-                        ],
-                        stdout=wlog,
-                        stderr=subprocess.STDOUT,
-                        env=env,
-                    )
-                )
-            while True:
-                e = client._json("GET", f"/experiments/{experiment_id}")
-                if e["status"] == "done":
-                    break
-                time.sleep(1.0)
-            wall_s = time.monotonic() - started
-            s = e["summary"]
-            print(
-                f"roa grid {args.aspect} {args.noise} {args.grid_size}x{args.grid_size} "
-                f"±{100 * e['params']['half_range_m']:.1f} cm: radius "
-                f"{100 * s['radius_m']:.2f} cm, {s['converged_cases']}/{s['cases']} converged, "
-                f"load average {os.getloadavg()[0]:.1f}",
-                file=sys.stderr,
-            )
-            print(
-                json.dumps(
-                    {
-                        "cases": int(e["progress"]["total"]),
-                        "workers": args.workers,
-                        "wall_s": round(wall_s, 1),
-                        "cases_per_s": round(e["progress"]["total"] / wall_s, 3),
-                        "aspect": args.aspect,
-                        "noise": args.noise,
-                        "max_iterations": args.max_iterations,
-                        "converged_cases": s["converged_cases"],
-                        "radius_m": s["radius_m"],
-                        "nproc": os.cpu_count(),
-                    }
-                )
-            )
-        finally:
-            for p in reversed(processes):
-                if p.poll() is None:
-                    p.terminate()
-                    try:
-                        p.wait(timeout=20)
-                    except subprocess.TimeoutExpired:
-                        p.kill()
+        )
     return 0
 
 

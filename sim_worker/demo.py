@@ -9,52 +9,17 @@ the final errors, saves the pictures, and stops everything it started.
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
-import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from sim_worker.client import ServiceClient
 from sim_worker.commands import SERVO_MODES
-from sim_worker.errors import ServiceUnavailable, SimError
+from sim_worker.errors import SimError
+from sim_worker.local import LocalStack
 
 # The paper's protocol magnitudes (section 5): 0.5-1.5 cm on slide 1, 0.1-0.3 cm on slide 2.
 DEMO_NOISE_M = {"slide-to-beside": [0.007, -0.007], "slide-to-pregrasp": [0.002, 0.0]}
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _script(name: str) -> str:
-    """A console script of this installation (next to the running interpreter)."""
-    beside = Path(sys.executable).parent / name
-    if beside.exists():
-        return str(beside)
-    found = shutil.which(name)
-    if found is None:
-        raise SimError(f"{name} is not installed (run `make install`)")
-    return found
-
-
-def _wait_healthy(client: ServiceClient, process: subprocess.Popen[bytes], log: Path) -> None:
-    deadline = time.monotonic() + 60.0
-    while time.monotonic() < deadline:
-        if process.poll() is not None:
-            tail = log.read_text(errors="replace")[-2000:]
-            raise SimError(f"the service exited with code {process.returncode}:\n{tail}")
-        try:
-            client.health()
-            return
-        except ServiceUnavailable:
-            time.sleep(0.2)
-    raise SimError("the service did not become healthy within 60 s")
 
 
 def _print_plan(title: str, plan: dict[str, Any]) -> None:
@@ -124,27 +89,10 @@ def run_demo(out_dir: Path, servo_mode: str, port: int | None) -> int:
     from sim_worker.scene import Scene
 
     started = time.monotonic()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    db_path = out_dir / "atg.db"
-    for stale in out_dir.glob("atg.db*"):
-        stale.unlink()
-    port = port or _free_port()
-    url = f"http://127.0.0.1:{port}"
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    env.pop("ATG_API_TOKEN", None)  # the demo's own service runs without a token
-    service_log = out_dir / "service.log"
-    processes: list[subprocess.Popen[bytes]] = []
-    try:
-        with service_log.open("wb") as log_file:
-            service = subprocess.Popen(
-                [_script("atg-service"), "serve", "--host", "127.0.0.1", "--port", str(port),
-                 "--database-url", f"sqlite:///{db_path.resolve()}"],
-                stdout=log_file, stderr=subprocess.STDOUT, env=env,
-            )  # fmt: skip
-        processes.append(service)
-        client = ServiceClient(url, retry_s=10.0)
-        _wait_healthy(client, service, service_log)
-        print(f"service: {url} on SQLite {db_path} (log: {service_log})")
+    with LocalStack(out_dir, port, stop_timeout_s=10.0) as stack:
+        client = stack.start_service(retry_s=10.0)
+        url = stack.url
+        print(f"service: {url} on SQLite {stack.db_path} (log: {stack.log_path})")
 
         print("demonstration: parked -> hand beside the screwdriver -> pregrasp ...")
         with Scene() as scene:
@@ -179,12 +127,10 @@ def run_demo(out_dir: Path, servo_mode: str, port: int | None) -> int:
         )
         print(f"\nqueued trials {trial_ids} with kinematic noise {noise_text}")
         print("worker: atg-worker run (a separate process with its own MuJoCo renderer)")
-        worker = subprocess.Popen(
-            [_script("atg-worker"), "run", "--service", url, "--exit-when-idle",
-             "--max-trials", str(len(trial_ids)), "--out", str(out_dir)],
-            env=env,
+        worker = stack.start(
+            "run", "--service", url, "--exit-when-idle", "--max-trials", str(len(trial_ids)),
+            "--out", str(out_dir),
         )  # fmt: skip
-        processes.append(worker)
         code = worker.wait(timeout=600)
         if code != 0:
             raise SimError(f"the worker exited with code {code}")
@@ -207,18 +153,10 @@ def run_demo(out_dir: Path, servo_mode: str, port: int | None) -> int:
         print(f"docs page (while the service runs): {url}/docs")
         print(
             "to browse this run again: atg-service serve --database-url "
-            f"sqlite:///{db_path.resolve()}  then open http://127.0.0.1:8000/docs"
+            f"sqlite:///{stack.db_path.resolve()}  then open http://127.0.0.1:8000/docs"
         )
         print(f"demo finished in {time.monotonic() - started:.0f} s")
         return 0
-    finally:
-        for p in reversed(processes):
-            if p.poll() is None:
-                p.terminate()
-                try:
-                    p.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
 
 
 def _demo(args: argparse.Namespace) -> int:

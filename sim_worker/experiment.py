@@ -29,6 +29,7 @@ from typing import Any
 from sim_worker.client import ServiceClient
 from sim_worker.commands import SERVO_MODES
 from sim_worker.errors import InvalidArgument, SimError
+from sim_worker.local import LocalStack, console_script
 
 ASPECTS = ("hand-beside-tool", "pregrasp")
 NOISE_KINDS = ("relative", "object")
@@ -475,41 +476,22 @@ def _priority(body: Mapping[str, Any]) -> int:
 
 
 def _all(args: argparse.Namespace) -> int:
-    from sim_worker.demo import _free_port, _script, _wait_healthy
-
     started = time.monotonic()
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    db_path = out / "atg.db"
-    for stale in out.glob("atg.db*"):
-        stale.unlink()
     modes = [m for m in args.modes.split(",") if m]
     for m in modes:
         if m not in SERVO_MODES:
             raise InvalidArgument(
                 "--modes", m, "a comma-separated list of " + ", ".join(SERVO_MODES)
             )
-    port = args.port or _free_port()
-    url = f"http://127.0.0.1:{port}"
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    env.pop("ATG_API_TOKEN", None)
-    processes: list[subprocess.Popen[bytes]] = []
-    try:
-        log = out / "service.log"
-        with log.open("wb") as log_file:
-            service = subprocess.Popen(
-                [_script("atg-service"), "serve", "--host", "127.0.0.1", "--port", str(port),
-                 "--database-url", f"sqlite:///{db_path.resolve()}"],
-                stdout=log_file, stderr=subprocess.STDOUT, env=env,
-            )  # fmt: skip
-        processes.append(service)
-        client = ServiceClient(url, retry_s=30.0)
-        _wait_healthy(client, service, log)
-        print(f"service: {url} on SQLite {db_path} (log: {log})")
+    with LocalStack(out, args.port) as stack:
+        client = stack.start_service()
+        url, env = stack.url, stack.env
+        print(f"service: {url} on SQLite {stack.db_path} (log: {stack.log_path})")
         bodies: list[JsonDict] = []
         for mode in modes:
             built = subprocess.run(
-                [_script("atg-worker"), "demo-build", "--service", url, "--name",
+                [console_script("atg-worker"), "demo-build", "--service", url, "--name",
                  f"screwdriver-{mode}", "--out", str(out / f"aspects-{mode}")],
                 env=env, capture_output=True, text=True, check=False,
             )  # fmt: skip
@@ -539,13 +521,13 @@ def _all(args: argparse.Namespace) -> int:
                 f"model {body['model_id']}: experiment {created['id']} "
                 f"{experiment_slug(created)}: {created['progress']['total']} cases"
             )
-        workers_log = (out / "workers.log").open("wb")
-        worker = subprocess.Popen(
-            [_script("atg-worker"), "run", "--service", url, "--workers", str(args.workers),
-             "--exit-when-idle", "--out", str(out / "worker")],
-            env=env, stdout=workers_log, stderr=subprocess.STDOUT,
-        )  # fmt: skip
-        processes.append(worker)
+        with (out / "workers.log").open("wb") as workers_log:
+            worker = subprocess.Popen(
+                [console_script("atg-worker"), "run", "--service", url, "--workers",
+                 str(args.workers), "--exit-when-idle", "--out", str(out / "worker")],
+                env=env, stdout=workers_log, stderr=subprocess.STDOUT,
+            )  # fmt: skip
+        stack.processes.append(worker)
         print(f"workers: {args.workers} (log: {out / 'workers.log'})")
         done = wait_for(client, ids, show=not args.quiet)
         for e in done:
@@ -575,14 +557,6 @@ def _all(args: argparse.Namespace) -> int:
         )
         print(f"wrote {path} in {(time.monotonic() - started) / 60:.1f} min")
         return 0
-    finally:
-        for p in reversed(processes):
-            if p.poll() is None:
-                p.terminate()
-                try:
-                    p.wait(timeout=20)
-                except subprocess.TimeoutExpired:
-                    p.kill()
 
 
 def add_experiment(sub: argparse._SubParsersAction) -> None:
