@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Engine, create_engine, event, make_url
 from sqlalchemy.engine import Connection
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -30,6 +30,11 @@ def make_engine(url: str, *, echo: bool = False, busy_timeout_ms: int = BUSY_TIM
     if is_sqlite(url):
         # The service runs sync routes in a thread pool: connections move between threads.
         kwargs["connect_args"] = {"check_same_thread": False, "timeout": busy_timeout_ms / 1000}
+        if make_url(url).database not in (None, "", ":memory:"):
+            # More connections than the thread pool has threads (40): a thread waiting for a
+            # pooled connection must never be what keeps another request from returning one.
+            kwargs["pool_size"] = 20
+            kwargs["max_overflow"] = 80
     else:
         kwargs["pool_pre_ping"] = True
     engine = create_engine(url, **kwargs)

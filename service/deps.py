@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import asyncio
 import hmac
-from collections.abc import Callable, Iterator
+import weakref
+from collections.abc import AsyncIterator, Callable, Iterator
 from datetime import UTC, datetime
 from typing import Annotated
 
@@ -56,7 +58,34 @@ async def sessions_dep(request: Request) -> Sessions:
     return get_sessions(request)
 
 
-def write_session(request: Request) -> Iterator[Session]:
+# One lock per event loop (TestClient runs a loop per client; uvicorn one per process).
+_WRITE_GATES: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, asyncio.Lock] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+async def sqlite_write_gate(request: Request) -> AsyncIterator[None]:
+    """SQLite takes one writer at a time: queue write requests here, in the event loop.
+
+    Without it, writers waited for the lock inside BEGIN IMMEDIATE on thread-pool threads; with
+    enough of them (64 clients, benchmarks/load.py) every thread was blocked and the transaction
+    holding the lock could not get a thread to commit: 30 s stalls and "database is locked".
+    Other databases have row locks and need no gate.
+    """
+    if get_sessions(request).engine.dialect.name != "sqlite":
+        yield
+        return
+    loop = asyncio.get_running_loop()
+    gate = _WRITE_GATES.get(loop)
+    if gate is None:
+        gate = _WRITE_GATES[loop] = asyncio.Lock()
+    async with gate:
+        yield
+
+
+def write_session(
+    request: Request, _gate: Annotated[None, Depends(sqlite_write_gate, scope="function")]
+) -> Iterator[Session]:
     """One write transaction per request (BEGIN IMMEDIATE on SQLite); rolled back on error."""
     with get_sessions(request).write.begin() as session:
         yield session

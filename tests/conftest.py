@@ -54,16 +54,68 @@ def migrated_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+# The service and db suites run on SQLite and, when ATG_TEST_POSTGRES_URL names a server (.ci/run
+# starts one on loopback), a second time on PostgreSQL: every test that takes `db_url` (or the
+# clients and servers built on it) is parametrized over both.
+POSTGRES_URL = os.environ.get("ATG_TEST_POSTGRES_URL")
+NO_POSTGRES = "ATG_TEST_POSTGRES_URL is unset: no PostgreSQL server to run on (.ci/run starts one)"
+SQLITE_ONLY = "reads the SQLite file directly (db_path): runs on the sqlite backend only"
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def backend(request: pytest.FixtureRequest) -> str:
+    if request.param == "postgres" and not POSTGRES_URL:
+        pytest.skip(NO_POSTGRES)
+    return str(request.param)
+
+
+@pytest.fixture(scope="session")
+def migrated_postgres() -> str:
+    """The PostgreSQL test database, emptied and migrated once per session."""
+    from sqlalchemy import create_engine, text
+
+    from db.migrate import upgrade
+
+    assert POSTGRES_URL is not None
+    engine = create_engine(POSTGRES_URL)
+    with engine.begin() as conn:
+        conn.execute(text("DROP SCHEMA public CASCADE"))
+        conn.execute(text("CREATE SCHEMA public"))
+    engine.dispose()
+    upgrade(POSTGRES_URL)
+    return POSTGRES_URL
+
+
+def empty_postgres(url: str) -> None:
+    """Every table emptied and every id sequence restarted: each test starts from nothing."""
+    from sqlalchemy import create_engine, text
+
+    from db.tables import Base
+
+    engine = create_engine(url)
+    names = ", ".join(t.name for t in Base.metadata.sorted_tables)
+    with engine.begin() as conn:
+        conn.execute(text(f"TRUNCATE {names} RESTART IDENTITY CASCADE"))
+    engine.dispose()
+
+
 @pytest.fixture
-def db_path(tmp_path: Path, migrated_template: Path) -> Path:
+def db_path(tmp_path: Path, migrated_template: Path, backend: str) -> Path:
+    if backend != "sqlite":
+        pytest.skip(SQLITE_ONLY)
     path = tmp_path / "atg.db"
     shutil.copyfile(migrated_template, path)
     return path
 
 
 @pytest.fixture
-def db_url(db_path: Path) -> str:
-    return sqlite_url(db_path)
+def db_url(request: pytest.FixtureRequest, backend: str) -> str:
+    if backend == "postgres":
+        url: str = request.getfixturevalue("migrated_postgres")
+        empty_postgres(url)
+        return url
+    path: Path = request.getfixturevalue("db_path")
+    return sqlite_url(path)
 
 
 @pytest.fixture

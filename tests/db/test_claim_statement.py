@@ -31,7 +31,11 @@ def test_the_claim_is_a_single_update_returning(db_url: str) -> None:
     assert len(claim) == 1
     assert "WHERE trials.id = (SELECT trials.id FROM trials WHERE" in claim[0]
     assert "LIMIT" in claim[0]
-    assert statements[0] == "BEGIN IMMEDIATE"
+    if db_url.startswith("sqlite"):
+        assert statements[0] == "BEGIN IMMEDIATE"
+        assert "FOR UPDATE" not in claim[0]
+    else:  # PostgreSQL: concurrent claimers skip each other's locked rows instead of waiting
+        assert "FOR UPDATE SKIP LOCKED" in claim[0]
     engine.dispose()
 
 
