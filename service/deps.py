@@ -144,8 +144,8 @@ async def require_write_token(settings: SettingsDep, credentials: Credentials) -
 
 
 async def require_read_token(settings: SettingsDep, credentials: Credentials) -> None:
-    """Reads need the token only when ATG_PROTECT_READS=true."""
-    if settings.protect_reads:
+    """With a token set, reads need it too, unless the operator opened them (ATG_OPEN_READS)."""
+    if not settings.open_reads:
         _check_token(settings, credentials)
 
 

@@ -15,7 +15,8 @@ class Settings(BaseSettings):
 
     database_url: str = "sqlite:///./atg.db"
     api_token: SecretStr | None = None
-    protect_reads: bool = False
+    # With a token set, reads need it too unless the operator opens them (ATG_OPEN_READS=true).
+    open_reads: bool = False
     max_body_bytes: int = Field(default=16 * MIB, ge=1)
     migrate_on_start: bool = True
     model_cache_size: int = Field(default=256, ge=1)

@@ -25,7 +25,7 @@ GOOD = {"Authorization": f"Bearer {TOKEN}"}
 WRONG = {"Authorization": "Bearer not-the-token"}
 WRITE_METHODS = ("post", "put", "patch", "delete")
 # POSTs that only compute (their bodies are too rich for a query string): reads, so they need
-# the token only with ATG_PROTECT_READS=true; the test below checks they write nothing.
+# the token unless ATG_OPEN_READS=true; the test below checks they write nothing.
 READ_ONLY_POSTS = {
     ("post", "/models/{model_id}/plan"),
     ("post", "/beliefs/{belief_id}/next-action"),
@@ -90,7 +90,7 @@ def test_the_read_only_posts_write_nothing_and_are_guarded_with_the_reads(
     for template, url in paths.items():
         assert setup.post(url, json=bodies[template]).status_code == 200, template
     assert table_dump(db_path) == before
-    protected = make_client(api_token=TOKEN, protect_reads=True)
+    protected = make_client(api_token=TOKEN, open_reads=False)
     for template, url in paths.items():
         assert protected.post(url, json=bodies[template]).status_code == 401, template
         assert protected.post(url, json=bodies[template], headers=GOOD).status_code == 200
@@ -102,10 +102,10 @@ def test_the_schema_declares_the_bearer_scheme_on_every_write(guarded: TestClien
             assert any("HTTPBearer" in s for s in op.get("security", [])), (method, path)
 
 
-def test_every_read_needs_the_token_when_reads_are_protected(
+def test_every_read_needs_the_token_unless_reads_are_opened(
     make_client: Callable[..., TestClient],
 ) -> None:
-    client = make_client(api_token=TOKEN, protect_reads=True)
+    client = make_client(api_token=TOKEN, open_reads=False)
     reads = [p for m, p, _ in _operations(client) if m == "get"]
     open_paths = {"/healthz"}
     for path in reads:

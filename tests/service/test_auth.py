@@ -30,13 +30,22 @@ def test_worker_calls_need_the_token(make_client: Callable[..., TestClient]) -> 
     assert client.post("/trials/1/heartbeat", json={"lease_token": "x"}).status_code == 401
 
 
-def test_reads_stay_open_unless_protected(make_client: Callable[..., TestClient]) -> None:
-    open_reads = make_client(api_token="s3cret")
-    assert open_reads.get("/models").status_code == 200
-    protected = make_client(api_token="s3cret", protect_reads=True)
+def test_reads_need_the_token_unless_the_operator_opens_them(
+    make_client: Callable[..., TestClient],
+) -> None:
+    protected = make_client(api_token="s3cret")
     assert protected.get("/models").status_code == 401
     assert protected.get("/models", headers=WRONG).status_code == 403
     assert protected.get("/models", headers=GOOD).status_code == 200
+    opened = make_client(api_token="s3cret", open_reads=True)
+    assert opened.get("/models").status_code == 200
+    assert opened.post("/models", json=screwdriver()).status_code == 401  # writes stay closed
+
+
+def test_health_and_the_docs_stay_open_for_probes(make_client: Callable[..., TestClient]) -> None:
+    protected = make_client(api_token="s3cret")
+    assert protected.get("/healthz").status_code == 200
+    assert protected.get("/openapi.json").status_code == 200
 
 
 def test_without_a_token_everything_is_open(client: TestClient) -> None:

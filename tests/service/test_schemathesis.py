@@ -27,7 +27,7 @@ _DIR = Path(tempfile.mkdtemp(prefix="atg-schemathesis-"))
 _TOKEN = "schemathesis-token"
 _AUTH = {"Authorization": f"Bearer {_TOKEN}"}
 _APP = create_app(
-    Settings(database_url=f"sqlite:///{_DIR / 'atg.db'}", api_token=_TOKEN, protect_reads=True)
+    Settings(database_url=f"sqlite:///{_DIR / 'atg.db'}", api_token=_TOKEN)
 )
 with TestClient(_APP, headers=_AUTH) as _client:
     _mid = _client.post("/models", json=screwdriver()).json()["id"]

@@ -104,7 +104,9 @@ def test_a_lease_taken_over_by_another_worker_is_noticed_and_its_result_refused(
         accepted = {**result, "reason": "on time"}
         second.post_result(trial_id, str(theirs["lease_token"]), accepted)
         second.post_result(trial_id, str(theirs["lease_token"]), accepted)  # a repeat: no-op
-        done = httpx.get(f"{secured.url}/trials/{trial_id}").json()
+        done = httpx.get(
+            f"{secured.url}/trials/{trial_id}", headers={"Authorization": f"Bearer {TOKEN}"}
+        ).json()
         assert done["status"] == "done" and done["result"]["reason"] == "on time"
 
 
