@@ -299,8 +299,16 @@ def execute_plan(
             rng=rng,
             config=config,
         )
-        learned[target] = result.jacobian
-        assets.jacobians[target] = result.jacobian
+        if result.converged:
+            # Memorise only what worked, and in probe-gn the J_v measured here, inside the
+            # ε-region: one probed at a displaced start has zero rows for the hand keypoints
+            # it did not match there, which then count as static, and a later run that trusts
+            # it passes the ε-test at once (the hand compared with itself).
+            jacobian = result.jacobian
+            if spec.servo_mode != str(planner.ServoMode.PAPER):
+                _, jacobian = calibrate_epsilon(scene, servo_target, [scene.joint_positions()])
+            learned[target] = jacobian
+            assets.jacobians[target] = jacobian
         record.update(
             converged=bool(result.converged),
             iterations=int(result.iterations),
