@@ -26,9 +26,7 @@ from tests.service.factories import screwdriver, trial
 _DIR = Path(tempfile.mkdtemp(prefix="atg-schemathesis-"))
 _TOKEN = "schemathesis-token"
 _AUTH = {"Authorization": f"Bearer {_TOKEN}"}
-_APP = create_app(
-    Settings(database_url=f"sqlite:///{_DIR / 'atg.db'}", api_token=_TOKEN)
-)
+_APP = create_app(Settings(database_url=f"sqlite:///{_DIR / 'atg.db'}", api_token=_TOKEN))
 with TestClient(_APP, headers=_AUTH) as _client:
     _mid = _client.post("/models", json=screwdriver()).json()["id"]
     _client.post("/trials", json=trial(_mid))
