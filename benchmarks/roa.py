@@ -21,6 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from sim_worker.experiment import get_experiment, roa_body, submit
 from sim_worker.local import LocalStack, console_script
 
 
@@ -50,21 +51,16 @@ def main(argv: list[str] | None = None) -> int:
             check=True,
         )
         model_id = int(built.stdout.strip().splitlines()[-1])
-        params: dict[str, object] = {
-            "aspect": args.aspect,
-            "noise": args.noise,
-            "grid_size": args.grid_size,
-            "max_iterations": args.max_iterations,
-        }
-        if args.half_range_m is not None:
-            params["half_range_m"] = args.half_range_m
-        body = {
-            "kind": "roa",
-            "model_id": model_id,
-            "params": params,
-            "servo_mode": args.servo_mode,
-        }
-        created = client._json("POST", "/experiments", json=body)
+        body = roa_body(
+            model_id,
+            args.aspect,
+            args.noise,
+            args.grid_size,
+            args.max_iterations,
+            args.half_range_m,
+            servo_mode=args.servo_mode,
+        )
+        created = submit(client, body)
         experiment_id = int(created["id"])
         started = time.monotonic()
         with (out / "workers.log").open("wb") as wlog:
@@ -75,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
             )  # fmt: skip
         stack.processes.append(worker)
         while True:
-            e = client._json("GET", f"/experiments/{experiment_id}")
+            e = get_experiment(client, experiment_id)
             if e["status"] == "done":
                 break
             time.sleep(1.0)

@@ -157,22 +157,45 @@ def _finish(client: ServiceClient, created: JsonDict, args: argparse.Namespace) 
     return 0
 
 
-def _roa(args: argparse.Namespace) -> int:
+def roa_body(
+    model_id: int,
+    aspect: str,
+    noise: str,
+    grid_size: int,
+    max_iterations: int,
+    half_range_m: float | None = None,
+    seed: int = 0,
+    servo_mode: str = "probe-gn",
+) -> JsonDict:
+    """The POST /experiments body of one region-of-attraction grid."""
     params: JsonDict = {
-        "aspect": args.aspect,
-        "noise": args.noise,
-        "grid_size": args.grid_size,
-        "max_iterations": args.max_iterations,
+        "aspect": aspect,
+        "noise": noise,
+        "grid_size": grid_size,
+        "max_iterations": max_iterations,
     }
-    if args.half_range_m is not None:
-        params["half_range_m"] = args.half_range_m
-    body = {
+    if half_range_m is not None:
+        params["half_range_m"] = half_range_m
+    return {
         "kind": "roa",
-        "model_id": args.model,
+        "model_id": model_id,
         "params": params,
-        "seed": args.seed,
-        "servo_mode": args.servo_mode,
+        "seed": seed,
+        "servo_mode": servo_mode,
     }
+
+
+def _roa(args: argparse.Namespace) -> int:
+    body = roa_body(
+        args.model,
+        args.aspect,
+        args.noise,
+        args.grid_size,
+        args.max_iterations,
+        args.half_range_m,
+        args.seed,
+        args.servo_mode,
+    )
     with _client(args) as client:
         return _finish(client, submit(client, body), args)
 
