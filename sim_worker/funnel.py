@@ -570,6 +570,20 @@ def run_funnel(
         frame = observer.observe()
 
 
+def jacobian_at(
+    scene: SceneLike,
+    target: ServoTarget,
+    config: FunnelConfig | None = None,
+    detect_kwargs: dict[str, Any] | None = None,
+) -> np.ndarray:
+    """The probe-gn J_v (4 T, n) measured by finite differences at the arm's current joints
+    (the scene is left there). Rows of target keypoints not matched there stay zero."""
+    cfg = config if config is not None else FunnelConfig()
+    observer = Observer(scene, target, cfg, detect_kwargs or {}, cfg.gn_max_matched)
+    q = np.asarray(scene.joint_positions(), np.float64)
+    return measure_jacobian(scene, observer, q, cfg.probe_rad)
+
+
 def calibrate_epsilon(
     scene: SceneLike,
     target: ServoTarget,

@@ -33,6 +33,7 @@ from sim_worker.funnel import (
     ServoTarget,
     as_target,
     calibrate_epsilon,
+    jacobian_at,
     jacobian_fits,
     run_funnel,
 )
@@ -306,7 +307,7 @@ def execute_plan(
             # it passes the ε-test at once (the hand compared with itself).
             jacobian = result.jacobian
             if spec.servo_mode != str(planner.ServoMode.PAPER):
-                _, jacobian = calibrate_epsilon(scene, servo_target, [scene.joint_positions()])
+                jacobian = jacobian_at(scene, servo_target, config)
             learned[target] = jacobian
             assets.jacobians[target] = jacobian
         record.update(
