@@ -11,8 +11,11 @@ Convergence: the hand-beside-tool aspect (the scene's READY_Q, hand ~7 cm right 
 16 start offsets of the hand in the table plane, seeded, uniform in a disc of radius
 `START_RADIUS_M` (inside the paper's 1.5 cm region of attraction); every controller starts from the
 same 16. Ground truth (`hand_relative_to_tool_m`) is read only to report the final X-Y error.
-- ours: probe-gn (14 probe moves, counted as iterations, then Gauss-Newton). "ours_memorised":
-  the same with the J_v learned in the previous run (the paper's memorisation), no probes.
+- ours: probe-gn as the worker runs it: the J_v (and the static keypoints, the reference of the
+  relative residual) measured once at the aspect by the ε calibration (7 probe moves from the
+  aspect's own joints, proprioception only; `sim_worker.trial.calibrate_epsilons`), then
+  Gauss-Newton. "ours_probe_at_start": the same controller measuring J_v by 7 probe moves at
+  every start instead (counted as iterations).
 - oracle: oracle-gn, J_v re-measured by finite differences in the simulator before every step
   (perturb each joint, re-observe, restore; the probes are not counted as iterations).
 - paper: the paper's controller (random seeded J_v on the first run, memorised across runs,
@@ -108,14 +111,14 @@ def speed(scene: Scene, target: funnel.ServoTarget, ik: ArmIk) -> dict[str, floa
 
 def calibrate(
     scene: Scene, target: funnel.ServoTarget, ik: ArmIk, q_aspect: np.ndarray
-) -> funnel.Epsilon:
-    """ε thresholds from the aspect and 8 configurations on its ε ring (proprioception + IK)."""
+) -> funnel.Calibration:
+    """ε thresholds, J_v and static keypoints from the aspect and 8 configurations on its ε ring
+    (proprioception + IK), as the worker's calibrate_epsilons does."""
     ring = [
         hand_offset_q(ik, q_aspect, EPSILON_RADIUS_M * np.cos(a), EPSILON_RADIUS_M * np.sin(a))
         for a in np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False)
     ]
-    eps, _ = funnel.calibrate_epsilon(scene, target, [q_aspect, *ring])
-    return eps
+    return funnel.calibrate_epsilon(scene, target, [q_aspect, *ring])
 
 
 def sweep(
@@ -125,28 +128,31 @@ def sweep(
     offsets: np.ndarray,
     mode: str,
     cap: int,
-    memorise: bool,
+    source: str,
     q_aspect: np.ndarray,
-    epsilon: funnel.Epsilon,
-    seed_by_probes: bool = False,
+    calibration: funnel.Calibration,
 ) -> dict[str, object]:
-    config = funnel.FunnelConfig(epsilon=epsilon)
+    """source: "aspect" (the calibration's J_v and static keypoints), "probe" (probe moves at
+    every start), "memorise" (the first run's J_v carried to the next: the paper's memorisation)
+    or "memorise-seeded" (the same, J_v seeded by the calibration's probe moves)."""
+    config = funnel.FunnelConfig(epsilon=calibration.epsilon)
     scene.reset(q_arm=q_aspect)
     truth = scene.hand_relative_to_tool_m()  # evaluation only
     jac: np.ndarray | None = None
-    if seed_by_probes:  # the paper's controller, J_v seeded once by probe moves at the aspect
-        observer = funnel.Observer(scene, target, config, {}, config.gn_max_matched)
-        probed = funnel.measure_jacobian(scene, observer, q_aspect, config.probe_rad)
-        jac = funnel.to_paper_layout(probed)
+    static = calibration.static if source == "aspect" else None
+    if source == "aspect":
+        jac = calibration.jacobian
+    elif source == "memorise-seeded":
+        jac = funnel.to_paper_layout(calibration.jacobian)
     converged, iterations, errors_cm = [], [], []
     t0 = time.perf_counter()
     for n, (dx, dy) in enumerate(offsets):
         scene.reset(q_arm=hand_offset_q(ik, q_aspect, float(dx), float(dy)))
         result = funnel.run_funnel(
-            scene, target, jacobian=jac if memorise else None, mode=mode, max_iterations=cap,
-            rng=np.random.default_rng(SEED + n), config=config,
+            scene, target, jacobian=jac, mode=mode, max_iterations=cap,
+            rng=np.random.default_rng(SEED + n), config=config, static=static,
         )  # fmt: skip
-        if memorise:
+        if source.startswith("memorise"):
             jac = result.jacobian
         converged.append(result.converged)
         iterations.append(result.iterations)
@@ -200,18 +206,18 @@ def main(argv: list[str] | None = None) -> None:
     if args.speed_only:
         scene.close()
         return
-    eps_beside = calibrate(scene, target, ik, READY_Q)
+    cal_beside = calibrate(scene, target, ik, READY_Q)
+    eps_beside = cal_beside.epsilon
     offsets = start_offsets_m(np.random.default_rng(SEED), CASES, START_RADIUS_M)
     runs = {
-        "ours": ("probe-gn", OURS_CAP, False),
-        "ours_memorised": ("probe-gn", OURS_CAP, True),
-        "oracle": ("oracle-gn", ORACLE_CAP, False),
-        "paper": ("paper", PAPER_CAP, True),
-        "paper_probe_seeded": ("paper", PAPER_CAP, True),
+        "ours": ("probe-gn", OURS_CAP, "aspect"),
+        "ours_probe_at_start": ("probe-gn", OURS_CAP, "probe"),
+        "oracle": ("oracle-gn", ORACLE_CAP, "probe"),
+        "paper": ("paper", PAPER_CAP, "memorise"),
+        "paper_probe_seeded": ("paper", PAPER_CAP, "memorise-seeded"),
     }
-    for name, (mode, cap, memorise) in runs.items():
-        seeded = name == "paper_probe_seeded"
-        stats = sweep(scene, target, ik, offsets, mode, cap, memorise, READY_Q, eps_beside, seeded)
+    for name, (mode, cap, source) in runs.items():
+        stats = sweep(scene, target, ik, offsets, mode, cap, source, READY_Q, cal_beside)
         print(json.dumps({"aspect": "hand-beside-tool", "run": name, "mode": mode, "cap": cap,
                           **stats}), flush=True)  # fmt: skip
         out[f"{name}_converged"] = stats["converged"]
@@ -224,13 +230,11 @@ def main(argv: list[str] | None = None) -> None:
     pre_target = funnel.target_from_keypoints(
         detect(rgb, depth, background_depth_m=scene.table_depth_m()), rgb
     )
-    eps_pre = calibrate(scene, pre_target, ik, q_pre)
+    cal_pre = calibrate(scene, pre_target, ik, q_pre)
+    eps_pre = cal_pre.epsilon
     pre_offsets = start_offsets_m(np.random.default_rng(SEED + 1), CASES, PREGRASP_RADIUS_M)
-    for name, (mode, cap, memorise) in runs.items():
-        seeded = name == "paper_probe_seeded"
-        stats = sweep(
-            scene, pre_target, ik, pre_offsets, mode, cap, memorise, q_pre, eps_pre, seeded
-        )
+    for name, (mode, cap, source) in runs.items():
+        stats = sweep(scene, pre_target, ik, pre_offsets, mode, cap, source, q_pre, cal_pre)
         print(json.dumps({"aspect": "pregrasp", "run": name, "mode": mode, "cap": cap,
                           **stats}), flush=True)  # fmt: skip
         out[f"pregrasp_{name}_converged"] = stats["converged"]

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -277,17 +277,24 @@ def _snapshot(frame: Frame, target: ServoTarget) -> Snapshot:
 
 
 def relative_residual(
-    frame: Frame, target_v: np.ndarray, jacobian: np.ndarray, config: FunnelConfig
+    frame: Frame,
+    target_v: np.ndarray,
+    jacobian: np.ndarray,
+    config: FunnelConfig,
+    static: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """probe-gn residual (C, 4) of the controllable keypoints, their J_v rows (4 C, n) and
     keypoint weights (C,): 1 for keypoints the wrist joints move (the hand), and
     `gn_proximal_weight` for the others (the forearm: it outnumbers the hand's keypoints and,
-    when the object moved, cannot be where the demonstration saw it)."""
+    when the object moved, cannot be where the demonstration saw it). static (T,) bool: the
+    target keypoints measured not to move with the arm (`Measurement.static`), the reference of
+    the relative residual; None: every keypoint J_v does not show to be controllable."""
     rows_per = servo.GN_ROWS_PER_KEYPOINT
     controllable = servo.controllable_keypoints(
         jacobian, frame.target_index, rows_per, config.controllable_px_per_rad
     )
-    residual = servo.relative_residuals(frame.v, target_v[frame.target_index], controllable)
+    fixed = None if static is None else np.asarray(static, bool)[frame.target_index]
+    residual = servo.relative_residuals(frame.v, target_v[frame.target_index], controllable, fixed)
     index = frame.target_index[controllable]
     distal = servo.distal_keypoints(
         jacobian, index, rows_per, config.gn_distal_joints, config.controllable_px_per_rad
@@ -383,10 +390,38 @@ def probe_jacobian(
     return jac, frames
 
 
-def measure_jacobian(
-    scene: SceneLike, observer: Observer, q: np.ndarray, delta_rad: float, base: Frame | None = None
+class Measurement(NamedTuple):
+    """A J_v measured by probe moves, and what the probes showed about each target keypoint."""
+
+    jacobian: np.ndarray  # (4 T, n)
+    static: np.ndarray  # (T,) bool: matched in a probe and not moved by the arm (background)
+
+
+def static_keypoints(
+    base: Frame, probes: list[Frame], jacobian: np.ndarray, min_px_per_rad: float
 ) -> np.ndarray:
-    """Finite-difference J_v (4 T, n) at q from zero by `probe_jacobian` (the scene is left at q).
+    """Target keypoints (T,) bool that the probes measured and J_v shows to be uncontrollable.
+
+    A keypoint counts as measured when it was matched in `base` and in at least one probe; a
+    zero J_v row alone cannot tell a static keypoint from one that was never seen.
+    """
+    rows_per = servo.GN_ROWS_PER_KEYPOINT
+    size = jacobian.shape[0] // rows_per
+    measured = np.zeros(size, dtype=bool)
+    for moved in probes:
+        measured[np.intersect1d(base.target_index, moved.target_index, assume_unique=True)] = True
+    index = np.flatnonzero(measured)
+    moving = servo.controllable_keypoints(jacobian, index, rows_per, min_px_per_rad)
+    static = np.zeros(size, dtype=bool)
+    static[index[~moving]] = True
+    return static
+
+
+def measure_at(
+    scene: SceneLike, observer: Observer, q: np.ndarray, delta_rad: float, base: Frame | None = None
+) -> Measurement:
+    """Finite-difference J_v (4 T, n) at q from zero by `probe_jacobian` (the scene is left at q),
+    and the static keypoints it shows.
 
     Rows of keypoints not matched in both observations stay zero. Used by oracle-gn (before every
     step) and by calibrate_epsilon.
@@ -394,8 +429,18 @@ def measure_jacobian(
     n = q.shape[0]
     zero = np.zeros((servo.GN_ROWS_PER_KEYPOINT * observer.target.size, n))
     base = base if base is not None else observer.observe()
-    jac, _ = probe_jacobian(scene, observer, q, delta_rad, base, zero)
-    return jac
+    jac, frames = probe_jacobian(scene, observer, q, delta_rad, base, zero)
+    probes = [f for f, _ in frames[:n]]
+    return Measurement(
+        jac, static_keypoints(base, probes, jac, observer.config.controllable_px_per_rad)
+    )
+
+
+def measure_jacobian(
+    scene: SceneLike, observer: Observer, q: np.ndarray, delta_rad: float, base: Frame | None = None
+) -> np.ndarray:
+    """`measure_at`'s J_v alone."""
+    return measure_at(scene, observer, q, delta_rad, base).jacobian
 
 
 def run_funnel(
@@ -407,12 +452,17 @@ def run_funnel(
     rng: np.random.Generator | None = None,
     config: FunnelConfig | None = None,
     detect_kwargs: dict[str, Any] | None = None,
+    static: np.ndarray | None = None,
 ) -> FunnelResult:
     """Servo the arm until the observation is in the target aspect's ε-region.
 
     jacobian: a memorised J_v for this aspect and mode ((3 T, 7) for paper, (4 T, 7) otherwise),
-    or None (paper: random from `rng`; probe-gn: probe moves). Returns within max_iterations
-    observations (probe moves included), never hangs; `reason` says why it stopped unconverged.
+    or None (paper: random from `rng`; probe-gn: probe moves). static (T,) bool: the aspect's
+    target keypoints measured not to move with the arm (`calibrate_epsilon` measures them at the
+    aspect), the reference of probe-gn's relative residual; None: those the probe moves at the
+    start show (every keypoint J_v does not show to be controllable when there were none).
+    Returns within max_iterations observations (probe moves included), never hangs; `reason`
+    says why it stopped unconverged.
     """
     if mode not in MODES:
         raise UnknownChoice("servo_mode", mode, MODES)
@@ -433,6 +483,8 @@ def run_funnel(
     q = np.asarray(scene.joint_positions(), np.float64).copy()
     n = q.shape[0]
     _check_jacobian(jacobian, mode, target, n)
+    if static is not None and np.shape(static) != (target.size,):
+        raise InvalidArgument("static", f"shape {np.shape(static)}", f"shape ({target.size},)")
     rows_per = _rows_per(mode)
     if jacobian is not None:
         jac = np.array(jacobian, np.float64, copy=True)
@@ -443,6 +495,7 @@ def run_funnel(
         jac = np.zeros((rows_per * target.size, n))
     records: list[tuple[float, int, float]] = []
     control_s = 0.0
+    static_given = static
     target_v = observer.target_v
 
     def result(
@@ -482,6 +535,9 @@ def run_funnel(
             scene, observer, q, cfg.probe_rad, frame, jac, t_control, return_to_start=False
         )
         control_s += t_control[0]
+        if static is None and jacobian is None:
+            probed = [f for f, _ in probes]
+            static = static_keypoints(frame, probed, jac, cfg.controllable_px_per_rad)
         for new, step_norm in probes:
             records.append((full_potential(new, target_v), new.v.shape[0], step_norm))
         q = np.asarray(scene.joint_positions(), np.float64).copy()
@@ -510,7 +566,9 @@ def run_funnel(
             return result(False, "potential is not finite", start, frame)
         if mode == "oracle-gn":
             control_s += time.perf_counter() - t0
-            jac = measure_jacobian(scene, observer, q, cfg.probe_rad, base=frame)
+            measured = measure_at(scene, observer, q, cfg.probe_rad, base=frame)
+            jac = measured.jacobian
+            static = measured.static if static_given is None else static_given
             t0 = time.perf_counter()
         step = np.zeros(n)
         converged = False
@@ -528,7 +586,7 @@ def run_funnel(
                 if not converged and float(grad @ grad) > 0.0:
                     step = servo.paper_step(phi_c, grad, cfg.step_size, cfg.max_step_rad)
             else:
-                residual, jrows, kw = relative_residual(frame, target_v, jac, cfg)
+                residual, jrows, kw = relative_residual(frame, target_v, jac, cfg, static)
                 rms = residual_rms_px(residual, cfg.gn_channel_weights, kw)
                 # the potential is outlier-sensitive (one bad match among 150 can add 50);
                 # the trimmed residual with depth is the test here
@@ -570,18 +628,12 @@ def run_funnel(
         frame = observer.observe()
 
 
-def jacobian_at(
-    scene: SceneLike,
-    target: ServoTarget,
-    config: FunnelConfig | None = None,
-    detect_kwargs: dict[str, Any] | None = None,
-) -> np.ndarray:
-    """The probe-gn J_v (4 T, n) measured by finite differences at the arm's current joints
-    (the scene is left there). Rows of target keypoints not matched there stay zero."""
-    cfg = config if config is not None else FunnelConfig()
-    observer = Observer(scene, target, cfg, detect_kwargs or {}, cfg.gn_max_matched)
-    q = np.asarray(scene.joint_positions(), np.float64)
-    return measure_jacobian(scene, observer, q, cfg.probe_rad)
+class Calibration(NamedTuple):
+    """What `calibrate_epsilon` measured at an aspect."""
+
+    epsilon: Epsilon
+    jacobian: np.ndarray  # the probe-gn J_v (4 T, n) used for the controllable mask
+    static: np.ndarray  # (T,) bool: target keypoints measured not to move with the arm
 
 
 def calibrate_epsilon(
@@ -592,32 +644,37 @@ def calibrate_epsilon(
     config: FunnelConfig | None = None,
     margin: float = 1.0,
     detect_kwargs: dict[str, Any] | None = None,
-) -> tuple[Epsilon, np.ndarray]:
+    static: np.ndarray | None = None,
+) -> Calibration:
     """ε thresholds from observations inside the ε-region: at the aspect and at small offsets.
 
     joint_configs: arm configurations whose hands lie within the aspect's ε radius (the caller
     makes them, e.g. with IK, from proprioception: no ground truth is read here); the first is
-    the aspect itself. jacobian: a probe-gn J_v (4 T, 7) for the controllable mask, or None
-    (measured by finite differences at the first configuration). Returns (Epsilon with the median
-    potential and residual RMS over the offset configurations, times `margin`; the J_v used).
-    The scene is left at the first configuration.
+    the aspect itself. jacobian, static: a probe-gn J_v (4 T, 7) for the controllable mask and
+    the static keypoints, or None (both measured by finite differences at the first
+    configuration). Returns the Epsilon with the median potential and residual RMS over the
+    offset configurations, times `margin`, and the J_v and static keypoints used. The scene is
+    left at the first configuration.
     """
     if not joint_configs:
         raise InvalidArgument("joint_configs", [], "at least the aspect's own configuration")
     cfg = config if config is not None else FunnelConfig()
     observer = Observer(scene, target, cfg, detect_kwargs or {}, cfg.gn_max_matched)
     q0 = np.asarray(scene.move_joints(np.asarray(joint_configs[0], np.float64)), np.float64)
-    jac = (
-        np.array(jacobian, np.float64)
-        if jacobian is not None
-        else measure_jacobian(scene, observer, q0, cfg.probe_rad)
-    )
+    fixed: np.ndarray | None
+    if jacobian is None:
+        measured = measure_at(scene, observer, q0, cfg.probe_rad)
+        jac = measured.jacobian
+        fixed = measured.static if static is None else np.asarray(static, bool)
+    else:
+        jac = np.array(jacobian, np.float64)
+        fixed = None if static is None else np.asarray(static, bool)
     potentials, residuals = [], []
     for q in joint_configs:
         scene.move_joints(np.asarray(q, np.float64))
         frame = observer.observe()
         potentials.append(full_potential(frame, observer.target_v))
-        residual, _, kw = relative_residual(frame, observer.target_v, jac, cfg)
+        residual, _, kw = relative_residual(frame, observer.target_v, jac, cfg, fixed)
         residuals.append(residual_rms_px(residual, cfg.gn_channel_weights, kw))
     scene.move_joints(q0)
     # the median over the ring, not the max: one bad match among 150 can add 50 to phi
@@ -626,4 +683,8 @@ def calibrate_epsilon(
     eps = Epsilon(
         potential=margin * float(np.median(ring_p)), residual_px=margin * float(np.median(ring_r))
     )
-    return eps, jac
+    if fixed is None:
+        rows_per = servo.GN_ROWS_PER_KEYPOINT
+        every = np.arange(target.size)
+        fixed = ~servo.controllable_keypoints(jac, every, rows_per, cfg.controllable_px_per_rad)
+    return Calibration(eps, jac, fixed)

@@ -326,21 +326,26 @@ class GNStep(NamedTuple):
 
 
 def relative_residuals(
-    current_v: np.ndarray, target_v: np.ndarray, controllable: np.ndarray
+    current_v: np.ndarray,
+    target_v: np.ndarray,
+    controllable: np.ndarray,
+    static: np.ndarray | None = None,
 ) -> np.ndarray:
     """Residuals of controllable keypoints relative to the static (object) keypoints' shift.
 
     e_k = V_k - V~_k per matched keypoint (angles wrapped), b = median of e over the static
-    keypoints (0 when there are none), r_k = e_k - b for the controllable k. This is the residual
+    keypoints (0 when fewer than 3), r_k = e_k - b for the controllable k. This is the residual
     of all hand-object pair difference vectors folded into one vector per hand keypoint, so a
-    moved object moves the goal with it. current_v, target_v (K, c); controllable (K,) bool
-    -> (C, c).
+    moved object moves the goal with it. current_v, target_v (K, c); controllable (K,) bool;
+    static (K,) bool, the keypoints known not to move with the arm (None: every keypoint that is
+    not controllable; a J_v row that is zero because the keypoint was never matched while it was
+    measured is not evidence of a static keypoint) -> (C, c).
     """
     e = np.asarray(current_v - target_v, dtype=np.float64)
     if e.shape[1] > 2:
         e[:, 2] = wrap_angle_rad(e[:, 2])
-    static = ~controllable
-    bias = np.median(e[static], axis=0) if np.count_nonzero(static) >= 3 else np.zeros(e.shape[1])
+    fixed = ~controllable if static is None else np.asarray(static, bool) & ~controllable
+    bias = np.median(e[fixed], axis=0) if np.count_nonzero(fixed) >= 3 else np.zeros(e.shape[1])
     return np.asarray(e[controllable] - bias)
 
 

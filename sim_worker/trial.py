@@ -3,9 +3,10 @@
 For every slide: run it open loop (with the trial's kinematic noise on its target), observe,
 and let the Bayesian filter pick the most likely post-slide aspect from likelihoods of the
 observation under every aspect; replan when that is not the planned aspect (closed-loop
-structures only). For every funnel: servo into the aspect's ε-region with the aspect's memorised
-visuomotor Jacobian, and learn it further. The ground truth (`hand_relative_to_tool_m`) is read
-only to report errors, never to decide.
+structures only). For every funnel: servo into the aspect's ε-region with the aspect's
+visuomotor Jacobian (paper mode: the memorised one, learned further; probe-gn: the one measured at
+the aspect when the model was loaded) and post it back when the funnel converged. The ground truth
+(`hand_relative_to_tool_m`) is read only to report errors, never to decide.
 """
 
 from __future__ import annotations
@@ -33,7 +34,6 @@ from sim_worker.funnel import (
     ServoTarget,
     as_target,
     calibrate_epsilon,
-    jacobian_at,
     jacobian_fits,
     run_funnel,
 )
@@ -173,6 +173,10 @@ class ModelAssets:
     targets: dict[str, ServoTarget]
     jacobians: dict[str, np.ndarray]
     epsilons: dict[str, Epsilon] = field(default_factory=dict)
+    # measured at each aspect's demonstrated joints by calibrate_epsilons: the probe-gn J_v
+    # (4 T, 7) and the (T,) bool target keypoints that do not move with the arm
+    aspect_jacobians: dict[str, np.ndarray] = field(default_factory=dict)
+    static: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def _png_b64(rgb: np.ndarray) -> str:
@@ -287,6 +291,12 @@ def execute_plan(
         if servo_target is None:
             raise SimError(f"aspect {target!r} has no stored observation to servo to")
         memorised = assets.jacobians.get(target)
+        if spec.servo_mode != str(planner.ServoMode.PAPER) and target in assets.aspect_jacobians:
+            # probe-gn: the J_v measured at the aspect itself. One measured where a converged run
+            # ended is not it: the redundant arm ends in other wrist configurations (0.1 rad
+            # apart, measured), where J_v differs by ~75 %, and its rows for the hand keypoints
+            # not matched there are zero.
+            memorised = assets.aspect_jacobians[target]
         if not jacobian_fits(memorised, servo_target, spec.servo_mode):
             memorised = None  # learned in the other servo mode (another layout): start afresh
         epsilon = assets.epsilons.get(target)
@@ -299,17 +309,11 @@ def execute_plan(
             max_iterations=spec.max_iterations,
             rng=rng,
             config=config,
+            static=assets.static.get(target),
         )
-        if result.converged:
-            # Memorise only what worked, and in probe-gn the J_v measured here, inside the
-            # ε-region: one probed at a displaced start has zero rows for the hand keypoints
-            # it did not match there, which then count as static, and a later run that trusts
-            # it passes the ε-test at once (the hand compared with itself).
-            jacobian = result.jacobian
-            if spec.servo_mode != str(planner.ServoMode.PAPER):
-                jacobian = jacobian_at(scene, servo_target, config)
-            learned[target] = jacobian
-            assets.jacobians[target] = jacobian
+        if result.converged:  # memorise only what worked
+            learned[target] = result.jacobian
+            assets.jacobians[target] = result.jacobian
         record.update(
             converged=bool(result.converged),
             iterations=int(result.iterations),
@@ -439,8 +443,10 @@ def calibrate_epsilons(scene: Scene, assets: ModelAssets) -> None:
             ik = scene.solve_ik(hand + offset, rotation)
             if ik.position_error_m <= 1e-4:
                 configs.append(ik.q)
-        epsilon, _ = calibrate_epsilon(scene, assets.targets[aspect.name], configs)
-        assets.epsilons[aspect.name] = epsilon
+        calibration = calibrate_epsilon(scene, assets.targets[aspect.name], configs)
+        assets.epsilons[aspect.name] = calibration.epsilon
+        assets.static[aspect.name] = calibration.static
+        assets.aspect_jacobians[aspect.name] = calibration.jacobian
 
 
 class TrialExecutor:

@@ -121,10 +121,50 @@ def test_the_epsilon_calibration_orders_the_aspect_before_its_ring(
         hand_offset_q(scene, ik, READY_Q, 0.002 * np.cos(a), 0.002 * np.sin(a))
         for a in np.linspace(0.0, 2.0 * np.pi, 4, endpoint=False)
     ]
-    at_aspect, jac = funnel.calibrate_epsilon(scene, beside, [READY_Q])
-    with_ring, _ = funnel.calibrate_epsilon(scene, beside, [READY_Q, *ring], jacobian=jac)
+    at_aspect, jac, static = funnel.calibrate_epsilon(scene, beside, [READY_Q])
+    with_ring = funnel.calibrate_epsilon(
+        scene, beside, [READY_Q, *ring], jacobian=jac, static=static
+    ).epsilon
     assert at_aspect.potential == pytest.approx(0.0, abs=1e-9)
     assert with_ring.potential > 0.0 and with_ring.residual_px > 0.5
+
+
+def test_the_calibration_tells_static_keypoints_from_unseen_ones(
+    scene: Scene, beside: funnel.ServoTarget
+) -> None:
+    """Regression: a J_v whose rows are zero for hand keypoints it never saw made them count
+    as static; with the object moved, the hand was then compared with itself and the funnel
+    passed the ε-test at once with the hand still 3 cm off."""
+    scene.reset(q_arm=READY_Q)
+    truth = scene.hand_relative_to_tool_m()
+    ik = make_ik(scene)
+    ring = [
+        hand_offset_q(scene, ik, READY_Q, 0.002 * np.cos(a), 0.002 * np.sin(a))
+        for a in np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False)
+    ]
+    cal = funnel.calibrate_epsilon(scene, beside, [READY_Q, *ring])
+    rows = funnel.servo.GN_ROWS_PER_KEYPOINT
+    moving = funnel.servo.controllable_keypoints(cal.jacobian, np.arange(beside.size), rows, 20.0)
+    assert cal.static.sum() >= 20 and moving.sum() >= 20
+    assert not np.any(cal.static & moving)
+    # forget the rows of half the hand keypoints, as a J_v measured elsewhere would have them
+    partial = cal.jacobian.copy()
+    forgotten = np.flatnonzero(moving)[::2]
+    partial[funnel.servo.keypoint_rows(forgotten, rows)] = 0.0
+    scene.reset(object_offset_m=(0.03, 0.0), q_arm=READY_Q)
+    config = funnel.FunnelConfig(epsilon=cal.epsilon)
+    with_static = funnel.run_funnel(
+        scene, beside, jacobian=partial, mode="probe-gn", max_iterations=3, config=config,
+        static=cal.static,
+    )  # fmt: skip
+    assert not with_static.converged  # the hand is 3 cm from where the object wants it
+    assert xy_error_m(scene, truth) > 0.02
+    scene.reset(object_offset_m=(0.03, 0.0), q_arm=READY_Q)
+    without = funnel.run_funnel(
+        scene, beside, jacobian=partial, mode="probe-gn", max_iterations=3, config=config
+    )
+    assert without.converged and without.iterations == 1  # the defect, kept visible
+    scene.reset(q_arm=READY_Q)
 
 
 def test_bad_arguments_are_refused(scene: Scene, beside: funnel.ServoTarget) -> None:
@@ -132,6 +172,8 @@ def test_bad_arguments_are_refused(scene: Scene, beside: funnel.ServoTarget) -> 
         funnel.run_funnel(scene, beside, mode="surf")
     with pytest.raises(InvalidArgument, match="jacobian"):
         funnel.run_funnel(scene, beside, jacobian=np.zeros((3, 7)), mode="paper")
+    with pytest.raises(InvalidArgument, match="static"):
+        funnel.run_funnel(scene, beside, mode="probe-gn", static=np.zeros(3, bool))
 
 
 @pytest.mark.parametrize(

@@ -208,3 +208,19 @@ def test_batched_potentials_match_one_at_a_time() -> None:
     batch = servo.potentials(xy, ang, txy, tang, controllable)
     one = [servo.potential(xy[b], ang[b], txy, tang, controllable) for b in range(5)]
     np.testing.assert_allclose(batch, one, rtol=1e-12)
+
+
+def test_relative_residuals_take_the_object_shift_from_the_static_keypoints_only() -> None:
+    rng = np.random.default_rng(4)
+    n_hand, n_unseen, n_static = 20, 30, 25
+    k = n_hand + n_unseen + n_static
+    target = rng.uniform(0, 300, size=(k, 4))
+    current = target.copy()
+    current[n_hand + n_unseen :, :2] += 7.0  # the object moved 7 px; the hand did not
+    controllable = np.arange(k) < n_hand  # J_v rows known only for the first hand keypoints
+    static = np.arange(k) >= n_hand + n_unseen  # measured not to move with the arm
+    residual = servo.relative_residuals(current, target, controllable, static)
+    np.testing.assert_allclose(residual[:, :2], -7.0)  # the hand must follow the object
+    # without the static mask the unseen hand keypoints outvote the object: no residual left
+    blind = servo.relative_residuals(current, target, controllable)
+    np.testing.assert_allclose(blind, 0.0)
