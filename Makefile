@@ -41,7 +41,7 @@ bench: $(STAMP)
 experiments: $(STAMP)
 	$(BIN)/atg-worker experiment all --out atg-output/experiments --docs docs --workers 2 \
 	  --modes probe-gn,paper --grid-size 17 --roa-max-iterations 200 --max-iterations 1000 \
-	  --paper-max-iterations 200 --paper-grid-size 9 --half-range hand-beside-tool=0.12
+	  --paper-max-iterations 200 --paper-grid-size 9 --half-range hand-beside-tool/relative=0.12
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

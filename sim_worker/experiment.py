@@ -17,6 +17,7 @@ import argparse
 import csv
 import datetime as dt
 import json
+import math
 import os
 import platform
 import subprocess
@@ -442,7 +443,8 @@ def experiment_bodies(
     noise_kinds: Sequence[str] = NOISE_KINDS,
 ) -> list[JsonDict]:
     """Every roa grid (both aspects, the noise kinds) and the convergence test, for one mode.
-    half_ranges_m: grid half-range per aspect (else the service's default)."""
+    half_ranges_m: grid half-range per "aspect/noise" or per aspect (else the service's
+    default)."""
     bodies: list[JsonDict] = []
     if roa:
         for aspect in ASPECTS:
@@ -453,8 +455,10 @@ def experiment_bodies(
                     "grid_size": grid_size,
                     "max_iterations": roa_max_iterations,
                 }
-                if half_ranges_m and aspect in half_ranges_m:
-                    params["half_range_m"] = half_ranges_m[aspect]
+                half = (half_ranges_m or {}).get(f"{aspect}/{noise}")
+                half = half if half is not None else (half_ranges_m or {}).get(aspect)
+                if half is not None:
+                    params["half_range_m"] = half
                 bodies.append(
                     {
                         "kind": "roa",
@@ -477,17 +481,27 @@ def experiment_bodies(
 
 
 def _half_ranges(items: Sequence[str] | None) -> dict[str, float]:
-    """['hand-beside-tool=0.12'] -> {'hand-beside-tool': 0.12}."""
+    """['hand-beside-tool=0.12', 'pregrasp/object=0.04'] ->
+    {'hand-beside-tool': 0.12, 'pregrasp/object': 0.04}."""
     out: dict[str, float] = {}
     for item in items or []:
-        aspect, sep, value = item.partition("=")
+        key, sep, value = item.partition("=")
+        aspect, slash, noise = key.partition("/")
         try:
-            if not sep or aspect not in ASPECTS:
+            if not sep or aspect not in ASPECTS or (slash and noise not in NOISE_KINDS):
                 raise ValueError
-            out[aspect] = float(value)
+            metres = float(value)
+            if not (math.isfinite(metres) and metres > 0.0):
+                raise ValueError
+            out[key] = metres
         except ValueError:
             raise InvalidArgument(
-                "--half-range", item, "ASPECT=METRES with ASPECT one of " + ", ".join(ASPECTS)
+                "--half-range",
+                item,
+                "ASPECT[/NOISE]=METRES (> 0) with ASPECT one of "
+                + ", ".join(ASPECTS)
+                + " and NOISE one of "
+                + ", ".join(NOISE_KINDS),
             ) from None
     return out
 
@@ -629,10 +643,16 @@ def add_experiment(sub: argparse._SubParsersAction) -> None:
         "--paper-grid-size", type=int, default=0, help="roa grids in paper mode (0: none)"
     )
     everything.add_argument(
-        "--half-range", action="append", metavar="ASPECT=M", help="roa grid half-range (probe-gn)"
+        "--half-range",
+        action="append",
+        metavar="ASPECT[/NOISE]=M",
+        help="roa grid half-range (probe-gn), e.g. hand-beside-tool/relative=0.12",
     )
     everything.add_argument(
-        "--paper-half-range", action="append", metavar="ASPECT=M", help="the same, paper mode"
+        "--paper-half-range",
+        action="append",
+        metavar="ASPECT[/NOISE]=M",
+        help="the same, paper mode",
     )
     everything.add_argument("--seed", type=int, default=0)
     everything.add_argument("--port", type=int, default=None)

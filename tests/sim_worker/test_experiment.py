@@ -169,3 +169,25 @@ def test_a_2x2_grid_runs_through_a_real_worker_and_writes_the_radius_back(
         else:
             assert radius == 0.005 and done["written_roa_radius_m"] is None
         assert http.get(f"/experiments/{e['id']}/plots/heatmap.png").is_success
+
+
+def test_half_ranges_apply_per_aspect_and_noise_and_bad_ones_name_the_choices() -> None:
+    from sim_worker.errors import InvalidArgument
+    from sim_worker.experiment import _half_ranges, experiment_bodies
+
+    halves = _half_ranges(["hand-beside-tool=0.12", "hand-beside-tool/object=0.05"])
+    bodies = experiment_bodies(1, "probe-gn", 17, 200, 1000, roa=True, half_ranges_m=halves)
+    by_grid = {
+        (b["params"]["aspect"], b["params"]["noise"]): b["params"].get("half_range_m")
+        for b in bodies
+        if b["kind"] == "roa"
+    }
+    assert by_grid == {
+        ("hand-beside-tool", "relative"): 0.12,
+        ("hand-beside-tool", "object"): 0.05,
+        ("pregrasp", "relative"): None,  # the service's default
+        ("pregrasp", "object"): None,
+    }
+    for bad in ("gripper=0.1", "pregrasp/wind=0.1", "pregrasp=-1", "pregrasp", "pregrasp=x"):
+        with pytest.raises(InvalidArgument, match=r"ASPECT\[/NOISE\]=METRES .*relative, object"):
+            _half_ranges([bad])
