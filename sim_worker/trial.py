@@ -311,7 +311,12 @@ def execute_plan(
             config=config,
             static=assets.static.get(target),
         )
-        if result.converged:  # memorise only what worked
+        paper = spec.servo_mode == str(planner.ServoMode.PAPER)
+        if (result.converged or paper) and np.all(np.isfinite(result.jacobian)):
+            # paper: what Broyden learned online, converged or not (the paper's memorisation;
+            # keeping only converged runs' J_v, the 72-case test converged 58 % / 12 % into
+            # the two aspects, against 94 % / 78 % memorising every run: make experiments,
+            # one run each); probe-gn: the aspect's J_v, once it worked
             learned[target] = result.jacobian
             assets.jacobians[target] = result.jacobian
         record.update(
