@@ -3,9 +3,12 @@
     python -m benchmarks.load [--duration-s 60] [--clients 64] [--soak-s 0]
 
 One `atg-service serve` process over a temporary SQLite file holds the screwdriver model and one
-belief per client. --clients asyncio clients (httpx, one connection each, in one process) loop
-over a mix of requests: POST /models/{id}/plan (40 %), POST /beliefs/{id}/update with likelihoods
-(a write transaction, 30 %) and GET /models/{id} (30 %).
+belief per client. --clients asyncio clients (one keep-alive HTTP/1.1 connection each, in one
+process) loop over a mix of requests: POST /models/{id}/plan (40 %), POST /beliefs/{id}/update
+with likelihoods (a write transaction, 30 %) and GET /models/{id} (30 %). The clients speak
+HTTP/1.1 over asyncio streams themselves (KeepAlive below): httpx costs about a millisecond of
+CPU per request, and the load generator shares the machine's two cores with the service. Every
+response is read in full and its status checked.
 
 Two phases. First --max-rps-s of closed loop (each client sends its next request when the last
 one is answered): the maximum throughput. Then --duration-s paced at --rate-rps in total (open
@@ -24,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import os
 import random
@@ -36,6 +40,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 import httpx
 import numpy as np
@@ -97,6 +102,89 @@ def rss_mb(pid: int) -> float:
     raise RuntimeError(f"no VmRSS for pid {pid}")
 
 
+class HttpError(Exception):
+    """A broken or malformed exchange on a KeepAlive connection."""
+
+
+class KeepAlive:
+    """One persistent HTTP/1.1 connection to the service: a request at a time, bodies as JSON.
+
+    Reads each response whole (Content-Length or chunked) and reconnects when the service closes
+    the connection. Just enough HTTP for this benchmark; seeding and health checks use httpx.
+    """
+
+    def __init__(self, url: str, timeout_s: float) -> None:
+        parts = urlsplit(url)
+        self.host = parts.hostname or "127.0.0.1"
+        self.port = parts.port or 80
+        self.timeout_s = timeout_s
+        self._head = f"Host: {self.host}:{self.port}\r\nAccept: application/json\r\n"
+        self._streams: tuple[asyncio.StreamReader, asyncio.StreamWriter] | None = None
+
+    async def request(self, method: str, path: str, body: Any = None) -> tuple[int, bytes]:
+        """(status, body) of one exchange; HttpError, OSError or TimeoutError when it fails."""
+        async with asyncio.timeout(self.timeout_s):
+            try:
+                return await self._exchange(method, path, body)
+            except BaseException:
+                await self.close()  # a half-read response must not leak into the next request
+                raise
+
+    async def _exchange(self, method: str, path: str, body: Any) -> tuple[int, bytes]:
+        if self._streams is None:
+            self._streams = await asyncio.open_connection(self.host, self.port)
+        reader, writer = self._streams
+        payload = b"" if body is None else json.dumps(body).encode()
+        head = f"{method} {path} HTTP/1.1\r\n{self._head}"
+        if body is not None:
+            head += f"Content-Type: application/json\r\nContent-Length: {len(payload)}\r\n"
+        writer.write(head.encode("latin-1") + b"\r\n" + payload)
+        try:
+            raw = await reader.readuntil(b"\r\n\r\n")
+        except asyncio.IncompleteReadError as exc:
+            raise HttpError("the service closed the connection") from exc
+        lines = raw.decode("latin-1").split("\r\n")
+        status_line = lines[0].split(" ", 2)
+        if len(status_line) < 2 or not status_line[0].startswith("HTTP/1."):
+            raise HttpError(f"not an HTTP/1.x status line: {lines[0]!r}")
+        status = int(status_line[1])
+        headers: dict[str, str] = {}
+        for line in lines[1:]:
+            if line:
+                name, _, value = line.partition(":")
+                headers[name.strip().lower()] = value.strip()
+        if "content-length" in headers:
+            data = await reader.readexactly(int(headers["content-length"]))
+        elif headers.get("transfer-encoding", "").lower() == "chunked":
+            data = await self._chunked(reader)
+        elif status in (204, 304) or 100 <= status < 200:
+            data = b""
+        else:
+            raise HttpError(f"a {status} response without a length")
+        if headers.get("connection", "").lower() == "close":
+            await self.close()
+        return status, data
+
+    @staticmethod
+    async def _chunked(reader: asyncio.StreamReader) -> bytes:
+        chunks: list[bytes] = []
+        while True:
+            size = int((await reader.readuntil(b"\r\n")).split(b";")[0], 16)
+            if size == 0:
+                await reader.readuntil(b"\r\n")  # no trailers from uvicorn: the final CRLF
+                return b"".join(chunks)
+            chunks.append(await reader.readexactly(size))
+            await reader.readexactly(2)
+
+    async def close(self) -> None:
+        if self._streams is not None:
+            writer = self._streams[1]
+            self._streams = None
+            writer.close()
+            with contextlib.suppress(OSError):
+                await writer.wait_closed()
+
+
 @dataclass
 class Tally:
     latencies_s: dict[str, list[float]] = field(default_factory=lambda: {k: [] for k, _ in MIX})
@@ -125,8 +213,8 @@ async def one_client(
     next_at = time.perf_counter() + rng.uniform(0.0, interval_s)
     kinds = [k for k, _ in MIX]
     weights = [w for _, w in MIX]
-    limits = httpx.Limits(max_connections=1, max_keepalive_connections=1)
-    async with httpx.AsyncClient(base_url=url, timeout=30.0, limits=limits) as http:
+    http = KeepAlive(url, timeout_s=30.0)
+    try:
         while time.monotonic() < stop_at:
             kind = rng.choices(kinds, weights)[0]
             if kind == "plan":
@@ -151,15 +239,18 @@ async def one_client(
             else:
                 t0 = time.perf_counter()
             try:
-                r = await http.request(method, path, json=body)
+                status, data = await http.request(method, path, body)
                 elapsed = time.perf_counter() - t0
-                if r.status_code >= 400:
-                    tally.error(f"{kind}: {r.status_code} {r.text[:120]}")
+                if status != 200:  # every request of the mix answers 200 when it succeeds
+                    text = data[:120].decode(errors="replace")
+                    tally.error(f"{kind}: {status} {text}")
                     continue
-            except httpx.HTTPError as exc:
+            except (HttpError, OSError, TimeoutError, ValueError) as exc:
                 tally.error(f"{kind}: {type(exc).__name__}: {exc}")
                 continue
             tally.latencies_s[kind].append(elapsed)
+    finally:
+        await http.close()
 
 
 async def drive(

@@ -68,13 +68,15 @@ def get_model_by_name(session: Session, name: str) -> ModelRow | None:
     return session.execute(model_query().where(ModelRow.name == name)).scalar_one_or_none()
 
 
-def model_revision(session: Session, model_id: int) -> int:
-    rev = session.execute(
-        select(ModelRow.revision).where(ModelRow.id == model_id)
-    ).scalar_one_or_none()
-    if rev is None:
+def model_version(session: Session, model_id: int) -> tuple[int, datetime]:
+    """(revision, created_at) of a model: a cache key that a re-created model with the same id
+    (SQLite reuses the highest rowid after a delete) does not share."""
+    row = session.execute(
+        select(ModelRow.revision, ModelRow.created_at).where(ModelRow.id == model_id)
+    ).first()
+    if row is None:
         raise NotFound("model", model_id)
-    return rev
+    return int(row[0]), row[1]
 
 
 def touch_model(model: ModelRow, now: datetime) -> None:

@@ -1,8 +1,8 @@
 """ORM rows (SQLAlchemy 2 typed mapping). Rows only: conversions live in service/convert.py.
 
 Times are naive UTC datetimes (the server clock); ``models.revision`` grows with every change to
-a model's aspects, actions or edges so that callers can cache a compiled planner model per
-(model id, revision).
+a model's aspects (and their observations), actions or edges so that callers can cache a compiled
+planner model or a serialised response per (model id, revision).
 """
 
 from __future__ import annotations

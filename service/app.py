@@ -15,7 +15,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 import planner
 from db import Conflict, DbError, NotFound, Sessions, make_engine, upgrade
-from service.cache import ModelCache
+from service.cache import ModelCache, ModelJsonCache
 from service.deps import Clock, reject_unknown_query, system_clock
 from service.errors import DATABASE_BUSY, INTEGRITY, ServiceError
 from service.middleware import BodyLimit
@@ -125,6 +125,7 @@ def create_app(settings: Settings | None = None, clock: Clock = system_clock) ->
     app.state.settings = settings
     app.state.sessions = Sessions(make_engine(settings.database_url))
     app.state.model_cache = ModelCache(settings.model_cache_size)
+    app.state.model_json_cache = ModelJsonCache(settings.model_cache_size)
     app.state.clock = clock
     routers = (
         health.router,

@@ -1,32 +1,42 @@
-"""Compiled planner models per (model id, revision), so a plan request does not reload the graph."""
+"""Per-model caches keyed by the model's version, so hot requests do not reload the graph.
+
+A model's version is (revision, created_at): the revision grows with every change of its aspects,
+actions, edges and observations, and created_at tells a model apart from a later one that got
+the same id after a delete. Callers read the version and the cached value's source in one read
+transaction, so a value never outlives the version it was built from.
+"""
 
 from __future__ import annotations
 
 import threading
 from collections import OrderedDict
+from collections.abc import Hashable
+from typing import Generic, TypeVar
 
 import planner
 
+V = TypeVar("V")
 
-class ModelCache:
-    """A small thread-safe LRU of planner ObjectModels keyed by model id and revision."""
+
+class VersionCache(Generic[V]):
+    """A small thread-safe LRU of one value per model id, valid for one version of the model."""
 
     def __init__(self, size: int) -> None:
         self.size = size
         self._lock = threading.Lock()
-        self._items: OrderedDict[int, tuple[int, planner.ObjectModel]] = OrderedDict()
+        self._items: OrderedDict[int, tuple[Hashable, V]] = OrderedDict()
 
-    def get(self, model_id: int, revision: int) -> planner.ObjectModel | None:
+    def get(self, model_id: int, version: Hashable) -> V | None:
         with self._lock:
             item = self._items.get(model_id)
-            if item is None or item[0] != revision:
+            if item is None or item[0] != version:
                 return None
             self._items.move_to_end(model_id)
             return item[1]
 
-    def put(self, model_id: int, revision: int, model: planner.ObjectModel) -> None:
+    def put(self, model_id: int, version: Hashable, value: V) -> None:
         with self._lock:
-            self._items[model_id] = (revision, model)
+            self._items[model_id] = (version, value)
             self._items.move_to_end(model_id)
             while len(self._items) > self.size:
                 self._items.popitem(last=False)
@@ -34,3 +44,11 @@ class ModelCache:
     def drop(self, model_id: int) -> None:
         with self._lock:
             self._items.pop(model_id, None)
+
+
+class ModelCache(VersionCache[planner.ObjectModel]):
+    """Compiled planner models (plans, beliefs and analysis use them)."""
+
+
+class ModelJsonCache(VersionCache[bytes]):
+    """The serialised `GET /models/{id}` body (a ModelOut as JSON)."""

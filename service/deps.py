@@ -6,6 +6,7 @@ import asyncio
 import hmac
 import weakref
 from collections.abc import AsyncIterator, Callable, Iterator
+from contextlib import asynccontextmanager
 from datetime import UTC, datetime
 from typing import Annotated
 
@@ -15,7 +16,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
 from db.engine import Sessions
-from service.cache import ModelCache
+from service.cache import ModelCache, ModelJsonCache
 from service.errors import TOKEN_MISSING, TOKEN_WRONG, UNKNOWN_QUERY, InvalidInput
 from service.settings import Settings
 
@@ -64,15 +65,17 @@ _WRITE_GATES: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, asyncio.Lock]
 )
 
 
-async def sqlite_write_gate(request: Request) -> AsyncIterator[None]:
+@asynccontextmanager
+async def write_gate(sessions: Sessions) -> AsyncIterator[None]:
     """SQLite takes one writer at a time: queue write requests here, in the event loop.
 
     Without it, writers waited for the lock inside BEGIN IMMEDIATE on thread-pool threads; with
     enough of them (64 clients, benchmarks/load.py) every thread was blocked and the transaction
     holding the lock could not get a thread to commit: 30 s stalls and "database is locked".
-    Other databases have row locks and need no gate.
+    Hold it around the whole transaction. (Across processes, BEGIN IMMEDIATE and busy_timeout
+    serialise the writers.) Other databases have row locks and need no gate.
     """
-    if get_sessions(request).engine.dialect.name != "sqlite":
+    if sessions.engine.dialect.name != "sqlite":
         yield
         return
     loop = asyncio.get_running_loop()
@@ -80,6 +83,12 @@ async def sqlite_write_gate(request: Request) -> AsyncIterator[None]:
     if gate is None:
         gate = _WRITE_GATES[loop] = asyncio.Lock()
     async with gate:
+        yield
+
+
+async def sqlite_write_gate(request: Request) -> AsyncIterator[None]:
+    """write_gate as a dependency, for the routes that take a SessionDep."""
+    async with write_gate(get_sessions(request)):
         yield
 
 
@@ -106,6 +115,11 @@ async def get_cache(request: Request) -> ModelCache:
     return cache
 
 
+async def get_json_cache(request: Request) -> ModelJsonCache:
+    cache: ModelJsonCache = request.app.state.model_json_cache
+    return cache
+
+
 async def now_utc(request: Request) -> datetime:
     """The server clock (injectable through create_app) as naive UTC, as stored."""
     clock: Clock = request.app.state.clock
@@ -120,6 +134,7 @@ ReadSessionDep = Annotated[Session, Depends(read_session, scope="function")]
 SessionsDep = Annotated[Sessions, Depends(sessions_dep)]
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
 CacheDep = Annotated[ModelCache, Depends(get_cache)]
+JsonCacheDep = Annotated[ModelJsonCache, Depends(get_json_cache)]
 NowDep = Annotated[datetime, Depends(now_utc)]
 
 bearer = HTTPBearer(auto_error=False, description="ATG_API_TOKEN, when the service has one")

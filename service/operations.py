@@ -1,8 +1,9 @@
 """What the routes do: parse -> planner / repository -> rows. Routes stay thin.
 
 Each function runs inside the request's one transaction (the caller's session). Compiled planner
-models are cached per (model id, revision), and only from read transactions, so an uncommitted
-revision never enters the cache.
+models are cached per model version (service/cache.py), and only from transactions that have not
+changed that model (reads, belief updates), so an uncommitted revision never enters the cache.
+The version is read before the model: a value is never older than the version it is stored under.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from db import repo
 from db.tables import BeliefRow, EdgeRow, ModelRow, ObservationRow, TrialRow
 from service import convert, experiment_ops
 from service import schemas as s
-from service.cache import ModelCache
+from service.cache import ModelCache, ModelJsonCache
 from service.errors import (
     JACOBIAN_SHAPE,
     MODEL_NOT_IN_BELIEF,
@@ -41,17 +42,30 @@ def _known(names: Sequence[str]) -> str:
 def domain_model(
     session: Session, cache: ModelCache, model_id: int, *, store: bool
 ) -> planner.ObjectModel:
-    revision = repo.model_revision(session, model_id)
-    model = cache.get(model_id, revision)
+    version = repo.model_version(session, model_id)
+    model = cache.get(model_id, version)
     if model is None:
         model = convert.row_to_domain(repo.get_model(session, model_id))
         if store:
-            cache.put(model_id, revision, model)
+            cache.put(model_id, version, model)
     return model
 
 
 def model_out(session: Session, row: ModelRow) -> s.ModelOut:
     return convert.model_out(row, repo.observed_aspect_ids(session, row.id))
+
+
+def model_json(session: Session, cache: ModelJsonCache, model_id: int) -> bytes:
+    """The `GET /models/{id}` body as JSON, served from the cache while the version holds.
+
+    Call it in a read transaction only: the version and the body then come from one snapshot.
+    """
+    version = repo.model_version(session, model_id)
+    body = cache.get(model_id, version)
+    if body is None:
+        body = model_out(session, repo.get_model(session, model_id)).model_dump_json().encode()
+        cache.put(model_id, version, body)
+    return body
 
 
 def create_model(session: Session, body: s.ModelIn, now: datetime) -> ModelRow:
@@ -126,6 +140,7 @@ def put_observation(
     depth = decode_b64("depth_b64", body.depth_b64)
     check_depth("depth_b64", depth, body.width, body.height)
     obs = convert.observation_row(body, descriptors, png, depth, now)
+    repo.touch_model(row, now)  # the model's body says which aspects have an observation
     return repo.put_observation(session, aspect, obs)
 
 
@@ -214,7 +229,7 @@ def load_belief(
 def predict_belief(
     session: Session, cache: ModelCache, belief_id: int, body: s.PredictIn, now: datetime
 ) -> tuple[BeliefRow, planner.Belief, BeliefContext]:
-    row, b, ctx = load_belief(session, cache, belief_id, store=False)
+    row, b, ctx = load_belief(session, cache, belief_id, store=True)
     b = planner.predict(b, ctx.models, body.action)
     convert.belief_to_row(b, row, ctx.ids, now)
     session.flush()
@@ -228,7 +243,7 @@ def update_belief(
     body: s.LikelihoodUpdate | s.AppearanceUpdate,
     now: datetime,
 ) -> tuple[BeliefRow, planner.Belief, BeliefContext]:
-    row, b, ctx = load_belief(session, cache, belief_id, store=False)
+    row, b, ctx = load_belief(session, cache, belief_id, store=True)
     if isinstance(body, s.AppearanceUpdate):
         b = planner.update_appearance(b, ctx.models, body.appearance, body.delta)
     else:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from fastapi import Response
+
 from service.schemas import ErrorBody
 
 DESCRIPTIONS = {
@@ -34,3 +36,10 @@ PNG_RESPONSE: dict[int | str, dict[str, Any]] = {
 
 READ = (401, 403, 404, 422)
 WRITE = (400, 401, 403, 404, 409, 413, 422, 503)
+
+
+def json_response(body: bytes) -> Response:
+    """A 200 with an already serialised JSON body, as FastAPI would send the route's
+    response_model (pydantic's JSON): hot routes serialise once, off the event loop, and skip
+    FastAPI's re-validation of the response (response_model still documents it)."""
+    return Response(body, media_type="application/json")

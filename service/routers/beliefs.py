@@ -1,13 +1,27 @@
 from __future__ import annotations
 
-from typing import Annotated
+from collections.abc import Callable
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, status
+from fastapi import APIRouter, Path, Response, status
+from starlette.concurrency import run_in_threadpool
 
+import planner
+from db import Sessions
+from db.tables import BeliefRow
 from service import convert
 from service import operations as ops
-from service.deps import CacheDep, NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
-from service.routers import READ, WRITE, errors
+from service.deps import (
+    CacheDep,
+    NowDep,
+    ReadAuth,
+    ReadSessionDep,
+    SessionDep,
+    SessionsDep,
+    WriteAuth,
+    write_gate,
+)
+from service.routers import READ, WRITE, errors, json_response
 from service.schemas import (
     MAX_INT,
     AppearanceUpdate,
@@ -49,11 +63,14 @@ def get_belief(belief_id: BeliefId, session: ReadSessionDep, cache: CacheDep) ->
     responses=errors(*WRITE),
     dependencies=[WriteAuth],
 )
-def predict(
-    belief_id: BeliefId, body: PredictIn, session: SessionDep, cache: CacheDep, now: NowDep
-) -> BeliefOut:
-    row, b, ctx = ops.predict_belief(session, cache, belief_id, body, now)
-    return convert.belief_out(row, b, ctx.ids)
+async def predict(
+    belief_id: BeliefId, body: PredictIn, sessions: SessionsDep, cache: CacheDep, now: NowDep
+) -> Response:
+    async with write_gate(sessions):
+        body_json = await run_in_threadpool(
+            _write, sessions, ops.predict_belief, cache, belief_id, body, now
+        )
+    return json_response(body_json)
 
 
 @router.post(
@@ -62,15 +79,31 @@ def predict(
     responses=errors(*WRITE),
     dependencies=[WriteAuth],
 )
-def update(
+async def update(
     belief_id: BeliefId,
     body: LikelihoodUpdate | AppearanceUpdate,
-    session: SessionDep,
+    sessions: SessionsDep,
     cache: CacheDep,
     now: NowDep,
-) -> BeliefOut:
-    row, b, ctx = ops.update_belief(session, cache, belief_id, body, now)
-    return convert.belief_out(row, b, ctx.ids)
+) -> Response:
+    # A hot write (benchmarks/load.py): the gate, then one thread-pool hop for the whole
+    # transaction and the serialisation, where a SessionDep route takes several.
+    async with write_gate(sessions):
+        body_json = await run_in_threadpool(
+            _write, sessions, ops.update_belief, cache, belief_id, body, now
+        )
+    return json_response(body_json)
+
+
+def _write(
+    sessions: Sessions,
+    operation: Callable[..., tuple[BeliefRow, planner.Belief, ops.BeliefContext]],
+    *args: Any,
+) -> bytes:
+    """One write transaction (BEGIN IMMEDIATE on SQLite) that changes a belief: its JSON body."""
+    with sessions.write.begin() as session:
+        row, b, ctx = operation(session, *args)
+    return convert.belief_out(row, b, ctx.ids).model_dump_json().encode()
 
 
 @router.post(

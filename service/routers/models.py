@@ -3,11 +3,22 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Response, status
+from starlette.concurrency import run_in_threadpool
 
-from db import repo
+from db import Sessions, repo
 from service import operations as ops
-from service.deps import CacheDep, NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
-from service.routers import READ, WRITE, errors
+from service.cache import ModelJsonCache
+from service.deps import (
+    CacheDep,
+    JsonCacheDep,
+    NowDep,
+    ReadAuth,
+    ReadSessionDep,
+    SessionDep,
+    SessionsDep,
+    WriteAuth,
+)
+from service.routers import READ, WRITE, errors, json_response
 from service.schemas import MAX_INT, ModelIn, ModelList, ModelOut, ModelSummary
 
 router = APIRouter(prefix="/models", tags=["models"])
@@ -41,8 +52,14 @@ def list_models(
 @router.get(
     "/{model_id}", response_model=ModelOut, responses=errors(*READ), dependencies=[ReadAuth]
 )
-def get_model(model_id: ModelId, session: ReadSessionDep) -> ModelOut:
-    return ops.model_out(session, repo.get_model(session, model_id))
+async def get_model(model_id: ModelId, sessions: SessionsDep, cache: JsonCacheDep) -> Response:
+    # A hot read (benchmarks/load.py): one thread-pool hop, the body cached per model version.
+    return json_response(await run_in_threadpool(_model_json, sessions, cache, model_id))
+
+
+def _model_json(sessions: Sessions, cache: ModelJsonCache, model_id: int) -> bytes:
+    with sessions.read.begin() as session:
+        return ops.model_json(session, cache, model_id)
 
 
 @router.delete(
@@ -52,7 +69,10 @@ def get_model(model_id: ModelId, session: ReadSessionDep) -> ModelOut:
     responses=errors(*WRITE),
     dependencies=[WriteAuth],
 )
-def delete_model(model_id: ModelId, session: SessionDep, cache: CacheDep) -> Response:
+def delete_model(
+    model_id: ModelId, session: SessionDep, cache: CacheDep, json_cache: JsonCacheDep
+) -> Response:
     repo.delete_model(session, model_id)
     cache.drop(model_id)
+    json_cache.drop(model_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)

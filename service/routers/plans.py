@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Query
+from fastapi import APIRouter, Path, Query, Response
 from starlette.concurrency import run_in_threadpool
 
 from db import Sessions
@@ -12,7 +12,7 @@ from service import convert
 from service import operations as ops
 from service.cache import ModelCache
 from service.deps import CacheDep, ReadAuth, ReadSessionDep, SessionsDep
-from service.routers import READ, errors
+from service.routers import READ, errors, json_response
 from service.schemas import MAX_INT, NAME_PATTERN, AnalysisOut, PlanIn, PlanOut
 
 router = APIRouter(prefix="/models/{model_id}", tags=["plans"])
@@ -25,14 +25,16 @@ ModelId = Annotated[int, Path(ge=1, le=MAX_INT)]
     responses=errors(*READ, 400, 413),
     dependencies=[ReadAuth],
 )
-async def plan(model_id: ModelId, body: PlanIn, sessions: SessionsDep, cache: CacheDep) -> PlanOut:
-    # The hot path: one thread-pool hop for the whole read transaction (benchmarks/service.py).
-    return await run_in_threadpool(_plan, sessions, cache, model_id, body)
+async def plan(model_id: ModelId, body: PlanIn, sessions: SessionsDep, cache: CacheDep) -> Response:
+    # The hot path: one thread-pool hop for the whole read transaction and the serialisation
+    # (benchmarks/service.py, benchmarks/load.py).
+    return json_response(await run_in_threadpool(_plan, sessions, cache, model_id, body))
 
 
-def _plan(sessions: Sessions, cache: ModelCache, model_id: int, body: PlanIn) -> PlanOut:
+def _plan(sessions: Sessions, cache: ModelCache, model_id: int, body: PlanIn) -> bytes:
     with sessions.read.begin() as session:
-        return convert.plan_out(ops.plan(session, cache, model_id, body))
+        p = ops.plan(session, cache, model_id, body)
+    return convert.plan_out(p).model_dump_json().encode()
 
 
 @router.get(
