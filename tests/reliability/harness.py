@@ -228,6 +228,26 @@ def trial_rows(db_path: Path) -> dict[int, tuple[str, int, str | None]]:
     return {r[0]: (r[1], r[2], r[3]) for r in rows}
 
 
+def jacobian_runs(db_path: Path, model_id: int, aspect: str) -> int:
+    """How many accepted results have updated the aspect's memorised J_v (0: none yet)."""
+    rows = query(
+        db_path,
+        "SELECT j.runs FROM jacobians j JOIN aspects a ON a.id = j.aspect_id "
+        "WHERE a.model_id = ? AND a.name = ?",
+        (model_id, aspect),
+    )
+    return int(rows[0][0]) if rows else 0
+
+
+def leased_to(db_path: Path, worker: Worker) -> set[int]:
+    """Trials the database shows leased to this worker that its log shows it executing."""
+    rows = query(db_path, "SELECT id FROM trials WHERE status = 'leased' AND worker_id = ?",
+                 (worker.name,))  # fmt: skip
+    text = worker.text()
+    started, finished = count(EXECUTING, [text]), count(FINISHED, [text])
+    return {int(r[0]) for r in rows if started[int(r[0])] > finished[int(r[0])]}
+
+
 def post_trials(http: httpx.Client, model_id: int, bodies: Sequence[dict[str, Any]]) -> list[int]:
     ids = []
     for body in bodies:

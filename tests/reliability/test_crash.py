@@ -24,6 +24,7 @@ from tests.reliability.harness import (
     Worker,
     count,
     holds,
+    jacobian_runs,
     post_trials,
     query,
     start_worker,
@@ -38,20 +39,10 @@ LEASE_S = 2.0
 DEAD_REASON = "lease expired on all 3 of max_attempts=3 attempts"
 
 
-def jacobian_runs(demo_db: DemoDb, aspect: str) -> int:
-    rows = query(
-        demo_db.path,
-        "SELECT j.runs FROM jacobians j JOIN aspects a ON a.id = j.aspect_id "
-        "WHERE a.model_id = ? AND a.name = ?",
-        (demo_db.model_id, aspect),
-    )
-    return int(rows[0][0]) if rows else 0
-
-
 def test_a_worker_killed_mid_trial_loses_its_lease_and_another_completes_it_exactly_once(
     service: Service, demo_db: DemoDb, workers: list[Worker], tmp_path: object
 ) -> None:
-    runs_before = jacobian_runs(demo_db, "hand-beside-tool")
+    runs_before = jacobian_runs(demo_db.path, demo_db.model_id, "hand-beside-tool")
     with service.client() as http:
         (tid,) = post_trials(http, demo_db.model_id, [{**SLOW, "seed": 1}])
         first = start_worker(service.url, service.log.parent, "w1", lease_s=LEASE_S)
@@ -80,7 +71,7 @@ def test_a_worker_killed_mid_trial_loses_its_lease_and_another_completes_it_exac
     assert count(FINISHED, logs)[tid] == 1  # ... accepted once,
     assert count(FINISHED, [second.text()])[tid] == 1  # from the worker that holds the lease
     # ... and applied once: each accepted result adds one run to the learned Jacobian.
-    assert jacobian_runs(demo_db, "hand-beside-tool") == runs_before + 1
+    assert jacobian_runs(demo_db.path, demo_db.model_id, "hand-beside-tool") == runs_before + 1
 
 
 def test_a_trial_that_kills_every_worker_holding_it_ends_dead_with_the_reason(
