@@ -436,13 +436,6 @@ def measure_at(
     )
 
 
-def measure_jacobian(
-    scene: SceneLike, observer: Observer, q: np.ndarray, delta_rad: float, base: Frame | None = None
-) -> np.ndarray:
-    """`measure_at`'s J_v alone."""
-    return measure_at(scene, observer, q, delta_rad, base).jacobian
-
-
 def run_funnel(
     scene: SceneLike,
     target: ServoTarget | Any,

@@ -495,9 +495,13 @@ class TrialExecutor:
         self._assets[model_id] = assets
         return assets
 
-    def _jacobians(self, model_id: int, assets: ModelAssets) -> None:
-        """Fetch the memorised J_v of every aspect (other workers may have improved them)."""
+    def _jacobians(self, model_id: int, assets: ModelAssets, servo_mode: str) -> None:
+        """Fetch the memorised J_v of every aspect the trial will use one of (other workers may
+        have improved them); probe-gn uses the J_v its own calibration measured at the aspect."""
+        paper = servo_mode == str(planner.ServoMode.PAPER)
         for aspect in assets.targets:
+            if not paper and aspect in assets.aspect_jacobians:
+                continue
             body = self.client.get_jacobian(model_id, aspect)
             if body is not None:
                 assets.jacobians[aspect] = np.asarray(body["values"], float)
@@ -507,7 +511,6 @@ class TrialExecutor:
         model_id = int(trial["model_id"])
         try:
             assets = self._load(model_id)
-            self._jacobians(model_id, assets)
             noise = trial.get("noise") or {}
             spec = TrialSpec(
                 start=str(trial["start"]),
@@ -521,6 +524,7 @@ class TrialExecutor:
                 start_offset_m=noise.get("start_offset_m") or (0.0, 0.0),
                 max_iterations=int(noise.get("max_iterations") or 1000),  # set by experiments
             )
+            self._jacobians(model_id, assets, spec.servo_mode)
 
             def replan(start: str) -> list[dict[str, Any]]:
                 body = self.client.plan(model_id, spec.goal, spec.structure, start=start)

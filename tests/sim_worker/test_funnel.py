@@ -85,7 +85,7 @@ def test_paper_mode_with_a_probed_jacobian_descends_into_the_aspect(
     scene.reset(q_arm=READY_Q)
     truth = scene.hand_relative_to_tool_m()
     observer = funnel.Observer(scene, beside, funnel.FunnelConfig(), {}, 500)
-    probed = funnel.measure_jacobian(scene, observer, READY_Q, 0.01)
+    probed = funnel.measure_at(scene, observer, READY_Q, 0.01).jacobian
     ik = make_ik(scene)
     scene.reset(q_arm=hand_offset_q(scene, ik, READY_Q, 0.01, 0.0))
     start_error_m = xy_error_m(scene, truth)
