@@ -23,7 +23,7 @@ $(UV):
 	$(PY) -m venv $(VENV)/.uv
 	$(VENV)/.uv/bin/python -m pip install --quiet uv==$(UV_VERSION)
 
-# Exactly the locked versions, the project itself editable, every extra (dev, bench, postgres).
+# Exactly the locked versions, the project itself editable, every extra (dev, postgres).
 $(STAMP): pyproject.toml uv.lock | $(UV)
 	$(UV) sync --frozen --all-extras --python $(BIN)/python
 	touch $(STAMP)

@@ -1,5 +1,5 @@
 """pyproject.toml declares exactly the third-party packages the code imports: the runtime ones
-in [project.dependencies], the tests' in the dev extra, the benchmarks' in bench. A few are
+in [project.dependencies], the tests' in the dev extra; the benchmarks use the runtime's. A few are
 declared without being imported (loaded by another package, or command-line tools); they are
 named here, and each must still be declared."""
 
@@ -23,7 +23,6 @@ RUNTIME_PACKAGES = ("planner", "db", "service", "sim_worker")
 NOT_IMPORTED = {
     "runtime": {"uvloop", "httptools"},
     "dev": {"httpx2", "pytest-timeout", "ruff", "mypy"},
-    "bench": set(),
     "postgres": {"psycopg"},
 }
 
@@ -73,7 +72,13 @@ def test_the_runtime_dependencies_are_what_the_packages_import() -> None:
     assert mismatch(runtime, set(), third_party_imports(*RUNTIME_PACKAGES)) == NONE
 
 
-@pytest.mark.parametrize(("group", "folder"), [("dev", "tests"), ("bench", "benchmarks")])
+def test_the_benchmarks_import_only_what_the_runtime_declares() -> None:
+    runtime = declared()["runtime"]
+    imports = third_party_imports("benchmarks")
+    assert sorted(m for m, provs in imports.items() if not provs & runtime) == []
+
+
+@pytest.mark.parametrize(("group", "folder"), [("dev", "tests")])
 def test_each_extra_is_what_its_folder_imports_beyond_the_runtime(group: str, folder: str) -> None:
     groups = declared()
     imports = {
