@@ -35,6 +35,8 @@ class ModelRow(Base):
     name: Mapped[str] = mapped_column(String(NAME_LEN), unique=True)
     description: Mapped[str] = mapped_column(Text, default="")
     revision: Mapped[int] = mapped_column(Integer, default=1)
+    # The object spec's self-contained wire form (planner.objects); null for models without one.
+    object: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime)
     updated_at: Mapped[datetime] = mapped_column(DateTime)
 

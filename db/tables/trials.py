@@ -23,6 +23,7 @@ from sqlalchemy.orm import Mapped, mapped_column, relationship
 from db.tables.base import NAME_LEN, Base
 
 DEFAULT_MAX_ITERATIONS = 1000
+DEFAULT_KIND = "manipulate"
 
 
 class TrialStatus(StrEnum):
@@ -50,6 +51,21 @@ class TrialRow(Base):
         Integer, default=DEFAULT_MAX_ITERATIONS, server_default=str(DEFAULT_MAX_ITERATIONS)
     )
     seed: Mapped[int] = mapped_column(Integer)
+    # "manipulate" | "identify" | "identify-then-manipulate" (service.schemas.trials.TrialKind).
+    kind: Mapped[str] = mapped_column(String(32), default=DEFAULT_KIND, server_default=DEFAULT_KIND)
+    # The trial's one belief, predicted and updated by every step the worker posts.
+    belief_id: Mapped[int | None] = mapped_column(
+        ForeignKey("beliefs.id", ondelete="SET NULL"), nullable=True, index=True
+    )
+    # The identify kinds' candidate model ids (model_id is the first); null for manipulate.
+    candidate_model_ids: Mapped[list[Any] | None] = mapped_column(JSON, nullable=True)
+    # A library object placed in the scene instead of the model's own (evaluation only).
+    scene_object: Mapped[str | None] = mapped_column(String(NAME_LEN), nullable=True)
+    # The identify kinds' action chooser and stopping rule; null for manipulate trials.
+    policy: Mapped[str | None] = mapped_column(String(16), nullable=True)
+    max_actions: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    stop_entropy_bits: Mapped[float | None] = mapped_column(Float, nullable=True)
+    horizon: Mapped[int | None] = mapped_column(Integer, nullable=True)
     status: Mapped[str] = mapped_column(String(16), default=TrialStatus.QUEUED)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     max_attempts: Mapped[int] = mapped_column(Integer, default=3)

@@ -25,7 +25,7 @@ def test_upgrade_builds_the_orm_schema(tmp_path: Path) -> None:
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
         assert diff == []
         version = conn.execute(text("SELECT version_num FROM alembic_version")).scalar_one()
-        assert version == "0004"
+        assert version == "0005"
     engine.dispose()
 
 
@@ -70,7 +70,11 @@ PLAN = {
     "guaranteed": True,
     "broken": [],
 }
-NOISE = {"slide_offsets_m": {}, "object_offset_m": [0.0, 0.0], "start_offset_m": [0.01, 0.0]}
+NOISE: dict[str, object] = {
+    "slide_offsets_m": {},
+    "object_offset_m": [0.0, 0.0],
+    "start_offset_m": [0.01, 0.0],
+}
 
 
 def test_0003_moves_a_0002_trials_iteration_cap_out_of_noise_into_its_column(
@@ -186,3 +190,122 @@ def test_downgrading_0004_drops_the_calibrations_and_keeps_the_aspects(tmp_path:
         names = conn.execute(text("SELECT name FROM aspects")).scalars().all()
     engine.dispose()
     assert "calibrations" not in tables and names == ["pregrasp"]
+
+
+def _insert_0004_trial_with_children(url: str) -> None:
+    """A model with an aspect, a trial with an image, and an experiment case naming the trial."""
+    _insert_0003_model_with_an_aspect(url)
+    engine = make_engine(url)
+    with engine.begin() as conn:
+        _insert_0002_trial(conn, 1, NOISE)
+        conn.execute(
+            text("INSERT INTO trial_images (id, trial_id, name, png) VALUES (1, 1, 'f', x'89')")
+        )
+        conn.execute(
+            text(
+                "INSERT INTO experiments (id, model_id, kind, servo_mode, seed, params, status,"
+                " cases_total, created_at, updated_at) VALUES (1, 1, 'roa', 'probe-gn', 0, '{}',"
+                " 'running', 1, '2026-01-01 00:00:00', '2026-01-01 00:00:00')"
+            )
+        )
+        conn.execute(
+            text(
+                "INSERT INTO experiment_cases (id, experiment_id, case_index, trial_id, params)"
+                " VALUES (1, 1, 0, 1, '{}')"
+            )
+        )
+    engine.dispose()
+
+
+def _row_counts(url: str) -> dict[str, object]:
+    engine = make_engine(url)
+    tables = ("models", "aspects", "trials", "trial_images", "experiments", "experiment_cases")
+    with engine.connect() as conn:
+        counts = {t: conn.execute(text(f"SELECT count(*) FROM {t}")).scalar_one() for t in tables}
+    engine.dispose()
+    return counts
+
+
+ALL_ONE: dict[str, object] = {
+    "models": 1,
+    "aspects": 1,
+    "trials": 1,
+    "trial_images": 1,
+    "experiments": 1,
+    "experiment_cases": 1,
+}
+
+
+def test_0005_keeps_a_0004_trials_children_and_makes_it_a_manipulate_trial(
+    tmp_path: Path,
+) -> None:
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    upgrade(url, "0004")
+    _insert_0004_trial_with_children(url)
+
+    upgrade(url)
+
+    assert _row_counts(url) == ALL_ONE
+    engine = make_engine(url)
+    with engine.connect() as conn:
+        row = conn.execute(
+            text(
+                "SELECT kind, belief_id, candidate_model_ids, scene_object, policy, max_actions,"
+                " stop_entropy_bits, horizon FROM trials WHERE id = 1"
+            )
+        ).one()
+        model_object = conn.execute(text("SELECT object FROM models WHERE id = 1")).scalar_one()
+        fks = inspect(conn).get_foreign_keys("trials")
+    engine.dispose()
+    assert tuple(row) == ("manipulate", None, None, None, None, None, None, None)
+    assert model_object is None
+    (belief_fk,) = [fk for fk in fks if fk["referred_table"] == "beliefs"]
+    assert belief_fk["constrained_columns"] == ["belief_id"]
+    assert belief_fk["options"] == {"ondelete": "SET NULL"}
+
+
+def test_0005_trial_belief_link_is_set_null_when_the_belief_goes(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    upgrade(url, "0004")
+    _insert_0004_trial_with_children(url)
+    upgrade(url)
+    engine = make_engine(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO beliefs (id, model_ids, hypotheses, probabilities, created_at,"
+                " updated_at) VALUES (7, '[1]', '[[1, \"pregrasp\"]]', '[1.0]',"
+                " '2026-01-01 00:00:00', '2026-01-01 00:00:00')"
+            )
+        )
+        conn.execute(text("UPDATE trials SET belief_id = 7 WHERE id = 1"))
+    with engine.begin() as conn:
+        conn.execute(text("DELETE FROM beliefs WHERE id = 7"))
+    with engine.connect() as conn:
+        belief_id = conn.execute(text("SELECT belief_id FROM trials WHERE id = 1")).scalar_one()
+    engine.dispose()
+    assert belief_id is None
+
+
+def test_downgrading_0005_drops_its_columns_and_keeps_every_row(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    upgrade(url, "0004")
+    _insert_0004_trial_with_children(url)
+    upgrade(url)
+
+    downgrade(url, "0004")
+
+    assert _row_counts(url) == ALL_ONE
+    engine = make_engine(url)
+    with engine.connect() as conn:
+        trial_columns = {c["name"] for c in inspect(conn).get_columns("trials")}
+        model_columns = {c["name"] for c in inspect(conn).get_columns("models")}
+        fks = inspect(conn).get_foreign_keys("trials")
+        indexes = {i["name"] for i in inspect(conn).get_indexes("trials")}
+    engine.dispose()
+    added = {"kind", "belief_id", "candidate_model_ids", "scene_object", "policy"}
+    added |= {"max_actions", "stop_entropy_bits", "horizon"}
+    assert not trial_columns & added
+    assert "object" not in model_columns
+    assert [fk["referred_table"] for fk in fks] == ["models"]
+    assert "ix_trials_belief_id" not in indexes
