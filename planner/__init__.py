@@ -111,3 +111,22 @@ __all__ = [
     "update_appearance",
     "update_likelihood",
 ]
+
+# Active identification: the action choosers and the stop test.
+from planner.identification import (
+    POLICIES,
+    STOP_ENTROPY_BITS,
+    Decision,
+    PouctBudget,
+    choose_action,
+    should_stop,
+)
+
+__all__ += [
+    "POLICIES",
+    "STOP_ENTROPY_BITS",
+    "Decision",
+    "PouctBudget",
+    "choose_action",
+    "should_stop",
+]

@@ -16,8 +16,8 @@ FORBIDDEN = {
     "service": {"sim_worker"},
 }
 # planner is pure: besides the standard library it may import only these.
-# pydantic and yaml: the object and demonstration specs (planner/objects).
-PLANNER_THIRD_PARTY = {"numpy", "scipy", "filterpy", "pydantic", "yaml"}
+# pydantic and yaml: the object and demonstration specs (planner/objects); pomdp_py: POUCT.
+PLANNER_THIRD_PARTY = {"numpy", "scipy", "filterpy", "pydantic", "yaml", "pomdp_py"}
 # sim_worker's one-concept folders; each is checked on its own so a new one cannot slip by.
 SIM_WORKER_PACKAGES = ("sim", "vision", "servo", "trial", "remote", "experiments", "cli")
 
