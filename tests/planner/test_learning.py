@@ -9,13 +9,17 @@ import numpy as np
 import pytest
 
 from planner import (
+    ActionEdge,
     InvalidValue,
+    ObjectModel,
+    UnknownAspect,
     UnknownEdge,
     outcome_distribution,
     plan,
     record_outcome,
     screwdriver_model,
 )
+from planner.learning import record_landing
 
 BESIDE = "tool-in-view->hand-beside-tool:slide-to-beside"
 
@@ -94,3 +98,62 @@ def test_record_outcome_rejects_an_unknown_edge() -> None:
         record_outcome(screwdriver_model(), "a->b:c", True, 0.001)
     assert e.value.field == "edge_key"
     assert BESIDE in str(e.value)
+
+
+# --- where a slide landed ---------------------------------------------------------------------
+
+PREGRASP = "hand-beside-tool->pregrasp:slide-to-pregrasp"
+
+
+def _edge(m: ObjectModel, key: str) -> ActionEdge:
+    (edge,) = [e for e in m.edges if e.key == key]
+    return edge
+
+
+def test_a_landing_in_the_planned_target_is_a_success_of_the_planned_edge() -> None:
+    m = record_landing(screwdriver_model(), BESIDE, "hand-beside-tool", 0.003)
+    edge = m.edges[0]
+    assert (edge.stats.successes, edge.stats.failures, edge.stats.errors_m) == (1, 0, (0.003,))
+    assert len(m.edges) == 2
+
+
+def test_a_landing_in_the_source_is_the_stay_category_and_adds_no_error() -> None:
+    before = outcome_distribution(screwdriver_model(), "tool-in-view", "slide-to-beside")
+    m = record_landing(screwdriver_model(), BESIDE, "tool-in-view", 0.01)
+    edge = m.edges[0]
+    assert (edge.stats.successes, edge.stats.failures, edge.stats.errors_m) == (0, 1, ())
+    after = outcome_distribution(m, "tool-in-view", "slide-to-beside")
+    assert after["tool-in-view"] > before["tool-in-view"]
+
+
+def test_an_off_plan_landing_creates_the_edge_and_the_planner_sees_it() -> None:
+    m0 = screwdriver_model()
+    m = record_landing(m0, BESIDE, "pregrasp", 0.002)
+    created = _edge(m, "tool-in-view->pregrasp:slide-to-beside")
+    planned = _edge(m, BESIDE)
+    assert created.stats.errors_m == (0.002,)
+    assert created.error_bound_m == planned.error_bound_m
+    assert planned.stats == m0.edges[0].stats
+    dist = outcome_distribution(m, "tool-in-view", "slide-to-beside")
+    assert set(dist) == {"hand-beside-tool", "pregrasp", "tool-in-view"}
+    # One landing each way so far (the demonstration and this one): equal odds.
+    assert math.isclose(dist["pregrasp"], dist["hand-beside-tool"])
+    # A second off-plan landing adds to the created edge, not a third edge.
+    m = record_landing(m, BESIDE, "pregrasp", None)
+    assert len(m.edges) == 3
+    created = _edge(m, "tool-in-view->pregrasp:slide-to-beside")
+    assert created.stats.successes == 1
+    dist = outcome_distribution(m, "tool-in-view", "slide-to-beside")
+    assert dist["pregrasp"] > dist["hand-beside-tool"]
+    p = plan(m, "pregrasp", "slide-slide", start="tool-in-view")
+    assert [s.action for s in p.steps] == ["slide-to-beside"]
+
+
+def test_a_landing_names_a_known_edge_and_aspect() -> None:
+    with pytest.raises(UnknownEdge):
+        record_landing(screwdriver_model(), "a->b:c", "pregrasp")
+    with pytest.raises(UnknownAspect) as err:
+        record_landing(screwdriver_model(), BESIDE, "nowhere")
+    assert err.value.field == "landed_in"
+    with pytest.raises(InvalidValue):
+        record_landing(screwdriver_model(), BESIDE, "pregrasp", -1.0)
