@@ -1,4 +1,9 @@
-"""Beliefs: create, predict, update from likelihoods or an appearance, choose the next action."""
+"""Beliefs: create, predict, update from likelihoods or an appearance, their history, and the
+next action to identify a model (planner.choose_action under one of its policies).
+
+Every create, predict and update appends the belief it leaves to the belief's history, in the
+same transaction.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +14,9 @@ from sqlalchemy.orm import Session
 
 import planner
 from db import repo
+from db.repo import beliefs as belief_repo
 from db.tables import BeliefRow
+from planner.identification import SCORES
 from service import convert
 from service import schemas as s
 from service.cache import ModelCache
@@ -20,6 +27,7 @@ from service.errors import (
     known_names,
 )
 from service.operations.models import domain_model
+from service.schemas.beliefs import BeliefHistoryOut, BeliefStepOut
 
 
 class BeliefContext:
@@ -60,6 +68,7 @@ def create_belief(
     convert.belief_to_row(b, row, ctx.ids, now)
     session.add(row)
     session.flush()
+    _record(session, row, b, now, "create")
     return row, b, ctx
 
 
@@ -77,6 +86,7 @@ def predict_belief(
     row, b, ctx = load_belief(session, cache, belief_id, store=True)
     b = planner.predict(b, ctx.models, body.action)
     convert.belief_to_row(b, row, ctx.ids, now)
+    _record(session, row, b, now, "predict", action=body.action)
     session.flush()
     return row, b, ctx
 
@@ -91,7 +101,9 @@ def update_belief(
     row, b, ctx = load_belief(session, cache, belief_id, store=True)
     if isinstance(body, s.AppearanceUpdate):
         b = planner.update_appearance(b, ctx.models, body.appearance, body.delta)
+        observation = f"appearance:{body.appearance}"
     else:
+        observation = "likelihoods"
         known = set(b.hypotheses)
         likelihood: dict[tuple[str, str], float] = {}
         for i, h in enumerate(body.likelihoods):
@@ -110,12 +122,84 @@ def update_belief(
             likelihood[key] = h.likelihood
         b = planner.update_likelihood(b, likelihood)
     convert.belief_to_row(b, row, ctx.ids, now)
+    _record(session, row, b, now, "update", observation=observation)
     session.flush()
     return row, b, ctx
 
 
+def _record(
+    session: Session,
+    row: BeliefRow,
+    b: planner.Belief,
+    now: datetime,
+    kind: str,
+    action: str | None = None,
+    observation: str | None = None,
+) -> None:
+    belief_repo.append_step(
+        session,
+        row.id,
+        kind,
+        b.probabilities.tolist(),
+        planner.entropy_bits(b),
+        planner.model_entropy_bits(b),
+        now,
+        action=action,
+        observation=observation,
+    )
+
+
+def history(session: Session, belief_id: int) -> BeliefHistoryOut:
+    """A belief's steps, oldest first, each with its distribution over (model_id, aspect)."""
+    row = repo.get_belief(session, belief_id)
+    hypotheses = [(int(mid), str(aspect)) for mid, aspect in row.hypotheses]
+    steps = [
+        BeliefStepOut(
+            index=i,
+            kind=step.kind,  # type: ignore[arg-type]
+            action=step.action,
+            observation=step.observation,
+            distribution=[
+                s.HypothesisOut(model_id=mid, aspect=aspect, p=float(p))
+                for (mid, aspect), p in zip(hypotheses, step.probabilities, strict=True)
+            ],
+            entropy_bits=step.entropy_bits,
+            model_entropy_bits=step.model_entropy_bits,
+            at=convert.utc(step.at),
+        )
+        for i, step in enumerate(belief_repo.history(session, belief_id))
+    ]
+    return BeliefHistoryOut(belief_id=belief_id, steps=steps)
+
+
 def next_action(
     session: Session, cache: ModelCache, belief_id: int, body: s.NextActionIn
-) -> planner.ActionChoice:
+) -> s.NextActionOut:
     _row, b, ctx = load_belief(session, cache, belief_id, store=True)
-    return planner.next_action(b, ctx.models, horizon=body.horizon)
+    budget = planner.PouctBudget(
+        num_sims=body.pouct_sims,
+        max_depth=body.pouct_depth,
+        max_time_s=None if body.max_decision_ms is None else body.max_decision_ms / 1e3,
+    )
+    d = planner.choose_action(
+        b,
+        ctx.models,
+        body.policy,
+        horizon=body.horizon,
+        delta=body.delta,
+        seed=body.seed,
+        pouct=budget,
+        stop_entropy_bits=body.stop_entropy_bits,
+    )
+    return s.NextActionOut(
+        policy=d.policy,
+        action=d.action,
+        expected_entropy_bits=d.expected_entropy_bits,
+        candidates={str(k): float(v) for k, v in d.candidates.items()},
+        score=SCORES[d.policy],  # type: ignore[arg-type]
+        model_entropy_bits=d.model_entropy_bits,
+        stop=d.stop,
+        stop_entropy_bits=body.stop_entropy_bits,
+        decision_ms=d.decision_ms,
+        simulations=d.simulations,
+    )

@@ -21,6 +21,7 @@ from service.deps import (
     WriteAuth,
     write_gate,
 )
+from service.operations import beliefs as belief_ops
 from service.routers import READ, WRITE, errors, json_response
 from service.schemas import (
     MAX_INT,
@@ -32,6 +33,7 @@ from service.schemas import (
     NextActionOut,
     PredictIn,
 )
+from service.schemas.beliefs import BeliefHistoryOut
 
 router = APIRouter(prefix="/beliefs", tags=["beliefs"])
 BeliefId = Annotated[int, Path(ge=1, le=MAX_INT)]
@@ -55,6 +57,16 @@ def create_belief(body: BeliefIn, session: SessionDep, cache: CacheDep, now: Now
 def get_belief(belief_id: BeliefId, session: ReadSessionDep, cache: CacheDep) -> BeliefOut:
     row, b, ctx = ops.load_belief(session, cache, belief_id, store=True)
     return convert.belief_out(row, b, ctx.ids)
+
+
+@router.get(
+    "/{belief_id}/history",
+    response_model=BeliefHistoryOut,
+    responses=errors(*READ),
+    dependencies=[ReadAuth],
+)
+def get_history(belief_id: BeliefId, session: ReadSessionDep) -> BeliefHistoryOut:
+    return belief_ops.history(session, belief_id)
 
 
 @router.post(
@@ -115,4 +127,4 @@ def _write(
 def next_action(
     belief_id: BeliefId, body: NextActionIn, session: ReadSessionDep, cache: CacheDep
 ) -> NextActionOut:
-    return convert.choice_out(ops.next_action(session, cache, belief_id, body))
+    return ops.next_action(session, cache, belief_id, body)

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from datetime import datetime
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, Field
 
-from service.schemas.common import Id, Label, Name, Probability, Strict
+from service.schemas.common import MAX_INT, Id, Label, Name, Probability, Strict
 
 
 class Hypothesis(Strict):
@@ -53,11 +54,63 @@ class AppearanceUpdate(Strict):
     delta: Probability = 0.1
 
 
+Policy = Literal["entropy", "random", "pouct"]
+
+
 class NextActionIn(Strict):
-    horizon: Annotated[int, Field(ge=1, le=3)] = 1
+    """How to choose: the policy and its settings (each applies to the policies it names)."""
+
+    policy: Policy = "entropy"
+    # entropy: look-ahead in actions.
+    horizon: Annotated[int, Field(ge=1, le=3)] = 2
+    # entropy and pouct: the sensor's chance of reporting a wrong appearance label.
+    delta: Probability = 0.1
+    # random and pouct: the seed of the choice (null: fresh entropy).
+    seed: Annotated[int, Field(ge=0, le=MAX_INT)] | None = None
+    # pouct: simulations per decision, tree depth, and a wall-time bound on the search.
+    pouct_sims: Annotated[int, Field(ge=1, le=100_000)] = 1000
+    pouct_depth: Annotated[int, Field(ge=1, le=20)] = 6
+    max_decision_ms: Annotated[float, Field(gt=0.0, le=60_000.0)] | None = None
+    # The stop test: the belief's model entropy below this says stop.
+    stop_entropy_bits: Annotated[float, Field(ge=0.0, le=64.0)] = 0.2
 
 
 class NextActionOut(BaseModel):
+    """The chosen action, every candidate's score (its meaning in `score`), the stop test.
+
+    expected_entropy_bits: the expected model entropy after the chosen action (entropy policy
+    only; null for random and pouct, which do not compute it).
+    """
+
+    policy: Policy
     action: str
-    expected_entropy_bits: float
+    expected_entropy_bits: float | None
     candidates: dict[str, float]
+    score: Literal["expected_model_entropy_bits", "probability", "q_value"]
+    model_entropy_bits: float
+    stop: bool
+    stop_entropy_bits: float
+    decision_ms: float
+    simulations: int
+
+
+class BeliefStepOut(BaseModel):
+    """One predict or update of a belief, and the belief after it.
+
+    kind: "create", "predict" or "update"; action: the predicted action; observation: the
+    update's kind ("likelihoods" or "appearance:<label>").
+    """
+
+    index: int
+    kind: Literal["create", "predict", "update"]
+    action: str | None
+    observation: str | None
+    distribution: list[HypothesisOut]
+    entropy_bits: float
+    model_entropy_bits: float
+    at: datetime
+
+
+class BeliefHistoryOut(BaseModel):
+    belief_id: int
+    steps: list[BeliefStepOut]

@@ -90,3 +90,141 @@ def test_next_action_between_two_models_prefers_an_informative_action(
     choice = r.json()
     assert choice["action"] in choice["candidates"]
     assert choice["expected_entropy_bits"] == min(choice["candidates"].values())
+
+
+def _twins_at_rest(client: TestClient, mid: int) -> int:
+    """A belief over the screwdriver and a look-alike whose slide-to-beside lands at pregrasp,
+    both at tool-in-view: only slide-to-beside tells them apart."""
+    other = screwdriver("lookalike")
+    other["edges"][0]["target"] = "pregrasp"
+    oid = client.post("/models", json=other).json()["id"]
+    prior = [{"model_id": m, "aspect": "tool-in-view", "p": 0.5} for m in (mid, oid)]
+    return int(client.post("/beliefs", json={"models": [mid, oid], "prior": prior}).json()["id"])
+
+
+@pytest.mark.parametrize("horizon", [1, 2])
+def test_the_entropy_policy_picks_the_action_that_tells_the_look_alikes_apart(
+    client: TestClient, mid: int, horizon: int
+) -> None:
+    bid = _twins_at_rest(client, mid)
+    r = client.post(f"/beliefs/{bid}/next-action", json={"horizon": horizon})
+    assert r.status_code == 200
+    c = r.json()
+    assert c["policy"] == "entropy" and c["score"] == "expected_model_entropy_bits"
+    assert c["action"] == "slide-to-beside"
+    assert set(c["candidates"]) == {"servo", "slide-to-beside", "slide-to-pregrasp"}
+    if horizon == 1:
+        # The other two leave both models where they are: the full bit stays.
+        assert c["candidates"]["servo"] == pytest.approx(1.0)
+        assert c["candidates"]["slide-to-pregrasp"] == pytest.approx(1.0)
+    else:
+        # Two steps ahead they can still be followed by slide-to-beside, one step later.
+        assert c["candidates"]["servo"] > c["candidates"]["slide-to-beside"]
+        assert c["candidates"]["slide-to-pregrasp"] > c["candidates"]["slide-to-beside"]
+    assert c["expected_entropy_bits"] == c["candidates"]["slide-to-beside"] < 1.0
+    assert c["model_entropy_bits"] == pytest.approx(1.0)
+    assert c["stop"] is False and c["stop_entropy_bits"] == 0.2
+    assert c["decision_ms"] > 0.0 and c["simulations"] == 0
+
+
+def test_the_default_horizon_is_two(client: TestClient, mid: int) -> None:
+    bid = _twins_at_rest(client, mid)
+    default = client.post(f"/beliefs/{bid}/next-action", json={}).json()
+    two = client.post(f"/beliefs/{bid}/next-action", json={"horizon": 2}).json()
+    one = client.post(f"/beliefs/{bid}/next-action", json={"horizon": 1}).json()
+    assert default["candidates"] == two["candidates"]
+    assert two["expected_entropy_bits"] < one["expected_entropy_bits"]
+
+
+def test_random_and_pouct_are_seeded(client: TestClient, mid: int) -> None:
+    bid = _twins_at_rest(client, mid)
+    url = f"/beliefs/{bid}/next-action"
+    draws = [client.post(url, json={"policy": "random", "seed": s}).json() for s in range(12)]
+    assert {d["action"] for d in draws} == {"servo", "slide-to-beside", "slide-to-pregrasp"}
+    assert draws[3] == {
+        **client.post(url, json={"policy": "random", "seed": 3}).json(),
+        "decision_ms": draws[3]["decision_ms"],
+    }
+    assert draws[0]["score"] == "probability" and draws[0]["expected_entropy_bits"] is None
+    assert list(draws[0]["candidates"].values()) == pytest.approx([1 / 3] * 3)
+    body = {"policy": "pouct", "seed": 5, "pouct_sims": 300}
+    a, b = client.post(url, json=body).json(), client.post(url, json=body).json()
+    assert a["candidates"] == b["candidates"] and a["action"] == b["action"]
+    assert a["score"] == "q_value" and a["simulations"] == 300
+
+
+def test_pouct_stops_at_the_decision_time_bound(client: TestClient, mid: int) -> None:
+    bid = _twins_at_rest(client, mid)
+    body = {"policy": "pouct", "seed": 0, "pouct_sims": 100_000, "max_decision_ms": 30.0}
+    c = client.post(f"/beliefs/{bid}/next-action", json=body).json()
+    assert 0 < c["simulations"] < 100_000
+
+
+def test_the_stop_test_says_stop_once_the_model_is_known(client: TestClient, mid: int) -> None:
+    bid = _twins_at_rest(client, mid)
+    url = f"/beliefs/{bid}/next-action"
+    client.post(f"/beliefs/{bid}/predict", json={"action": "slide-to-beside"})
+    for _ in range(3):
+        client.post(f"/beliefs/{bid}/update", json={"appearance": "hand-beside", "delta": 0.1})
+    c = client.post(url, json={}).json()
+    assert c["model_entropy_bits"] < 0.2 and c["stop"] is True
+    assert client.post(url, json={"stop_entropy_bits": 0.0}).json()["stop"] is False
+
+
+def test_bad_next_action_requests(client: TestClient, mid: int, db_url: str) -> None:
+    bid = _twins_at_rest(client, mid)
+    before = table_dump(db_url)
+    r = client.post(f"/beliefs/{bid}/next-action", json={"policy": "greedy"})
+    assert r.status_code == 422
+    assert r.json()["field"] == "body.policy"
+    msg = r.json()["detail"][0]["msg"]
+    assert all(p in msg for p in ("'entropy'", "'random'", "'pouct'"))
+    for bad in ({"horizon": 0}, {"pouct_sims": 0}, {"max_decision_ms": 0}, {"seed": -1}):
+        assert client.post(f"/beliefs/{bid}/next-action", json=bad).status_code == 422
+    assert client.post("/beliefs/999/next-action", json={}).status_code == 404
+    assert table_dump(db_url) == before
+
+
+def test_every_step_of_a_belief_is_in_its_history(client: TestClient, mid: int) -> None:
+    created = client.post("/beliefs", json={"models": [mid]}).json()
+    bid = created["id"]
+    predicted = client.post(f"/beliefs/{bid}/predict", json={"action": "slide-to-beside"}).json()
+    seen = client.post(f"/beliefs/{bid}/update", json={"appearance": "hand-beside"}).json()
+    lik = [{"model_id": mid, "aspect": "pregrasp", "likelihood": 0.5}]
+    lik.append({"model_id": mid, "aspect": "hand-beside-tool", "likelihood": 0.1})
+    updated = client.post(f"/beliefs/{bid}/update", json={"likelihoods": lik}).json()
+    r = client.get(f"/beliefs/{bid}/history")
+    assert r.status_code == 200
+    h = r.json()
+    assert h["belief_id"] == bid
+    steps = h["steps"]
+    assert [(s["index"], s["kind"], s["action"], s["observation"]) for s in steps] == [
+        (0, "create", None, None),
+        (1, "predict", "slide-to-beside", None),
+        (2, "update", None, "appearance:hand-beside"),
+        (3, "update", None, "likelihoods"),
+    ]
+    for step, belief in zip(steps, (created, predicted, seen, updated), strict=True):
+        assert step["distribution"] == belief["distribution"]
+        assert step["entropy_bits"] == pytest.approx(belief["entropy_bits"])
+        assert step["model_entropy_bits"] == pytest.approx(belief["model_entropy_bits"])
+    times = [s["at"] for s in steps]
+    assert times == sorted(times)
+    # A refused update adds no step.
+    zero = [{"model_id": mid, "aspect": a, "likelihood": 0.0} for a in ("pregrasp",)]
+    nothing = [*zero, {"model_id": mid, "aspect": "hand-beside-tool", "likelihood": 0.0}]
+    nothing.append({"model_id": mid, "aspect": "tool-in-view", "likelihood": 0.0})
+    assert client.post(f"/beliefs/{bid}/update", json={"likelihoods": nothing}).status_code == 422
+    assert len(client.get(f"/beliefs/{bid}/history").json()["steps"]) == 4
+    assert client.get("/beliefs/999/history").status_code == 404
+
+
+def test_the_history_of_a_two_model_belief_shows_the_model_entropy_fall(
+    client: TestClient, mid: int
+) -> None:
+    bid = _twins_at_rest(client, mid)
+    client.post(f"/beliefs/{bid}/predict", json={"action": "slide-to-beside"})
+    client.post(f"/beliefs/{bid}/update", json={"appearance": "pregrasp"})
+    bits = [s["model_entropy_bits"] for s in client.get(f"/beliefs/{bid}/history").json()["steps"]]
+    assert bits[0] == pytest.approx(1.0) and bits[1] == pytest.approx(1.0)
+    assert bits[2] < 0.5
