@@ -366,14 +366,6 @@ def belief_out(row: BeliefRow, b: planner.Belief, ids: dict[str, int]) -> s.Beli
     )
 
 
-def choice_out(c: planner.ActionChoice) -> s.NextActionOut:
-    return s.NextActionOut(
-        action=c.action,
-        expected_entropy_bits=float(c.expected_entropy_bits),
-        candidates={str(k): float(v) for k, v in c.candidates.items()},
-    )
-
-
 # --- trials -----------------------------------------------------------------------------------
 
 
@@ -386,7 +378,15 @@ def stored_result(r: s.TrialResultIn) -> dict[str, Any]:
 def trial_out(t: TrialRow) -> s.TrialOut:
     return s.TrialOut(
         id=t.id,
+        kind=t.kind,  # type: ignore[arg-type]  # a TrialKind: only those are stored
         model_id=t.model_id,
+        models=None if t.candidate_model_ids is None else [int(i) for i in t.candidate_model_ids],
+        scene_object=t.scene_object,
+        policy=t.policy,  # type: ignore[arg-type]  # a Policy or null, as stored
+        max_actions=t.max_actions,
+        stop_entropy_bits=t.stop_entropy_bits,
+        horizon=t.horizon,
+        belief_id=t.belief_id,
         start=t.start,
         goal=t.goal,
         structure=Structure(t.structure),

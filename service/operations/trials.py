@@ -4,13 +4,20 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Sequence
 from datetime import datetime
+from typing import Any
 
 from sqlalchemy.orm import Session
 
 import planner
 from db import repo
-from db.tables import TrialRow, TrialStatus
+from db.errors import LeaseLost, NotFound
+from db.repo.trials import LEASE_LOST
+from db.tables import BeliefRow, ModelRow, TrialRow, TrialStatus
+from planner.errors import UnknownName
+from planner.learning import record_landing
+from planner.objects import library_names
 from service import convert
 from service import schemas as s
 from service.cache import ModelCache
@@ -25,13 +32,108 @@ from service.errors import (
 from service.experiments import operations as xops
 from service.media import check_png, decode_b64
 from service.operations.aspects import check_matrix
+from service.operations.beliefs import (
+    BeliefContext,
+    create_belief,
+    history,
+    predict_belief,
+    update_belief,
+)
 from service.operations.models import domain_model
+from service.schemas.trials import (
+    IDENTIFY_DEFAULTS,
+    IDENTIFY_KINDS,
+    TrialPredictIn,
+    TrialUpdateIn,
+)
 
 MAX_NUMBER = 10**15
 
+# Messages as constants: tests assert on them.
+MODEL_ID_REQUIRED = "a manipulate trial needs model_id"
+MODELS_REQUIRED = "a {kind} trial needs models: the candidate set of two or more model ids"
+ONLY_IDENTIFY = "only the identify kinds ({kinds}) take {field}; kind is manipulate"
+MODELS_DISTINCT = "list each candidate model once; {model_id} appears more than once"
+MODEL_NOT_CANDIDATE = "model_id {model_id} is not one of the candidate models {models}"
+MODEL_NOT_OF_TRIAL = "model {model_id} is not the trial's model or one of its candidates {models}"
+CANDIDATE_ASPECT = "model {model_id} ({name}) has no aspect {aspect!r}; known: {known}"
+
+
+def _candidates(body: s.TrialIn) -> tuple[int, list[int] | None]:
+    """The trial's model id and, for the identify kinds, its candidate model ids."""
+    if body.kind not in IDENTIFY_KINDS:
+        for field in ("models", *IDENTIFY_DEFAULTS):
+            if getattr(body, field) is not None:
+                kinds = ", ".join(IDENTIFY_KINDS)
+                raise InvalidInput(field, ONLY_IDENTIFY.format(kinds=kinds, field=field))
+        if body.model_id is None:
+            raise InvalidInput("model_id", MODEL_ID_REQUIRED)
+        return body.model_id, None
+    if body.models is None:
+        raise InvalidInput("models", MODELS_REQUIRED.format(kind=body.kind))
+    seen: set[int] = set()
+    for mid in body.models:
+        if mid in seen:
+            raise InvalidInput("models", MODELS_DISTINCT.format(model_id=mid))
+        seen.add(mid)
+    if body.model_id is not None and body.model_id not in seen:
+        raise InvalidInput(
+            "model_id", MODEL_NOT_CANDIDATE.format(model_id=body.model_id, models=body.models)
+        )
+    return (body.model_id if body.model_id is not None else body.models[0]), list(body.models)
+
+
+def _check_scene_object(name: str | None) -> None:
+    if name is not None and name not in library_names():
+        raise UnknownName(name, library_names(), field="scene_object")
+
+
+def _check_aspects_of_candidates(
+    session: Session, cache: ModelCache, candidates: list[int], body: s.TrialIn
+) -> None:
+    """Every candidate exists (404 otherwise) and has the trial's start and goal aspects."""
+    for mid in candidates:
+        model = domain_model(session, cache, mid, store=False)
+        for field in ("start", "goal"):
+            aspect = getattr(body, field)
+            if aspect not in model.aspect_names:
+                raise InvalidInput(
+                    field,
+                    CANDIDATE_ASPECT.format(
+                        model_id=mid,
+                        name=model.name,
+                        aspect=aspect,
+                        known=known_names(model.aspect_names),
+                    ),
+                )
+
+
+def _trial_belief(
+    session: Session,
+    cache: ModelCache,
+    model_id: int,
+    candidates: list[int] | None,
+    start: str,
+    now: datetime,
+) -> BeliefRow:
+    """The trial's one belief: at certainty on the start aspect of its model (manipulate), or
+    uniform over every aspect of every candidate (identify)."""
+    if candidates is None:
+        prior = [s.Hypothesis(model_id=model_id, aspect=start, p=1.0)]
+        row, _b, _ctx = create_belief(
+            session, cache, s.BeliefIn(models=[model_id], prior=prior), now
+        )
+    else:
+        row, _b, _ctx = create_belief(session, cache, s.BeliefIn(models=candidates), now)
+    return row
+
 
 def create_trial(session: Session, cache: ModelCache, body: s.TrialIn, now: datetime) -> TrialRow:
-    model = domain_model(session, cache, body.model_id, store=False)
+    model_id, candidates = _candidates(body)
+    _check_scene_object(body.scene_object)
+    if candidates is not None:
+        _check_aspects_of_candidates(session, cache, candidates, body)
+    model = domain_model(session, cache, model_id, store=False)
     actions = [a.name for a in model.actions]
     for name in body.noise.slide_offsets_m:
         if name not in actions:
@@ -46,8 +148,20 @@ def create_trial(session: Session, cache: ModelCache, body: s.TrialIn, now: date
             raise InvalidInput(f"noise.{key}", NOISE_NUMBER.format(value=value, bound=MAX_NUMBER))
     profile = planner.profile_from_body(noise, other_keys=s.NOISE_OFFSET_KEYS)
     p = planner.plan(model, body.goal, body.structure, start=body.start)
+    identify: dict[str, Any] = {}
+    if candidates is not None:
+        identify = {
+            k: (v if (v := getattr(body, k)) is not None else default)
+            for k, default in IDENTIFY_DEFAULTS.items()
+        }
+    belief = _trial_belief(session, cache, model_id, candidates, body.start, now)
     trial = TrialRow(
-        model_id=body.model_id,
+        model_id=model_id,
+        kind=body.kind,
+        belief_id=belief.id,
+        candidate_model_ids=candidates,
+        scene_object=body.scene_object,
+        **identify,
         start=body.start,
         goal=body.goal,
         structure=body.structure,
@@ -68,37 +182,83 @@ def create_trial(session: Session, cache: ModelCache, body: s.TrialIn, now: date
     return trial
 
 
-def result_digest(result: s.TrialResultIn) -> str:
-    canonical = json.dumps(result.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(canonical.encode()).hexdigest()
+def _outcomes_by_model(
+    trial: TrialRow, outcomes: Sequence[s.EdgeOutcome]
+) -> dict[int, list[tuple[int, s.EdgeOutcome]]]:
+    """The result's edge outcomes (with their index) per model: the trial's unless one names
+    another of its candidates (identify-then-manipulate runs the identified model)."""
+    allowed = [trial.model_id, *(int(i) for i in trial.candidate_model_ids or ())]
+    grouped: dict[int, list[tuple[int, s.EdgeOutcome]]] = {}
+    for i, eo in enumerate(outcomes):
+        model_id = trial.model_id if eo.model_id is None else eo.model_id
+        if model_id not in allowed:
+            raise InvalidInput(
+                f"result.edge_outcomes[{i}].model_id",
+                MODEL_NOT_OF_TRIAL.format(model_id=model_id, models=sorted(set(allowed))),
+            )
+        grouped.setdefault(model_id, []).append((i, eo))
+    return grouped
 
 
-def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: datetime) -> TrialRow:
-    """Store a result, apply record_outcome to the edges and store the Jacobians (one tx)."""
-    result = body.result
-    digest = result_digest(result)
-    trial, is_new = repo.begin_completion(session, trial_id, body.lease_token, digest)
-    if not is_new:
-        return trial
-    row = repo.get_model(session, trial.model_id)
+def _book_edge_outcomes(
+    session: Session, row: ModelRow, outcomes: Sequence[tuple[int, s.EdgeOutcome]], now: datetime
+) -> None:
+    """Book each slide where it landed (record_landing); an outcome without `landed_in` books
+    only a converged funnel's success, since a failed funnel says nothing of the slide."""
     model = convert.row_to_domain(row)
     names = {a.id: a.name for a in row.aspects}
     action_names = {a.id: a.name for a in row.actions}
     edge_rows = {convert.edge_key(e, names, action_names): e for e in row.edges}
-    for i, eo in enumerate(result.edge_outcomes):
+    for i, eo in outcomes:
         key = f"{eo.source}->{eo.target}:{eo.action}"
         if key not in edge_rows:
             raise InvalidInput(
                 f"result.edge_outcomes[{i}]",
                 UNKNOWN_EDGE.format(key=key, model=row.name, known=known_names(list(edge_rows))),
             )
-        model = planner.record_outcome(model, key, eo.landed_in_roa, eo.error_m)
-    touched = {f"{eo.source}->{eo.target}:{eo.action}" for eo in result.edge_outcomes}
+        if eo.landed_in is not None:
+            if eo.landed_in not in model.aspect_names:
+                raise InvalidInput(
+                    f"result.edge_outcomes[{i}].landed_in",
+                    UNKNOWN_ASPECT.format(name=eo.landed_in, known=known_names(model.aspect_names)),
+                )
+            model = record_landing(model, key, eo.landed_in, eo.error_m)
+        elif eo.landed_in_roa:
+            model = planner.record_outcome(model, key, True, eo.error_m)
+    if not outcomes:
+        return
+    aspects = {a.name: a for a in row.aspects}
+    actions = {a.name: a for a in row.actions}
     for edge in model.edges:
-        if edge.key in touched:
-            convert.apply_edge_stats(edge_rows[edge.key], edge)
-    if touched:
-        repo.touch_model(row, now)
+        stored = edge_rows.get(edge.key)
+        if stored is None:  # an off-plan landing's new edge
+            new = convert.edge_row(
+                edge, aspects[edge.source], aspects[edge.target], actions[edge.action]
+            )
+            row.edges.append(new)
+        else:
+            convert.apply_edge_stats(stored, edge)
+    repo.touch_model(row, now)
+    session.flush()
+
+
+def result_digest(result: s.TrialResultIn) -> str:
+    canonical = json.dumps(result.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: datetime) -> TrialRow:
+    """Store a result, book each slide where it landed and store the Jacobians (one tx)."""
+    result = body.result
+    digest = result_digest(result)
+    trial, is_new = repo.begin_completion(session, trial_id, body.lease_token, digest)
+    if not is_new:
+        return trial
+    row = repo.get_model(session, trial.model_id)
+    names = {a.id: a.name for a in row.aspects}
+    for model_id, outcomes in _outcomes_by_model(trial, result.edge_outcomes).items():
+        booked = row if model_id == row.id else repo.get_model(session, model_id)
+        _book_edge_outcomes(session, booked, outcomes, now)
     for aspect_name, j in result.jacobians.items():
         aspect = repo.find_aspect(row, aspect_name)
         if aspect is None:
@@ -116,3 +276,42 @@ def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: dateti
     finished = repo.finish(session, trial, convert.stored_result(result), digest, images, now)
     xops.on_trial_finished(session, finished, now)  # completes its experiment, if last
     return finished
+
+
+def trial_detail(session: Session, trial_id: int) -> s.TrialOut:
+    """A trial with its belief's history (every step: the distribution and its entropies)."""
+    trial = repo.get_trial(session, trial_id)
+    out = convert.trial_out(trial)
+    if trial.belief_id is not None:
+        steps = history(session, trial.belief_id).steps
+        out.belief_history = [step.model_dump(mode="json") for step in steps]
+    return out
+
+
+def _leased_trial(session: Session, trial_id: int, token: str) -> TrialRow:
+    """The trial, if `token` is its current lease (else LeaseLost: 409)."""
+    trial = repo.get_trial(session, trial_id)
+    if trial.status != TrialStatus.LEASED or trial.lease_token != token:
+        raise LeaseLost(LEASE_LOST.format(trial_id=trial_id, status=trial.status), "lease_token")
+    if trial.belief_id is None:
+        raise NotFound("belief of trial", trial_id)
+    return trial
+
+
+def predict_trial_belief(
+    session: Session, cache: ModelCache, trial_id: int, body: TrialPredictIn, now: datetime
+) -> tuple[BeliefRow, planner.Belief, BeliefContext]:
+    """Predict the trial's belief through an executed action, under the trial's lease."""
+    trial = _leased_trial(session, trial_id, body.lease_token)
+    assert trial.belief_id is not None  # _leased_trial checked it
+    return predict_belief(session, cache, trial.belief_id, s.PredictIn(action=body.action), now)
+
+
+def update_trial_belief(
+    session: Session, cache: ModelCache, trial_id: int, body: TrialUpdateIn, now: datetime
+) -> tuple[BeliefRow, planner.Belief, BeliefContext]:
+    """Update the trial's belief with an observation's likelihoods, under the trial's lease."""
+    trial = _leased_trial(session, trial_id, body.lease_token)
+    assert trial.belief_id is not None
+    rows = [s.Likelihood(**h.model_dump()) for h in body.likelihoods]
+    return update_belief(session, cache, trial.belief_id, s.LikelihoodUpdate(likelihoods=rows), now)

@@ -11,6 +11,7 @@ from db import TrialStatus, repo
 from service import convert
 from service import operations as ops
 from service.deps import CacheDep, NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
+from service.operations import trials as ops_trials
 from service.routers import PNG_RESPONSE, READ, WRITE, errors
 from service.schemas import (
     MAX_INT,
@@ -24,6 +25,8 @@ from service.schemas import (
     TrialList,
     TrialOut,
 )
+from service.schemas.beliefs import BeliefOut
+from service.schemas.trials import ClaimedTrialOut, TrialPredictIn, TrialUpdateIn
 
 router = APIRouter(tags=["trials"])
 TrialId = Annotated[int, Path(ge=1, le=MAX_INT)]
@@ -38,7 +41,7 @@ ImageName = Annotated[str, Path(pattern=NAME_PATTERN, max_length=128)]
     dependencies=[WriteAuth],
 )
 def create_trial(body: TrialIn, session: SessionDep, cache: CacheDep, now: NowDep) -> TrialOut:
-    return convert.trial_out(ops.create_trial(session, cache, body, now))
+    return ops_trials.trial_detail(session, ops.create_trial(session, cache, body, now).id)
 
 
 @router.get("/trials", response_model=TrialList, responses=errors(*READ), dependencies=[ReadAuth])
@@ -56,7 +59,7 @@ def list_trials(
     "/trials/{trial_id}", response_model=TrialOut, responses=errors(*READ), dependencies=[ReadAuth]
 )
 def get_trial(trial_id: TrialId, session: ReadSessionDep) -> TrialOut:
-    return convert.trial_out(repo.get_trial(session, trial_id))
+    return ops_trials.trial_detail(session, trial_id)
 
 
 @router.get(
@@ -85,7 +88,7 @@ def claim(body: ClaimIn, session: SessionDep, now: NowDep) -> ClaimOut | Respons
         return Response(status_code=status.HTTP_204_NO_CONTENT)
     trial, token = claimed
     return ClaimOut(
-        trial=convert.trial_out(trial),
+        trial=ClaimedTrialOut(**convert.trial_out(trial).model_dump(), lease_token=token),
         lease_token=token,
         lease_expires_at=convert.utc(now + timedelta(seconds=body.lease_s)),
     )
@@ -123,3 +126,31 @@ def release(trial_id: TrialId, body: LeaseIn, session: SessionDep, now: NowDep) 
 )
 def post_result(trial_id: TrialId, body: ResultIn, session: SessionDep, now: NowDep) -> TrialOut:
     return convert.trial_out(ops.accept_result(session, trial_id, body, now))
+
+
+@router.post(
+    "/trials/{trial_id}/belief/predict",
+    response_model=BeliefOut,
+    responses=errors(*WRITE),
+    dependencies=[WriteAuth],
+    tags=["workers"],
+)
+def predict_trial_belief(
+    trial_id: TrialId, body: TrialPredictIn, session: SessionDep, cache: CacheDep, now: NowDep
+) -> BeliefOut:
+    row, b, ctx = ops_trials.predict_trial_belief(session, cache, trial_id, body, now)
+    return convert.belief_out(row, b, ctx.ids)
+
+
+@router.post(
+    "/trials/{trial_id}/belief/update",
+    response_model=BeliefOut,
+    responses=errors(*WRITE),
+    dependencies=[WriteAuth],
+    tags=["workers"],
+)
+def update_trial_belief(
+    trial_id: TrialId, body: TrialUpdateIn, session: SessionDep, cache: CacheDep, now: NowDep
+) -> BeliefOut:
+    row, b, ctx = ops_trials.update_trial_belief(session, cache, trial_id, body, now)
+    return convert.belief_out(row, b, ctx.ids)

@@ -32,6 +32,17 @@ from service.schemas.plans import PlanOut
 XY = Annotated[list[Offset], Field(min_length=2, max_length=2)]
 MaxIterations = Annotated[int, Field(ge=1, le=100_000)]
 
+TrialKind = Literal["manipulate", "identify", "identify-then-manipulate"]
+IDENTIFY_KINDS = ("identify", "identify-then-manipulate")
+Policy = Literal["entropy", "random", "pouct"]
+# The identify kinds' settings a body may leave out, and what they become.
+IDENTIFY_DEFAULTS: dict[str, Any] = {
+    "policy": "entropy",
+    "max_actions": 20,
+    "stop_entropy_bits": 0.2,
+    "horizon": 2,
+}
+
 
 #: The keys of a trial's noise that are injected offsets, not noise-profile parameters.
 NOISE_OFFSET_KEYS = ("slide_offsets_m", "object_offset_m", "start_offset_m")
@@ -51,7 +62,20 @@ class Noise(Strict):
 
 
 class TrialIn(Strict):
-    model_id: Id
+    """A trial. `kind` "manipulate" (default) runs the plan on `model_id`; the identify kinds
+    take the candidate set `models` (two or more; `model_id`, if given, is one of them, else
+    the first) and the settings `policy`, `max_actions`, `stop_entropy_bits` and `horizon`,
+    which a manipulate trial may not carry. `scene_object` is the library object placed in the
+    scene instead of the model's own (what is really there: evaluation only)."""
+
+    kind: TrialKind = "manipulate"
+    model_id: Id | None = None
+    models: Annotated[list[Id], Field(min_length=2, max_length=64)] | None = None
+    scene_object: Name | None = None
+    policy: Policy | None = None
+    max_actions: Annotated[int, Field(ge=1, le=10_000)] | None = None
+    stop_entropy_bits: Annotated[float, Field(ge=0.0, le=64.0)] | None = None
+    horizon: Annotated[int, Field(ge=1, le=3)] | None = None
     start: Name
     goal: Name
     structure: StructureField
@@ -79,7 +103,21 @@ class TrialIn(Strict):
                     "max_iterations": 1000,
                     "seed": 7,
                     "max_attempts": 3,
-                }
+                },
+                {
+                    "kind": "identify-then-manipulate",
+                    "models": [1, 2, 3],
+                    "scene_object": "awl",
+                    "policy": "entropy",
+                    "max_actions": 10,
+                    "stop_entropy_bits": 0.2,
+                    "horizon": 2,
+                    "start": "tool-in-view",
+                    "goal": "pregrasp",
+                    "structure": "funnel-slide-funnel",
+                    "noise": {"profile": "realistic"},
+                    "seed": 7,
+                },
             ]
         }
     )
@@ -120,11 +158,21 @@ class StepResult(Strict):
 
 
 class EdgeOutcome(Strict):
+    """A planned slide `source -> target` by `action`. `landed_in`: the aspect it landed in,
+    by the trial's belief after the observation that followed (what is booked: the planned
+    edge's success, its stay, or an off-plan edge). Without it (older workers) only a converged
+    funnel after the slide (`landed_in_roa`) books a success: a funnel that failed says nothing
+    about where the slide landed. `error_m`: how far the funnel into the landed aspect moved
+    the hand. `model_id`: the model whose edge it is (default the trial's; an
+    identify-then-manipulate trial names the identified candidate)."""
+
     source: Name
     target: Name
     action: Name
     landed_in_roa: bool
     error_m: Length
+    landed_in: Name | None = None
+    model_id: Id | None = None
 
 
 class TrialResultIn(Strict):
@@ -156,8 +204,20 @@ class TrialResultOut(BaseModel):
 
 
 class TrialOut(BaseModel):
+    """A trial. `belief_history` (the trial belief's steps) is filled by GET /trials/{id} and is
+    null in lists and claims."""
+
     id: int
+    kind: TrialKind = "manipulate"
     model_id: int
+    models: list[int] | None = None
+    scene_object: str | None = None
+    policy: Policy | None = None
+    max_actions: int | None = None
+    stop_entropy_bits: float | None = None
+    horizon: int | None = None
+    belief_id: int | None = None
+    belief_history: list[dict[str, Any]] | None = None
     start: str
     goal: str
     structure: Structure
@@ -185,8 +245,15 @@ class ClaimIn(Strict):
     lease_s: Annotated[float, Field(gt=0.0, le=86_400.0)] = 30.0
 
 
+class ClaimedTrialOut(TrialOut):
+    """The claimed trial carries its lease token, so that what runs it can post its belief's
+    steps (POST /trials/{id}/belief/predict|update)."""
+
+    lease_token: str
+
+
 class ClaimOut(BaseModel):
-    trial: TrialOut
+    trial: ClaimedTrialOut
     lease_token: str
     lease_expires_at: datetime
 
@@ -202,3 +269,23 @@ class HeartbeatOut(BaseModel):
 class ResultIn(Strict):
     lease_token: Token
     result: TrialResultIn
+
+
+class TrialPredictIn(Strict):
+    """Predict the trial's belief through an executed action."""
+
+    lease_token: Token
+    action: Name
+
+
+class TrialLikelihood(Strict):
+    model_id: Id
+    aspect: Name
+    likelihood: Annotated[float, Field(ge=0.0, le=1e6)]
+
+
+class TrialUpdateIn(Strict):
+    """Update the trial's belief with an observation's likelihoods (hypotheses left out get 0)."""
+
+    lease_token: Token
+    likelihoods: Annotated[list[TrialLikelihood], Field(min_length=1, max_length=10_000)]

@@ -403,3 +403,210 @@ def test_the_result_profile_names_are_the_planners_profiles() -> None:
     from service.schemas import ProfileName
 
     assert get_args(ProfileName) == get_args(NoiseProfileName) == tuple(planner.PROFILES)
+
+
+# --- one belief per trial, identification trials (issue 14) -----------------------------------
+
+
+def _hypotheses(belief_step: dict[str, Any]) -> dict[tuple[int, str], float]:
+    return {(h["model_id"], h["aspect"]): h["p"] for h in belief_step["distribution"]}
+
+
+def test_a_manipulate_trial_gets_one_belief_at_certainty_on_its_start(
+    client: TestClient,
+) -> None:
+    mid = _model(client)
+    t = client.post("/trials", json=trial(mid)).json()
+    assert (t["kind"], t["models"], t["policy"], t["max_actions"]) == (
+        "manipulate",
+        None,
+        None,
+        None,
+    )
+    assert t["belief_id"] is not None
+    (created,) = t["belief_history"]
+    assert created["kind"] == "create"
+    probs = _hypotheses(created)
+    assert probs[(mid, "tool-in-view")] == 1.0
+    assert sum(probs.values()) == 1.0 and created["entropy_bits"] == 0.0
+    listed = client.get("/trials").json()["items"][0]
+    assert listed["belief_id"] == t["belief_id"] and listed["belief_history"] is None
+
+
+def test_an_identify_trial_is_uniform_over_its_candidates_with_default_settings(
+    client: TestClient,
+) -> None:
+    m1 = _model(client)
+    m2 = int(client.post("/models", json=screwdriver("look-alike")).json()["id"])
+    r = client.post("/trials", json=_identify([m2, m1], scene_object="screwdriver"))
+    assert r.status_code == 201, r.text
+    t = r.json()
+    assert (t["kind"], t["model_id"], t["models"], t["scene_object"]) == (
+        "identify",
+        m2,
+        [m2, m1],
+        "screwdriver",
+    )
+    settings = (t["policy"], t["max_actions"], t["stop_entropy_bits"], t["horizon"])
+    assert settings == ("entropy", 20, 0.2, 2)
+    (created,) = t["belief_history"]
+    probs = _hypotheses(created)
+    assert len(probs) == 6 and all(abs(p - 1 / 6) < 1e-12 for p in probs.values())
+    assert abs(created["model_entropy_bits"] - 1.0) < 1e-12
+    claimed = _claim(client)["trial"]
+    assert claimed["models"] == [m2, m1] and claimed["policy"] == "entropy"
+
+
+def _identify(models: list[int], **overrides: Any) -> dict[str, Any]:
+    body = trial(0, kind="identify", models=models)
+    del body["model_id"]
+    return {**body, **overrides}
+
+
+def test_bad_identify_trials_are_refused_naming_the_field_and_queue_nothing(
+    client: TestClient, db_url: str
+) -> None:
+    m1 = _model(client)
+    m2 = int(client.post("/models", json=screwdriver("look-alike")).json()["id"])
+    before = table_dump(db_url)
+    cases: list[tuple[dict[str, Any], int, str]] = [
+        (_identify([m1, 999]), 404, "model"),
+        (_identify([m1]), 422, "body.models"),
+        (_identify([m1, m1]), 422, "models"),
+        (_identify([m1, m2], policy="greedy"), 422, "body.policy"),
+        (_identify([m1, m2], max_actions=0), 422, "body.max_actions"),
+        (_identify([m1, m2], scene_object="no-such-object"), 422, "scene_object"),
+        (_identify([m1, m2], model_id=999), 422, "model_id"),
+        (_identify([m1, m2], goal="nowhere"), 422, "goal"),
+        ({**_identify([m1, m2]), "kind": "manipulate"}, 422, "models"),
+        (trial(m1, policy="entropy"), 422, "policy"),
+        (trial(m1, kind="guess"), 422, "body.kind"),
+    ]
+    for body, code, field in cases:
+        r = client.post("/trials", json=body)
+        assert (r.status_code, r.json().get("field")) == (code, field), (body, r.text)
+    r = client.post("/trials", json=_identify([m1, m2], scene_object="no-such-object"))
+    assert "screwdriver" in r.json()["choices"]
+    assert "entropy" in str(client.post("/trials", json=_identify([m1, m2], policy="x")).json())
+    assert table_dump(db_url) == before
+
+
+def test_the_worker_predicts_and_updates_the_trials_belief_under_its_lease(
+    client: TestClient, db_url: str
+) -> None:
+    mid = _model(client)
+    tid = client.post("/trials", json=trial(mid)).json()["id"]
+    c = _claim(client)
+    token = c["lease_token"]
+    assert c["trial"]["lease_token"] == token
+    r = client.post(
+        f"/trials/{tid}/belief/predict", json={"lease_token": token, "action": "slide-to-beside"}
+    )
+    assert r.status_code == 200, r.text
+    predicted = {(h["model_id"], h["aspect"]): h["p"] for h in r.json()["distribution"]}
+    assert 0.0 < predicted[(mid, "hand-beside-tool")] < 1.0
+    likelihoods = [
+        {"model_id": mid, "aspect": "tool-in-view", "likelihood": 0.01},
+        {"model_id": mid, "aspect": "hand-beside-tool", "likelihood": 0.9},
+        {"model_id": mid, "aspect": "pregrasp", "likelihood": 0.09},
+    ]
+    r = client.post(
+        f"/trials/{tid}/belief/update", json={"lease_token": token, "likelihoods": likelihoods}
+    )
+    assert r.status_code == 200, r.text
+    assert r.json()["most_likely"]["aspect"] == "hand-beside-tool"
+    steps = client.get(f"/trials/{tid}").json()["belief_history"]
+    assert [s["kind"] for s in steps] == ["create", "predict", "update"]
+    assert _hypotheses(steps[2]) == {
+        (h["model_id"], h["aspect"]): h["p"] for h in r.json()["distribution"]
+    }
+    # The same belief is predicted again: the next slide starts where this one landed.
+    r = client.post(
+        f"/trials/{tid}/belief/predict", json={"lease_token": token, "action": "slide-to-pregrasp"}
+    )
+    assert _hypotheses(r.json())[(mid, "pregrasp")] > 0.5
+    # Once the lease is lost (released, then claimed by another worker), updates are 409.
+    client.post(f"/trials/{tid}/release", json={"lease_token": token})
+    _claim(client, "w2")
+    before = table_dump(db_url)
+    for what, extra in (("predict", {"action": "servo"}), ("update", {"likelihoods": likelihoods})):
+        r = client.post(f"/trials/{tid}/belief/{what}", json={"lease_token": token, **extra})
+        assert (r.status_code, r.json()["field"]) == (409, "lease_token"), r.text
+    assert table_dump(db_url) == before
+
+
+def _landing(landed_in: str | None, landed_in_roa: bool = True) -> dict[str, Any]:
+    body = result()
+    body["edge_outcomes"][0]["landed_in"] = landed_in
+    body["edge_outcomes"][0]["landed_in_roa"] = landed_in_roa
+    return body
+
+
+def _post_result(client: TestClient, mid: int, body: dict[str, Any]) -> Any:
+    tid = client.post("/trials", json=trial(mid)).json()["id"]
+    c = _claim(client)
+    return client.post(
+        f"/trials/{tid}/result", json={"lease_token": c["lease_token"], "result": body}
+    )
+
+
+def _edges(client: TestClient, mid: int) -> dict[str, dict[str, Any]]:
+    return {
+        f"{e['source']}->{e['target']}:{e['action']}": e
+        for e in client.get(f"/models/{mid}/edges").json()
+    }
+
+
+BESIDE = "tool-in-view->hand-beside-tool:slide-to-beside"
+
+
+def test_a_slide_is_booked_where_it_landed_not_by_the_funnel_after_it(
+    client: TestClient,
+) -> None:
+    mid = _model(client)
+    # The funnel after it failed, but the belief put the slide in its target: a success.
+    assert _post_result(client, mid, _landing("hand-beside-tool", False)).status_code == 200
+    e = _edges(client, mid)[BESIDE]
+    assert (e["successes"], e["failures"]) == (1, 0)
+    # It stayed at its source: the stay category.
+    assert _post_result(client, mid, _landing("tool-in-view", False)).status_code == 200
+    e = _edges(client, mid)[BESIDE]
+    assert (e["successes"], e["failures"]) == (1, 1)
+    # An older worker's failed funnel (no landed_in) books nothing.
+    assert _post_result(client, mid, _landing(None, False)).status_code == 200
+    e = _edges(client, mid)[BESIDE]
+    assert (e["successes"], e["failures"]) == (1, 1)
+
+
+def test_an_off_plan_landing_creates_the_edge_and_the_next_plan_sees_it(
+    client: TestClient,
+) -> None:
+    mid = _model(client)
+    revision = client.get(f"/models/{mid}").json()
+    plan_body = {"goal": "pregrasp", "structure": "slide-slide", "start": "tool-in-view"}
+    first = client.post(f"/models/{mid}/plan", json=plan_body).json()
+    assert [s["action"] for s in first["steps"]] == ["slide-to-beside", "slide-to-pregrasp"]
+    r = _post_result(client, mid, _landing("pregrasp"))
+    assert r.status_code == 200, r.text
+    edges = _edges(client, mid)
+    created = edges["tool-in-view->pregrasp:slide-to-beside"]
+    assert (created["successes"], created["failures"], created["errors_m"]) == (0, 0, [0.004])
+    assert created["error_bound_m"] == edges[BESIDE]["error_bound_m"]
+    assert (edges[BESIDE]["successes"], edges[BESIDE]["failures"]) == (0, 0)
+    assert client.get(f"/models/{mid}").json() != revision
+    again = client.post(f"/models/{mid}/plan", json=plan_body).json()
+    assert [s["action"] for s in again["steps"]] == ["slide-to-beside"]
+
+
+def test_a_landing_in_an_unknown_aspect_is_422_and_stores_nothing(
+    client: TestClient, db_url: str
+) -> None:
+    mid = _model(client)
+    tid = client.post("/trials", json=trial(mid)).json()["id"]
+    c = _claim(client)
+    before = table_dump(db_url)
+    r = client.post(
+        f"/trials/{tid}/result", json={"lease_token": c["lease_token"], "result": _landing("x")}
+    )
+    assert (r.status_code, r.json()["field"]) == (422, "result.edge_outcomes[0].landed_in")
+    assert table_dump(db_url) == before
