@@ -1,11 +1,12 @@
 """The contact world: the tool-stand scene with collisions, a free tool and an arm under gravity.
 
 Built from the same MJCF as the ideal world, edited with mujoco.MjSpec at load, so the ideal
-world's file stays the one source of the geometry and loads exactly as before. The edits:
+world's file stays the one source of the geometry. The object itself arrives already free, with
+its collision parts (sim_worker/sim/object_mjcf.py). The edits:
 - the robot's arm and hand collide with the tool, the stand, the table and the floor (never with
   themselves or the torso); the tool collides with the stand, the table and the floor;
-- the screwdriver is a free body whose hidden square shaft rests in a socket of the stand's post
-  (collision-only geoms in group 3, which the renderer does not draw, so images are unchanged);
+- an object on the stand rests its hidden peg in a socket of the stand's post, sized from the
+  peg (collision-only geoms in group 3, which the renderer does not draw);
 - the arm loses its gravity compensation and gets finite position gains and torque limits, so
   its actuators hold it against gravity with a tracking error.
 World frame as in the scene: X forward, Y left, Z up, metres.
@@ -19,47 +20,35 @@ import mujoco
 
 from sim_worker.errors import SceneError
 
-TOOL_BODY = "screwdriver"
-TOOL_JOINT = "tool_free"
-TOOL_TIP_SITE = "tool_tip"
 STAND_BODY = "tool_stand"
 
 # Collision bits: robot geoms touch world geoms (table, floor, stand, tool); tool geoms also
 # touch world geoms. Robot-robot and world-world pairs never collide.
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 1, 2
 WORLD_CONTYPE, WORLD_CONAFFINITY = 2, 1
-TOOL_CONTYPE, TOOL_CONAFFINITY = 2, 3
 HIDDEN_GROUP = 3  # mjvOption draws groups 0-2 by default
 
 ROBOT_COLLISION_GEOMS = ("upper_arm", "forearm", "wrist_ball", "palm", "thumb", "index", "middle")
-TOOL_COLLISION_GEOMS = ("handle", "handle_cap")  # the visible shaft is replaced by a hidden one
-ENV_COLLISION_GEOMS = ("floor", "table_top", "stand_base")
+ENV_COLLISION_GEOMS = ("floor", "table_top")
+STAND_COLLISION_GEOMS = ("stand_base",)  # the post's collision is the socket's boxes
 
-# Shaft and socket, in the screwdriver's frame (origin on the post's top face, z up).
-SHAFT_HALF_WIDTH_M = 0.0045
-SHAFT_TOP_Z_M = 0.035  # where the handle starts
-SOCKET_DEPTH_M = 0.015
+# The socket: this much clearance per side around the object's peg.
 SOCKET_CLEARANCE_M = 0.0005
 POST_HALF_WIDTH_M = 0.026
 POST_BOTTOM_Z_M = 0.02  # top of the stand's base, stand frame
 POST_TOP_Z_M = 0.10  # stand frame
 
-# Materials: a steel shaft in a plastic socket slides easily; rubber-padded fingers grip a
-# plastic handle. MuJoCo takes the larger friction of the two geoms in contact.
+# Materials (an object's come from its spec): rubber-padded fingers, a plastic stand, a wooden
+# table. MuJoCo takes the larger friction of the two geoms in contact.
 FRICTION_ROBOT = 0.8
-FRICTION_HANDLE = 0.6
-FRICTION_SHAFT = 0.3
 FRICTION_STAND = 0.3
 FRICTION_TABLE = 0.5
-DENSITY_HANDLE_KG_M3 = 1100.0  # plastic
-DENSITY_SHAFT_KG_M3 = 7800.0  # steel
 
 # Stiff, critically damped contacts: time constant 2 timesteps (the stable minimum at 2 ms)
 # and impedance near 1, so resting penetrations stay far below a millimetre.
 CONTACT_SOLREF = (0.004, 1.0)
 CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 CONTACT_CONDIM = 3
-TOOL_CONDIM = 4  # torsional friction too, so a tool lying on the table does not spin freely
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,10 +111,20 @@ def _hidden_box(
     return geom
 
 
-def _add_socket(stand: mujoco.MjsBody) -> None:
-    """Replace the solid post's collision by a post with a square socket in its top."""
-    hole = SHAFT_HALF_WIDTH_M + SOCKET_CLEARANCE_M
-    floor_z = POST_TOP_Z_M - SOCKET_DEPTH_M
+def _add_socket(stand: mujoco.MjsBody, hole_x_m: float, hole_y_m: float, depth_m: float) -> None:
+    """Replace the solid post's collision by a post with a hole_x_m x hole_y_m (half-widths)
+    socket depth_m deep in its top."""
+    if not (0.0 < hole_x_m < POST_HALF_WIDTH_M and 0.0 < hole_y_m < POST_HALF_WIDTH_M):
+        raise SceneError(
+            f"the object's peg needs a socket of half-widths {hole_x_m:.4f} x {hole_y_m:.4f} m; "
+            f"the stand's post is {POST_HALF_WIDTH_M} m"
+        )
+    if not 0.0 < depth_m < POST_TOP_Z_M - POST_BOTTOM_Z_M:
+        raise SceneError(
+            f"the object's peg reaches {depth_m:.4f} m into the post; it must reach in, "
+            f"less than {POST_TOP_Z_M - POST_BOTTOM_Z_M:.3f} m"
+        )
+    floor_z = POST_TOP_Z_M - depth_m
     w = POST_HALF_WIDTH_M
     args = (WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_STAND)
     _hidden_box(
@@ -135,59 +134,32 @@ def _add_socket(stand: mujoco.MjsBody) -> None:
         (w, w, (floor_z - POST_BOTTOM_Z_M) / 2),
         *args,
     )
-    wall_z, wall_half_z = (floor_z + POST_TOP_Z_M) / 2, SOCKET_DEPTH_M / 2
-    side = (hole + w) / 2
-    thick = (w - hole) / 2
+    wall_z, wall_half_z = (floor_z + POST_TOP_Z_M) / 2, depth_m / 2
+    side_x, thick_x = (hole_x_m + w) / 2, (w - hole_x_m) / 2
+    side_y, thick_y = (hole_y_m + w) / 2, (w - hole_y_m) / 2
     for sign, tag in ((1.0, "pos"), (-1.0, "neg")):
         _hidden_box(
-            stand, f"socket_x_{tag}", (sign * side, 0.0, wall_z), (thick, w, wall_half_z), *args
+            stand, f"socket_x_{tag}", (sign * side_x, 0.0, wall_z), (thick_x, w, wall_half_z), *args
         )
         _hidden_box(
-            stand, f"socket_y_{tag}", (0.0, sign * side, wall_z), (hole, thick, wall_half_z), *args
+            stand,
+            f"socket_y_{tag}",
+            (0.0, sign * side_y, wall_z),
+            (hole_x_m, thick_y, wall_half_z),
+            *args,
         )
 
 
-def _free_tool(spec: mujoco.MjSpec) -> None:
-    """Move the screwdriver from the stand's (mocap) body to a free top-level body."""
-    stand = spec.body(STAND_BODY)
-    old = spec.body(TOOL_BODY)
-    if stand is None or old is None:
-        raise SceneError(f"the scene needs bodies {STAND_BODY!r} and {TOOL_BODY!r}")
-    geoms = [
-        (g.name, g.type, list(g.fromto), list(g.pos), list(g.size), g.material) for g in old.geoms
-    ]
-    sites = [(s.name, list(s.pos)) for s in old.sites]
-    pos = [a + b for a, b in zip(stand.pos, old.pos, strict=True)]
-    spec.delete(old)
-    tool = spec.worldbody.add_body(name=TOOL_BODY, pos=pos)
-    tool.add_freejoint(name=TOOL_JOINT)
-    for name, kind, fromto, gpos, size, material in geoms:
-        geom = tool.add_geom(name=name, type=kind, size=size, material=material)
-        if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
-            geom.pos = gpos
-        else:
-            geom.fromto = fromto
-        if name in TOOL_COLLISION_GEOMS:
-            _collide(geom, TOOL_CONTYPE, TOOL_CONAFFINITY, FRICTION_HANDLE)
-            geom.condim = TOOL_CONDIM
-            geom.density = DENSITY_HANDLE_KG_M3
-        else:  # the visible shaft: drawn, but its mass and contacts are the hidden shaft's
-            geom.density = 0.0
-    shaft_bottom = -SOCKET_DEPTH_M
-    shaft = _hidden_box(
-        tool,
-        "shaft_collision",
-        (0.0, 0.0, (SHAFT_TOP_Z_M + shaft_bottom) / 2),
-        (SHAFT_HALF_WIDTH_M, SHAFT_HALF_WIDTH_M, (SHAFT_TOP_Z_M - shaft_bottom) / 2),
-        TOOL_CONTYPE,
-        TOOL_CONAFFINITY,
-        FRICTION_SHAFT,
+def peg_socket_m(
+    peg_half_m: tuple[float, float, float], peg_z_m: float
+) -> tuple[float, float, float]:
+    """The socket (hole half-width x, y; depth) of a box peg with half-sizes peg_half_m centred
+    peg_z_m above the post's top (object frame)."""
+    return (
+        peg_half_m[0] + SOCKET_CLEARANCE_M,
+        peg_half_m[1] + SOCKET_CLEARANCE_M,
+        peg_half_m[2] - peg_z_m,
     )
-    shaft.condim = TOOL_CONDIM
-    shaft.density = DENSITY_SHAFT_KG_M3
-    for name, spos in sites:
-        tool.add_site(name=name, pos=spos)
-    tool.add_site(name=TOOL_TIP_SITE, pos=[0.0, 0.0, shaft_bottom])
 
 
 def _physical_arm(spec: mujoco.MjSpec) -> None:
@@ -206,17 +178,20 @@ def _physical_arm(spec: mujoco.MjSpec) -> None:
         actuator.forcerange = [-servo.max_torque_nm, servo.max_torque_nm]
 
 
-def contact_spec(spec: mujoco.MjSpec) -> mujoco.MjSpec:
-    """Edit the tool-stand spec in place into the contact world; returns it."""
+def contact_spec(spec: mujoco.MjSpec, socket_m: tuple[float, float, float] | None) -> mujoco.MjSpec:
+    """Edit the scene spec in place into the contact world; returns it. socket_m: the socket
+    (see peg_socket_m) of the object on the stand, None when it rests on the table (the scene
+    then has no stand geoms)."""
     for name in ROBOT_COLLISION_GEOMS:
         _collide(_geom(spec, name), ROBOT_CONTYPE, ROBOT_CONAFFINITY, FRICTION_ROBOT)
     for name in ENV_COLLISION_GEOMS:
-        friction = FRICTION_STAND if name.startswith("stand") else FRICTION_TABLE
-        _collide(_geom(spec, name), WORLD_CONTYPE, WORLD_CONAFFINITY, friction)
-    stand = spec.body(STAND_BODY)
-    if stand is None:
-        raise SceneError(f"the scene has no body {STAND_BODY!r}")
-    _add_socket(stand)
-    _free_tool(spec)
+        _collide(_geom(spec, name), WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_TABLE)
+    if socket_m is not None:
+        for name in STAND_COLLISION_GEOMS:
+            _collide(_geom(spec, name), WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_STAND)
+        stand = spec.body(STAND_BODY)
+        if stand is None:
+            raise SceneError(f"the scene has no body {STAND_BODY!r}")
+        _add_socket(stand, *socket_m)
     _physical_arm(spec)
     return spec

@@ -1,14 +1,16 @@
-"""The MuJoCo tool-stand scene: arm, head RGB-D camera, screwdriver on a stand (stateful).
+"""The MuJoCo tool-stand scene: arm, head RGB-D camera, an object on a stand or table (stateful).
 
 One `Scene` holds one MjModel, one MjData and one `mujoco.Renderer` (creating a renderer is
 slow, docs/design.md), reused for every frame: RGB and depth come from one render pass, the
 segmentation (tests only) from the renderer's segmentation mode. Create it after any fork, in
 the process that renders. World frame: X forward, Y left, Z up, metres.
 
-Two worlds share the one MJCF (`world=`): "ideal", no geom collides and the tool is fixed to its
-stand; "contact", the arm, the tool, the stand and the table collide, the tool is a free body in a
-socket of the stand, and the arm holds itself against gravity with finite gains and torque
-limits (sim_worker/sim/contact_world.py). The ideal world is the default.
+The object comes from an object spec (planner.objects; default: the library's screwdriver),
+spliced into the MJCF (sim_worker/sim/object_mjcf.py), with optional extra objects fixed on the
+table. Two worlds share the one MJCF (`world=`): "ideal", no geom collides and the tool is fixed
+to its stand; "contact", the arm, the tool, the stand and the table collide, the tool is a free
+body (in a socket of the stand), and the arm holds itself against gravity with finite gains and
+torque limits (sim_worker/sim/contact_world.py). The ideal world is the default.
 
 Ground truth (the true hand and tool poses, the stand's offset, the true camera pose and table
 depth, the segmentation, contact forces and `last_move`, the tool's displacement and tilt) is
@@ -32,6 +34,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # after MUJOCO_GL is set
 
+from planner.objects import ObjectSpec, load_object
 from sim_worker.errors import InvalidArgument, SceneError, SimError, UnknownChoice
 from sim_worker.sim.camera import (
     CameraPose,
@@ -43,13 +46,11 @@ from sim_worker.sim.camera import (
 from sim_worker.sim.contact_world import (
     POST_TOP_Z_M,
     ROBOT_COLLISION_GEOMS,
-    SHAFT_HALF_WIDTH_M,
-    SOCKET_CLEARANCE_M,
-    TOOL_JOINT,
-    TOOL_TIP_SITE,
     contact_spec,
+    peg_socket_m,
 )
 from sim_worker.sim.ik import ArmIk, IkResult
+from sim_worker.sim.object_mjcf import TOOL_JOINT, TOOL_TIP_SITE, object_mjcf
 from sim_worker.sim.segmentation import segment_cloud
 from sim_worker.sim.textures import texture_assets
 
@@ -108,6 +109,11 @@ TOOL_REST_SETTLE_S = 1.0
 # The tool is out of its stand when its shaft tip has left the socket: above the post's top
 # face, or beyond the socket's wall by more than this margin.
 OUT_OF_STAND_MARGIN_M = 0.002
+# An object resting on the table is out of place when it has tipped further than this.
+TIPPED_OVER_RAD = 0.35
+DEFAULT_OBJECT = "screwdriver"
+#: An extra object's place on the table: world (x, y) m and yaw rad.
+Placement = tuple[float, float, float]
 
 for _constant in (PARK_Q, READY_Q, LIFT_Q, GRASP_ROTATION):
     _constant.setflags(write=False)  # shared module constants: copy before changing
@@ -171,18 +177,55 @@ class RgbdRenderer(mujoco.Renderer):
         return np.flipud(rgb).copy(), np.flipud(depth).copy()
 
 
-def load_model(world: str = "ideal") -> mujoco.MjModel:
-    """The scene's MjModel for world ("ideal" or "contact"), with its generated textures."""
+def _socket(obj: ObjectSpec) -> tuple[float, float, float] | None:
+    if obj.rests_on != "stand" or obj.stand_peg is None:
+        return None
+    peg = obj.part(obj.stand_peg)
+    half = (peg.size_m[0], peg.size_m[1], peg.size_m[2])
+    return peg_socket_m(half, peg.pos_m[2])
+
+
+def scene_xml(
+    world: str, obj: ObjectSpec, extras: Sequence[tuple[ObjectSpec, Placement]] = ()
+) -> tuple[str, dict[str, bytes]]:
+    """The scene's MJCF with `obj` (and `extras`) spliced in, and its asset files."""
+    xml = resources.files("sim_worker.sim.assets").joinpath(SCENE_XML).read_text(encoding="utf-8")
+    carrier = (0.6, 0.0, 0.70)  # the stand's pos in SCENE_XML
+    fragments = object_mjcf(obj, world, carrier, tuple(extras))
+    if obj.rests_on == "table":
+        head, rest = xml.split("<!-- stand -->", 1)
+        xml = head + rest.split("<!-- /stand -->", 1)[1]
+    for marker, text in (
+        ("<!-- object assets -->", fragments.assets_xml),
+        ("<!-- carried object -->", fragments.carried_xml),
+        ("<!-- top-level objects -->", fragments.top_xml),
+    ):
+        if marker not in xml:
+            raise SceneError(f"{SCENE_XML} has no {marker} marker")
+        xml = xml.replace(marker, text)
+    return xml, {**texture_assets(), **fragments.files}
+
+
+def load_model(
+    world: str = "ideal",
+    obj: ObjectSpec | None = None,
+    extras: Sequence[tuple[ObjectSpec, Placement]] = (),
+) -> mujoco.MjModel:
+    """The scene's MjModel for world ("ideal" or "contact") with the object `obj` (default: the
+    library's screwdriver) and `extras` fixed on the table, with their generated textures."""
     if world not in WORLDS:
         raise UnknownChoice("world", world, WORLDS)
-    xml = resources.files("sim_worker.sim.assets").joinpath(SCENE_XML).read_text(encoding="utf-8")
+    obj = load_object(DEFAULT_OBJECT) if obj is None else obj
+    xml, assets = scene_xml(world, obj, extras)
     try:
         if world == "ideal":
-            return mujoco.MjModel.from_xml_string(xml, assets=texture_assets())
-        spec = mujoco.MjSpec.from_string(xml, assets=texture_assets())
-        return contact_spec(spec).compile()
+            return mujoco.MjModel.from_xml_string(xml, assets=assets)
+        spec = mujoco.MjSpec.from_string(xml, assets=assets)
+        return contact_spec(spec, _socket(obj)).compile()
     except ValueError as exc:
-        raise SceneError(f"cannot load {SCENE_XML} ({world} world): {exc}") from exc
+        raise SceneError(
+            f"cannot load {SCENE_XML} with {obj.name!r} ({world} world): {exc}"
+        ) from exc
 
 
 def _yaw_quat(yaw_rad: float) -> np.ndarray:
@@ -205,6 +248,8 @@ class Scene:
         False -> move_joints sets the joint positions directly (kinematic).
     world: "ideal" (nothing collides, the tool is fixed, gravity-compensated arm) or "contact"
         (collisions, a free tool, an arm held by its servos against gravity; needs physics).
+    object_spec: the object the hand works on (default: the library's screwdriver).
+    extra_objects: more objects (resting on the table) fixed at their placements, (x, y, yaw).
     """
 
     arm_joint_names: tuple[str, ...] = ARM_JOINT_NAMES
@@ -215,6 +260,8 @@ class Scene:
         height_px: int = 240,
         physics: bool = True,
         world: str = "ideal",
+        object_spec: ObjectSpec | None = None,
+        extra_objects: Sequence[tuple[ObjectSpec, Placement]] = (),
     ) -> None:
         if world not in WORLDS:
             raise UnknownChoice("world", world, WORLDS)
@@ -223,7 +270,9 @@ class Scene:
                 "physics", physics, "True for the contact world (moves are physical)"
             )
         self.world = world
-        self.model = load_model(world)
+        self.object_spec = load_object(DEFAULT_OBJECT) if object_spec is None else object_spec
+        self.extra_objects = tuple(extra_objects)
+        self.model = load_model(world, self.object_spec, self.extra_objects)
         self.data = mujoco.MjData(self.model)
         m = self.model
         max_w, max_h = int(m.vis.global_.offwidth), int(m.vis.global_.offheight)
@@ -655,19 +704,23 @@ class Scene:
     def tool_tilt_rad(self) -> float:
         """Angle (rad) between the tool's axis and the vertical. Ground truth: evaluation only."""
         self._truth("tool_tilt_rad")
-        axis_z = float(self.data.xmat[self.body_id("screwdriver")].reshape(3, 3)[2, 2])
+        axis_z = float(self.data.xmat[self.body_id(self.object_spec.name)].reshape(3, 3)[2, 2])
         return float(np.arccos(np.clip(axis_z, -1.0, 1.0)))
 
     def tool_out_of_stand(self) -> bool:
-        """Whether the tool has left its stand: its shaft tip is above the post's top face, or
-        further than OUT_OF_STAND_MARGIN_M beyond the socket's wall (always False in the ideal
-        world, where the tool is fixed). Ground truth: evaluation only."""
+        """Whether the tool has left its place. On the stand: its peg's tip is above the post's
+        top face, or further than OUT_OF_STAND_MARGIN_M beyond the socket's wall; on the table:
+        it has tipped over by more than TIPPED_OVER_RAD. Always False in the ideal world, where
+        the tool is fixed. Ground truth: evaluation only."""
         self._truth("tool_out_of_stand")
         if self._tool_qpos_index is None:
             return False
+        socket = _socket(self.object_spec)
+        if socket is None:
+            return self.tool_tilt_rad() > TIPPED_OVER_RAD
         tip = self.data.site_xpos[self.tool_tip_site_id] - self.data.mocap_pos[self.tool_mocap_id]
-        wall_m = SHAFT_HALF_WIDTH_M + SOCKET_CLEARANCE_M + OUT_OF_STAND_MARGIN_M
-        return bool(tip[2] > POST_TOP_Z_M or np.max(np.abs(tip[:2])) > wall_m)
+        wall_m = np.array(socket[:2]) + OUT_OF_STAND_MARGIN_M
+        return bool(tip[2] > POST_TOP_Z_M or np.any(np.abs(tip[:2]) > wall_m))
 
     def object_offset_m(self) -> np.ndarray:
         """The tool stand's current (dx, dy) offset from its nominal place (2,) m. Ground truth."""

@@ -14,15 +14,14 @@ import numpy as np
 
 TEXTURE_SIZE_PX = 256
 
-# One seed and one base colour per textured part; distinct so descriptors differ between parts.
+# One seed and one base colour per textured part of the robot and the stand (objects carry their
+# own in their specs); distinct so descriptors differ between parts.
 PART_TEXTURES: dict[str, tuple[int, tuple[int, int, int]]] = {
     "palm": (101, (200, 170, 140)),
     "thumb": (102, (150, 110, 200)),
     "index": (103, (110, 190, 120)),
     "middle": (104, (210, 120, 110)),
     "forearm": (105, (170, 170, 180)),
-    "handle": (106, (230, 190, 40)),
-    "shaft": (107, (190, 190, 200)),
     "stand": (108, (90, 120, 200)),
 }
 

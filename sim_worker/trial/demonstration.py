@@ -1,16 +1,19 @@
-"""Building the screwdriver ATG model by a scripted demonstration (the paper, section 5).
+"""Building an object's ATG model by a scripted demonstration (the paper, section 5).
 
 The paper's teleoperator drives the hand and marks the moments that become aspects; here a
-script plays the demonstrator. Like a teleoperator looking at the scene, it places the hand by
-where the handle is (ground truth); the *model* it builds holds only what the robot sensed, through
-a `Robot` of the build's noise profile (its noisy frames, the camera pose it believes, its encoders
-and the forward kinematics of them), in that profile's world:
+script plays the demonstrator, driven by a DemonstrationSpec (planner.objects; default: the
+library's demonstration of the scene's object). Like a teleoperator looking at the scene, it
+places the hand by where the object's grasp site is (ground truth); the *model* it builds holds
+only what the robot sensed, through a `Robot` of the build's noise profile (its noisy frames, the
+camera pose it believes, its encoders and the forward kinematics of them), in that profile's
+world. The screwdriver's spec pair gives the paper's demonstration:
 1. `tool-in-view`: arm parked, the screwdriver on its stand, no robot part in view.
 2. `hand-beside-tool`: the hand about 7 cm right of the handle, at the grasp orientation.
 3. `pregrasp`: after a straight move, thumb, index and middle finger around the handle.
-Each action edge is inferred from the previous aspect: slide-to-beside's σ̃ = hand at aspect 2
-minus the segmented cloud centre at aspect 1; slide-to-pregrasp's σ̃ = hand at aspect 3 minus
-hand at aspect 2 (forward kinematics). Names, ε, RoA and ε_u are `planner.screwdriver_model()`'s.
+Each slide's σ̃ is inferred from the aspects it joins: relative-to-cloud-centre, the hand at the
+target aspect minus the segmented cloud centre at the (parked) source aspect; relative-to-hand,
+the hand at the target minus the hand at the source (forward kinematics). Names, ε, RoA and
+ε_u are the spec's.
 
 Right after the demonstration, in the demonstrated world, each funnel aspect is calibrated (its
 probe-gn J_v, static keypoints and ε thresholds) by the same Robot: that is build time, and the
@@ -29,8 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from planner import ObjectModel, model_to_body, screwdriver_model
+from planner import ObjectModel, model_to_body
 from planner.noise_profile import IDEAL, NoiseProfile
+from planner.objects import DemonstrationSpec, SpecError, demonstrated_model, load_demonstration
+from planner.objects.spec import AspectSpec, HandPose
 from sim_worker.errors import DemonstrationError, InvalidArgument, SimError
 from sim_worker.servo import Calibration
 from sim_worker.sim.robot import Robot, world_for
@@ -45,15 +50,6 @@ from sim_worker.trial.assets import (
 from sim_worker.trial.calibration_body import calibration_to_body
 from sim_worker.vision.observation import Observation, observe, rgb_png
 
-ASPECT_NAMES = ("tool-in-view", "hand-beside-tool", "pregrasp")
-SLIDE_TO_BESIDE = "slide-to-beside"
-SLIDE_TO_PREGRASP = "slide-to-pregrasp"
-
-# The demonstrator's intent, relative to the handle site (world axes, m): 7 cm to the robot's
-# right (-Y), then straight to the handle.
-BESIDE_FROM_HANDLE_M = np.array([0.0, -0.07, 0.0])
-PREGRASP_FROM_HANDLE_M = np.array([0.0, 0.0, 0.0])
-STRAIGHT_WAYPOINTS = 10
 #: How far the demonstrated hand may end from the demonstrator's intent, m.
 DEMO_TOLERANCE_M = 1e-3
 #: A reach closer than this is done; a farther one is corrected by re-aiming, m. The ideal
@@ -85,7 +81,7 @@ class DemoAspect:
 
 @dataclass(frozen=True, slots=True)
 class Demonstration:
-    """The demonstrated model and its aspects, in ASPECT_NAMES order."""
+    """The demonstrated model and its aspects, in the demonstration's order."""
 
     model: ObjectModel
     aspects: tuple[DemoAspect, ...]
@@ -100,7 +96,7 @@ class Demonstration:
         for a in self.aspects:
             if a.name == name:
                 return a
-        raise InvalidArgument("aspect", name, "one of " + ", ".join(ASPECT_NAMES))
+        raise InvalidArgument("aspect", name, "one of " + ", ".join(a.name for a in self.aspects))
 
     def assets(self) -> ModelAssets:
         """The worker's assets for this model, as a worker that fetched it would hold them."""
@@ -108,12 +104,14 @@ class Demonstration:
         return assets_from_observations(self.model, observations, calibrations=self.calibrations)
 
 
-def _move_hand_to(scene: Scene, target_m: np.ndarray, what: str) -> None:
-    """Reach target_m at the grasp orientation; a reach that falls short (the arm's tracking
-    error) is re-aimed by what it missed, from where the arm is."""
+def _move_hand_to(
+    scene: Scene, target_m: np.ndarray, what: str, rotation: np.ndarray = GRASP_ROTATION
+) -> None:
+    """Reach target_m at `rotation` (default: the grasp orientation); a reach that falls short
+    (the arm's tracking error) is re-aimed by what it missed, from where the arm is."""
     aim_m = np.asarray(target_m, float)
     for _ in range(1 + MAX_REACH_CORRECTIONS):
-        scene.move_joints(scene.solve_ik(aim_m, GRASP_ROTATION).q)
+        scene.move_joints(scene.solve_ik(aim_m, rotation).q)
         miss_m = target_m - scene.hand_position_m()
         if np.linalg.norm(miss_m) <= REACH_TOLERANCE_M:
             return
@@ -164,44 +162,103 @@ def _aspect(
     )
 
 
+def _rpy_matrix(rpy_rad: Sequence[float]) -> np.ndarray:
+    """Rotation (3, 3) of roll, pitch, yaw (rad) about x, y, z: Rz @ Ry @ Rx."""
+    r, p, y = (float(a) for a in rpy_rad)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    return rz @ ry @ rx
+
+
+def hand_goal(grasp_site_m: np.ndarray, pose: HandPose) -> tuple[np.ndarray, np.ndarray]:
+    """The hand's target (3,) world m and orientation (3, 3) of a spec pose, for the object at
+    its nominal orientation (object axes = world axes) with its grasp site at grasp_site_m."""
+    position = np.asarray(grasp_site_m, float) + np.asarray(pose.position_m, float)
+    rotation = GRASP_ROTATION @ _rpy_matrix(pose.rotation_rpy_rad)
+    return position, rotation
+
+
+def check_reachable(scene: Scene, spec: DemonstrationSpec, source: str = "demonstration") -> None:
+    """Raise SpecError naming `source` and the aspect's hand field for the first demonstrated
+    pose no joint configuration reaches within DEMO_TOLERANCE_M (IK residual): before the arm
+    moves, so nothing is built or posted. Reads the grasp site (the demonstrator's view)."""
+    grasp = scene.tool_handle_position_m()
+    for i, aspect in enumerate(spec.aspects):
+        if not isinstance(aspect.hand, HandPose):
+            continue
+        target, rotation = hand_goal(grasp, aspect.hand)
+        ik = scene.solve_ik(target, rotation)
+        if ik.position_error_m > DEMO_TOLERANCE_M:
+            raise SpecError(
+                source,
+                f"aspects.{i}.hand.position_m",
+                f"aspect {aspect.name!r}: the arm cannot reach {np.round(target, 4).tolist()} m "
+                f"(IK residual {ik.position_error_m * 1e3:.1f} mm; tolerance "
+                f"{DEMO_TOLERANCE_M * 1e3:.0f} mm)",
+            )
+
+
+def _reach_aspect(
+    scene: Scene, aspect: AspectSpec, grasp_m: np.ndarray, start_m: np.ndarray
+) -> None:
+    assert isinstance(aspect.hand, HandPose)  # the spec parks the first aspect only
+    goal, rotation = hand_goal(grasp_m, aspect.hand)
+    what = f"the pose of {aspect.name!r}"
+    if aspect.approach == "direct":
+        _move_hand_to(scene, goal, what, rotation)
+        return
+    # The demonstrator moves straight from where it sees the hand, to where it sees the goal.
+    for fraction in np.linspace(0.0, 1.0, aspect.waypoints + 1)[1:]:
+        _move_hand_to(scene, start_m + fraction * (goal - start_m), what, rotation)
+
+
 def build_demonstration(
     scene: Scene,
     kind: str = "orb",
     max_features: int = 500,
-    name: str = "screwdriver",
+    name: str | None = None,
     object_offset_m: Sequence[float] = (0.0, 0.0),
     profile: NoiseProfile = IDEAL,
     seed: int = 0,
+    spec: DemonstrationSpec | None = None,
+    source: str = "demonstration",
+    calibrate: bool = True,
 ) -> Demonstration:
-    """Run the scripted demonstration in `scene` (of `profile`'s world) and build the model (no
-    HTTP), sensed by the robot of `build_robot(scene, profile, seed)`."""
+    """Run the demonstration `spec` (default: the library's for the scene's object) in `scene`
+    (of `profile`'s world) and build the model `name` (default: the object's name; no HTTP),
+    sensed by the robot of `build_robot(scene, profile, seed)`. A pose the arm cannot reach is
+    a SpecError naming `source` and the field, raised before anything moves. calibrate=False
+    leaves the funnel aspects uncalibrated (pictures, quick checks)."""
+    if spec is None:
+        spec = load_demonstration(scene.object_spec.name)
     robot = build_robot(scene, profile, seed)
     scene.reset(object_offset_m=object_offset_m, q_arm=PARK_Q)
+    check_reachable(scene, spec, source)
     obs1 = _observe(scene, robot, kind, max_features)
     centre1 = robot.tool_cloud_centre_m(obs1.rgb, obs1.depth_m)
-    aspects = [_aspect(scene, robot, ASPECT_NAMES[0], obs1, centre1)]
+    aspects = [_aspect(scene, robot, spec.aspects[0].name, obs1, centre1)]
+    grasp = scene.tool_handle_position_m()
+    for aspect_spec in spec.aspects[1:]:
+        _reach_aspect(scene, aspect_spec, grasp, aspects[-1].hand_truth_m)
+        observation = _observe(scene, robot, kind, max_features)
+        aspects.append(_aspect(scene, robot, aspect_spec.name, observation))
 
-    handle = scene.tool_handle_position_m()
-    _move_hand_to(scene, handle + BESIDE_FROM_HANDLE_M, "the pose beside the tool")
-    aspects.append(
-        _aspect(scene, robot, ASPECT_NAMES[1], _observe(scene, robot, kind, max_features))
-    )
-
-    # The demonstrator moves straight from where it sees the hand, to where it sees the handle.
-    start = aspects[1].hand_truth_m
-    goal = handle + PREGRASP_FROM_HANDLE_M
-    for fraction in np.linspace(0.0, 1.0, STRAIGHT_WAYPOINTS + 1)[1:]:
-        _move_hand_to(scene, start + fraction * (goal - start), "the pregrasp pose")
-    aspects.append(
-        _aspect(scene, robot, ASPECT_NAMES[2], _observe(scene, robot, kind, max_features))
-    )
-
-    hand2, hand3 = aspects[1].hand_m, aspects[2].hand_m
-    offsets = {SLIDE_TO_BESIDE: hand2 - centre1, SLIDE_TO_PREGRASP: hand3 - hand2}
-    model = demonstrated_model(name, offsets)
+    offsets: dict[str, Sequence[float]] = {}
+    for i, edge in enumerate(spec.edges):
+        source_aspect, target = aspects[i], aspects[i + 1]
+        if edge.controller == "relative-to-cloud-centre":
+            assert source_aspect.cloud_centre_m is not None  # the spec starts these parked
+            offsets[edge.action] = (target.hand_m - source_aspect.cloud_centre_m).tolist()
+        else:
+            offsets[edge.action] = (target.hand_m - source_aspect.hand_m).tolist()
+    model = demonstrated_model(name or scene.object_spec.name, spec, offsets)
     demo = Demonstration(
         model, tuple(aspects), np.asarray(object_offset_m, float), noise_profile=profile, seed=seed
     )
+    if not calibrate:
+        return demo
     return dataclasses.replace(demo, calibrations=calibrate_demonstration(scene, demo, robot))
 
 
@@ -231,21 +288,8 @@ def calibrate_demonstration(
     return calibrations
 
 
-def demonstrated_model(name: str, offsets_m: dict[str, np.ndarray]) -> ObjectModel:
-    """screwdriver_model() renamed, with each slide's σ̃ = {dx_m, dy_m, dz_m} from offsets_m."""
-    base = screwdriver_model()
-    actions = []
-    for action in base.actions:
-        if action.name in offsets_m:
-            d = offsets_m[action.name]
-            params = {"dx_m": float(d[0]), "dy_m": float(d[1]), "dz_m": float(d[2])}
-            action = dataclasses.replace(action, parameters=params)
-        actions.append(action)
-    return dataclasses.replace(base, name=name, actions=tuple(actions))
-
-
 def aspects_figure(demo: Demonstration, gap_px: int = 4) -> np.ndarray:
-    """The paper's Figure 6: the three aspect images side by side, (H, 3 W + 2 gap, 3) uint8."""
+    """The paper's Figure 6: the aspect images side by side, (H, n W + (n - 1) gap, 3) uint8."""
     images = [a.observation.rgb for a in demo.aspects]
     h = images[0].shape[0]
     gap = np.full((h, gap_px, 3), 255, np.uint8)

@@ -17,7 +17,6 @@ from sim_worker.sim.scene import Scene
 from sim_worker.trial.assets import needs_calibration
 from sim_worker.trial.calibration_body import calibration_from_body
 from sim_worker.trial.demonstration import (
-    ASPECT_NAMES,
     DEMO_TOLERANCE_M,
     Demonstration,
     aspects_figure,
@@ -29,6 +28,8 @@ from sim_worker.trial.demonstration import (
 from sim_worker.vision.observation import Observation
 
 pytestmark = pytest.mark.sim
+
+ASPECT_NAMES = ("tool-in-view", "hand-beside-tool", "pregrasp")
 
 
 def test_the_model_has_the_paper_names_and_demonstrated_parameters(demo: Demonstration) -> None:

@@ -1,7 +1,8 @@
 <!--
   atg's tool-stand scene: a torso with an RGB-D head camera looking 53 degrees down at a table,
-  a 7-joint right arm with a three-finger hand fixed in an open pregrasp shape, and a screwdriver
-  in a tool stand 0.6 m in front of the robot. World frame: X forward, Y left, Z up (metres).
+  a 7-joint right arm with a three-finger hand fixed in an open pregrasp shape, and a tool stand
+  0.6 m in front of the robot; the object is spliced in from its spec at load (the comments
+  mark where). World frame: X forward, Y left, Z up (metres).
   No geom collides (contype = conaffinity = 0): the experiment measures poses, not contacts, and
   a stationary stand must never be pushed by a servo step. Textures "<part>.png" are generated
   from seeds at load time (sim_worker/textures.py) and passed as MJCF assets.
@@ -30,20 +31,17 @@
     <texture name="index" type="cube" file="index.png"/>
     <texture name="middle" type="cube" file="middle.png"/>
     <texture name="forearm" type="cube" file="forearm.png"/>
-    <texture name="handle" type="cube" file="handle.png"/>
-    <texture name="shaft" type="cube" file="shaft.png"/>
     <texture name="stand" type="cube" file="stand.png"/>
     <material name="palm" texture="palm" specular="0.1"/>
     <material name="thumb" texture="thumb" specular="0.1"/>
     <material name="index" texture="index" specular="0.1"/>
     <material name="middle" texture="middle" specular="0.1"/>
     <material name="forearm" texture="forearm" specular="0.1"/>
-    <material name="handle" texture="handle" specular="0.1"/>
-    <material name="shaft" texture="shaft" specular="0.3"/>
     <material name="stand" texture="stand" specular="0.1"/>
     <material name="table" rgba="0.55 0.45 0.35 1" specular="0"/>
     <material name="robot" rgba="0.75 0.75 0.78 1" specular="0.2"/>
     <material name="floor" rgba="0.3 0.3 0.32 1" specular="0"/>
+    <!-- object assets -->
   </asset>
 
   <worldbody>
@@ -104,18 +102,18 @@
       </body>
     </body>
 
-    <!-- Tool stand with a screwdriver, on the table 0.6 m in front of the robot. A mocap body, so
-         the object's X-Y offset (the paper's second kind of noise) is a pose change, not physics. -->
+    <!-- The tool stand on the table 0.6 m in front of the robot, carrying the scene's object (an
+         object spec, sim_worker/sim/object_mjcf.py: on the post's top, or on the table when it
+         rests there and the stand is left out). A mocap body, so the object's X-Y offset (the
+         paper's second kind of noise) is a pose change, not physics. -->
     <body name="tool_stand" mocap="true" pos="0.6 0 0.70">
+      <!-- stand -->
       <geom name="stand_base" type="box" pos="0 0 0.01" size="0.045 0.045 0.01" material="stand"/>
       <geom name="stand_post" type="box" pos="0 0 0.06" size="0.026 0.026 0.04" material="stand"/>
-      <body name="screwdriver" pos="0 0 0.10">
-        <geom name="shaft" type="cylinder" fromto="0 0 -0.005 0 0 0.035" size="0.0045" material="shaft"/>
-        <geom name="handle" type="cylinder" fromto="0 0 0.035 0 0 0.135" size="0.016" material="handle"/>
-        <geom name="handle_cap" type="sphere" pos="0 0 0.135" size="0.016" material="handle"/>
-        <site name="handle" pos="0 0 0.085"/>
-      </body>
+      <!-- /stand -->
+      <!-- carried object -->
     </body>
+    <!-- top-level objects -->
   </worldbody>
 
   <actuator>

@@ -1,0 +1,15 @@
+# A spice tin standing on the table (no stand). tin-red and tin-blue are the same tin but for
+# the label on the back face (+x, away from the robot), which the head camera never sees.
+name: tin-blue
+description: Upright spice tin on the table, 3.6 x 2.8 x 18 cm; its back label is blue.
+rests_on: table
+mass_kg: 0.2
+friction: 0.5
+grasp_site_m: [0.0, 0.0, 0.09]
+textures:
+  tin: {pattern: blobs, seed: 301, base_rgb: [60, 140, 90], specular: 0.2}
+  label: {pattern: blobs, seed: 303, base_rgb: [40, 60, 220], specular: 0.1}
+parts:
+  - {name: body, type: box, pos_m: [0, 0, 0.09], size_m: [0.018, 0.014, 0.09], texture: tin}
+  - {name: label, type: box, pos_m: [0.0185, 0, 0.09], size_m: [0.0005, 0.013, 0.08],
+     texture: label, collides: false}
