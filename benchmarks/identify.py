@@ -17,6 +17,7 @@ ratios compare the entropy policy with POUCT in this run.
 
 from __future__ import annotations
 
+import argparse
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -105,8 +106,8 @@ def run(models: list[ObjectModel], truth: tuple[int, str], choose: Chooser, seed
     return Episode(n, max(probs, key=probs.__getitem__) == model.name, tuple(times_ms))
 
 
-def choosers(models: list[ObjectModel]) -> dict[str, Chooser]:
-    budget = PouctBudget(num_sims=POUCT_SIMS)
+def choosers(models: list[ObjectModel], pouct_sims: int) -> dict[str, Chooser]:
+    budget = PouctBudget(num_sims=pouct_sims)
     return {
         "entropy": lambda b, rng: choose_action(b, models, "entropy", delta=DELTA),
         "entropy_h1": lambda b, rng: choose_action(b, models, "entropy", horizon=1, delta=DELTA),
@@ -118,13 +119,17 @@ def choosers(models: list[ObjectModel]) -> dict[str, Chooser]:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--problems", type=int, default=N_PROBLEMS, help="random problems")
+    parser.add_argument("--pouct-sims", type=int, default=POUCT_SIMS, help="per decision")
+    args = parser.parse_args()
     rng = np.random.default_rng(SEED)
     results: dict[str, list[Episode]] = {name: [] for name in POLICIES}
-    for k in range(N_PROBLEMS):
+    for k in range(args.problems):
         models = make_problem(rng, k)
         truth = (int(rng.integers(N_MODELS)), f"x{int(rng.integers(N_ASPECTS))}")
         env_seed = int(rng.integers(2**31))
-        for name, choose in choosers(models).items():
+        for name, choose in choosers(models, args.pouct_sims).items():
             results[name].append(run(models, truth, choose, env_seed))
 
     def mean_actions(name: str) -> float:
@@ -138,13 +143,13 @@ def main() -> None:
         return float(np.median(times)) if times else float("nan")
 
     out: dict[str, object] = {
-        "problems": N_PROBLEMS,
+        "problems": args.problems,
         "models": N_MODELS,
         "aspects_per_model": N_ASPECTS,
         "labels": len(LABELS),
         "stop_entropy_bits": STOP_ENTROPY_BITS,
         "max_actions": MAX_ACTIONS,
-        "pouct_sims_per_decision": POUCT_SIMS,
+        "pouct_sims_per_decision": args.pouct_sims,
     }
     for name in POLICIES:
         out[f"{name}_actions_mean"] = round(mean_actions(name), 3)
