@@ -231,6 +231,7 @@ def model_out(row: ModelRow, observed: set[int], calibrated: set[int]) -> s.Mode
         aspects=[aspect_out(a, a.id in observed, a.id in calibrated) for a in row.aspects],
         actions=[action_out(a) for a in row.actions],
         edges=[_edge_out(e, names, actions) for e in row.edges],
+        object=row.object,
         created_at=utc(row.created_at),
     )
 

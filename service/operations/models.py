@@ -9,15 +9,18 @@ version it is stored under.
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Any
 
 from sqlalchemy.orm import Session
 
 import planner
 from db import repo
 from db.tables import EdgeRow, ModelRow
+from planner.objects import SpecError, object_from_wire, object_to_wire
 from service import convert
 from service import schemas as s
 from service.cache import ModelCache, ModelJsonCache
+from service.errors import InvalidInput
 
 
 def domain_model(
@@ -51,9 +54,24 @@ def model_json(session: Session, cache: ModelJsonCache, model_id: int) -> bytes:
     return body
 
 
+def _object_wire(body: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The model's object spec, validated by the planner's model (422 naming its field)."""
+    if body is None:
+        return None
+    try:
+        spec = object_from_wire(body, source="object")
+    except SpecError as exc:
+        field = "object" if exc.field == "(top level)" else f"object.{exc.field}"
+        raise InvalidInput(field, exc.message) from exc
+    return object_to_wire(spec)
+
+
 def create_model(session: Session, body: s.ModelIn, now: datetime) -> ModelRow:
     domain = convert.model_to_domain(body)
-    row = repo.add_model(session, convert.model_to_row(domain, body.description, now))
+    spec = _object_wire(body.object)
+    model = convert.model_to_row(domain, body.description, now)
+    model.object = spec
+    row = repo.add_model(session, model)
     convert.attach_edges(row, domain)
     session.flush()
     return row

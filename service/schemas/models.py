@@ -83,6 +83,9 @@ class ModelIn(Strict):
     aspects: Annotated[list[AspectIn], Field(min_length=1, max_length=5000)]
     actions: Annotated[list[ActionIn], Field(max_length=1000)] = []
     edges: Annotated[list[EdgeIn], Field(max_length=50_000)] = []
+    # The object spec's wire form (planner.objects.object_to_wire), checked by
+    # planner.objects.object_from_wire when the model is created; null for none.
+    object: dict[str, Any] | None = None
 
     model_config = ConfigDict(json_schema_extra={"examples": [SCREWDRIVER_EXAMPLE]})
 
@@ -94,6 +97,7 @@ class ModelOut(Out):
     aspects: list[AspectOut]
     actions: list[ActionOut]
     edges: list[EdgeOut]
+    object: dict[str, Any] | None = None
     created_at: datetime
 
 

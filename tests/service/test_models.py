@@ -9,6 +9,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from db.repo import DUPLICATE_MODEL, MODEL_BUSY
+from planner.objects import load_object, object_to_wire
 from service.errors import BODY_TOO_LARGE, UNKNOWN_QUERY
 from tests.service.factories import chain_model, screwdriver, table_dump, trial
 
@@ -64,7 +65,7 @@ def _with(body: dict[str, Any], path: list[Any], value: Any) -> dict[str, Any]:
     return body
 
 
-BAD_BODIES = {
+BAD_BODIES: dict[str, tuple[list[Any], Any, str]] = {
     "negative roa radius": (["aspects", 0, "roa_radius_m"], -0.1, "roa_radius_m"),
     "negative epsilon": (["aspects", 1, "epsilon_radius_m"], -1.0, "epsilon_radius_m"),
     "string radius": (["aspects", 1, "epsilon_radius_m"], "0.1", "epsilon_radius_m"),
@@ -174,3 +175,50 @@ def test_settings_default_to_a_sqlite_file_in_the_working_directory(
     monkeypatch.setenv("ATG_MAX_BODY_BYTES", "123")
     assert Settings().database_url == "sqlite:////tmp/x.db"
     assert Settings().max_body_bytes == 123
+
+
+# --- the model remembers its object (issue 13) -------------------------------------------------
+
+
+def _spec_wire() -> dict[str, Any]:
+    return object_to_wire(load_object("screwdriver"))
+
+
+def test_a_model_stores_its_object_spec_and_returns_it_unchanged(client: TestClient) -> None:
+    wire = _spec_wire()
+    r = client.post("/models", json={**screwdriver(), "object": wire})
+    assert r.status_code == 201, r.text
+    assert r.json()["object"] == wire
+    got = client.get(f"/models/{r.json()['id']}").json()
+    assert got["object"] == wire and got == r.json()
+    # A model posted without one (older clients, models built before) reads null.
+    plain = client.post("/models", json=screwdriver("plain")).json()
+    assert plain["object"] is None
+    assert client.get(f"/models/{plain['id']}").json()["object"] is None
+
+
+def _bad_objects() -> list[tuple[dict[str, Any], str]]:
+    unknown_key = {**_spec_wire(), "colour": "red"}
+    zero_size = _spec_wire()
+    zero_size["parts"][0]["size_m"][0] = 0.0
+    text_mass = {**_spec_wire(), "mass_kg": "0.1"}
+    no_mesh = _spec_wire()
+    no_mesh["parts"][0] = {"name": "handle", "type": "mesh"}
+    return [
+        (unknown_key, "object.colour"),
+        (zero_size, "object.parts.0.size_m.0"),
+        (text_mass, "object.mass_kg"),
+        (no_mesh, "object.parts.0"),
+    ]
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_a_bad_object_spec_is_422_naming_its_field_and_stores_nothing(
+    client: TestClient, db_url: str, case: int
+) -> None:
+    bad, field = _bad_objects()[case]
+    before = table_dump(db_url)
+    r = client.post("/models", json={**screwdriver(), "object": bad})
+    assert (r.status_code, r.json()["field"]) == (422, field), r.text
+    assert r.json()["detail"].startswith(field)
+    assert table_dump(db_url) == before
