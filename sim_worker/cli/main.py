@@ -12,9 +12,11 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from planner.objects import SpecError
 from sim_worker.cli.commands import add_noise_profile_flag, add_run, add_trial
 from sim_worker.cli.demo import add_demo
 from sim_worker.cli.experiment import add_experiment
+from sim_worker.cli.objects import add_objects
 from sim_worker.errors import InvalidArgument, SimError
 
 Command = Callable[[argparse.Namespace], int]
@@ -24,6 +26,7 @@ EXIT_ERROR = 2
 def _demo_build(args: argparse.Namespace) -> int:
     # Imported here so `atg-worker --help` does not load MuJoCo or create a GL context.
     from planner.noise_profile import PROFILES
+    from planner.objects import load_pair
     from sim_worker.remote.client import ServiceClient
     from sim_worker.sim.robot import world_for
     from sim_worker.sim.scene import Scene
@@ -36,11 +39,16 @@ def _demo_build(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise InvalidArgument("--seed", args.seed, "a whole number >= 0")
     profile = PROFILES[args.noise_profile]
+    # A bad spec fails here, naming its file and field, before anything is built or posted.
+    obj, demo_spec = load_pair(args.object, args.demo)
+    demo_source = args.demo or f"the demonstration of {args.object}"
     with ServiceClient(args.service, token=args.token, retry_s=args.retry_s) as client:
         # Fail fast on a wrong URL or token before the scene is built.
         client.health()
         world = world_for(profile)
-        with Scene(width_px=args.width, height_px=args.height, physics=True, world=world) as scene:
+        with Scene(
+            width_px=args.width, height_px=args.height, physics=True, world=world, object_spec=obj
+        ) as scene:
             # The demonstration ends by calibrating its funnel aspects: build time.
             demo = build_demonstration(
                 scene,
@@ -49,6 +57,8 @@ def _demo_build(args: argparse.Namespace) -> int:
                 name=args.name,
                 profile=profile,
                 seed=args.seed,
+                spec=demo_spec,
+                source=str(demo_source),
             )
         # Images first: a bad --out fails before anything is created on the service.
         try:
@@ -63,13 +73,15 @@ def _demo_build(args: argparse.Namespace) -> int:
 def _add_demo_build(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo-build",
-        help="build the screwdriver model by a scripted demonstration and post it",
-        description="Run the scripted demonstration (parked -> hand beside the tool -> "
-        "pregrasp) in the noise profile's world, the robot observing through its own sensors "
-        "(noisy frames, encoders, believed camera pose; errors drawn from --seed), calibrate "
-        "each funnel aspect there by the same sensors (J_v, static keypoints, ε), save the "
-        "aspect images, POST the model with each aspect's observation and calibration (a "
-        "failed post deletes the model again), print the model id.",
+        help="build an object's model by a scripted demonstration and post it",
+        description="Run the object's demonstration (default: the screwdriver's: parked -> "
+        "hand beside the tool -> pregrasp) in the noise profile's world, the robot observing "
+        "through its own sensors (noisy frames, encoders, believed camera pose; errors drawn "
+        "from --seed), calibrate each funnel aspect there by the same sensors (J_v, static "
+        "keypoints, ε), save the aspect images, POST the model with its object spec and each "
+        "aspect's observation and calibration (a failed post deletes the model again), print "
+        "the model id. A bad spec (or a pose the arm cannot reach) is refused, naming its file "
+        "and field, before anything is posted.",
     )
     p.add_argument("--service", required=True, help="service base URL, e.g. http://127.0.0.1:8000")
     p.add_argument(
@@ -77,7 +89,19 @@ def _add_demo_build(sub: argparse._SubParsersAction) -> None:
         default=os.environ.get("ATG_API_TOKEN"),
         help="API token (default: $ATG_API_TOKEN)",
     )
-    p.add_argument("--name", default="screwdriver", help="model name (default: screwdriver)")
+    p.add_argument(
+        "--object",
+        default="screwdriver",
+        metavar="NAME_OR_FILE",
+        help="a library object (atg-worker objects) or an object spec file (default: screwdriver)",
+    )
+    p.add_argument(
+        "--demo",
+        default=None,
+        metavar="FILE",
+        help="a demonstration spec file (default: the demo.yaml beside the object's spec)",
+    )
+    p.add_argument("--name", default=None, help="model name (default: the object's name)")
     p.add_argument(
         "--out",
         default="./atg-output/aspects/",
@@ -111,6 +135,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     add_trial,
     add_demo,
     add_experiment,
+    add_objects,
 )
 
 
@@ -127,7 +152,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     command: Command = args.command
     try:
         return command(args)
-    except SimError as exc:
+    except (SimError, SpecError) as exc:
         print(f"atg-worker {args.subcommand}: {exc}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:

@@ -34,7 +34,14 @@ import numpy as np
 
 from planner import ObjectModel, model_to_body
 from planner.noise_profile import IDEAL, NoiseProfile
-from planner.objects import DemonstrationSpec, SpecError, demonstrated_model, load_demonstration
+from planner.objects import (
+    DemonstrationSpec,
+    ObjectSpec,
+    SpecError,
+    demonstrated_model,
+    load_demonstration,
+    object_to_wire,
+)
 from planner.objects.spec import AspectSpec, HandPose
 from sim_worker.errors import DemonstrationError, InvalidArgument, SimError
 from sim_worker.servo import Calibration
@@ -91,6 +98,8 @@ class Demonstration:
     #: The noise profile and seed the model was built under.
     noise_profile: NoiseProfile = IDEAL
     seed: int = 0
+    #: The object demonstrated on: posted with the model (`object`), so a worker can rebuild it.
+    object_spec: ObjectSpec | None = None
 
     def aspect(self, name: str) -> DemoAspect:
         for a in self.aspects:
@@ -255,7 +264,12 @@ def build_demonstration(
             offsets[edge.action] = (target.hand_m - source_aspect.hand_m).tolist()
     model = demonstrated_model(name or scene.object_spec.name, spec, offsets)
     demo = Demonstration(
-        model, tuple(aspects), np.asarray(object_offset_m, float), noise_profile=profile, seed=seed
+        model,
+        tuple(aspects),
+        np.asarray(object_offset_m, float),
+        noise_profile=profile,
+        seed=seed,
+        object_spec=scene.object_spec,
     )
     if not calibrate:
         return demo
@@ -316,15 +330,18 @@ def save_aspect_images(demo: Demonstration, out_dir: Path) -> list[Path]:
 
 
 def post_demonstration(client: Any, demo: Demonstration, description: str = "") -> int:
-    """POST the model, PUT each aspect's observation, then each funnel aspect's calibration
-    (an observation PUT deletes the aspect's calibration, so calibrations go last); returns
-    the model id.
+    """POST the model (with its object spec's wire form as `object`), PUT each aspect's
+    observation, then each funnel aspect's calibration (an observation PUT deletes the aspect's
+    calibration, so calibrations go last); returns the model id.
 
     A failure after the model exists deletes it again, so no half-built model is left behind,
     and raises DemonstrationError saying so. `client` is a
     sim_worker.remote.client.ServiceClient.
     """
-    created = client.create_model(model_to_body(demo.model, description))
+    body = model_to_body(demo.model, description)
+    if demo.object_spec is not None:
+        body["object"] = object_to_wire(demo.object_spec)
+    created = client.create_model(body)
     model_id = int(created["id"])
     try:
         for a in demo.aspects:

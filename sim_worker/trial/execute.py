@@ -27,11 +27,12 @@ import numpy as np
 
 import planner
 from planner import ActionKind, ObjectModel, ServoMode
+from planner.objects import ObjectSpec, library_names, load_object, object_from_wire
 from sim_worker.errors import InvalidArgument, ServiceRejected, ServiceUnavailable, SimError
 from sim_worker.remote.client import ServiceClient
 from sim_worker.servo import FunnelConfig, FunnelResult, jacobian_fits, run_funnel
 from sim_worker.sim.robot import Robot, world_for
-from sim_worker.sim.scene import Scene
+from sim_worker.sim.scene import DEFAULT_OBJECT, Scene
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.assets import (
     TARGET_KEYPOINTS,
@@ -436,7 +437,12 @@ def _displace_hand(robot: Robot, offset_xy_m: Sequence[float]) -> None:
 
 class TrialExecutor:
     """Runs claimed trials for `atg-worker run`: one Scene per world in this process (built when
-    a trial first needs it, reset per trial), assets cached per model."""
+    a trial first needs it, rebuilt when a trial needs another object, reset per trial), assets
+    cached per model.
+
+    The scene's object is the trial's `scene_object` (a library name) when it names one, else
+    the model's own: its `object` spec (what demo-build posted), else the library object of the
+    model's name, else the screwdriver (models posted before objects were specs)."""
 
     def __init__(
         self,
@@ -450,22 +456,45 @@ class TrialExecutor:
         self.log = log or (lambda _line: None)
         self._scenes: dict[str, Scene] = {} if scene is None else {scene.world: scene}
         self._assets: dict[int, ModelAssets] = {}
+        self._objects: dict[int, ObjectSpec] = {}
 
-    def scene_for(self, world: str) -> Scene:
-        """This process's Scene of `world` ("ideal" or "contact")."""
-        if world not in self._scenes:
-            self._scenes[world] = Scene(world=world)
-        return self._scenes[world]
+    def scene_for(self, world: str, obj: ObjectSpec | None = None) -> Scene:
+        """This process's Scene of `world` ("ideal" or "contact") with `obj` (default: the
+        screwdriver); a scene of another object is closed and rebuilt (one renderer each)."""
+        obj = load_object(DEFAULT_OBJECT) if obj is None else obj
+        scene = self._scenes.get(world)
+        if scene is not None and scene.object_spec != obj:
+            scene.close()
+            scene = None
+        if scene is None:
+            scene = self._scenes[world] = Scene(world=world, object_spec=obj)
+        return scene
 
-    def _load(self, model_id: int) -> ModelAssets:
+    def object_for(self, model_id: int, body: Mapping[str, Any], spec: TrialSpec) -> ObjectSpec:
+        """The object a trial's scene holds (see the class docstring)."""
+        if spec.scene_object is not None:
+            return load_object(spec.scene_object)
+        if model_id not in self._objects:
+            wire = body.get("object")
+            if wire is not None:
+                obj = object_from_wire(wire, source=f"model {model_id}: object")
+            elif body.get("name") in library_names():
+                obj = load_object(str(body["name"]))
+            else:
+                obj = load_object(DEFAULT_OBJECT)
+            self._objects[model_id] = obj
+        return self._objects[model_id]
+
+    def _load(self, model_id: int) -> tuple[ModelAssets, dict[str, Any]]:
         """The model (fetched every trial: its statistics change) and its aspects' observations
-        and ε thresholds (fetched and calibrated once per model for this worker's lifetime)."""
+        and ε thresholds (fetched and calibrated once per model for this worker's lifetime),
+        with the model's body."""
         body = self.client.get_model(model_id)
         model = planner.model_from_body(body)
         cached = self._assets.get(model_id)
         if cached is not None:
             cached.model = model
-            return cached
+            return cached, body
         observations: dict[str, Observation] = {}
         for a in body["aspects"]:
             if a.get("has_observation"):
@@ -474,7 +503,7 @@ class TrialExecutor:
         assets = assets_from_observations(model, observations)
         fetch_calibrations(self.client, model_id, assets)
         self._assets[model_id] = assets
-        return assets
+        return assets, body
 
     def _jacobians(self, model_id: int, assets: ModelAssets, servo_mode: ServoMode) -> None:
         """Fetch the memorised J_v of every aspect the trial will use one of (other workers may
@@ -493,15 +522,16 @@ class TrialExecutor:
         model_id = int(trial["model_id"])
         try:
             spec = TrialSpec.from_trial(trial)
-            assets = self._load(model_id)
+            assets, body = self._load(model_id)
             self._jacobians(model_id, assets, spec.servo_mode)
-            scene = self.scene_for(world_for(spec.noise_profile))
+            obj = self.object_for(model_id, body, spec)
+            scene = self.scene_for(world_for(spec.noise_profile), obj)
 
             def replan(start: str) -> Sequence[PlannedStep]:
                 body = self.client.plan(model_id, spec.goal, spec.structure, start=start)
                 return steps_from_body(body["steps"])
 
-            self.log(f"trial {trial_id}: {spec.structure} {spec.start} -> {spec.goal}")
+            self.log(f"trial {trial_id}: {spec.structure} {spec.start} -> {spec.goal} ({obj.name})")
             return execute_plan(
                 scene,
                 assets,

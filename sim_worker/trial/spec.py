@@ -17,6 +17,7 @@ from typing import Any, TypeVar
 import planner
 from planner import ActionKind, ServoMode, Structure
 from planner.noise_profile import IDEAL, NoiseProfile, profile_from_body
+from planner.objects import library_names
 from sim_worker.errors import InvalidArgument
 
 XY = tuple[float, float]
@@ -80,6 +81,8 @@ class TrialSpec:
     start_offset_m: XY = (0.0, 0.0)
     max_iterations: int = DEFAULT_MAX_ITERATIONS
     noise_profile: NoiseProfile = IDEAL
+    #: The library object placed in the scene instead of the model's own (None: the model's).
+    scene_object: str | None = None
 
     @property
     def closed_loop(self) -> bool:
@@ -112,6 +115,7 @@ class TrialSpec:
             start_offset_m=_xy(noise.get("start_offset_m"), "noise.start_offset_m"),
             max_iterations=_count(trial.get("max_iterations"), "max_iterations"),
             noise_profile=profile,
+            scene_object=_library_name(trial.get("scene_object"), "scene_object"),
         )
 
 
@@ -128,6 +132,15 @@ def _xy(value: object, name: str) -> XY:
     if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 2:
         raise InvalidArgument(name, value, "[dx, dy] in metres")
     return (float(value[0]), float(value[1]))
+
+
+def _library_name(value: object, name: str) -> str | None:
+    if value is None:
+        return None
+    known = library_names()
+    if not isinstance(value, str) or value not in known:
+        raise InvalidArgument(name, value, "a library object: " + ", ".join(known))
+    return value
 
 
 def _count(value: object, name: str) -> int:

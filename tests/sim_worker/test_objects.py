@@ -1,0 +1,231 @@
+"""The object library in the scene: every object loads, renders and builds its model; the
+spec-built screwdriver is the old one; bad specs are refused by demo-build before anything
+reaches the service (a real atg-service on loopback)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+import yaml
+
+from planner import model_to_body, screwdriver_model
+from planner.noise_profile import IDEAL, PROFILES
+from planner.objects import (
+    SpecError,
+    library_names,
+    load_demonstration,
+    load_object,
+    object_from_wire,
+)
+from planner.objects.spec import HandPose
+from sim_worker.cli import main as cli
+from sim_worker.remote.local import LocalStack
+from sim_worker.sim.robot import world_for
+from sim_worker.sim.scene import Scene
+from sim_worker.trial.demonstration import (
+    DEMO_TOLERANCE_M,
+    Demonstration,
+    build_demonstration,
+    check_reachable,
+)
+
+pytestmark = pytest.mark.sim
+
+LIBRARY = Path(__file__).resolve().parents[2] / "planner" / "objects" / "library"
+
+# Recorded from the Python-defined screwdriver at commit 934a413 (before object specs): the
+# slides' demonstrated σ̃ and the sha256 of each aspect's observation body, build seed 0.
+RECORDED = {
+    "ideal": (
+        {"dx_m": 0.014630995280097037, "dy_m": -0.07010528255877943, "dz_m": 0.08463777441677423},
+        {"dx_m": 9.62329567766318e-06, "dy_m": 0.06999388481649726, "dz_m": 4.5483705265469965e-06},
+        {
+            "tool-in-view": "6717f46d5fafabab3c7b9b9d2ea200ef127b918c5d739579c7d16ea8921aeb58",
+            "hand-beside-tool": "6bf46136ea92ff9a8559e6c3bb34829ed1f3415e9d70e59431e948fbe984b2d6",
+            "pregrasp": "100745aa102c667c6c470a6f7189a14d4729e75b75e3f5aa8e21b46e78adbb0b",
+        },
+    ),
+    "realistic": (
+        {"dx_m": 0.013769660481009471, "dy_m": -0.06736538493990012, "dz_m": 0.08611092713406099},
+        {
+            "dx_m": 0.0001135970483017168,
+            "dy_m": 0.06994881890376806,
+            "dz_m": -9.587264858035294e-05,
+        },
+        {
+            "tool-in-view": "6a904853408dfc17f3fce78ba012c0690af13237dd5dbe18dc1cfc7ab3b9c269",
+            "hand-beside-tool": "41bc985ce2d3d156822e4951d4d22744dafa607892dfb01ec86aa1ea1a6534a0",
+            "pregrasp": "10323a62d2ebb3d836fb532cf471aada82b051cdeffea5392354cc1891b4b1e0",
+        },
+    ),
+}
+
+
+@pytest.mark.parametrize("profile_name", sorted(RECORDED))
+def test_the_spec_built_screwdriver_gives_the_recorded_model_and_observations(
+    profile_name: str,
+) -> None:
+    profile = PROFILES[profile_name]
+    with Scene(world=world_for(profile), object_spec=load_object("screwdriver")) as scene:
+        demo = build_demonstration(scene, profile=profile, seed=0, calibrate=False)
+    slide1, slide2, observations = RECORDED[profile_name]
+    expected = model_to_body(screwdriver_model())
+    expected["actions"][0]["parameters"] = slide1
+    expected["actions"][1]["parameters"] = slide2
+    assert model_to_body(demo.model) == expected
+    for aspect in demo.aspects:
+        body = json.dumps(aspect.observation.to_body(), sort_keys=True).encode()
+        assert hashlib.sha256(body).hexdigest() == observations[aspect.name], aspect.name
+
+
+@pytest.fixture(scope="module", params=library_names())
+def built(request: pytest.FixtureRequest) -> Iterator[tuple[Scene, Demonstration]]:
+    """One small ideal scene and uncalibrated demonstration per library object."""
+    with Scene(160, 120, world="ideal", object_spec=load_object(request.param)) as scene:
+        yield scene, build_demonstration(scene, profile=IDEAL, calibrate=False)
+
+
+def test_each_library_object_renders_and_builds_its_model(
+    built: tuple[Scene, Demonstration],
+) -> None:
+    scene, demo = built
+    obj = scene.object_spec
+    spec = load_demonstration(obj.name)
+    assert demo.model.name == obj.name
+    assert [a.name for a in demo.model.aspects] == [a.name for a in spec.aspects]
+    assert [e.action for e in demo.model.edges] == [e.action for e in spec.edges]
+    assert demo.object_spec == obj
+    # The object is what the camera sees at the first aspect, and it carries keypoints.
+    scene.reset()
+    visible = set(np.unique(scene.render_segmentation()).tolist())
+    assert scene.body_id(obj.name) in visible
+    assert len(demo.aspects[0].observation.keypoints) > 10
+    # Every later aspect's hand is where its spec puts it, relative to the grasp site.
+    grasp = scene.tool_handle_position_m()
+    for aspect, aspect_spec in zip(demo.aspects[1:], spec.aspects[1:], strict=True):
+        assert isinstance(aspect_spec.hand, HandPose)
+        goal = grasp + np.asarray(aspect_spec.hand.position_m)
+        assert np.linalg.norm(aspect.hand_truth_m - goal) <= DEMO_TOLERANCE_M
+    # The slides' σ̃ are the demonstrated offsets: the last is the final straight move.
+    last = demo.model.action(spec.edges[-1].action).parameters
+    move = demo.aspects[-1].hand_m - demo.aspects[-2].hand_m
+    np.testing.assert_allclose([last["dx_m"], last["dy_m"], last["dz_m"]], move)
+
+
+@pytest.mark.parametrize("name", library_names())
+def test_each_library_object_rests_in_the_contact_world(name: str) -> None:
+    obj = load_object(name)
+    with Scene(64, 48, world="contact", object_spec=obj) as scene:
+        tool = scene.body_id(name)
+        assert scene.model.body_mass[tool] == pytest.approx(obj.mass_kg, rel=0.02)
+        for _ in range(250):  # 0.5 s
+            mujoco.mj_step(scene.model, scene.data)
+        assert scene.tool_displacement_cm() < 0.01
+        assert not scene.tool_out_of_stand()
+
+
+def test_a_table_object_has_no_stand_and_a_stand_object_its_socket() -> None:
+    with Scene(64, 48, world="contact", object_spec=load_object("tin-red")) as tin:
+        assert mujoco.mj_name2id(tin.model, mujoco.mjtObj.mjOBJ_GEOM, "stand_base") < 0
+        assert mujoco.mj_name2id(tin.model, mujoco.mjtObj.mjOBJ_GEOM, "socket_floor") < 0
+    with Scene(64, 48, world="contact", object_spec=load_object("awl")) as awl:
+        assert mujoco.mj_name2id(awl.model, mujoco.mjtObj.mjOBJ_GEOM, "socket_floor") >= 0
+
+
+def test_an_extra_object_is_placed_on_the_table() -> None:
+    tin = load_object("tin-blue")
+    with Scene(160, 120, extra_objects=[(tin, (0.6, 0.15, 0.0))]) as scene:
+        extra = scene.body_id("tin-blue")
+        np.testing.assert_allclose(scene.data.xpos[extra], [0.6, 0.15, 0.70])
+        assert extra in set(np.unique(scene.render_segmentation()).tolist())
+
+
+def test_the_object_travels_with_the_model_body(built: tuple[Scene, Demonstration]) -> None:
+    scene, demo = built
+    posted: list[dict] = []
+
+    class Recorder:
+        def create_model(self, body: dict) -> dict:
+            posted.append(body)
+            return {"id": 1}
+
+        def put_observation(self, *args: object) -> dict:
+            return {}
+
+    from sim_worker.trial.demonstration import post_demonstration
+
+    post_demonstration(Recorder(), demo)
+    assert object_from_wire(json.loads(json.dumps(posted[0]["object"]))) == scene.object_spec
+
+
+def test_an_unreachable_pose_is_a_spec_error_before_the_arm_moves(sim_scene: Scene) -> None:
+    raw = yaml.safe_load((LIBRARY / "screwdriver" / "demo.yaml").read_text())
+    raw["aspects"][2]["hand"]["position_m"] = [0.6, 0.0, 0.0]
+    spec = load_demonstration(LIBRARY / "screwdriver")
+    bad = spec.model_validate(raw)
+    sim_scene.reset()
+    before = sim_scene.joint_positions()
+    with pytest.raises(SpecError) as info:
+        check_reachable(sim_scene, bad, source="my-demo.yaml")
+    assert info.value.file == "my-demo.yaml"
+    assert info.value.field == "aspects.2.hand.position_m" and "IK residual" in str(info.value)
+    np.testing.assert_array_equal(sim_scene.joint_positions(), before)
+
+
+def _bad_object(tmp_path: Path, edit: str) -> Path:
+    folder = tmp_path / edit
+    folder.mkdir()
+    raw = yaml.safe_load((LIBRARY / "screwdriver" / "object.yaml").read_text())
+    if edit == "unknown-key":
+        raw["parts"][1]["colour"] = "red"
+    elif edit == "missing-mesh":
+        raw["parts"][0] = {"name": "shaft", "type": "mesh", "mesh": "gone.stl", "collides": False}
+    elif edit == "zero-size":
+        raw["parts"][1]["size_m"] = [0.0]
+    elif edit == "negative-size":
+        raw["parts"][3]["size_m"] = [0.0045, -0.0045, 0.025]
+    elif edit == "non-numeric":
+        raw["friction"] = "grippy"
+    (folder / "object.yaml").write_text(yaml.safe_dump(raw), encoding="utf-8")
+    (folder / "demo.yaml").write_text((LIBRARY / "screwdriver" / "demo.yaml").read_text())
+    return folder / "object.yaml"
+
+
+BAD_OBJECTS = {
+    "unknown-key": "parts.1.colour",
+    "missing-mesh": "parts.0.mesh",
+    "zero-size": "parts.1.size_m.0",
+    "negative-size": "parts.3.size_m.1",
+    "non-numeric": "friction",
+}
+
+
+def test_demo_build_refuses_every_bad_spec_and_posts_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    unreachable = tmp_path / "far-demo.yaml"
+    raw = yaml.safe_load((LIBRARY / "screwdriver" / "demo.yaml").read_text())
+    raw["aspects"][1]["hand"]["position_m"] = [0.0, -0.9, 0.0]
+    unreachable.write_text(yaml.safe_dump(raw), encoding="utf-8")
+    cases = [(str(_bad_object(tmp_path, edit)), field) for edit, field in BAD_OBJECTS.items()]
+    with LocalStack(tmp_path / "stack") as stack:
+        client = stack.start_service()
+        common = ["demo-build", "--service", stack.url, "--noise-profile", "ideal"]
+        for path, field in cases:
+            code = cli.main([*common, "--object", path, "--out", str(tmp_path / "out")])
+            err = capsys.readouterr().err
+            assert code == 2, err
+            assert f"{path}: {field}:" in err and err.count("\n") == 1, err
+        code = cli.main([*common, "--demo", str(unreachable), "--out", str(tmp_path / "out")])
+        err = capsys.readouterr().err
+        assert code == 2
+        assert str(unreachable) in err and "aspects.1.hand.position_m" in err, err
+        assert client.request("GET", "/models").json()["items"] == []
+        client.close()
+    assert not (tmp_path / "out").exists()
