@@ -173,6 +173,17 @@ class ServiceClient:
         body = {"likelihoods": list(likelihoods)}
         return self._json("POST", f"/beliefs/{belief_id}/update", json=body)
 
+    def get_belief(self, belief_id: int) -> JsonDict:
+        return self._json("GET", f"/beliefs/{belief_id}")
+
+    def belief_history(self, belief_id: int) -> JsonDict:
+        """`{"belief_id", "steps": [...]}`: every create, predict and update of the belief."""
+        return self._json("GET", f"/beliefs/{belief_id}/history")
+
+    def next_action(self, belief_id: int, body: Mapping[str, Any] | None = None) -> JsonDict:
+        """The action the belief's policy chooses (`policy`, `horizon`, `seed`, ... in `body`)."""
+        return self._json("POST", f"/beliefs/{belief_id}/next-action", json=dict(body or {}))
+
     # -- experiments ----------------------------------------------------------------------------
 
     def create_experiment(self, body: Mapping[str, Any]) -> JsonDict:
@@ -227,6 +238,18 @@ class ServiceClient:
 
     def release(self, trial_id: int, lease_token: str) -> JsonDict:
         return self._leased(trial_id, "release", {"lease_token": lease_token})
+
+    def predict_trial_belief(self, trial_id: int, lease_token: str, action: str) -> JsonDict:
+        """Predict the trial's one belief through an executed action (LeaseLost once lost)."""
+        body = {"lease_token": lease_token, "action": action}
+        return self._leased(trial_id, "belief/predict", body)
+
+    def update_trial_belief(
+        self, trial_id: int, lease_token: str, likelihoods: Sequence[Mapping[str, Any]]
+    ) -> JsonDict:
+        """Update the trial's one belief with `[{"model_id", "aspect", "likelihood"}]`."""
+        body = {"lease_token": lease_token, "likelihoods": list(likelihoods)}
+        return self._leased(trial_id, "belief/update", body)
 
     def post_result(self, trial_id: int, lease_token: str, result: Mapping[str, Any]) -> JsonDict:
         body = {"lease_token": lease_token, "result": result}

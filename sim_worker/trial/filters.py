@@ -1,50 +1,98 @@
-"""The Bayesian filter over aspects after a slide: in the service (the worker) or in process."""
+"""The Bayesian filter over aspects for a whole trial: in the service (the worker) or in process.
+
+Each filter keeps ONE belief for the trial: every slide predicts it through the slide's action and
+updates it with the observation's likelihoods, so a landing in an aspect the plan did not name is
+seen, and the next slide starts from where the last one landed. It is never reset to a point.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Protocol
+from typing import Any, Protocol
 
 import planner
-from planner import ObjectModel
+from planner import Belief, ObjectModel
 from sim_worker.remote.client import ServiceClient
 
 
 class AspectFilter(Protocol):
-    """Predict through a slide from `source`, update with the observation's likelihood under
-    every aspect, and return the most likely aspect."""
+    """Predict through a slide, update with the observation's likelihood under every aspect,
+    and return the most likely aspect. `source` is where the plan had the slide start: it
+    places the belief only before its first step."""
 
     def after_slide(self, source: str, action: str, likelihoods: Mapping[str, float]) -> str: ...
 
 
-class ServiceFilter:
-    """The filter run by the service (POST /beliefs, /predict, /update)."""
+def _rows(model_id: int, likelihoods: Mapping[str, float]) -> list[dict[str, Any]]:
+    return [{"model_id": model_id, "aspect": a, "likelihood": p} for a, p in likelihoods.items()]
 
-    def __init__(self, client: ServiceClient, model_id: int) -> None:
+
+class ServiceFilter:
+    """The trial's belief, kept by the service.
+
+    With `trial` (the claimed trial body: its `id`, `belief_id` and `lease_token`), every step
+    goes to the trial's own belief through POST /trials/{id}/belief/predict|update, under the
+    lease (a lost lease raises LeaseLost). Without it, one belief is created at the first slide
+    (at certainty on its source) and kept for the rest of the filter's life.
+    """
+
+    def __init__(
+        self, client: ServiceClient, model_id: int, trial: Mapping[str, Any] | None = None
+    ) -> None:
         self.client = client
         self.model_id = model_id
+        self.trial_id: int | None = None
+        self.lease_token: str | None = None
+        self.belief_id: int | None = None
+        if trial is not None and trial.get("belief_id") is not None and trial.get("lease_token"):
+            self.trial_id = int(trial["id"])
+            self.lease_token = str(trial["lease_token"])
+            self.belief_id = int(trial["belief_id"])
+        self.last: dict[str, Any] | None = None  # the belief after the last step
+
+    def _ensure_belief(self, source: str) -> int:
+        if self.belief_id is None:
+            prior = [{"model_id": self.model_id, "aspect": source, "p": 1.0}]
+            self.belief_id = int(self.client.create_belief([self.model_id], prior)["id"])
+        return self.belief_id
+
+    def predict(self, action: str, source: str) -> dict[str, Any]:
+        """Predict the belief through `action` (`source` places a belief not yet created)."""
+        if self.trial_id is not None and self.lease_token is not None:
+            body = self.client.predict_trial_belief(self.trial_id, self.lease_token, action)
+        else:
+            body = self.client.predict(self._ensure_belief(source), action)
+        self.last = body
+        return body
+
+    def update(self, rows: list[dict[str, Any]]) -> dict[str, Any]:
+        """Update with `[{"model_id", "aspect", "likelihood"}]` (any candidate model's aspects)."""
+        if self.trial_id is not None and self.lease_token is not None:
+            body = self.client.update_trial_belief(self.trial_id, self.lease_token, rows)
+        else:
+            assert self.belief_id is not None, "predict creates the belief before any update"
+            body = self.client.update_likelihoods(self.belief_id, rows)
+        self.last = body
+        return body
 
     def after_slide(self, source: str, action: str, likelihoods: Mapping[str, float]) -> str:
-        prior = [{"model_id": self.model_id, "aspect": source, "p": 1.0}]
-        belief = self.client.create_belief([self.model_id], prior)
-        self.client.predict(int(belief["id"]), action)
-        rows = [
-            {"model_id": self.model_id, "aspect": a, "likelihood": p}
-            for a, p in likelihoods.items()
-        ]
-        updated = self.client.update_likelihoods(int(belief["id"]), rows)
+        self.predict(action, source)
+        updated = self.update(_rows(self.model_id, likelihoods))
         return str(updated["most_likely"]["aspect"])
 
 
 class LocalFilter:
-    """The same filter in process, with the planner library (for `atg-worker trial`)."""
+    """The same filter in process, with the planner library (for `atg-worker trial`): one
+    belief, placed at certainty on the first slide's source."""
 
     def __init__(self, model: ObjectModel) -> None:
         self.model = model
+        self.belief: Belief | None = None
 
     def after_slide(self, source: str, action: str, likelihoods: Mapping[str, float]) -> str:
-        belief = planner.point_belief(self.model, source)
-        belief = planner.predict(belief, [self.model], action)
+        if self.belief is None:
+            self.belief = planner.point_belief(self.model, source)
+        belief = planner.predict(self.belief, [self.model], action)
         weights = {(self.model.name, a): p for a, p in likelihoods.items()}
-        belief = planner.update_likelihood(belief, weights)
-        return planner.most_likely(belief)[1]
+        self.belief = planner.update_likelihood(belief, weights)
+        return planner.most_likely(self.belief)[1]
