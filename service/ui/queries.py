@@ -1,0 +1,67 @@
+"""Reads the browser view needs that the REST routes do not (listing with dates and filters)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from db.tables import AspectRow, EdgeRow, ModelRow, TrialImageRow, TrialRow
+
+
+@dataclass(frozen=True, slots=True)
+class ModelLine:
+    id: int
+    name: str
+    aspects: int
+    edges: int
+    created_at: datetime
+
+
+def model_lines(session: Session, limit: int, offset: int) -> tuple[list[ModelLine], int]:
+    total = session.execute(select(func.count(ModelRow.id))).scalar_one()
+    n_aspects = (
+        select(func.count(AspectRow.id)).where(AspectRow.model_id == ModelRow.id).scalar_subquery()
+    )
+    n_edges = (
+        select(func.count(EdgeRow.id)).where(EdgeRow.model_id == ModelRow.id).scalar_subquery()
+    )
+    rows = session.execute(
+        select(ModelRow.id, ModelRow.name, n_aspects, n_edges, ModelRow.created_at)
+        .order_by(ModelRow.id)
+        .limit(limit)
+        .offset(offset)
+    ).all()
+    return [ModelLine(r[0], r[1], r[2], r[3], r[4]) for r in rows], int(total)
+
+
+def model_names(session: Session) -> dict[int, str]:
+    return {int(i): str(n) for i, n in session.execute(select(ModelRow.id, ModelRow.name))}
+
+
+def trials(
+    session: Session, status: str | None, model_id: int | None, limit: int, offset: int
+) -> tuple[Sequence[TrialRow], int]:
+    where = []
+    if status is not None:
+        where.append(TrialRow.status == status)
+    if model_id is not None:
+        where.append(TrialRow.model_id == model_id)
+    total = session.execute(select(func.count(TrialRow.id)).where(*where)).scalar_one()
+    rows = (
+        session.execute(
+            select(TrialRow).where(*where).order_by(TrialRow.id.desc()).limit(limit).offset(offset)
+        )
+        .scalars()
+        .all()
+    )
+    return rows, int(total)
+
+
+def trial_image_names(session: Session, trial_id: int) -> list[str]:
+    """The names only: the PNGs stay in the database until the browser asks for one."""
+    stmt = select(TrialImageRow.name).where(TrialImageRow.trial_id == trial_id)
+    return sorted(str(n) for n in session.execute(stmt).scalars())

@@ -1,0 +1,251 @@
+"""View-models: what each page shows, built from the operations layer and the repository.
+
+Each function runs inside the caller's read transaction and returns plain data for a template.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+import planner
+from db import repo
+from db.repo import experiments as xrepo
+from db.tables import ExperimentStatus, ModelRow, TrialRow
+from planner.transition import outcome_probabilities
+from service import operations as ops
+from service.cache import ModelCache
+from service.experiments import operations as xops
+from service.experiments.plots import PLOTS
+from service.experiments.schemas import Progress
+from service.ui import charts, graph
+from service.ui.queries import trial_image_names
+
+EDGES_PER_PAGE = 200
+
+
+@dataclass(frozen=True, slots=True)
+class PlanView:
+    plan: planner.Plan
+    steps: Sequence[planner.PlanStep]
+    broken: Mapping[int, str]
+
+
+@dataclass(frozen=True, slots=True)
+class ModelView:
+    id: int
+    name: str
+    description: str
+    created_at: Any
+    nodes: Sequence[graph.Node]
+    edges: Sequence[graph.Edge]
+    actions: Sequence[planner.Action]
+    analysis: planner.Analysis
+    svg: str
+    plan: PlanView | None
+    edges_offset: int
+    edges_per_page: int = EDGES_PER_PAGE
+    funnel_aspects: Sequence[str] = field(default_factory=tuple)
+
+
+def image_url(model_id: int, aspect: str) -> str:
+    return f"/ui/models/{model_id}/aspects/{aspect}/image.png"
+
+
+def overlay(p: planner.Plan) -> graph.PlanOverlay:
+    slides = {f"{s.source}->{s.target}:{s.action}": s.index for s in p.steps if s.kind == "slide"}
+    funnels = {s.target: s.index for s in p.steps if s.kind == "funnel"}
+    return graph.PlanOverlay(
+        slides, funnels, {b.index: b.reason for b in p.broken}, p.start, p.goal
+    )
+
+
+def model_view(
+    session: Session,
+    cache: ModelCache,
+    model_id: int,
+    plan: planner.Plan | None = None,
+    edges_offset: int = 0,
+) -> ModelView:
+    row = repo.get_model(session, model_id)
+    domain = ops.domain_model(session, cache, model_id, store=True)
+    observed = {a.id for a in row.aspects if a.observation is not None}
+    nodes = [
+        graph.Node(
+            a.name,
+            a.epsilon_radius_m,
+            a.roa_radius_m,
+            image_url(model_id, a.name) if a.id in observed else None,
+        )
+        for a in row.aspects
+    ]
+    probabilities: Sequence[float] = outcome_probabilities(domain).tolist() if domain.edges else []
+    edges = [
+        graph.Edge(
+            r.id, e.source, e.target, e.action, float(p), r.successes, r.failures, e.error_bound_m
+        )
+        for r, e, p in zip(row.edges, domain.edges, probabilities, strict=True)
+    ]
+    plan_view = None
+    if plan is not None:
+        plan_view = PlanView(plan, plan.steps, {b.index: b.reason for b in plan.broken})
+    return ModelView(
+        id=row.id,
+        name=row.name,
+        description=row.description,
+        created_at=row.created_at,
+        nodes=nodes,
+        edges=edges,
+        actions=domain.actions,
+        analysis=planner.analyse(domain),
+        svg=graph.svg(nodes, edges, overlay(plan) if plan is not None else None),
+        plan=plan_view,
+        edges_offset=edges_offset,
+        funnel_aspects=[a.name for a in domain.aspects if a.roa_radius_m > 0],
+    )
+
+
+# --- trials -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class StepView:
+    step: Mapping[str, Any]
+    images: Sequence[tuple[str, str]]  # (label, url)
+    potential_svg: str | None
+
+
+@dataclass(frozen=True, slots=True)
+class TrialView:
+    trial: TrialRow
+    model_name: str | None
+    result: Mapping[str, Any] | None
+    steps: Sequence[StepView]
+    other_images: Sequence[tuple[str, str]]
+    belief_svg: str
+    belief_source: str
+    experiment_id: int | None
+
+
+def belief_points(trial: TrialRow) -> tuple[list[charts.BeliefPoint], str]:
+    """The belief after each step and where it comes from: the trial's belief history when its
+    result has one, else the most likely aspect each step reported (a point belief)."""
+    result = trial.result or {}
+    history = result.get("belief_history") or result.get("beliefs")
+    if isinstance(history, list) and history:
+        points = []
+        for i, entry in enumerate(history):
+            dist = entry.get("distribution", entry) if isinstance(entry, Mapping) else {}
+            if isinstance(dist, list):
+                dist = {str(d.get("aspect")): float(d.get("p", 0.0)) for d in dist}
+            label = str(entry.get("label", i)) if isinstance(entry, Mapping) else str(i)
+            points.append(charts.BeliefPoint(label, {str(k): float(v) for k, v in dist.items()}))
+        return points, "the trial's belief history"
+    points = [charts.BeliefPoint("start", {trial.start: 1.0})]
+    for s in result.get("steps", []):
+        aspect = s.get("most_likely_aspect")
+        if aspect is not None:
+            points.append(charts.BeliefPoint(f"{s['index']} {s['kind']}", {str(aspect): 1.0}))
+    return points, "the most likely aspect each step reported (this trial has no belief history)"
+
+
+def trial_view(session: Session, trial_id: int) -> TrialView:
+    trial = repo.get_trial(session, trial_id)
+    names = trial_image_names(session, trial_id)
+    used: set[str] = set()
+    steps = []
+    result = trial.result
+    for s in (result or {}).get("steps", []):
+        prefix = f"step{s['index']}-"
+        # The picture at the funnel's start first, then the converged / final one.
+        mine = sorted(
+            (n for n in names if n.startswith(prefix)), key=lambda n: not n.endswith("start")
+        )
+        used.update(mine)
+        records = s.get("records") or []
+        potential = charts.potential_chart([float(r[0]) for r in records]) if records else None
+        steps.append(
+            StepView(
+                s,
+                [(n[len(prefix) :], f"/ui/trials/{trial_id}/images/{n}.png") for n in mine],
+                potential,
+            )
+        )
+    others = [(n, f"/ui/trials/{trial_id}/images/{n}.png") for n in names if n not in used]
+    model = session.get(ModelRow, trial.model_id)
+    points, source = belief_points(trial)
+    experiment = xrepo.experiment_of_trial(session, trial_id)
+    return TrialView(
+        trial=trial,
+        model_name=None if model is None else model.name,
+        result=result,
+        steps=steps,
+        other_images=others,
+        belief_svg=charts.belief_chart(points),
+        belief_source=source,
+        experiment_id=None if experiment is None else experiment.id,
+    )
+
+
+# --- experiments ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class ExperimentView:
+    id: int
+    model_id: int
+    kind: str
+    servo_mode: str
+    status: str
+    params: Mapping[str, Any]
+    progress: Progress
+    summary_rows: Sequence[tuple[str, Any]]
+    table1_markdown: str | None
+    plots: Sequence[str]
+    cases: Sequence[Any]
+
+
+def summary_rows(summary: Mapping[str, Any] | None) -> list[tuple[str, Any]]:
+    """The summary's scalar facts (the grids and per-case lists are drawn or tabled instead)."""
+    if not summary:
+        return []
+    rows = []
+    for key, value in summary.items():
+        if key == "table1_markdown":
+            continue
+        if isinstance(value, dict) and all(not isinstance(v, list | dict) for v in value.values()):
+            rows.append((key, ", ".join(f"{k}: {_short(v)}" for k, v in value.items())))
+        elif not isinstance(value, list | dict):
+            rows.append((key, value))
+    return rows
+
+
+def _short(value: Any) -> str:
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
+
+
+def experiment_progress(session: Session, experiment_id: int) -> dict[str, Any]:
+    row = xrepo.get_experiment(session, experiment_id)
+    return {"status": row.status, "progress": xops.progress(session, row).model_dump()}
+
+
+def experiment_view(session: Session, experiment_id: int) -> ExperimentView:
+    row = xrepo.get_experiment(session, experiment_id)
+    done = row.status == ExperimentStatus.DONE
+    summary = row.summary if done else None
+    return ExperimentView(
+        id=row.id,
+        model_id=row.model_id,
+        kind=row.kind,
+        servo_mode=row.servo_mode,
+        status=row.status,
+        params=row.params,
+        progress=xops.progress(session, row),
+        summary_rows=summary_rows(summary),
+        table1_markdown=None if summary is None else summary.get("table1_markdown"),
+        plots=sorted(PLOTS[row.kind]) if done else [],
+        cases=xops.case_outs(session, row),
+    )
