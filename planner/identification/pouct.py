@@ -12,6 +12,7 @@ so the chosen action is the shared action with the highest Q-value at the root.
 from __future__ import annotations
 
 import random
+import threading
 import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
@@ -159,15 +160,21 @@ class _UniformRollout(pomdp_py.RolloutPolicy):
         return self.actions
 
 
+# pomdp_py samples the root belief with the global `random`: one search at a time holds it, so
+# two threads' searches cannot interleave their draws (and each stays repeatable for its seed).
+_global_random = threading.Lock()
+
+
 @contextmanager
 def _seeded_global_random(seed: int) -> Iterator[None]:
-    """pomdp_py samples the root belief with the global `random`; seed it, then restore it."""
-    saved = random.getstate()
-    random.seed(seed)
-    try:
-        yield
-    finally:
-        random.setstate(saved)
+    """Seed the global `random` for one search, then restore its state."""
+    with _global_random:
+        saved = random.getstate()
+        random.seed(seed)
+        try:
+            yield
+        finally:
+            random.setstate(saved)
 
 
 def pouct_scores(

@@ -4,6 +4,7 @@ choice is known."""
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -182,3 +183,23 @@ def test_a_bad_pouct_budget_names_the_field(kwargs: dict, field: str) -> None:
     with pytest.raises(InvalidValue) as e:
         PouctBudget(**kwargs)
     assert e.value.field == field
+
+
+def test_pouct_searches_in_parallel_threads_stay_repeatable() -> None:
+    models = _twins()
+    belief = uniform_belief(models)
+    budget = PouctBudget(300)
+    alone = {
+        s: dict(choose_action(belief, models, "pouct", seed=s, pouct=budget).candidates)
+        for s in range(4)
+    }
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        runs = pool.map(
+            lambda s: (
+                s,
+                dict(choose_action(belief, models, "pouct", seed=s, pouct=budget).candidates),
+            ),
+            range(4),
+        )
+        together = dict(runs)
+    assert together == alone
