@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session
 import planner
 from db import repo
 from db.errors import LeaseLost, NotFound
+from db.repo.beliefs import history as belief_steps
 from db.repo.trials import LEASE_LOST
 from db.tables import BeliefRow, ModelRow, TrialRow, TrialStatus
 from planner.errors import UnknownName
@@ -276,6 +277,26 @@ def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: dateti
     finished = repo.finish(session, trial, convert.stored_result(result), digest, images, now)
     xops.on_trial_finished(session, finished, now)  # completes its experiment, if last
     return finished
+
+
+def claim_trial(
+    session: Session, cache: ModelCache, worker_id: str, lease_s: float, now: datetime
+) -> tuple[TrialRow, str] | None:
+    """Lease the oldest claimable trial. An attempt starts from the trial's first state, so a
+    belief that an earlier attempt stepped is replaced by a fresh one with the same prior."""
+    claimed = repo.claim(session, worker_id, lease_s, now)
+    if claimed is None:
+        return None
+    trial, token = claimed
+    if trial.belief_id is not None and len(belief_steps(session, trial.belief_id)) > 1:
+        candidates = None if trial.candidate_model_ids is None else list(trial.candidate_model_ids)
+        try:
+            fresh = _trial_belief(session, cache, trial.model_id, candidates, trial.start, now)
+        except NotFound:  # a candidate deleted since: the worker fails the trial on loading it
+            return trial, token
+        trial.belief_id = fresh.id
+        session.flush()
+    return trial, token
 
 
 def trial_detail(session: Session, trial_id: int) -> s.TrialOut:

@@ -82,8 +82,8 @@ def get_trial_image(trial_id: TrialId, name: ImageName, session: ReadSessionDep)
     dependencies=[WriteAuth],
     tags=["workers"],
 )
-def claim(body: ClaimIn, session: SessionDep, now: NowDep) -> ClaimOut | Response:
-    claimed = repo.claim(session, body.worker_id, body.lease_s, now)
+def claim(body: ClaimIn, session: SessionDep, cache: CacheDep, now: NowDep) -> ClaimOut | Response:
+    claimed = ops_trials.claim_trial(session, cache, body.worker_id, body.lease_s, now)
     if claimed is None:
         return Response(status_code=status.HTTP_204_NO_CONTENT)
     trial, token = claimed

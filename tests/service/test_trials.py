@@ -610,3 +610,25 @@ def test_a_landing_in_an_unknown_aspect_is_422_and_stores_nothing(
     )
     assert (r.status_code, r.json()["field"]) == (422, "result.edge_outcomes[0].landed_in")
     assert table_dump(db_url) == before
+
+
+def test_a_new_attempt_starts_from_a_fresh_belief_with_the_trials_prior(
+    client: TestClient,
+) -> None:
+    mid = _model(client)
+    tid = client.post("/trials", json=trial(mid)).json()["id"]
+    first = _claim(client)
+    first_belief = first["trial"]["belief_id"]
+    # An attempt that was not stepped keeps its belief.
+    client.post(f"/trials/{tid}/release", json={"lease_token": first["lease_token"]})
+    c = _claim(client)
+    assert c["trial"]["belief_id"] == first_belief
+    body = {"lease_token": c["lease_token"], "action": "slide-to-beside"}
+    assert client.post(f"/trials/{tid}/belief/predict", json=body).status_code == 200
+    client.post(f"/trials/{tid}/release", json={"lease_token": c["lease_token"]})
+    again = _claim(client)
+    assert again["trial"]["belief_id"] != first_belief
+    (created,) = client.get(f"/trials/{tid}").json()["belief_history"]
+    assert _hypotheses(created)[(mid, "tool-in-view")] == 1.0
+    old = client.get(f"/beliefs/{first_belief}/history").json()["steps"]
+    assert [s["kind"] for s in old] == ["create", "predict"]
