@@ -62,6 +62,7 @@ experiments: $(STAMP)
 	  --realistic-grid-size 11 --post-slide-grid-size 11 --roa-max-iterations 200 \
 	  --max-iterations 1000 --paper-max-iterations 200 --paper-grid-size 9 \
 	  --half-range hand-beside-tool/relative=0.12
+	$(BIN)/atg-worker objects --write-docs docs
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

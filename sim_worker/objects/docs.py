@@ -75,9 +75,9 @@ def objects_markdown(
             "The likelihood ratio of the true model over the other at the first observation",
             "(arm parked), `sim_worker.vision.likelihood` against each model's first aspect,",
             f"{ratios[0].profile} profile, models built at build seed 0, trial seeds "
-            f"0-{len(ratios[0].ratios_first_true) - 1}; a pair the view cannot tell apart has"
-            f" ratios < {LOOKALIKE_RATIO_MAX:g}. The last rows are control pairs that look"
-            " different, measured the same way.",
+            f"0-{len(ratios[0].ratios_first_true) - 1};",
+            f"a pair the view cannot tell apart has ratios < {LOOKALIKE_RATIO_MAX:g}. The last",
+            "rows are control pairs that look different, measured the same way.",
             "",
             "| pair | ratios, first true | ratios, second true | largest |",
             "|---|---|---|---|",

@@ -229,3 +229,27 @@ def test_demo_build_refuses_every_bad_spec_and_posts_nothing(
         assert client.request("GET", "/models").json()["items"] == []
         client.close()
     assert not (tmp_path / "out").exists()
+
+
+def test_the_worker_takes_the_scene_object_from_the_trial_the_model_or_its_name() -> None:
+    from planner.objects import object_to_wire
+    from sim_worker.trial.execute import TrialExecutor
+    from sim_worker.trial.spec import TrialSpec
+
+    executor = TrialExecutor(client=None)  # type: ignore[arg-type]  # object_for reads no service
+    plain = TrialSpec.from_trial(
+        {"start": "a", "goal": "b", "structure": "funnel-slide-funnel", "plan": {"steps": []},
+         "servo_mode": "probe-gn", "max_iterations": 10}
+    )  # fmt: skip
+    swapped = TrialSpec.from_trial(
+        {"start": "a", "goal": "b", "structure": "funnel-slide-funnel", "plan": {"steps": []},
+         "servo_mode": "probe-gn", "max_iterations": 10, "scene_object": "tin-blue"}
+    )  # fmt: skip
+    awl = load_object("awl")
+    assert executor.object_for(1, {"name": "x", "object": object_to_wire(awl)}, plain) == awl
+    assert executor.object_for(2, {"name": "tin-red"}, plain).name == "tin-red"
+    assert executor.object_for(3, {"name": "my-old-model"}, plain).name == "screwdriver"
+    assert executor.object_for(1, {"name": "x"}, swapped).name == "tin-blue"
+    bad = {"name": "x", "object": {**object_to_wire(awl), "mass_kg": -1}}
+    with pytest.raises(SpecError, match=r"model 4: object: mass_kg"):
+        executor.object_for(4, bad, plain)
