@@ -16,7 +16,7 @@ from planner.objects import SpecError
 from sim_worker.cli.commands import add_noise_profile_flag, add_run, add_trial
 from sim_worker.cli.demo import add_demo
 from sim_worker.cli.experiment import add_experiment
-from sim_worker.cli.objects import add_objects
+from sim_worker.cli.objects import add_object_targets, add_objects
 from sim_worker.errors import InvalidArgument, SimError
 
 Command = Callable[[argparse.Namespace], int]
@@ -136,6 +136,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     add_demo,
     add_experiment,
     add_objects,
+    add_object_targets,
 )
 
 

@@ -143,6 +143,13 @@ def measure_object(
     )
 
 
+TABLE_HEADER = (
+    "| object | FSF converged into the last aspect | mean final X-Y, cm | keypoints per aspect "
+    "(after the depth filter) | targets missed |",
+    "|---|---|---|---|---|",
+)
+
+
 def targets_row(t: ObjectTargets) -> str:
     """One markdown table row: object, converged, mean X-Y, fewest keypoints, misses."""
     fewest = min(t.keypoints.items(), key=lambda kv: kv[1])
