@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
+from collections import deque
 from collections.abc import Sequence
 from datetime import datetime
 from typing import Any
@@ -201,11 +203,41 @@ def _outcomes_by_model(
     return grouped
 
 
+Landings = dict[str, deque[dict[int, str]]]
+
+
+def _belief_landings(session: Session, trial: TrialRow) -> Landings:
+    """Where the trial's belief put each predicted action, by the update that followed it: per
+    action, in order, each model's most likely aspect."""
+    landings: Landings = {}
+    if trial.belief_id is None:
+        return landings
+    hypotheses = [
+        (int(mid), str(aspect))
+        for mid, aspect in repo.get_belief(session, trial.belief_id).hypotheses
+    ]
+    steps = belief_steps(session, trial.belief_id)
+    for before, after in itertools.pairwise(steps):
+        if before.kind != "predict" or after.kind != "update" or before.action is None:
+            continue
+        best: dict[int, tuple[float, str]] = {}
+        for (mid, aspect), p in zip(hypotheses, after.probabilities, strict=True):
+            if mid not in best or float(p) > best[mid][0]:
+                best[mid] = (float(p), aspect)
+        landings.setdefault(before.action, deque()).append({m: a for m, (_, a) in best.items()})
+    return landings
+
+
 def _book_edge_outcomes(
-    session: Session, row: ModelRow, outcomes: Sequence[tuple[int, s.EdgeOutcome]], now: datetime
+    session: Session,
+    row: ModelRow,
+    outcomes: Sequence[tuple[int, s.EdgeOutcome]],
+    landings: Landings,
+    now: datetime,
 ) -> None:
-    """Book each slide where it landed (record_landing); an outcome without `landed_in` books
-    only a converged funnel's success, since a failed funnel says nothing of the slide."""
+    """Book each slide where it landed (record_landing): the outcome's `landed_in`, else where
+    the trial's belief put the k-th prediction of its action (matched in order). With neither,
+    only a converged funnel books a success: a failed funnel says nothing of the slide."""
     model = convert.row_to_domain(row)
     names = {a.id: a.name for a in row.aspects}
     action_names = {a.id: a.name for a in row.actions}
@@ -217,7 +249,13 @@ def _book_edge_outcomes(
                 f"result.edge_outcomes[{i}]",
                 UNKNOWN_EDGE.format(key=key, model=row.name, known=known_names(list(edge_rows))),
             )
-        if eo.landed_in is not None:
+        queue = landings.get(eo.action)
+        believed = queue.popleft().get(row.id) if queue else None
+        if eo.landed_in is None and believed is not None:
+            # The funnel's correction measures the error only when it went into the target.
+            error_m = eo.error_m if believed == eo.target else None
+            model = record_landing(model, key, believed, error_m)
+        elif eo.landed_in is not None:
             if eo.landed_in not in model.aspect_names:
                 raise InvalidInput(
                     f"result.edge_outcomes[{i}].landed_in",
@@ -257,9 +295,10 @@ def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: dateti
         return trial
     row = repo.get_model(session, trial.model_id)
     names = {a.id: a.name for a in row.aspects}
+    landings = _belief_landings(session, trial)
     for model_id, outcomes in _outcomes_by_model(trial, result.edge_outcomes).items():
         booked = row if model_id == row.id else repo.get_model(session, model_id)
-        _book_edge_outcomes(session, booked, outcomes, now)
+        _book_edge_outcomes(session, booked, outcomes, landings, now)
     for aspect_name, j in result.jacobians.items():
         aspect = repo.find_aspect(row, aspect_name)
         if aspect is None:

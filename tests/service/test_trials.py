@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
 from fastapi.testclient import TestClient
 
 from db.repo import DEAD_REASON, LEASE_LOST, RESULT_CONFLICT
@@ -632,3 +633,36 @@ def test_a_new_attempt_starts_from_a_fresh_belief_with_the_trials_prior(
     assert _hypotheses(created)[(mid, "tool-in-view")] == 1.0
     old = client.get(f"/beliefs/{first_belief}/history").json()["steps"]
     assert [s["kind"] for s in old] == ["create", "predict"]
+
+
+def _step_belief(client: TestClient, tid: int, token: str, mid: int, sees: str) -> None:
+    body = {"lease_token": token, "action": "slide-to-beside"}
+    assert client.post(f"/trials/{tid}/belief/predict", json=body).status_code == 200
+    likelihoods = [
+        {"model_id": mid, "aspect": a, "likelihood": 0.9 if a == sees else 0.05}
+        for a in ("tool-in-view", "hand-beside-tool", "pregrasp")
+    ]
+    body2 = {"lease_token": token, "likelihoods": likelihoods}
+    assert client.post(f"/trials/{tid}/belief/update", json=body2).status_code == 200
+
+
+@pytest.mark.parametrize(
+    ("sees", "funnel_converged", "booked"),
+    [
+        ("tool-in-view", True, (0, 1, [])),  # stayed, though the funnel after it converged
+        ("hand-beside-tool", False, (1, 0, [0.004])),  # landed, though the funnel failed
+    ],
+)
+def test_without_landed_in_the_trials_belief_says_where_the_slide_landed(
+    client: TestClient, sees: str, funnel_converged: bool, booked: tuple[int, int, list[float]]
+) -> None:
+    mid = _model(client)
+    tid = client.post("/trials", json=trial(mid)).json()["id"]
+    c = _claim(client)
+    _step_belief(client, tid, c["lease_token"], mid, sees)
+    body = _landing(None, funnel_converged)
+    del body["edge_outcomes"][0]["landed_in"]
+    r = client.post(f"/trials/{tid}/result", json={"lease_token": c["lease_token"], "result": body})
+    assert r.status_code == 200, r.text
+    e = _edges(client, mid)[BESIDE]
+    assert (e["successes"], e["failures"], e["errors_m"]) == booked
