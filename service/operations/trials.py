@@ -39,6 +39,7 @@ from service.operations.beliefs import (
     BeliefContext,
     create_belief,
     history,
+    next_action,
     predict_belief,
     update_belief,
 )
@@ -59,6 +60,7 @@ ONLY_IDENTIFY = "only the identify kinds ({kinds}) take {field}; kind is manipul
 MODELS_DISTINCT = "list each candidate model once; {model_id} appears more than once"
 MODEL_NOT_CANDIDATE = "model_id {model_id} is not one of the candidate models {models}"
 MODEL_NOT_OF_TRIAL = "model {model_id} is not the trial's model or one of its candidates {models}"
+NOT_IDENTIFY = "trial {trial_id} is a {kind} trial; only the identify kinds choose actions"
 CANDIDATE_ASPECT = "model {model_id} ({name}) has no aspect {aspect!r}; known: {known}"
 
 
@@ -375,3 +377,26 @@ def update_trial_belief(
     assert trial.belief_id is not None
     rows = [s.Likelihood(**h.model_dump()) for h in body.likelihoods]
     return update_belief(session, cache, trial.belief_id, s.LikelihoodUpdate(likelihoods=rows), now)
+
+
+def next_trial_action(
+    session: Session, cache: ModelCache, trial_id: int, body: s.LeaseIn
+) -> s.NextActionOut:
+    """The next action of an identify trial, chosen on its belief by its own policy, horizon and
+    stop test, under its lease; the seed is the trial's plus the belief's steps so far, so a
+    decision is repeatable and no two decisions of a trial share one."""
+    trial = _leased_trial(session, trial_id, body.lease_token)
+    if trial.kind not in IDENTIFY_KINDS or trial.policy is None:
+        raise InvalidInput("kind", NOT_IDENTIFY.format(trial_id=trial_id, kind=trial.kind))
+    assert trial.belief_id is not None
+    choice = s.NextActionIn(
+        policy=trial.policy,  # type: ignore[arg-type]  # a Policy, as stored
+        horizon=trial.horizon or IDENTIFY_DEFAULTS["horizon"],
+        seed=trial.seed + len(belief_steps(session, trial.belief_id)),
+        stop_entropy_bits=(
+            IDENTIFY_DEFAULTS["stop_entropy_bits"]
+            if trial.stop_entropy_bits is None
+            else trial.stop_entropy_bits
+        ),
+    )
+    return next_action(session, cache, trial.belief_id, choice)

@@ -25,7 +25,7 @@ from service.schemas import (
     TrialList,
     TrialOut,
 )
-from service.schemas.beliefs import BeliefOut
+from service.schemas.beliefs import BeliefOut, NextActionOut
 from service.schemas.trials import ClaimedTrialOut, TrialPredictIn, TrialUpdateIn
 
 router = APIRouter(tags=["trials"])
@@ -154,3 +154,16 @@ def update_trial_belief(
 ) -> BeliefOut:
     row, b, ctx = ops_trials.update_trial_belief(session, cache, trial_id, body, now)
     return convert.belief_out(row, b, ctx.ids)
+
+
+@router.post(
+    "/trials/{trial_id}/next-action",
+    response_model=NextActionOut,
+    responses=errors(*WRITE),
+    dependencies=[WriteAuth],
+    tags=["workers"],
+)
+def next_trial_action(
+    trial_id: TrialId, body: LeaseIn, session: SessionDep, cache: CacheDep
+) -> NextActionOut:
+    return ops_trials.next_trial_action(session, cache, trial_id, body)

@@ -251,6 +251,10 @@ class ServiceClient:
         body = {"lease_token": lease_token, "likelihoods": list(likelihoods)}
         return self._leased(trial_id, "belief/update", body)
 
+    def next_trial_action(self, trial_id: int, lease_token: str) -> JsonDict:
+        """An identify trial's next action by its own policy on its belief (LeaseLost if lost)."""
+        return self._leased(trial_id, "next-action", {"lease_token": lease_token})
+
     def post_result(self, trial_id: int, lease_token: str, result: Mapping[str, Any]) -> JsonDict:
         body = {"lease_token": lease_token, "result": result}
         return self._leased(trial_id, "result", body)

@@ -666,3 +666,33 @@ def test_without_landed_in_the_trials_belief_says_where_the_slide_landed(
     assert r.status_code == 200, r.text
     e = _edges(client, mid)[BESIDE]
     assert (e["successes"], e["failures"], e["errors_m"]) == booked
+
+
+def test_an_identify_trial_chooses_its_next_action_by_its_own_settings_under_its_lease(
+    client: TestClient,
+) -> None:
+    m1 = _model(client)
+    m2 = int(client.post("/models", json=screwdriver("look-alike")).json()["id"])
+    body = _identify([m1, m2], policy="random", stop_entropy_bits=0.5, horizon=1)
+    tid = client.post("/trials", json=body).json()["id"]
+    c = _claim(client)
+    r = client.post(f"/trials/{tid}/next-action", json={"lease_token": c["lease_token"]})
+    assert r.status_code == 200, r.text
+    choice = r.json()
+    assert choice["policy"] == "random" and choice["stop_entropy_bits"] == 0.5
+    assert choice["action"] in {"slide-to-beside", "slide-to-pregrasp", "servo"}
+    assert choice["stop"] is False  # two candidates, uniform: 1 bit of model entropy
+    # The same decision again (no step in between) is the same: the seed is the trial's.
+    again = client.post(f"/trials/{tid}/next-action", json={"lease_token": c["lease_token"]})
+    assert again.json()["action"] == choice["action"]
+    client.post(f"/trials/{tid}/release", json={"lease_token": c["lease_token"]})
+    r = client.post(f"/trials/{tid}/next-action", json={"lease_token": c["lease_token"]})
+    assert (r.status_code, r.json()["field"]) == (409, "lease_token")
+
+
+def test_a_manipulate_trial_has_no_next_action(client: TestClient) -> None:
+    mid = _model(client)
+    tid = client.post("/trials", json=trial(mid)).json()["id"]
+    c = _claim(client)
+    r = client.post(f"/trials/{tid}/next-action", json={"lease_token": c["lease_token"]})
+    assert (r.status_code, r.json()["field"]) == (422, "kind")
