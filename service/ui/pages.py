@@ -32,6 +32,8 @@ from service.ui.access import UiDenied, Viewer
 
 router = APIRouter(prefix="/ui", include_in_schema=False)
 PAGE_SIZE = 50
+# A drawn 10,000-edge graph is a few MB of markup: keep only the last few models.
+MODEL_PAGES_CACHED = 8
 MAX_ID = 2**31 - 1
 STRUCTURES = ("funnel-slide-funnel", "slide-slide")
 SERVO_MODES = ("probe-gn", "paper", "oracle-gn")
@@ -52,6 +54,22 @@ def _sessions(request: Request) -> Sessions:
 def _cache(request: Request) -> ModelCache:
     cache: ModelCache = request.app.state.model_cache
     return cache
+
+
+def _pages(request: Request) -> views.ModelPageCache:
+    state = request.app.state
+    pages: views.ModelPageCache | None = getattr(state, "ui_model_pages", None)
+    if pages is None:
+        pages = state.ui_model_pages = views.ModelPageCache(MODEL_PAGES_CACHED)
+    return pages
+
+
+def _facts(request: Request) -> views.FinishedTrialFacts:
+    state = request.app.state
+    facts: views.FinishedTrialFacts | None = getattr(state, "ui_trial_facts", None)
+    if facts is None:
+        facts = state.ui_trial_facts = views.FinishedTrialFacts()
+    return facts
 
 
 def _id(kind: str, text: str) -> int:
@@ -202,7 +220,10 @@ def _model_page(
     status: int = 200,
 ) -> Response:
     view = _in_read(
-        request, lambda s: views.model_view(s, _cache(request), model_id, plan, edges_offset)
+        request,
+        lambda s: views.model_view(
+            s, _cache(request), _pages(request), model_id, plan, edges_offset
+        ),
     )
     return render.page(
         request, who, "model.html", status, m=view, form=form or {}, message=message,
@@ -439,7 +460,9 @@ async def experiment_page(request: Request, experiment_id: str) -> Response:
     try:
         eid = _id("experiment", experiment_id)
         await _complete_if_finished(request, eid)
-        view = await run_in_threadpool(_in_read, request, lambda s: views.experiment_view(s, eid))
+        view = await run_in_threadpool(
+            _in_read, request, lambda s: views.experiment_view(s, eid, _facts(request))
+        )
     except FAILURES as exc:
         return _failure(request, who, exc)
     return render.page(request, who, "experiment.html", x=view)

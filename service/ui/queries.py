@@ -5,11 +5,21 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
+from typing import Any
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from db.tables import AspectRow, EdgeRow, ModelRow, TrialImageRow, TrialRow
+from db import NotFound
+from db.tables import (
+    AspectRow,
+    EdgeRow,
+    ExperimentCaseRow,
+    ModelRow,
+    ObservationRow,
+    TrialImageRow,
+    TrialRow,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,3 +75,67 @@ def trial_image_names(session: Session, trial_id: int) -> list[str]:
     """The names only: the PNGs stay in the database until the browser asks for one."""
     stmt = select(TrialImageRow.name).where(TrialImageRow.trial_id == trial_id)
     return sorted(str(n) for n in session.execute(stmt).scalars())
+
+
+@dataclass(frozen=True, slots=True)
+class ModelHead:
+    name: str
+    description: str
+    created_at: datetime
+
+
+def model_head(session: Session, model_id: int) -> ModelHead:
+    stmt = select(ModelRow.name, ModelRow.description, ModelRow.created_at).where(
+        ModelRow.id == model_id
+    )
+    row = session.execute(stmt).first()
+    if row is None:
+        raise NotFound("model", model_id)
+    return ModelHead(str(row[0]), str(row[1] or ""), row[2])
+
+
+def edge_ids(session: Session, model_id: int) -> list[int]:
+    """In the order of ModelRow.edges, which is the compiled model's edge order."""
+    stmt = select(EdgeRow.id).where(EdgeRow.model_id == model_id).order_by(EdgeRow.id)
+    return [int(i) for i in session.execute(stmt).scalars()]
+
+
+def observed_aspect_names(session: Session, model_id: int) -> set[str]:
+    stmt = (
+        select(AspectRow.name)
+        .join(ObservationRow, ObservationRow.aspect_id == AspectRow.id)
+        .where(AspectRow.model_id == model_id)
+    )
+    return {str(n) for n in session.execute(stmt).scalars()}
+
+
+@dataclass(frozen=True, slots=True)
+class CaseHead:
+    case_index: int
+    trial_id: int
+    status: str
+    params: dict[str, Any]
+
+
+def case_heads(session: Session, experiment_id: int) -> list[CaseHead]:
+    """Every case with its trial's status, without the trials' results (the heavy part)."""
+    stmt = (
+        select(
+            ExperimentCaseRow.case_index,
+            ExperimentCaseRow.trial_id,
+            TrialRow.status,
+            ExperimentCaseRow.params,
+        )
+        .join(TrialRow, ExperimentCaseRow.trial_id == TrialRow.id)
+        .where(ExperimentCaseRow.experiment_id == experiment_id)
+        .order_by(ExperimentCaseRow.case_index)
+    )
+    return [CaseHead(int(i), int(t), str(st), dict(p)) for i, t, st, p in session.execute(stmt)]
+
+
+def trials_by_id(session: Session, ids: Sequence[int], chunk: int = 500) -> list[TrialRow]:
+    out: list[TrialRow] = []
+    for i in range(0, len(ids), chunk):
+        stmt = select(TrialRow).where(TrialRow.id.in_(ids[i : i + chunk]))
+        out.extend(session.execute(stmt).scalars())
+    return out

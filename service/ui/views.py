@@ -5,8 +5,11 @@ Each function runs inside the caller's read transaction and returns plain data f
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from datetime import datetime
 from typing import Any
 
 from sqlalchemy.orm import Session
@@ -14,14 +17,14 @@ from sqlalchemy.orm import Session
 import planner
 from db import repo
 from db.repo import experiments as xrepo
-from db.tables import ExperimentStatus, ModelRow, TrialRow
+from db.tables import ExperimentStatus, ModelRow, TrialRow, TrialStatus
 from planner.transition import outcome_probabilities
 from service import operations as ops
-from service.cache import ModelCache
+from service.cache import ModelCache, VersionCache
 from service.experiments import operations as xops
 from service.experiments.plots import PLOTS
 from service.experiments.schemas import Progress
-from service.ui import charts, graph
+from service.ui import charts, graph, queries
 from service.ui.queries import trial_image_names
 
 EDGES_PER_PAGE = 200
@@ -35,20 +38,32 @@ class PlanView:
 
 
 @dataclass(frozen=True, slots=True)
-class ModelView:
+class ModelBase:
+    """What the model page shows that depends on the model's version only (cached per version,
+    as the REST body is): the graph drawn, the tables' rows, the analysis."""
+
     id: int
     name: str
     description: str
-    created_at: Any
+    created_at: datetime
     nodes: Sequence[graph.Node]
     edges: Sequence[graph.Edge]
     actions: Sequence[planner.Action]
     analysis: planner.Analysis
+    drawing: graph.Drawing
+
+
+class ModelPageCache(VersionCache[ModelBase]):
+    """ModelBase per model version."""
+
+
+@dataclass(frozen=True, slots=True)
+class ModelView:
+    base: ModelBase
     svg: str
     plan: PlanView | None
     edges_offset: int
     edges_per_page: int = EDGES_PER_PAGE
-    funnel_aspects: Sequence[str] = field(default_factory=tuple)
 
 
 def image_url(model_id: int, aspect: str) -> str:
@@ -63,48 +78,64 @@ def overlay(p: planner.Plan) -> graph.PlanOverlay:
     )
 
 
-def model_view(
-    session: Session,
-    cache: ModelCache,
-    model_id: int,
-    plan: planner.Plan | None = None,
-    edges_offset: int = 0,
-) -> ModelView:
-    row = repo.get_model(session, model_id)
+def model_base(session: Session, cache: ModelCache, model_id: int) -> ModelBase:
+    """Built from the compiled planner model (shared with the plan route's cache) and three
+    narrow reads: the model's own columns, its edge ids and which aspects have a picture."""
+    head = queries.model_head(session, model_id)
     domain = ops.domain_model(session, cache, model_id, store=True)
-    observed = {a.id for a in row.aspects if a.observation is not None}
+    observed = queries.observed_aspect_names(session, model_id)
+    edge_ids = queries.edge_ids(session, model_id)
     nodes = [
         graph.Node(
             a.name,
             a.epsilon_radius_m,
             a.roa_radius_m,
-            image_url(model_id, a.name) if a.id in observed else None,
+            image_url(model_id, a.name) if a.name in observed else None,
         )
-        for a in row.aspects
+        for a in domain.aspects
     ]
     probabilities: Sequence[float] = outcome_probabilities(domain).tolist() if domain.edges else []
     edges = [
         graph.Edge(
-            r.id, e.source, e.target, e.action, float(p), r.successes, r.failures, e.error_bound_m
+            i, e.source, e.target, e.action, p, e.stats.successes, e.stats.failures,
+            e.error_bound_m,
         )
-        for r, e, p in zip(row.edges, domain.edges, probabilities, strict=True)
-    ]
-    plan_view = None
-    if plan is not None:
-        plan_view = PlanView(plan, plan.steps, {b.index: b.reason for b in plan.broken})
-    return ModelView(
-        id=row.id,
-        name=row.name,
-        description=row.description,
-        created_at=row.created_at,
+        for i, e, p in zip(edge_ids, domain.edges, probabilities, strict=True)
+    ]  # fmt: skip
+    return ModelBase(
+        id=model_id,
+        name=head.name,
+        description=head.description,
+        created_at=head.created_at,
         nodes=nodes,
         edges=edges,
         actions=domain.actions,
         analysis=planner.analyse(domain),
-        svg=graph.svg(nodes, edges, overlay(plan) if plan is not None else None),
+        drawing=graph.draw(nodes, edges),
+    )
+
+
+def model_view(
+    session: Session,
+    cache: ModelCache,
+    pages: ModelPageCache,
+    model_id: int,
+    plan: planner.Plan | None = None,
+    edges_offset: int = 0,
+) -> ModelView:
+    version = repo.model_version(session, model_id)
+    base = pages.get(model_id, version)
+    if base is None:
+        base = model_base(session, cache, model_id)
+        pages.put(model_id, version, base)
+    plan_view = None
+    if plan is not None:
+        plan_view = PlanView(plan, plan.steps, {b.index: b.reason for b in plan.broken})
+    return ModelView(
+        base=base,
+        svg=graph.svg(base.drawing, overlay(plan) if plan is not None else None),
         plan=plan_view,
         edges_offset=edges_offset,
-        funnel_aspects=[a.name for a in domain.aspects if a.roa_radius_m > 0],
     )
 
 
@@ -194,6 +225,88 @@ def trial_view(session: Session, trial_id: int) -> TrialView:
 
 
 @dataclass(frozen=True, slots=True)
+class CaseFacts:
+    """What the per-case table shows of a finished trial (done and dead are final)."""
+
+    outcome: str | None
+    converged: bool | None
+    iterations: int | None
+    final_error_xy_cm: float | None
+
+
+@dataclass(frozen=True, slots=True)
+class CaseLine:
+    case_index: int
+    trial_id: int
+    status: str
+    params: Mapping[str, Any]
+    outcome: str | None = None
+    converged: bool | None = None
+    iterations: int | None = None
+    final_error_xy_cm: float | None = None
+
+
+class FinishedTrialFacts:
+    """CaseFacts per finished trial id: a finished trial never changes, so an experiment page
+    reads each result once, not at every poll or reload. Least recently used out."""
+
+    def __init__(self, size: int = 20_000) -> None:
+        self.size = size
+        self._lock = threading.Lock()
+        self._items: OrderedDict[int, CaseFacts] = OrderedDict()
+
+    def get(self, trial_id: int) -> CaseFacts | None:
+        with self._lock:
+            facts = self._items.get(trial_id)
+            if facts is not None:
+                self._items.move_to_end(trial_id)
+            return facts
+
+    def put(self, trial_id: int, facts: CaseFacts) -> None:
+        with self._lock:
+            self._items[trial_id] = facts
+            self._items.move_to_end(trial_id)
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+
+
+def case_facts(trial: TrialRow) -> CaseFacts:
+    """As GET /experiments/{id}/cases reports them (service.experiments.operations.case_outs)."""
+    funnels = xops.funnels_of(trial)
+    error = (trial.result or {}).get("final_error_xy_cm")
+    return CaseFacts(
+        outcome=(trial.result or {}).get("outcome"),
+        converged=all(f["converged"] for f in funnels) if funnels else None,
+        iterations=funnels[0]["iterations"] if funnels else None,
+        final_error_xy_cm=None if error is None else float(error),
+    )
+
+
+def case_lines(session: Session, experiment_id: int, cache: FinishedTrialFacts) -> list[CaseLine]:
+    heads = queries.case_heads(session, experiment_id)
+    final = (TrialStatus.DONE, TrialStatus.DEAD)
+    facts = {h.trial_id: cache.get(h.trial_id) for h in heads if h.status in final}
+    missing = [tid for tid, f in facts.items() if f is None]
+    for trial in queries.trials_by_id(session, missing):
+        facts[trial.id] = fresh = case_facts(trial)
+        if trial.status in final:
+            cache.put(trial.id, fresh)
+    out = []
+    for h in heads:
+        f = facts.get(h.trial_id)
+        if f is None:
+            out.append(CaseLine(h.case_index, h.trial_id, h.status, h.params))
+        else:
+            out.append(
+                CaseLine(
+                    h.case_index, h.trial_id, h.status, h.params,
+                    f.outcome, f.converged, f.iterations, f.final_error_xy_cm,
+                )
+            )  # fmt: skip
+    return out
+
+
+@dataclass(frozen=True, slots=True)
 class ExperimentView:
     id: int
     model_id: int
@@ -205,7 +318,7 @@ class ExperimentView:
     summary_rows: Sequence[tuple[str, Any]]
     table1_markdown: str | None
     plots: Sequence[str]
-    cases: Sequence[Any]
+    cases: Sequence[CaseLine]
 
 
 def summary_rows(summary: Mapping[str, Any] | None) -> list[tuple[str, Any]]:
@@ -232,7 +345,9 @@ def experiment_progress(session: Session, experiment_id: int) -> dict[str, Any]:
     return {"status": row.status, "progress": xops.progress(session, row).model_dump()}
 
 
-def experiment_view(session: Session, experiment_id: int) -> ExperimentView:
+def experiment_view(
+    session: Session, experiment_id: int, facts: FinishedTrialFacts
+) -> ExperimentView:
     row = xrepo.get_experiment(session, experiment_id)
     done = row.status == ExperimentStatus.DONE
     summary = row.summary if done else None
@@ -247,5 +362,5 @@ def experiment_view(session: Session, experiment_id: int) -> ExperimentView:
         summary_rows=summary_rows(summary),
         table1_markdown=None if summary is None else summary.get("table1_markdown"),
         plots=sorted(PLOTS[row.kind]) if done else [],
-        cases=xops.case_outs(session, row),
+        cases=case_lines(session, experiment_id, facts),
     )

@@ -13,6 +13,7 @@ from typing import Any
 
 import httpx
 import numpy as np
+from fastapi.testclient import TestClient
 from PIL import Image
 
 from tests.conftest import ROOT
@@ -24,8 +25,8 @@ TILE_W, TILE_H, GAP_PX = 320, 240, 4
 GRID = 3  # the experiment's grid: 9 cases
 
 
-# httpx.Client, or starlette's TestClient (a subclass) in the fast tests.
-Http = httpx.Client
+# A real HTTP client for the browser tests, starlette's TestClient for the fast ones.
+Http = httpx.Client | TestClient
 
 
 @lru_cache(maxsize=1)

@@ -197,15 +197,15 @@ def test_the_plan_form_shows_the_plan_the_rest_call_returns(
         f"{s['source']}->{s['target']}:{s['action']}" for s in rest["steps"] if s["kind"] == "slide"
     }
     drawn = set(
-        page.locator("svg.atg-graph g.edge.plan").evaluate_all("es => es.map(e => e.dataset.key)")
+        page.locator("svg.atg-graph g.plan-edge").evaluate_all("es => es.map(e => e.dataset.key)")
     )
     assert drawn == slides
     funnels = {s["target"] for s in rest["steps"] if s["kind"] == "funnel"}
-    ringed = page.locator("svg.atg-graph g.node.plan-funnel").evaluate_all(
+    ringed = page.locator("svg.atg-graph g.plan-funnel").evaluate_all(
         "ns => ns.map(n => n.dataset.aspect)"
     )
     assert set(ringed) == funnels
-    assert page.locator("svg.atg-graph g.edge.broken").count() == (1 if rest["broken"] else 0)
+    assert page.locator("svg.atg-graph g.plan-edge.broken").count() == (1 if rest["broken"] else 0)
     shot(page, f"model-plan-{structure}")
 
 
