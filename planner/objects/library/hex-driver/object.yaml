@@ -1,4 +1,5 @@
-# A hex-handled driver whose handle is a mesh (handle.stl, a hexagonal prism, metres): a red
+# A hex-handled driver whose handle is a mesh (handle.stl: a binary STL hexagonal prism, 24
+# triangles, circumradius 17.5 mm, z 35-135 mm, metres in the object frame): a red
 # plastic handle, its mass shared by volume with the steel peg's.
 name: hex-driver
 description: Driver with a red hexagonal handle (an STL mesh), standing in the tool stand.
