@@ -4,8 +4,10 @@ For one object: build its model by demonstration in the profile's world, then ru
 seeded funnel-slide-funnel trials from the first aspect to the last, each with the paper's
 kinematic slide noise: case k pushes the first slide by PAPER_SLIDE1_MAGNITUDES_M[k // 8 % 3]
 and every later slide by PAPER_SLIDE2_MAGNITUDES_M[k % 3], both in direction 2πk/8, trial seed
-k. Reported: how many converged into the last aspect, the mean final X-Y error (ground truth,
-all cases) and each aspect's keypoints after the depth filter (the build's observations).
+k. Reported: how many converged into the last aspect (the trial's last funnel, into the goal,
+converged; as the experiments count "converged to pregrasp"), how many succeeded outright (every
+funnel converged), the mean final X-Y error (ground truth, all cases) and each aspect's
+keypoints after the depth filter (the build's observations).
 """
 
 from __future__ import annotations
@@ -37,8 +39,11 @@ KEYPOINTS_MIN = 100
 
 @dataclass(frozen=True, slots=True)
 class CaseResult:
+    """converged: the last funnel, into the goal, converged; succeeded: the whole trial did."""
+
     case: int
     converged: bool
+    succeeded: bool
     final_error_xy_cm: float | None
     reason: str
 
@@ -124,18 +129,17 @@ def measure_object(
             )
             record = execute_plan(scene, assets, spec, LocalFilter(model), replan)
             funnels = [s for s in record.steps if isinstance(s, FunnelRecord)]
-            converged = bool(
-                record.succeeded
-                and funnels
-                and funnels[-1].aspect == goal
-                and funnels[-1].converged
-            )
+            converged = bool(funnels and funnels[-1].aspect == goal and funnels[-1].converged)
             result = CaseResult(
-                case, converged, record.final_error_xy_cm, "; ".join(record.failures)
+                case,
+                converged,
+                record.succeeded,
+                record.final_error_xy_cm,
+                "; ".join(record.failures),
             )
             results.append(result)
             log(
-                f"{obj.name} case {case}: converged={converged} "
+                f"{obj.name} case {case}: converged={converged} succeeded={record.succeeded} "
                 f"final X-Y {record.final_error_xy_cm} cm {result.reason}"
             )
     return ObjectTargets(
@@ -144,19 +148,21 @@ def measure_object(
 
 
 TABLE_HEADER = (
-    "| object | FSF converged into the last aspect | mean final X-Y, cm | keypoints per aspect "
-    "(after the depth filter) | targets missed |",
-    "|---|---|---|---|---|",
+    "| object | FSF converged into the last aspect | every funnel converged | mean final X-Y, "
+    "cm | keypoints per aspect (after the depth filter) | targets missed |",
+    "|---|---|---|---|---|---|",
 )
 
 
 def targets_row(t: ObjectTargets) -> str:
-    """One markdown table row: object, converged, mean X-Y, fewest keypoints, misses."""
+    """One markdown table row: object, converged, succeeded, mean X-Y, keypoints, misses."""
     fewest = min(t.keypoints.items(), key=lambda kv: kv[1])
     converged = sum(c.converged for c in t.cases)
+    succeeded = sum(c.succeeded for c in t.cases)
     misses = "; ".join(t.misses()) or "none"
     return (
         f"| {t.name} | {converged}/{len(t.cases)} ({t.convergence:.0%}) | "
+        f"{succeeded}/{len(t.cases)} | "
         f"{t.mean_error_xy_cm:.2f} | {', '.join(f'{k} {v}' for k, v in t.keypoints.items())} "
         f"(fewest {fewest[1]}) | {misses} |"
     )
