@@ -34,7 +34,7 @@ def belief_chart(points: Sequence[BeliefPoint], width: int = 640, height: int = 
         for name, value in p.probabilities.items():
             peak[name] = max(peak.get(name, 0.0), value)
     names = sorted(peak, key=lambda n: (-peak[n], n))[:MAX_SERIES]
-    left, right, top, bottom = 44.0, 170.0, 12.0, 34.0
+    left, right, top, bottom = 44.0, 170.0, 12.0, 44.0
     plot_w, plot_h = width - left - right, height - top - bottom
     n = len(points)
 
@@ -55,20 +55,24 @@ def belief_chart(points: Sequence[BeliefPoint], width: int = 640, height: int = 
             f'<text class="axis" x="{left - 6}" y="{y(v) + 4:.1f}" text-anchor="end">{v:.1f}</text>'
         )
     for i, p in enumerate(points):
+        # Two rows, alternating, so that neighbouring step labels do not overlap.
         out.append(
-            f'<text class="axis" x="{x(i):.1f}" y="{height - 14}" text-anchor="middle">'
-            f"{escape(p.label)}</text>"
+            f'<text class="axis" x="{x(i):.1f}" y="{height - 24 + 14 * (i % 2)}" '
+            f'text-anchor="middle">{escape(p.label)}</text>'
         )
     for k, name in enumerate(names):
         colour = PALETTE[k]
-        coords = [(x(i), y(p.probabilities.get(name, 0.0))) for i, p in enumerate(points)]
+        values = [p.probabilities.get(name, 0.0) for p in points]
+        coords = [(x(i), y(v)) for i, v in enumerate(values)]
         path = " ".join(f"{cx:.1f},{cy:.1f}" for cx, cy in coords)
         out.append(
             f'<g class="series" data-aspect="{escape(name)}"><title>{escape(name)}</title>'
             f'<polyline points="{path}" fill="none" stroke="{colour}" stroke-width="2"/>'
         )
         out += [
-            f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="3.5" fill="{colour}"/>' for cx, cy in coords
+            f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="3.5" fill="{colour}" data-p="{v:.6f}">'
+            f"<title>{escape(p.label)}: P({escape(name)}) = {v:.3f}</title></circle>"
+            for (cx, cy), v, p in zip(coords, values, points, strict=True)
         ]
         ly = top + 14 + 16 * k
         out.append(

@@ -24,6 +24,7 @@ from service.cache import ModelCache, VersionCache
 from service.experiments import operations as xops
 from service.experiments.plots import PLOTS
 from service.experiments.schemas import Progress
+from service.operations import beliefs as belief_ops
 from service.ui import charts, graph, queries
 from service.ui.queries import trial_image_names
 
@@ -161,25 +162,40 @@ class TrialView:
     experiment_id: int | None
 
 
-def belief_points(trial: TrialRow) -> tuple[list[charts.BeliefPoint], str]:
-    """The belief after each step and where it comes from: the trial's belief history when its
-    result has one, else the most likely aspect each step reported (a point belief)."""
+def _step_label(kind: str, action: str | None, observation: str | None) -> str:
+    if kind == "predict" and action:
+        return f"predict {action}"
+    if kind == "update" and observation:
+        return f"see {observation.removeprefix('appearance:')}"
+    return kind
+
+
+def belief_points(session: Session, trial: TrialRow) -> tuple[list[charts.BeliefPoint], str]:
+    """The belief after each step and where it comes from: the trial's belief history (every
+    create, predict and update of its belief) when it has one, else the most likely aspect
+    each step of its result reported (a point belief per step). A history of its creation only
+    (a worker that did not step the belief) is no history."""
+    belief_id = trial.belief_id
+    if belief_id is not None:
+        steps = belief_ops.history(session, belief_id).steps
+        if len(steps) > 1:
+            models = {d.model_id for st in steps for d in st.distribution}
+            names = queries.model_names(session) if len(models) > 1 else {}
+            points = []
+            for st in steps:
+                probs: dict[str, float] = {}
+                for d in st.distribution:
+                    key = f"{names.get(d.model_id, d.model_id)}:{d.aspect}" if names else d.aspect
+                    probs[key] = probs.get(key, 0.0) + d.p
+                label = f"{st.index} {_step_label(st.kind, st.action, st.observation)}"
+                points.append(charts.BeliefPoint(label, probs))
+            return points, f"the trial's belief {belief_id}: every create, predict and update"
     result = trial.result or {}
-    history = result.get("belief_history") or result.get("beliefs")
-    if isinstance(history, list) and history:
-        points = []
-        for i, entry in enumerate(history):
-            dist = entry.get("distribution", entry) if isinstance(entry, Mapping) else {}
-            if isinstance(dist, list):
-                dist = {str(d.get("aspect")): float(d.get("p", 0.0)) for d in dist}
-            label = str(entry.get("label", i)) if isinstance(entry, Mapping) else str(i)
-            points.append(charts.BeliefPoint(label, {str(k): float(v) for k, v in dist.items()}))
-        return points, "the trial's belief history"
     points = [charts.BeliefPoint("start", {trial.start: 1.0})]
-    for s in result.get("steps", []):
-        aspect = s.get("most_likely_aspect")
+    for st in result.get("steps", []):
+        aspect = st.get("most_likely_aspect")
         if aspect is not None:
-            points.append(charts.BeliefPoint(f"{s['index']} {s['kind']}", {str(aspect): 1.0}))
+            points.append(charts.BeliefPoint(f"{st['index']} {st['kind']}", {str(aspect): 1.0}))
     return points, "the most likely aspect each step reported (this trial has no belief history)"
 
 
@@ -207,7 +223,7 @@ def trial_view(session: Session, trial_id: int) -> TrialView:
         )
     others = [(n, f"/ui/trials/{trial_id}/images/{n}.png") for n in names if n not in used]
     model = session.get(ModelRow, trial.model_id)
-    points, source = belief_points(trial)
+    points, source = belief_points(session, trial)
     experiment = xrepo.experiment_of_trial(session, trial_id)
     return TrialView(
         trial=trial,

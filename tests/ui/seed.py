@@ -125,10 +125,28 @@ def trial_result() -> dict[str, Any]:
     }
 
 
+def step_belief(http: Http, tid: int, mid: int, lease_token: str) -> None:
+    """As the worker does: predict the trial's belief through each slide of its plan, then
+    update it with a likelihood that favours the slide's target."""
+    plan = ok(http.get(f"/trials/{tid}"))["plan"]
+    for s in plan["steps"]:
+        if s["kind"] != "slide":
+            continue
+        body = {"lease_token": lease_token, "action": s["action"]}
+        ok(http.post(f"/trials/{tid}/belief/predict", json=body))
+        likelihoods = [
+            {"model_id": mid, "aspect": a, "likelihood": 0.8 if a == s["target"] else 0.1}
+            for a in ASPECTS
+        ]
+        body = {"lease_token": lease_token, "likelihoods": likelihoods}
+        ok(http.post(f"/trials/{tid}/belief/update", json=body))
+
+
 def finished_trial(http: Http, mid: int) -> int:
     tid = int(ok(http.post("/trials", json=trial(mid)), 201)["id"])
     claimed = claim(http)
     assert claimed["trial"]["id"] == tid
+    step_belief(http, tid, mid, claimed["lease_token"])
     body = {"lease_token": claimed["lease_token"], "result": trial_result()}
     ok(http.post(f"/trials/{tid}/result", json=body))
     return tid

@@ -235,16 +235,23 @@ def test_the_trial_page_shows_each_step_with_its_images_and_the_belief(
                 "imgs => Promise.all(imgs.map(i => i.decode().then(() => i.naturalWidth)))"
             )
             assert widths == [640, 640]
-    # One point per step plus the start, on the aspect each step reported.
+    # The chart is the trial's belief history: one point per create, predict and update.
+    history = rest["belief_history"]
+    assert len(history) == 1 + 2 * 2  # created, then predicted and updated for each slide
+    assert page.locator("#belief-source").inner_text().startswith("From the trial's belief")
     series = page.locator("#belief-chart g.series").evaluate_all(
-        "gs => gs.map(g => g.dataset.aspect)"
+        "gs => gs.map(g => [g.dataset.aspect, "
+        "Array.from(g.querySelectorAll('circle')).map(c => Number(c.dataset.p))])"
     )
-    assert set(series) == {rest["start"]} | {
-        s["most_likely_aspect"] for s in rest["result"]["steps"]
+    want = {
+        a: [next(d["p"] for d in h["distribution"] if d["aspect"] == a) for h in history]
+        for a in seed.ASPECTS
     }
-    assert page.locator("#belief-chart circle").count() == len(series) * (
-        len(rest["result"]["steps"]) + 1
-    )
+    assert sorted(a for a, _ in series) == sorted(want)
+    for aspect, ps in series:
+        assert ps == pytest.approx(want[aspect], abs=1e-6), aspect
+    last = {d["aspect"]: d["p"] for d in history[-1]["distribution"]}
+    assert max(last, key=lambda a: last[a]) == rest["goal"]
     shot(page, "trial")
 
 

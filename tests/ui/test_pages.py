@@ -63,6 +63,24 @@ def test_a_worker_reason_with_markup_is_escaped_on_the_trial_page(open_client: T
     html = open_client.get(f"/ui/trials/{tid}").text
     assert "<img src=x" not in html
     assert "&lt;img src=x onerror=&#34;alert(1)&#34;&gt;" in html
+    # Its worker never stepped the trial's belief: the chart falls back to the steps' reports.
+    assert "this trial has no belief history" in html
+
+
+def test_the_belief_chart_is_the_trials_belief_history(
+    open_client: TestClient, seeded: seed.Seeded
+) -> None:
+    html = open_client.get(f"/ui/trials/{seeded.trial_id}").text
+    history = open_client.get(f"/trials/{seeded.trial_id}").json()["belief_history"]
+    assert len(history) == 5 and "every create, predict and update" in html
+    pregrasp = [
+        next(d["p"] for d in h["distribution"] if d["aspect"] == "pregrasp") for h in history
+    ]
+    drawn = re.search(r'data-aspect="pregrasp">(.*?)</g>', html, re.S)
+    assert drawn is not None
+    assert [float(v) for v in re.findall(r'data-p="([0-9.]+)"', drawn.group(1))] == pytest.approx(
+        pregrasp, abs=1e-6
+    )
 
 
 def test_pages_send_a_policy_that_loads_nothing_from_elsewhere(
