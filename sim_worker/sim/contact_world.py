@@ -26,6 +26,7 @@ STAND_BODY = "tool_stand"
 # touch world geoms. Robot-robot and world-world pairs never collide.
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 1, 2
 WORLD_CONTYPE, WORLD_CONAFFINITY = 2, 1
+TOOL_CONTYPE, TOOL_CONAFFINITY = 2, 3
 HIDDEN_GROUP = 3  # mjvOption draws groups 0-2 by default
 
 ROBOT_COLLISION_GEOMS = ("upper_arm", "forearm", "wrist_ball", "palm", "thumb", "index", "middle")
@@ -49,6 +50,7 @@ FRICTION_TABLE = 0.5
 CONTACT_SOLREF = (0.004, 1.0)
 CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 CONTACT_CONDIM = 3
+TOOL_CONDIM = 4  # torsional friction too, so a tool lying on the table does not spin freely
 
 
 @dataclass(frozen=True, slots=True)

@@ -20,6 +20,16 @@ import numpy as np
 from planner.objects import ObjectSpec
 from planner.objects.spec import PartSpec
 from sim_worker.errors import SceneError
+from sim_worker.sim.contact_world import (
+    CONTACT_SOLIMP,
+    CONTACT_SOLREF,
+    HIDDEN_GROUP,
+    TOOL_CONAFFINITY,
+    TOOL_CONDIM,
+    TOOL_CONTYPE,
+    WORLD_CONAFFINITY,
+    WORLD_CONTYPE,
+)
 from sim_worker.sim.textures import blob_texture, png_bytes
 
 #: The stand's post top, in the stand's (mocap carrier's) frame: an object on the stand has its
@@ -28,15 +38,6 @@ STAND_TOP_Z_M = 0.10
 TOOL_JOINT = "tool_free"
 TOOL_TIP_SITE = "tool_tip"
 HANDLE_SITE = "handle"
-HIDDEN_GROUP = 3  # mjvOption draws groups 0-2 by default
-
-# Collision bits (see contact_world): the tool touches the world and the robot.
-TOOL_CONTYPE, TOOL_CONAFFINITY = 2, 3
-WORLD_CONTYPE, WORLD_CONAFFINITY = 2, 1
-CONTACT_SOLREF = (0.004, 1.0)
-CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
-TOOL_CONDIM = 4  # torsional friction too, so a tool lying on the table does not spin freely
-CONTACT_CONDIM = 3
 
 
 @dataclass(frozen=True, slots=True)

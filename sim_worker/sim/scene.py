@@ -686,7 +686,8 @@ class Scene:
         return self.data.site_xpos[self.handle_site_id].copy()
 
     def tool_handle_position_m(self) -> np.ndarray:
-        """World position (3,) of the screwdriver handle site. Ground truth: evaluation only."""
+        """World position (3,) of the object's grasp site (the screwdriver's handle site, which
+        demonstrations are relative to). Ground truth: evaluation only."""
         self._truth("tool_handle_position_m")
         return self._handle_m()
 
