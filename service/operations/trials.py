@@ -62,6 +62,27 @@ MODEL_NOT_CANDIDATE = "model_id {model_id} is not one of the candidate models {m
 MODEL_NOT_OF_TRIAL = "model {model_id} is not the trial's model or one of its candidates {models}"
 NOT_IDENTIFY = "trial {trial_id} is a {kind} trial; only the identify kinds choose actions"
 CANDIDATE_ASPECT = "model {model_id} ({name}) has no aspect {aspect!r}; known: {known}"
+IDENTIFICATION_REQUIRED = "a {kind} trial's result needs identification"
+IDENTIFICATION_FORBIDDEN = "only the identify kinds' results carry identification; kind is {kind}"
+IDENTIFIED_NOT_CANDIDATE = "identified_model_id {model_id} is not one of the candidates {models}"
+IDENTIFIED_NOT_MOST_LIKELY = (
+    "identified_model_id {model_id} (p {p:.4g}) is not the most likely model where "
+    "identification ended (the trial belief's last update before any prediction beyond the "
+    "reported actions): {best} (p {best_p:.4g})"
+)
+TOO_MANY_ACTIONS = "{n} actions reported; the trial allows max_actions {max_actions}"
+IDENTIFY_OUTCOME = (
+    "an identify trial's outcome is 'succeeded' exactly when it stopped by entropy; "
+    "stop_reason is {reason!r}"
+)
+ACTION_NOT_PREDICTED = (
+    "action {i} ({action!r}) is not the trial belief's prediction {i} ({got!r}): the belief is "
+    "predicted with each executed action, in order"
+)
+# Marginals this close to the largest count as tied for most likely.
+MARGINAL_TIE = 1e-9
+# The object of a model posted before objects were specs (what the worker places too).
+DEFAULT_SCENE_OBJECT = "screwdriver"
 
 
 def _candidates(body: s.TrialIn) -> tuple[int, list[int] | None]:
@@ -283,6 +304,102 @@ def _book_edge_outcomes(
     session.flush()
 
 
+def model_object_name(row: ModelRow) -> str:
+    """The library object a model is of: its object spec's name, else its own name when that is
+    a library object's, else the screwdriver (as the worker builds the scene)."""
+    if row.object is not None and row.object.get("name"):
+        return str(row.object["name"])
+    return row.name if row.name in library_names() else DEFAULT_SCENE_OBJECT
+
+
+def _identified_marginals(
+    session: Session, trial: TrialRow, actions: Sequence[str]
+) -> dict[int, float] | None:
+    """Each candidate's marginal where identification ended: after the last update before the
+    belief's prediction following the reported actions (a manipulation predicts and updates on).
+    Raises InvalidInput when the belief's first predictions are not the reported actions. None
+    when the belief has no update there."""
+    if trial.belief_id is None:
+        return None
+    steps = belief_steps(session, trial.belief_id)
+    predicted = [st.action for st in steps if st.kind == "predict"]
+    for i, action in enumerate(actions):
+        if i >= len(predicted) or predicted[i] != action:
+            got = predicted[i] if i < len(predicted) else None
+            raise InvalidInput(
+                f"result.identification.actions[{i}].action",
+                ACTION_NOT_PREDICTED.format(i=i, action=action, got=got),
+            )
+    last = None
+    seen = 0
+    for st in steps:
+        if st.kind == "predict":
+            seen += 1
+            if seen > len(actions):
+                break
+        elif st.kind == "update":
+            last = st
+    if last is None:
+        return None
+    hypotheses = repo.get_belief(session, trial.belief_id).hypotheses
+    marginals: dict[int, float] = {}
+    for (mid, _aspect), p in zip(hypotheses, last.probabilities, strict=True):
+        marginals[int(mid)] = marginals.get(int(mid), 0.0) + float(p)
+    return marginals
+
+
+def _identification(
+    session: Session, trial: TrialRow, result: s.TrialResultIn
+) -> dict[str, Any] | None:
+    """Check an identify kind's identification against the trial and its belief, and add the
+    evaluation (identified and true object, correct); None for a manipulate trial."""
+    ident = result.identification
+    if trial.kind not in IDENTIFY_KINDS:
+        if ident is not None:
+            raise InvalidInput(
+                "result.identification", IDENTIFICATION_FORBIDDEN.format(kind=trial.kind)
+            )
+        return None
+    if ident is None:
+        raise InvalidInput("result.identification", IDENTIFICATION_REQUIRED.format(kind=trial.kind))
+    field = "result.identification"
+    candidates = [int(i) for i in trial.candidate_model_ids or ()]
+    if ident.identified_model_id not in candidates:
+        raise InvalidInput(
+            f"{field}.identified_model_id",
+            IDENTIFIED_NOT_CANDIDATE.format(model_id=ident.identified_model_id, models=candidates),
+        )
+    max_actions = trial.max_actions or IDENTIFY_DEFAULTS["max_actions"]
+    if len(ident.actions) > max_actions:
+        raise InvalidInput(
+            f"{field}.actions",
+            TOO_MANY_ACTIONS.format(n=len(ident.actions), max_actions=max_actions),
+        )
+    if trial.kind == "identify" and (result.outcome == "succeeded") != (
+        ident.stop_reason == "entropy"
+    ):
+        raise InvalidInput("result.outcome", IDENTIFY_OUTCOME.format(reason=ident.stop_reason))
+    marginals = _identified_marginals(session, trial, [a.action for a in ident.actions])
+    if marginals is not None:
+        best = max(marginals, key=lambda m: marginals[m])
+        p = marginals.get(ident.identified_model_id, 0.0)
+        if p < marginals[best] - MARGINAL_TIE:
+            raise InvalidInput(
+                f"{field}.identified_model_id",
+                IDENTIFIED_NOT_MOST_LIKELY.format(
+                    model_id=ident.identified_model_id, p=p, best=best, best_p=marginals[best]
+                ),
+            )
+    identified = model_object_name(repo.get_model(session, ident.identified_model_id))
+    truth = trial.scene_object or model_object_name(repo.get_model(session, trial.model_id))
+    return {
+        **ident.model_dump(mode="json"),
+        "identified_object": identified,
+        "true_object": truth,
+        "correct": identified == truth,
+    }
+
+
 def result_digest(result: s.TrialResultIn) -> str:
     canonical = json.dumps(result.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canonical.encode()).hexdigest()
@@ -295,6 +412,7 @@ def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: dateti
     trial, is_new = repo.begin_completion(session, trial_id, body.lease_token, digest)
     if not is_new:
         return trial
+    identification = _identification(session, trial, result)
     row = repo.get_model(session, trial.model_id)
     names = {a.id: a.name for a in row.aspects}
     landings = _belief_landings(session, trial)
@@ -315,7 +433,9 @@ def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: dateti
         data = decode_b64(f"result.images.{name}", text)
         check_png(f"result.images.{name}", data)
         images[name] = data
-    finished = repo.finish(session, trial, convert.stored_result(result), digest, images, now)
+    stored = convert.stored_result(result)
+    stored["identification"] = identification
+    finished = repo.finish(session, trial, stored, digest, images, now)
     xops.on_trial_finished(session, finished, now)  # completes its experiment, if last
     return finished
 

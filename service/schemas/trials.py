@@ -175,7 +175,42 @@ class EdgeOutcome(Strict):
     model_id: Id | None = None
 
 
+Bits = Annotated[float, Field(ge=0.0, le=64.0)]
+Millis = Annotated[float, Field(ge=0.0, le=1e9)]
+StopReason = Literal["entropy", "max_actions"]
+
+
+class IdentifyAction(Strict):
+    """One executed action of an identify trial, in order. `model_entropy_bits`: the model
+    entropy of the trial's belief after the update with the observation that followed the
+    action. `decision_ms`: the next-action reply's `decision_ms` (the policy's own time);
+    `request_ms`: the worker's wall time around that call (HTTP included). The policy's
+    `expected_entropy_bits` (the reply's; null for random and pouct)."""
+
+    action: Name
+    model_entropy_bits: Bits
+    decision_ms: Millis
+    expected_entropy_bits: Bits | None = None
+    request_ms: Millis | None = None
+
+
+class IdentificationIn(Strict):
+    """What an identify kind's worker reports of its identification (ground truth, such as
+    whether it was right, is the service's to add). `identified_model_id`: the candidate most
+    likely (largest model marginal) after the trial belief's last update. `stop_reason`:
+    "entropy" (next-action said stop: model entropy < stop_entropy_bits) or "max_actions"."""
+
+    actions: Annotated[list[IdentifyAction], Field(max_length=10_000)] = []
+    identified_model_id: Id
+    stop_reason: StopReason
+
+
 class TrialResultIn(Strict):
+    """A trial's result. The identify kinds add `identification`; identify-then-manipulate
+    reports the manipulation of the identified model in the manipulate fields (outcome, steps,
+    edge_outcomes naming that model, final error); for "identify" the outcome is "succeeded"
+    exactly when it stopped by entropy."""
+
     outcome: Literal["succeeded", "failed"]
     reason: Text | None = None
     final_error_xy_cm: OptionalCm = None
@@ -187,6 +222,7 @@ class TrialResultIn(Strict):
     # off its stand.
     noise_profile: ProfileName | None = None
     tool_out_of_stand: bool | None = None
+    identification: IdentificationIn | None = None
 
 
 class TrialResultOut(BaseModel):
@@ -201,6 +237,10 @@ class TrialResultOut(BaseModel):
     images: list[str]
     noise_profile: str | None = None
     tool_out_of_stand: bool | None = None
+    # As posted, plus the service's evaluation: "identified_object" (the identified model's
+    # object), "true_object" (the scene's: scene_object, else the trial model's object) and
+    # "correct" (the two are the same library object).
+    identification: dict[str, Any] | None = None
 
 
 class TrialOut(BaseModel):
