@@ -190,6 +190,12 @@ def run(n_aspects: int, n_edges: int, grid: int, repeats: int) -> dict[str, Any]
         "experiment_progress": lambda: _ok_page(client, f"/ui/experiments/{xid}/progress.json"),
     }
     baseline_ms = median_ms(lambda: _ok(client.get(f"/models/{big}")), repeats)
+
+    def rest_cold() -> Any:
+        state.model_json_cache.drop(big)
+        return _ok(client.get(f"/models/{big}"))
+
+    baseline_cold_ms = median_ms(rest_cold, repeats)
     rest_plan = {k: plan_form[k] for k in ("start", "goal", "structure")}
     rest_plan_ms = median_ms(
         lambda: _ok(client.post(f"/models/{big}/plan", json=rest_plan)), repeats
@@ -217,6 +223,10 @@ def run(n_aspects: int, n_edges: int, grid: int, repeats: int) -> dict[str, Any]
         "experiment_running_ms": round(running_ms, 2),
         "page_bytes": sizes,
         "baseline_rest_model_get_ms": round(baseline_ms, 2),
+        "rest_model_get_cold_ms": round(baseline_cold_ms, 2),
+        "model_cold_ratio_to_rest_cold": round(
+            next(r["median_ms"] for r in rows if r["page"] == "model_cold") / baseline_cold_ms, 2
+        ),
         "rest_plan_ms": round(rest_plan_ms, 2),
         "max_ratio_to_rest_model_get": max(r["ratio_to_rest_model_get"] for r in rows),
         "all_within_target": all(r["within_target"] for r in rows) and running_ms <= TARGET_MS,

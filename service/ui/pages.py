@@ -221,9 +221,7 @@ def _model_page(
 ) -> Response:
     view = _in_read(
         request,
-        lambda s: views.model_view(
-            s, _cache(request), _pages(request), model_id, plan, edges_offset
-        ),
+        lambda s: views.model_view(s, _pages(request), model_id, plan, edges_offset),
     )
     return render.page(
         request, who, "model.html", status, m=view, form=form or {}, message=message,

@@ -10,8 +10,10 @@ from typing import Any
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+import planner
 from db import NotFound
 from db.tables import (
+    ActionRow,
     AspectRow,
     EdgeRow,
     ExperimentCaseRow,
@@ -139,3 +141,62 @@ def trials_by_id(session: Session, ids: Sequence[int], chunk: int = 500) -> list
         stmt = select(TrialRow).where(TrialRow.id.in_(ids[i : i + chunk]))
         out.extend(session.execute(stmt).scalars())
     return out
+
+
+@dataclass(frozen=True, slots=True)
+class ModelGraph:
+    """A model as the page draws it: the planner model (edge outcome errors left out: the page
+    shows counts and ε_u, not the error samples) and each edge's id, in the model's order."""
+
+    model: planner.ObjectModel
+    edge_ids: list[int]
+    observed: set[str]
+
+
+def model_graph(session: Session, model_id: int, name: str) -> ModelGraph:
+    """Column reads, no ORM rows: a 10,000-edge model compiles in a fraction of the time."""
+    aspects = session.execute(
+        select(
+            AspectRow.id, AspectRow.name, AspectRow.epsilon_radius_m, AspectRow.roa_radius_m,
+            AspectRow.appearance,
+        )
+        .where(AspectRow.model_id == model_id)
+        .order_by(AspectRow.id)
+    ).all()  # fmt: skip
+    actions = session.execute(
+        select(
+            ActionRow.id, ActionRow.name, ActionRow.kind, ActionRow.controller,
+            ActionRow.parameters, ActionRow.motor_resources,
+        )
+        .where(ActionRow.model_id == model_id)
+        .order_by(ActionRow.id)
+    ).all()  # fmt: skip
+    edges = session.execute(
+        select(
+            EdgeRow.id, EdgeRow.source_id, EdgeRow.target_id, EdgeRow.action_id,
+            EdgeRow.error_bound_m, EdgeRow.successes, EdgeRow.failures,
+        )
+        .where(EdgeRow.model_id == model_id)
+        .order_by(EdgeRow.id)
+    ).all()  # fmt: skip
+    names = {int(a[0]): str(a[1]) for a in aspects}
+    action_names = {int(a[0]): str(a[1]) for a in actions}
+    model = planner.ObjectModel(
+        name,
+        tuple(planner.Aspect(a[1], a[2], a[3], a[4]) for a in aspects),
+        tuple(
+            planner.Action(a[1], planner.ActionKind(a[2]), a[3], dict(a[4]), tuple(a[5]))
+            for a in actions
+        ),
+        tuple(
+            planner.ActionEdge(
+                names[e[1]],
+                names[e[2]],
+                action_names[e[3]],
+                e[4],
+                planner.OutcomeStats(e[5], e[6], ()),
+            )
+            for e in edges
+        ),
+    )
+    return ModelGraph(model, [int(e[0]) for e in edges], observed_aspect_names(session, model_id))

@@ -19,8 +19,7 @@ from db import repo
 from db.repo import experiments as xrepo
 from db.tables import ExperimentStatus, ModelRow, TrialRow, TrialStatus
 from planner.transition import outcome_probabilities
-from service import operations as ops
-from service.cache import ModelCache, VersionCache
+from service.cache import VersionCache
 from service.experiments import operations as xops
 from service.experiments.plots import PLOTS
 from service.experiments.schemas import Progress
@@ -79,19 +78,16 @@ def overlay(p: planner.Plan) -> graph.PlanOverlay:
     )
 
 
-def model_base(session: Session, cache: ModelCache, model_id: int) -> ModelBase:
-    """Built from the compiled planner model (shared with the plan route's cache) and three
-    narrow reads: the model's own columns, its edge ids and which aspects have a picture."""
+def model_base(session: Session, model_id: int) -> ModelBase:
     head = queries.model_head(session, model_id)
-    domain = ops.domain_model(session, cache, model_id, store=True)
-    observed = queries.observed_aspect_names(session, model_id)
-    edge_ids = queries.edge_ids(session, model_id)
+    g = queries.model_graph(session, model_id, head.name)
+    domain = g.model
     nodes = [
         graph.Node(
             a.name,
             a.epsilon_radius_m,
             a.roa_radius_m,
-            image_url(model_id, a.name) if a.name in observed else None,
+            image_url(model_id, a.name) if a.name in g.observed else None,
         )
         for a in domain.aspects
     ]
@@ -101,7 +97,7 @@ def model_base(session: Session, cache: ModelCache, model_id: int) -> ModelBase:
             i, e.source, e.target, e.action, p, e.stats.successes, e.stats.failures,
             e.error_bound_m,
         )
-        for i, e, p in zip(edge_ids, domain.edges, probabilities, strict=True)
+        for i, e, p in zip(g.edge_ids, domain.edges, probabilities, strict=True)
     ]  # fmt: skip
     return ModelBase(
         id=model_id,
@@ -118,7 +114,6 @@ def model_base(session: Session, cache: ModelCache, model_id: int) -> ModelBase:
 
 def model_view(
     session: Session,
-    cache: ModelCache,
     pages: ModelPageCache,
     model_id: int,
     plan: planner.Plan | None = None,
@@ -127,7 +122,7 @@ def model_view(
     version = repo.model_version(session, model_id)
     base = pages.get(model_id, version)
     if base is None:
-        base = model_base(session, cache, model_id)
+        base = model_base(session, model_id)
         pages.put(model_id, version, base)
     plan_view = None
     if plan is not None:
