@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 
 from service.ui import session as sess
 from service.ui.access import CSRF_FAILED, WRITE_NEEDS_TOKEN
-from tests.service.factories import trial
+from tests.service.factories import chain_model, trial
 from tests.ui import seed
 
 TOKEN = "s3cret"
@@ -296,3 +296,36 @@ def test_the_progress_json_matches_the_experiment(
     for name in ("heatmap", "surface"):
         r = open_client.get(f"/ui/experiments/{eid}/plots/{name}.png")
         assert r.status_code == 200 and r.content.startswith(b"\x89PNG")
+
+
+def test_a_large_graph_draws_every_aspect_and_edge_and_lays_a_plan_over_them(
+    open_client: TestClient,
+) -> None:
+    body = chain_model("chain", 120)  # deeper than the layered layout takes: the grid one
+    body["edges"] += [
+        {"source": f"a{i}", "target": f"a{(i * 7 + 3) % 120}", "action": "slide",
+         "error_bound_m": 0.001}
+        for i in range(0, 120, 3)
+        if (i * 7 + 3) % 120 not in (i, i + 1)
+    ]  # fmt: skip
+    model = seed.ok(open_client.post("/models", json=body), 201)
+    html = open_client.get(f"/ui/models/{model['id']}").text
+    assert re.findall(r'<g class="node" data-aspect="([^"]+)"', html) == [
+        a["name"] for a in model["aspects"]
+    ]
+    drawn = [int(i) for i in re.findall(r'<g class="edge" data-edge-id="(\d+)"', html)]
+    assert drawn == [e["id"] for e in model["edges"]]
+    # Too many edges to label: each keeps its numbers in a tooltip.
+    assert html.count('class="edge-label"') == 0 and html.count("<title>a0 → a1: slide") == 1
+    token = csrf_of(html)
+    form = {"csrf": token, "start": "a0", "goal": "a119", "structure": "funnel-slide-funnel"}
+    planned = open_client.post(f"/ui/models/{model['id']}/plan", data=form).text
+    rest = open_client.post(
+        f"/models/{model['id']}/plan",
+        json={"goal": "a119", "structure": "funnel-slide-funnel", "start": "a0"},
+    ).json()
+    slides = [f"{s['source']}-&gt;{s['target']}:{s['action']}" for s in rest["steps"]
+              if s["kind"] == "slide"]  # fmt: skip
+    assert re.findall(r'<g class="plan-edge[^"]*" data-key="([^"]+)"', planned) == slides
+    # The drawing itself is the cached one: the plan only adds its layer.
+    assert planned.count('<g class="edge"') == len(model["edges"])
