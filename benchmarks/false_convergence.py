@@ -34,39 +34,17 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 
-from benchmarks.servo import calibrate, hand_offset_q
-from planner.noise_profile import PROFILES, NoiseProfile
+from benchmarks.servo import NoisyScene, calibrate, hand_offset_q
+from planner.noise_profile import PROFILES
 from planner.paper import DEFAULT_HALF_RANGE_M, false_convergence_bound_m, grid_axis_m
 from sim_worker.servo import FunnelConfig, run_funnel
 from sim_worker.sim.ik import ArmIk
 from sim_worker.sim.scene import ARM_JOINT_NAMES, READY_Q, Scene
-from sim_worker.sim.sensor import TrialErrors, draw_trial_errors, frame_generator, noisy_frame
 from sim_worker.vision.keypoints import detect
 from sim_worker.vision.target import ServoTarget, target_from_keypoints
 
 ASPECTS = ("hand-beside-tool", "pregrasp")
 KINDS = ("object", "relative")
-
-
-class NoisyScene:
-    """A Scene whose frames come through the sensor model: everything else is the scene's."""
-
-    def __init__(self, scene: Scene, profile: NoiseProfile, seed: int) -> None:
-        self._scene = scene
-        self._profile = profile
-        self.reseed(seed)
-
-    def reseed(self, seed: int) -> None:
-        """New per-trial draws (lighting) and a new per-frame noise stream."""
-        self._errors: TrialErrors = draw_trial_errors(self._profile, seed)
-        self._rng = frame_generator(seed)
-
-    def render_rgbd(self) -> tuple[np.ndarray, np.ndarray]:
-        rgb, depth = self._scene.render_rgbd()
-        return noisy_frame(rgb, depth, self._profile, self._errors, self._rng)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._scene, name)
 
 
 def observe(scene: Any) -> ServoTarget:

@@ -24,6 +24,10 @@ same 16. Ground truth (`hand_relative_to_tool_m`) is read only to report the fin
   seeded once by probe moves at the aspect (the paper's remedy), then memorised across runs.
 Convergence means the controller's own ε-test passed (what the paper counts); the true errors
 are reported beside it. The last line printed is one JSON object.
+
+`--noise-profile realistic` sends every frame (the target's, the calibration's and the funnels')
+through the realistic profile's per-frame sensor model (depth and RGB noise, one lighting draw),
+as benchmarks.false_convergence does; the default `ideal` is the world without error.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from typing import Any
 
 # One core: OpenBLAS's worker threads spin-wait, and pinned to one core with the loop they slow
 # the 7-column least squares down. Must be set before numpy is imported.
@@ -40,6 +45,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 
+from planner.noise_profile import PROFILES, NoiseProfile
 from sim_worker.servo import (
     Calibration,
     Epsilon,
@@ -50,6 +56,7 @@ from sim_worker.servo import (
 )
 from sim_worker.sim.ik import ArmIk
 from sim_worker.sim.scene import ARM_JOINT_NAMES, READY_Q, Scene
+from sim_worker.sim.sensor import TrialErrors, draw_trial_errors, frame_generator, noisy_frame
 from sim_worker.vision.keypoints import detect
 from sim_worker.vision.target import ServoTarget, target_from_keypoints
 
@@ -66,6 +73,27 @@ ORACLE_CAP = 300
 PAPER_CAP = 200
 
 
+class NoisyScene:
+    """A Scene whose frames come through the sensor model: everything else is the scene's."""
+
+    def __init__(self, scene: Scene, profile: NoiseProfile, seed: int) -> None:
+        self._scene = scene
+        self._profile = profile
+        self.reseed(seed)
+
+    def reseed(self, seed: int) -> None:
+        """New per-trial draws (lighting) and a new per-frame noise stream."""
+        self._errors: TrialErrors = draw_trial_errors(self._profile, seed)
+        self._rng = frame_generator(seed)
+
+    def render_rgbd(self) -> tuple[np.ndarray, np.ndarray]:
+        rgb, depth = self._scene.render_rgbd()
+        return noisy_frame(rgb, depth, self._profile, self._errors, self._rng)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._scene, name)
+
+
 def hand_offset_q(ik: ArmIk, q_aspect: np.ndarray, dx_m: float, dy_m: float) -> np.ndarray:
     pos, rot = ik.forward(q_aspect)
     return ik.solve(pos + np.array([dx_m, dy_m, 0.0]), rot, q_aspect).q
@@ -78,7 +106,7 @@ def start_offsets_m(rng: np.random.Generator, n: int, radius_m: float) -> np.nda
     return np.column_stack([r * np.cos(a), r * np.sin(a)])
 
 
-def speed(scene: Scene, target: ServoTarget, ik: ArmIk) -> dict[str, float]:
+def speed(scene: Any, target: ServoTarget, ik: ArmIk) -> dict[str, float]:
     scene.reset(q_arm=hand_offset_q(ik, READY_Q, 0.004, 0.0))
     # its J_v and static keypoints, memorised: the timed runs skip the probe moves
     first = run_funnel(scene, target, mode="probe-gn", max_iterations=40)
@@ -117,7 +145,7 @@ def speed(scene: Scene, target: ServoTarget, ik: ArmIk) -> dict[str, float]:
     return best
 
 
-def calibrate(scene: Scene, target: ServoTarget, ik: ArmIk, q_aspect: np.ndarray) -> Calibration:
+def calibrate(scene: Any, target: ServoTarget, ik: ArmIk, q_aspect: np.ndarray) -> Calibration:
     """ε thresholds, J_v and static keypoints from the aspect and 8 configurations on its ε ring
     (proprioception + IK), as the model build's calibrate_in_place does."""
     ring = [
@@ -128,7 +156,7 @@ def calibrate(scene: Scene, target: ServoTarget, ik: ArmIk, q_aspect: np.ndarray
 
 
 def sweep(
-    scene: Scene,
+    scene: Any,
     target: ServoTarget,
     ik: ArmIk,
     offsets: np.ndarray,
@@ -188,6 +216,12 @@ def main(argv: list[str] | None = None) -> None:
 
     parser = argparse.ArgumentParser(description="servo benchmark (see the module docstring)")
     parser.add_argument("--speed-only", action="store_true", help="only the iteration timings")
+    parser.add_argument(
+        "--noise-profile",
+        default="ideal",
+        choices=sorted(PROFILES),
+        help="per-frame sensor noise of this profile on every frame (default: ideal)",
+    )
     args = parser.parse_args(argv)
 
     # "one process on one core": pin before the renderer (llvmpipe) and OpenCV start threads
@@ -195,16 +229,23 @@ def main(argv: list[str] | None = None) -> None:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     cv2.setNumThreads(1)
 
-    scene = Scene(WIDTH, HEIGHT, physics=False)
+    plain = Scene(WIDTH, HEIGHT, physics=False)
+    profile = PROFILES[args.noise_profile]
+    scene: Any = plain if profile.is_ideal() else NoisyScene(plain, profile, SEED)
     ik = ArmIk(scene.model, "grasp", ARM_JOINT_NAMES)
     scene.reset(q_arm=READY_Q)
     rgb, depth = scene.render_rgbd()
     target = target_from_keypoints(
         detect(rgb, depth, background_depth_m=scene.table_depth_m()), rgb
     )
-    out: dict[str, object] = {"mujoco": mujoco.__version__, "cases": CASES}
+    out: dict[str, object] = {
+        "mujoco": mujoco.__version__,
+        "cases": CASES,
+        "noise_profile": profile.name,
+    }
     out.update(speed(scene, target, ik))
-    print(json.dumps({k: out[k] for k in ("width", "height", "iterations_per_s", "render_ms",
+    print(json.dumps({k: out[k] for k in ("noise_profile", "width", "height", "iterations_per_s",
+                                          "render_ms",
                                           "features_ms", "control_ms", "iterations_per_cpu_s",
                                           "paper_iterations_per_s",
                                           "paper_control_ms", "load_average_1min")}),

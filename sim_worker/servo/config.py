@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,6 +60,17 @@ class FunnelConfig:
     # and static keypoints that must be matched.
     min_hand_fraction: float = 0.5
     min_static_fraction: float = 0.25
+    # The Gauss-Newton modes' ε-test passes only on `epsilon_frames` consecutive frames, the arm
+    # held still after the first: one noisy frame below ε is not evidence of the pose.
+    epsilon_frames: int = 3
+    # ... and with the hand's orientation (forward kinematics of the sensed joints) within this of
+    # its orientation at the funnel's start: the residual barely sees a turn of the small hand
+    # combined with a shift of about 3 mm per degree (measured): a turned hand is not at the pose.
+    epsilon_max_rotation_rad: float = math.radians(1.0)
+    # Weight of the orientation hold in the Gauss-Newton step (`orientation.OrientationHold`): a
+    # turn of 1 rad from the start costs as much as this many px at every used keypoint (573: one
+    # degree as ten pixels, a nearly hard hold). 0 leaves the orientation to the image alone.
+    gn_rotation_px_per_rad: float = 10.0 * math.degrees(1.0)
 
     def max_matched_for(self, mode: ServoMode) -> int:
         """The keypoint cap of a mode's observations: the paper's potential is quadratic in K."""

@@ -201,7 +201,10 @@ def run_funnel(
                 frame,
             )
         previous, previous_q = frame, q
-        q = np.asarray(scene.move_joints(q_next), np.float64)
+        if np.any(proposal.step_rad):
+            q = np.asarray(scene.move_joints(q_next), np.float64)
+        # else hold: no command at all, since commanding the sensed joints again would let a
+        # position-controlled arm sag by its tracking error at every held frame
         log.max_excursion_m = max(
             log.max_excursion_m,
             excursion_m(scene.hand_position_from_joints_m(q), hand_start_m),

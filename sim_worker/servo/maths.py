@@ -370,6 +370,7 @@ def gn_step(
     keypoint_weights: np.ndarray | None = None,
     trim_factor: float = 3.0,
     floor_px: float = 4.0,
+    prior: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> GNStep:
     """Levenberg-Marquardt step dtau = -c (A + lambda diag(A))^-1 J^T W r, A = J^T W J.
 
@@ -378,6 +379,8 @@ def gn_step(
     noisy), keypoint_weights (C,) or None. Marquardt's diagonal scaling damps each joint relative
     to its own sensitivity, so weak wrist joints are not frozen by the strong shoulder ones.
     Gross mismatches are dropped (`inlier_mask`). The step norm is clipped to max_step_rad.
+    prior: (rows (m, n), residual (m,)), already weighted, appended to the least-squares system
+    (e.g. the hand's orientation held by proprioception); None: the image residual alone.
     """
     n = jacobian_rows.shape[1]
     c = residual.shape[1]
@@ -391,9 +394,15 @@ def gn_step(
     r = (residual[keep] * sw).reshape(-1)
     jac = (jacobian_rows.reshape(-1, c, n)[keep] * sw[:, :, None]).reshape(-1, n)
     a = jac.T @ jac
+    g = jac.T @ r
+    # Marquardt's scaling from the image rows alone: a stiff prior would otherwise damp every joint
     diag = np.diag(a)
+    if prior is not None:
+        p_rows = np.asarray(prior[0], np.float64)
+        a = a + p_rows.T @ p_rows
+        g = g + p_rows.T @ np.asarray(prior[1], np.float64)
     lhs = a + damping * np.diag(diag) + 1e-9 * max(float(diag.max(initial=0.0)), 1e-12) * np.eye(n)
-    step = -step_size * np.linalg.solve(lhs, jac.T @ r)
+    step = -step_size * np.linalg.solve(lhs, g)
     used = int(np.count_nonzero(keep))
     rms = float(np.sqrt(np.mean(norms[keep] ** 2))) if used else 0.0
     return GNStep(clip_norm(step, max_step_rad), rms, used)

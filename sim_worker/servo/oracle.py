@@ -11,7 +11,8 @@ from planner import ServoMode
 from sim_worker.servo import maths
 from sim_worker.servo.controller import ControllerSetup, Opening, Proposal, hold
 from sim_worker.servo.observer import Frame
-from sim_worker.servo.probe_gn import gauss_newton_proposal
+from sim_worker.servo.orientation import OrientationHold
+from sim_worker.servo.probe_gn import EpsilonStreak, gauss_newton_proposal, orientation_hold
 from sim_worker.servo.probing import measure_at
 
 
@@ -30,8 +31,11 @@ class OracleGnController:
             else np.zeros((maths.GN_ROWS_PER_KEYPOINT * size, setup.n_joints))
         )
         self.static = setup.static
+        self._streak = EpsilonStreak(setup.config.epsilon_frames)
+        self._hold: OrientationHold | None = None
 
     def start(self, frame: Frame, q: np.ndarray, max_iterations: int) -> Opening:
+        self._hold = orientation_hold(self._setup.scene, q)
         return Opening([])
 
     def learn(self, before: Frame, after: Frame, delta_q_rad: np.ndarray) -> None:
@@ -44,6 +48,7 @@ class OracleGnController:
         self.static = measured.static if setup.static is None else setup.static
         if frame.matched < setup.config.min_matched:
             return hold(setup.n_joints, float("nan"))
-        return gauss_newton_proposal(
-            frame, setup.observer.target_v, self.jacobian, self.static, setup.config
+        proposal = gauss_newton_proposal(
+            frame, setup.observer.target_v, self.jacobian, self.static, setup.config, q, self._hold
         )
+        return self._streak.judge(proposal, setup.n_joints)

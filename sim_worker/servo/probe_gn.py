@@ -3,9 +3,12 @@
 J_v (4 T, n) adds each keypoint's depth (pixel-equivalent units) against the line-of-sight
 ambiguity. It is measured by n orthogonal probe moves from the start (one joint at a time,
 Broyden with mu = 1) unless a memorised J_v is given, and the step is a Levenberg-Marquardt step
-on the hand keypoints' residuals relative to the static (object) keypoints. The ε-test is the
-hand keypoints' median relative residual below `Epsilon.residual_px`, with enough of the hand
-and of the object matched: the potential is outlier-sensitive and flat along the line of sight.
+on the hand keypoints' residuals relative to the static (object) keypoints, with the hand's
+orientation held at the start's by proprioception (`orientation.OrientationHold`). The ε-test is
+the hand keypoints' median relative residual below `Epsilon.residual_px`, with enough of the hand
+and of the object matched and the hand not turned from its start, on `epsilon_frames`
+consecutive frames with the arm held still (`EpsilonStreak`): the potential is outlier-sensitive
+and flat along the line of sight, and one noisy frame can dip below ε.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ from sim_worker.servo import maths
 from sim_worker.servo.broyden import broyden_between
 from sim_worker.servo.config import FunnelConfig
 from sim_worker.servo.controller import ControllerSetup, Opening, Proposal, hold
-from sim_worker.servo.observer import Frame
+from sim_worker.servo.observer import Frame, SceneLike
+from sim_worker.servo.orientation import OrientationHold, rotation_from_joints
 from sim_worker.servo.probing import probe_jacobian, static_keypoints
 from sim_worker.servo.target_error import hand_error, relative_residual
 
@@ -29,17 +33,33 @@ def gauss_newton_proposal(
     jacobian: np.ndarray,
     static: np.ndarray | None,
     config: FunnelConfig,
+    q: np.ndarray | None = None,
+    hold: OrientationHold | None = None,
 ) -> Proposal:
-    """The ε-test and, when it fails, the damped Gauss-Newton step (probe-gn's and oracle-gn's).
+    """The single-frame ε-test and, when it fails, the damped Gauss-Newton step (probe-gn's and
+    oracle-gn's).
 
     The ε-test: the hand's median relative residual below `Epsilon.residual_px`, with enough of
-    the target's hand and object matched (`HandError.seen_enough`). The step uses every
-    controllable keypoint, trimmed: the forearm helps to steer, gross mismatches do not."""
+    the target's hand and object matched (`HandError.seen_enough`) and, given `hold` and the
+    sensed joints q, the hand turned by at most `epsilon_max_rotation_rad` from the start. The
+    step uses every controllable keypoint, trimmed: the forearm helps to steer, gross mismatches
+    do not; with `hold` it also holds the start orientation (`gn_rotation_px_per_rad`)."""
     error = hand_error(frame, target_v, jacobian, config, static)
     converged = error.median_px < config.epsilon.residual_px and error.seen_enough(config)
+    deviation = jac_rot = None
+    if hold is not None and q is not None:
+        deviation, jac_rot = hold.linearised(q)
+        converged = converged and float(np.linalg.norm(deviation)) <= (
+            config.epsilon_max_rotation_rad
+        )
     residual, rows, weights = relative_residual(frame, target_v, jacobian, config, static)
     step = np.zeros(jacobian.shape[1])
     if not converged and residual.shape[0] > 0:
+        prior = None
+        if deviation is not None and jac_rot is not None and config.gn_rotation_px_per_rad > 0:
+            # as heavy as gn_rotation_px_per_rad px/rad at every keypoint of the residual
+            w = config.gn_rotation_px_per_rad * float(np.sqrt(residual.shape[0]))
+            prior = (w * jac_rot, w * deviation)
         step = maths.gn_step(
             residual,
             rows,
@@ -48,8 +68,33 @@ def gauss_newton_proposal(
             config.gn_damping,
             config.max_step_rad,
             keypoint_weights=weights,
+            prior=prior,
         ).delta_tau_rad
     return Proposal(step, converged, error.median_px, error.median_px)
+
+
+def orientation_hold(scene: SceneLike, q: np.ndarray) -> OrientationHold | None:
+    """The start orientation to hold, when the scene has forward kinematics of rotations."""
+    rotation = rotation_from_joints(scene)
+    return None if rotation is None else OrientationHold(rotation, q)
+
+
+class EpsilonStreak:
+    """`epsilon_frames` consecutive frames passing the single-frame ε-test, the arm held still
+    after each pass: a pass then means the hand stayed in the ε-region over fresh frames."""
+
+    def __init__(self, frames: int) -> None:
+        self._frames = max(1, int(frames))
+        self._count = 0
+
+    def judge(self, proposal: Proposal, n_joints: int) -> Proposal:
+        if not proposal.converged:
+            self._count = 0
+            return proposal
+        self._count += 1
+        if self._count >= self._frames:
+            return proposal
+        return proposal._replace(step_rad=np.zeros(n_joints), converged=False)
 
 
 class ProbeGnController:
@@ -77,9 +122,12 @@ class ProbeGnController:
             else np.zeros((maths.GN_ROWS_PER_KEYPOINT * size, setup.n_joints))
         )
         self.static = setup.static
+        self._streak = EpsilonStreak(setup.config.epsilon_frames)
+        self._hold: OrientationHold | None = None
 
     def start(self, frame: Frame, q: np.ndarray, max_iterations: int) -> Opening:
         cfg = self._setup.config
+        self._hold = orientation_hold(self._setup.scene, q)
         if self._memorised and not cfg.probe_when_memorised:
             return Opening([])
         if q.shape[0] + 1 > max_iterations:
@@ -114,4 +162,7 @@ class ProbeGnController:
         if frame.matched < cfg.min_matched:
             return hold(self._setup.n_joints, float("nan"))
         target_v = self._setup.observer.target_v
-        return gauss_newton_proposal(frame, target_v, self.jacobian, self.static, cfg)
+        proposal = gauss_newton_proposal(
+            frame, target_v, self.jacobian, self.static, cfg, q, self._hold
+        )
+        return self._streak.judge(proposal, self._setup.n_joints)

@@ -224,3 +224,57 @@ def test_relative_residuals_take_the_object_shift_from_the_static_keypoints_only
     # without the static mask the unseen hand keypoints outvote the object: no residual left
     blind = servo.relative_residuals(current, target, controllable)
     np.testing.assert_allclose(blind, 0.0)
+
+
+def test_a_single_frame_below_epsilon_does_not_pass_the_epsilon_test() -> None:
+    """One noisy frame that dips below ε, then one above: not converged, and the arm is held
+    still (zero step) while the next frames are judged; k passing frames in a row converge."""
+    from sim_worker.servo.controller import Proposal
+    from sim_worker.servo.probe_gn import EpsilonStreak
+
+    step = np.full(7, 0.01)
+    passing = Proposal(step, True, 1.0, 1.0)
+    failing = Proposal(step, False, 3.0, 3.0)
+    streak = EpsilonStreak(3)
+    dip = streak.judge(passing, 7)
+    assert not dip.converged
+    assert not np.any(dip.step_rad)  # held still for a fresh frame at the same pose
+    assert not streak.judge(failing, 7).converged  # the dip is forgotten
+    assert not streak.judge(passing, 7).converged
+    assert not streak.judge(passing, 7).converged
+    assert streak.judge(passing, 7).converged
+    assert EpsilonStreak(1).judge(passing, 7).converged
+
+
+def test_the_rotation_vector_of_a_known_rotation() -> None:
+    from sim_worker.servo.orientation import OrientationHold, rotation_vector_rad
+
+    angle = math.radians(7.0)
+    c, s = math.cos(angle), math.sin(angle)
+    about_z = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(rotation_vector_rad(about_z), [0.0, 0.0, angle], atol=1e-12)
+    np.testing.assert_allclose(rotation_vector_rad(np.eye(3)), np.zeros(3), atol=1e-12)
+
+    def turn(q: np.ndarray) -> np.ndarray:  # a wrist turning about z by q[0]
+        cq, sq = math.cos(q[0]), math.sin(q[0])
+        return np.array([[cq, -sq, 0.0], [sq, cq, 0.0], [0.0, 0.0, 1.0]])
+
+    hold = OrientationHold(turn, np.array([0.1, 0.0]))
+    deviation, jac = hold.linearised(np.array([0.1 + angle, 0.5]))
+    np.testing.assert_allclose(deviation, [0.0, 0.0, angle], atol=1e-9)
+    np.testing.assert_allclose(jac, [[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]], atol=1e-4)
+
+
+def test_the_orientation_prior_holds_a_joint_the_image_cannot_see() -> None:
+    """Two joints move a keypoint the same way (a null direction of the image residual); the
+    prior on the second joint's 'orientation' keeps that joint still."""
+    residual = np.array([[2.0, 0.0, 0.0, 0.0]])
+    rows = np.array([[1.0, 1.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    w = np.array([1.0, 1.0, 0.0, 1.0])
+    free = servo.gn_step(residual, rows, w, 1.0, 0.0, 10.0)
+    assert abs(free.delta_tau_rad[1]) > 0.5
+    held = servo.gn_step(
+        residual, rows, w, 1.0, 0.0, 10.0, prior=(np.array([[0.0, 100.0]]), np.array([0.0]))
+    )
+    assert abs(held.delta_tau_rad[1]) < 1e-3
+    np.testing.assert_allclose(held.delta_tau_rad[0], -2.0, atol=1e-3)
