@@ -25,15 +25,18 @@ from db.tables import ExperimentRow, ExperimentStatus, TrialRow, TrialStatus
 from planner import paper
 from planner.model import Structure
 from service import convert
+from service.cache import ModelCache
 from service.errors import UNKNOWN_ASPECT, InvalidInput, ServiceError, known_names
-from service.experiments import cases
+from service.experiments import cases, identification
 from service.experiments import summary as summ
+from service.experiments.identification_summary import identification_summary
 from service.experiments.plots import PLOTS
 from service.experiments.schemas import (
     CaseOut,
     ConvergenceParams,
     ExperimentIn,
     ExperimentOut,
+    IdentificationParams,
     Progress,
     RoaParams,
 )
@@ -57,6 +60,7 @@ NO_PREDECESSOR = (
     "aspects with one: {known}"
 )
 POST_SLIDE = "post-slide"
+MODEL_ID_REQUIRED = "a {kind} experiment needs model_id"
 
 
 class ExperimentNotFinished(ServiceError):
@@ -67,11 +71,17 @@ class UnknownPlot(ServiceError):
     status_code = 404
 
 
-def parse_params(kind: str, params: dict[str, Any]) -> RoaParams | ConvergenceParams:
+Params = RoaParams | ConvergenceParams | IdentificationParams
+SCHEMAS: dict[str, type[Params]] = {
+    "roa": RoaParams,
+    "convergence": ConvergenceParams,
+    "identification": IdentificationParams,
+}
+
+
+def parse_params(kind: str, params: dict[str, Any]) -> Params:
     """The kind's params, validated (422 naming params.<field> and what is expected)."""
-    schema: type[RoaParams] | type[ConvergenceParams] = (
-        RoaParams if kind == "roa" else ConvergenceParams
-    )
+    schema = SCHEMAS[kind]
     try:
         return schema.model_validate(params)
     except ValidationError as exc:
@@ -91,6 +101,7 @@ def _trial_row(
     plan_json: dict[str, Any],
     now: datetime,
 ) -> TrialRow:
+    assert body.model_id is not None  # create_experiment checked it
     return TrialRow(
         model_id=body.model_id,
         start=start,
@@ -116,18 +127,27 @@ def _plan_json(model: planner.ObjectModel, start: str, goal: str, structure: str
     )
 
 
-def create_experiment(session: Session, body: ExperimentIn, now: datetime) -> ExperimentRow:
+def create_experiment(
+    session: Session, body: ExperimentIn, now: datetime, cache: ModelCache | None = None
+) -> ExperimentRow:
     """Validate, then insert the experiment, one queued trial per case and the case rows."""
     params = parse_params(body.kind, body.params)
-    model_row = repo.get_model(session, body.model_id)
-    model = convert.row_to_domain(model_row)
     fanned: list[tuple[dict[str, Any], TrialRow]] = []
-    if isinstance(params, RoaParams):
-        resolved = _roa_fan_out(session, body, params, model_row.id, model, now, fanned)
+    if isinstance(params, IdentificationParams):
+        cache = cache if cache is not None else ModelCache(size=64)
+        model_id, resolved = identification.fan_out(session, cache, body, params, now, fanned)
     else:
-        resolved = _convergence_fan_out(body, params, model, now, fanned)
+        if body.model_id is None:
+            raise InvalidInput("model_id", MODEL_ID_REQUIRED.format(kind=body.kind))
+        model_id = body.model_id
+        model_row = repo.get_model(session, model_id)
+        model = convert.row_to_domain(model_row)
+        if isinstance(params, RoaParams):
+            resolved = _roa_fan_out(session, body, params, model_row.id, model, now, fanned)
+        else:
+            resolved = _convergence_fan_out(body, params, model, now, fanned)
     row = ExperimentRow(
-        model_id=body.model_id,
+        model_id=model_id,
         kind=body.kind,
         servo_mode=str(body.servo_mode),
         seed=body.seed,
@@ -390,8 +410,15 @@ def _radii_of(params: dict[str, Any]) -> dict[str, float]:
     return {}
 
 
-def summarise(row: ExperimentRow, pairs: Sequence[tuple[Any, TrialRow]]) -> dict[str, Any]:
+def summarise(
+    session: Session, row: ExperimentRow, pairs: Sequence[tuple[Any, TrialRow]]
+) -> dict[str, Any]:
     p = row.params
+    if row.kind == "identification":
+        facts = [identification.identify_facts(session, p, c.params, t) for c, t in pairs]
+        objects = list(dict.fromkeys(p["candidate_objects"].values()))
+        manipulate = p.get("trial_kind") == "identify-then-manipulate"
+        return identification_summary(facts, p["policies"], objects, manipulate)
     finished = [trial_facts(t) for _c, t in pairs if t.status != TrialStatus.DEAD]
     # Experiments from before noise profiles ran in today's world, the ideal one.
     noise = summ.noise_summary(finished, _radii_of(p), str(p.get("noise_profile", "ideal")))
@@ -459,7 +486,7 @@ def complete_if_finished(session: Session, row: ExperimentRow, now: datetime) ->
         return False
     if progress(session, row).finished < row.cases_total:
         return False
-    summary = summarise(row, xrepo.cases_with_trials(session, row.id))
+    summary = summarise(session, row, xrepo.cases_with_trials(session, row.id))
     if row.kind == "roa":
         # The certified radius must be a pose region: the accurate one (<= the visual one).
         summary["write_back"] = _write_back(session, row, float(summary["accurate_radius_m"]), now)

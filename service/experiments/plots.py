@@ -5,12 +5,15 @@
 - `surface` (the funnel of Figures 7-9, right): the same iterations as a 3-D surface.
 - `scatter` (Figure 10): the slide noise of every case, coloured by the final X-Y error of the
   slide-funnel-slide-funnel trial; failed cases marked.
+- `confusion` (identification): per policy, scene object vs identified object, in trials.
+- `belief` (identification): per policy, the belief's probability of the true object after the
+  initial observation and each action, one line per case, the mean over cases bold.
 """
 
 from __future__ import annotations
 
 import io
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import matplotlib
@@ -188,8 +191,74 @@ def _err(c: Mapping[str, Any]) -> float:
     return np.nan if c["final_error_xy_cm"] is None else float(c["final_error_xy_cm"])
 
 
+def confusion(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> bytes:
+    policies = summary["policies"]
+    fig, axes = plt.subplots(1, len(policies), figsize=(4.4 * len(policies), 4.2), squeeze=False)
+    for ax, (policy, s) in zip(axes[0], policies.items(), strict=True):
+        c = s["confusion"]
+        counts = np.asarray(c["counts"], float).reshape(len(c["rows"]), len(c["columns"]))
+        ax.imshow(counts, cmap="Blues", vmin=0.0, vmax=max(1.0, float(counts.max(initial=0.0))))
+        for (i, j), n in np.ndenumerate(counts):
+            if n:
+                ax.text(j, i, f"{int(n)}", ha="center", va="center", fontsize=8)
+        ax.set_xticks(range(len(c["columns"])), c["columns"], rotation=45, ha="right", fontsize=8)
+        ax.set_yticks(range(len(c["rows"])), c["rows"], fontsize=8)
+        ax.set_xlabel("identified object")
+        ax.set_ylabel("object on the stand")
+        acc = s["accuracy"]
+        ax.set_title(
+            f"{policy}: accuracy {'n/a' if acc is None else f'{100 * acc:.1f}%'} "
+            f"({s['correct']} of {s['cases']})",
+            fontsize=9,
+        )
+    params = experiment.get("params", {})
+    fig.suptitle(
+        f"Identification, {params.get('noise_profile')} profile: {len(summary['objects'])} "
+        f"candidate objects, {params.get('seeds_per_object')} seeds each",
+        fontsize=10,
+    )
+    return _png(fig)
+
+
+def _held(p: Sequence[float], n: int) -> list[float]:
+    """p padded to n values with its last one (a trial holds its belief after it stopped)."""
+    return [*p, *[p[-1]] * (n - len(p))]
+
+
+def belief(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> bytes:
+    policies = list(summary["policies"])
+    fig, axes = plt.subplots(
+        1, len(policies), figsize=(4.4 * len(policies), 3.8), squeeze=False, sharey=True
+    )
+    for ax, policy in zip(axes[0], policies, strict=True):
+        traces = [c for c in summary["cases_detail"] if c["policy"] == policy]
+        longest = max((len(c["true_object_p"]) for c in traces), default=0)
+        for c in traces:
+            p = c["true_object_p"]
+            ax.plot(range(len(p)), p, color="tab:green" if c["correct"] else "tab:red",
+                    alpha=0.35, lw=0.8)  # fmt: skip
+        if longest:
+            held = np.array(
+                [_held(c["true_object_p"], longest) for c in traces if c["true_object_p"]]
+            )
+            ax.plot(range(longest), held.mean(axis=0), color="k", lw=2.0, label="mean")
+            ax.legend(loc="lower right", fontsize=8)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel("actions executed")
+        ax.set_title(f"{policy} (green: identified right, red: wrong)", fontsize=9)
+    axes[0][0].set_ylabel("P(true object)")
+    params = experiment.get("params", {})
+    fig.suptitle(
+        f"Belief over time, {params.get('noise_profile')} profile "
+        f"(stop below {params.get('stop_entropy_bits')} bits of model entropy)",
+        fontsize=10,
+    )
+    return _png(fig)
+
+
 Renderer = Callable[[Mapping[str, Any], Mapping[str, Any]], bytes]
 PLOTS: dict[str, dict[str, Renderer]] = {
     "roa": {"heatmap": heatmap, "surface": surface},
     "convergence": {"scatter": scatter},
+    "identification": {"confusion": confusion, "belief": belief},
 }

@@ -8,7 +8,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from db.tables import ExperimentStatus
-from planner.model import ServoMode
+from planner.model import ServoMode, Structure
 from planner.paper import (
     CONVERGENCE_STRUCTURES,
     PAPER_DIRECTIONS,
@@ -17,9 +17,12 @@ from planner.paper import (
     PAPER_SLIDE2_MAGNITUDES_M,
 )
 from service.schemas import Id, Name, ServoModeField, Strict, StructureField
+from service.schemas.trials import IDENTIFY_DEFAULTS, Policy
 
-ExperimentKind = Literal["roa", "convergence"]
-KINDS: tuple[str, ...] = ("roa", "convergence")
+POLICIES: tuple[Policy, ...] = ("entropy", "random", "pouct")
+
+ExperimentKind = Literal["roa", "convergence", "identification"]
+KINDS: tuple[str, ...] = ("roa", "convergence", "identification")
 MAX_GRID_SIZE = 41
 MaxIterations = Annotated[int, Field(ge=1, le=10_000)]
 NoiseMagnitude = Annotated[float, Field(ge=0.0, le=0.1)]
@@ -27,8 +30,11 @@ Magnitudes = Annotated[list[NoiseMagnitude], Field(min_length=1, max_length=10)]
 
 
 class ExperimentIn(Strict):
+    """`model_id` is the model the experiment is about (required for roa and convergence; an
+    identification experiment's is its first candidate)."""
+
     kind: ExperimentKind
-    model_id: Id
+    model_id: Id | None = None
     params: dict[str, Any] = Field(default_factory=dict)
     seed: Annotated[int, Field(ge=0, le=2**31 - 1)] = 0
     servo_mode: ServoModeField = ServoMode.PROBE_GN
@@ -55,6 +61,16 @@ class ExperimentIn(Strict):
                     "params": {"noise_profile": "ideal"},
                     "seed": 0,
                     "servo_mode": "probe-gn",
+                },
+                {
+                    "kind": "identification",
+                    "params": {
+                        "models": [1, 2, 3],
+                        "seeds_per_object": 5,
+                        "policies": ["entropy", "random", "pouct"],
+                        "noise_profile": "realistic",
+                    },
+                    "seed": 0,
                 },
             ]
         }
@@ -95,6 +111,35 @@ class ConvergenceParams(Strict):
     )
     max_iterations: MaxIterations = 1000
     noise_profile: NoiseProfileName = "ideal"
+
+
+IdentifyTrialKind = Literal["identify", "identify-then-manipulate"]
+
+
+class IdentificationParams(Strict):
+    """Identification (issue 14): every scene object x `seeds_per_object` seeds x every policy,
+    one identify trial each, with every candidate model in its belief. `models` default: the
+    newest posted model of each library object (by its object spec, else its name);
+    `scene_objects` default: each candidate's object. Seeds are the experiment's seed plus the
+    case's seed index, the same for every policy (paired cases)."""
+
+    models: Annotated[list[Id], Field(min_length=2, max_length=64)] | None = None
+    scene_objects: Annotated[list[Name], Field(min_length=1, max_length=64)] | None = None
+    seeds_per_object: Annotated[int, Field(ge=1, le=1000)] = 5
+    policies: Annotated[list[Policy], Field(min_length=1, max_length=3)] = Field(
+        default_factory=lambda: list(POLICIES)
+    )
+    trial_kind: IdentifyTrialKind = "identify"
+    noise_profile: NoiseProfileName = "realistic"
+    max_actions: Annotated[int, Field(ge=1, le=10_000)] = IDENTIFY_DEFAULTS["max_actions"]
+    stop_entropy_bits: Annotated[float, Field(ge=0.0, le=64.0)] = IDENTIFY_DEFAULTS[
+        "stop_entropy_bits"
+    ]
+    horizon: Annotated[int, Field(ge=1, le=3)] = IDENTIFY_DEFAULTS["horizon"]
+    start: Name = "tool-in-view"
+    goal: Name = "pregrasp"
+    structure: StructureField = Structure.FUNNEL_SLIDE_FUNNEL
+    max_iterations: MaxIterations = 1000
 
 
 class Progress(BaseModel):

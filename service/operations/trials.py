@@ -33,6 +33,7 @@ from service.errors import (
     known_names,
 )
 from service.experiments import operations as xops
+from service.experiments.scene_objects import object_of
 from service.media import check_png, decode_b64
 from service.operations.aspects import check_matrix
 from service.operations.beliefs import (
@@ -81,8 +82,6 @@ ACTION_NOT_PREDICTED = (
 )
 # Marginals this close to the largest count as tied for most likely.
 MARGINAL_TIE = 1e-9
-# The object of a model posted before objects were specs (what the worker places too).
-DEFAULT_SCENE_OBJECT = "screwdriver"
 
 
 def _candidates(body: s.TrialIn) -> tuple[int, list[int] | None]:
@@ -304,14 +303,6 @@ def _book_edge_outcomes(
     session.flush()
 
 
-def model_object_name(row: ModelRow) -> str:
-    """The library object a model is of: its object spec's name, else its own name when that is
-    a library object's, else the screwdriver (as the worker builds the scene)."""
-    if row.object is not None and row.object.get("name"):
-        return str(row.object["name"])
-    return row.name if row.name in library_names() else DEFAULT_SCENE_OBJECT
-
-
 def _identified_marginals(
     session: Session, trial: TrialRow, actions: Sequence[str]
 ) -> dict[int, float] | None:
@@ -390,8 +381,8 @@ def _identification(
                     model_id=ident.identified_model_id, p=p, best=best, best_p=marginals[best]
                 ),
             )
-    identified = model_object_name(repo.get_model(session, ident.identified_model_id))
-    truth = trial.scene_object or model_object_name(repo.get_model(session, trial.model_id))
+    identified = object_of(repo.get_model(session, ident.identified_model_id))
+    truth = trial.scene_object or object_of(repo.get_model(session, trial.model_id))
     return {
         **ident.model_dump(mode="json"),
         "identified_object": identified,
