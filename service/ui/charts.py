@@ -34,7 +34,10 @@ def belief_chart(points: Sequence[BeliefPoint], width: int = 640, height: int = 
         for name, value in p.probabilities.items():
             peak[name] = max(peak.get(name, 0.0), value)
     names = sorted(peak, key=lambda n: (-peak[n], n))[:MAX_SERIES]
-    left, right, top, bottom = 44.0, 170.0, 12.0, 44.0
+    # The legend is as wide as its longest name (about 6.5 px a character at 11 px).
+    right = max(120.0, 36.0 + 6.5 * max(len(n) for n in names))
+    width += int(right) - 170
+    left, top, bottom = 44.0, 12.0, 44.0
     plot_w, plot_h = width - left - right, height - top - bottom
     n = len(points)
 

@@ -153,6 +153,7 @@ class TrialView:
     steps: Sequence[StepView]
     other_images: Sequence[tuple[str, str]]
     belief_svg: str
+    model_belief_svg: str | None
     belief_source: str
     experiment_id: int | None
 
@@ -165,33 +166,52 @@ def _step_label(kind: str, action: str | None, observation: str | None) -> str:
     return kind
 
 
-def belief_points(session: Session, trial: TrialRow) -> tuple[list[charts.BeliefPoint], str]:
-    """The belief after each step and where it comes from: the trial's belief history (every
-    create, predict and update of its belief) when it has one, else the most likely aspect
-    each step of its result reported (a point belief per step). A history of its creation only
-    (a worker that did not step the belief) is no history."""
+@dataclass(frozen=True, slots=True)
+class BeliefSeries:
+    """The belief after each step (per hypothesis), per model when it spans several, and where
+    the numbers come from."""
+
+    points: list[charts.BeliefPoint]
+    model_points: list[charts.BeliefPoint]
+    source: str
+
+
+def belief_series(session: Session, trial: TrialRow) -> BeliefSeries:
+    """The trial's belief history (every create, predict and update of its belief) when it has
+    one, else the most likely aspect each step of its result reported (a point belief per
+    step). A history of its creation only (a worker that did not step the belief) is no history."""
     belief_id = trial.belief_id
     if belief_id is not None:
         steps = belief_ops.history(session, belief_id).steps
         if len(steps) > 1:
             models = {d.model_id for st in steps for d in st.distribution}
             names = queries.model_names(session) if len(models) > 1 else {}
-            points = []
+            points, per_model = [], []
             for st in steps:
                 probs: dict[str, float] = {}
+                marginal: dict[str, float] = {}
                 for d in st.distribution:
-                    key = f"{names.get(d.model_id, d.model_id)}:{d.aspect}" if names else d.aspect
+                    model = str(names.get(d.model_id, d.model_id))
+                    key = f"{model}:{d.aspect}" if names else d.aspect
                     probs[key] = probs.get(key, 0.0) + d.p
+                    marginal[model] = marginal.get(model, 0.0) + d.p
                 label = f"{st.index} {_step_label(st.kind, st.action, st.observation)}"
                 points.append(charts.BeliefPoint(label, probs))
-            return points, f"the trial's belief {belief_id}: every create, predict and update"
+                per_model.append(charts.BeliefPoint(label, marginal))
+            return BeliefSeries(
+                points,
+                per_model if names else [],
+                f"the trial's belief {belief_id}: every create, predict and update",
+            )
     result = trial.result or {}
     points = [charts.BeliefPoint("start", {trial.start: 1.0})]
     for st in result.get("steps", []):
         aspect = st.get("most_likely_aspect")
         if aspect is not None:
             points.append(charts.BeliefPoint(f"{st['index']} {st['kind']}", {str(aspect): 1.0}))
-    return points, "the most likely aspect each step reported (this trial has no belief history)"
+    return BeliefSeries(
+        points, [], "the most likely aspect each step reported (this trial has no belief history)"
+    )
 
 
 def trial_view(session: Session, trial_id: int) -> TrialView:
@@ -218,7 +238,7 @@ def trial_view(session: Session, trial_id: int) -> TrialView:
         )
     others = [(n, f"/ui/trials/{trial_id}/images/{n}.png") for n in names if n not in used]
     model = session.get(ModelRow, trial.model_id)
-    points, source = belief_points(session, trial)
+    belief = belief_series(session, trial)
     experiment = xrepo.experiment_of_trial(session, trial_id)
     return TrialView(
         trial=trial,
@@ -226,8 +246,9 @@ def trial_view(session: Session, trial_id: int) -> TrialView:
         result=result,
         steps=steps,
         other_images=others,
-        belief_svg=charts.belief_chart(points),
-        belief_source=source,
+        belief_svg=charts.belief_chart(belief.points),
+        model_belief_svg=charts.belief_chart(belief.model_points) if belief.model_points else None,
+        belief_source=belief.source,
         experiment_id=None if experiment is None else experiment.id,
     )
 

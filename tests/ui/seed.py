@@ -191,6 +191,7 @@ class Seeded:
     model_id: int
     trial_id: int
     experiment_id: int
+    identify_trial_id: int | None = None
 
 
 def finish_queued(http: Http, n: int) -> int:
@@ -207,3 +208,49 @@ def finish_queued(http: Http, n: int) -> int:
         ok(http.post(f"/trials/{t['id']}/result", json=body))
         done += 1
     return done
+
+
+def identify_trial(http: Http, first: int, second: int) -> int:
+    """An identify trial between two models, its belief stepped by two slides whose views
+    favour the first model, reported as the worker would (stopped at max_actions: 2)."""
+    body = {"kind": "identify", "models": [first, second], "start": "tool-in-view",
+            "goal": "pregrasp", "structure": "funnel-slide-funnel", "seed": 1,
+            "max_actions": 2}  # fmt: skip
+    tid = int(ok(http.post("/trials", json=body), 201)["id"])
+    claimed = claim(http)
+    assert claimed["trial"]["id"] == tid
+    token = claimed["lease_token"]
+    actions: list[dict[str, Any]] = []
+    for action, seen in (
+        ("slide-to-beside", "hand-beside-tool"),
+        ("slide-to-pregrasp", "pregrasp"),
+    ):
+        ok(
+            http.post(
+                f"/trials/{tid}/belief/predict", json={"lease_token": token, "action": action}
+            )
+        )
+        likelihoods = [
+            {"model_id": m, "aspect": a,
+             "likelihood": (0.9 if m == first else 0.3) * (0.8 if a == seen else 0.1)}
+            for m in (first, second)
+            for a in ASPECTS
+        ]  # fmt: skip
+        after = ok(
+            http.post(
+                f"/trials/{tid}/belief/update",
+                json={"lease_token": token, "likelihoods": likelihoods},
+            )
+        )
+        actions.append(
+            {"action": action, "model_entropy_bits": after["model_entropy_bits"],
+             "decision_ms": 2.5}
+        )  # fmt: skip
+    result: dict[str, Any] = {
+        "outcome": "failed", "reason": "stopped at max_actions", "final_error_xy_cm": None,
+        "steps": [], "edge_outcomes": [], "jacobians": {}, "images": {},
+        "identification": {"actions": actions, "identified_model_id": first,
+                           "stop_reason": "max_actions"},
+    }  # fmt: skip
+    ok(http.post(f"/trials/{tid}/result", json={"lease_token": token, "result": result}))
+    return tid

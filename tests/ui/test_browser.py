@@ -26,6 +26,7 @@ from playwright.sync_api import (
 )
 
 from tests.conftest import ROOT, LiveServer, chromium_binary, start_server, stop_server
+from tests.service.factories import screwdriver
 from tests.ui import seed
 
 TOKEN = "ui-test-token"
@@ -58,7 +59,9 @@ def api(server: LiveServer) -> Iterator[httpx.Client]:
 def seeded(api: httpx.Client) -> seed.Seeded:
     mid = seed.make_model(api)
     tid = seed.finished_trial(api, mid)
-    return seed.Seeded(mid, tid, seed.experiment(api, mid))
+    other = seed.ok(api.post("/models", json=screwdriver("look-alike")), 201)["id"]
+    identify = seed.identify_trial(api, mid, other)
+    return seed.Seeded(mid, tid, seed.experiment(api, mid), identify)
 
 
 @pytest.fixture(scope="module")
@@ -253,6 +256,22 @@ def test_the_trial_page_shows_each_step_with_its_images_and_the_belief(
     last = {d["aspect"]: d["p"] for d in history[-1]["distribution"]}
     assert max(last, key=lambda a: last[a]) == rest["goal"]
     shot(page, "trial")
+
+
+def test_an_identify_trial_page_shows_the_identification_and_the_belief_over_models(
+    page: Page, api: httpx.Client, seeded: seed.Seeded
+) -> None:
+    assert seeded.identify_trial_id is not None
+    rest = api.get(f"/trials/{seeded.identify_trial_id}").json()
+    page.goto(f"/ui/trials/{seeded.identify_trial_id}")
+    assert page.locator("#trial-kind").inner_text().startswith("identify among models")
+    rows = page.locator("#identification-actions tbody tr td:nth-child(2)").all_inner_texts()
+    assert rows == [a["action"] for a in rest["result"]["identification"]["actions"]]
+    models = page.locator("#model-belief-chart g.series").evaluate_all(
+        "gs => gs.map(g => g.dataset.aspect)"
+    )
+    assert sorted(models) == ["look-alike", "screwdriver"]
+    shot(page, "trial-identify")
 
 
 def test_the_trials_page_filters_by_status_and_model(

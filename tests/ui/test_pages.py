@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 
 from service.ui import session as sess
 from service.ui.access import CSRF_FAILED, WRITE_NEEDS_TOKEN
-from tests.service.factories import chain_model, trial
+from tests.service.factories import chain_model, screwdriver, trial
 from tests.ui import seed
 
 TOKEN = "s3cret"
@@ -329,3 +329,25 @@ def test_a_large_graph_draws_every_aspect_and_edge_and_lays_a_plan_over_them(
     assert re.findall(r'<g class="plan-edge[^"]*" data-key="([^"]+)"', planned) == slides
     # The drawing itself is the cached one: the plan only adds its layer.
     assert planned.count('<g class="edge"') == len(model["edges"])
+
+
+def test_an_identify_trial_shows_its_identification_and_the_belief_over_models(
+    open_client: TestClient,
+) -> None:
+    first = seed.ok(open_client.post("/models", json=screwdriver("sd-a")), 201)["id"]
+    second = seed.ok(open_client.post("/models", json=screwdriver("sd-b")), 201)["id"]
+    tid = seed.identify_trial(open_client, first, second)
+    rest = open_client.get(f"/trials/{tid}").json()
+    html = open_client.get(f"/ui/trials/{tid}").text
+    assert 'id="identification"' in html and "max_actions after 2 actions" in html
+    chart = re.search(r'id="model-belief-chart">(.*?)</svg>', html, re.S)
+    assert chart is not None
+    history = rest["belief_history"]
+    for model_id, name in ((first, "sd-a"), (second, "sd-b")):
+        want = [sum(d["p"] for d in h["distribution"] if d["model_id"] == model_id)
+                for h in history]  # fmt: skip
+        series = re.search(rf'data-aspect="{name}">(.*?)</g>', chart.group(1), re.S)
+        assert series is not None, name
+        drawn = [float(v) for v in re.findall(r'data-p="([0-9.]+)"', series.group(1))]
+        assert drawn == pytest.approx(want, abs=1e-6)
+    assert 'data-aspect="sd-a:pregrasp"' in html  # the joint belief names model and aspect
