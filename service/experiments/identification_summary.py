@@ -122,8 +122,9 @@ def confusion(cases: Sequence[IdentifyFacts], objects: Sequence[str]) -> dict[st
     return {"rows": rows, "columns": columns, "counts": counts}
 
 
-def _target(text: str, value: float | None, met: bool | None) -> dict[str, Any]:
-    return {"target": text, "value": value, "met": met}
+def _target(text: str, value: float | None, met: bool | None, unit: str) -> dict[str, Any]:
+    """unit: "fraction" (a rate) or "ratio" (one policy's figure over another's)."""
+    return {"target": text, "value": value, "met": met, "unit": unit}
 
 
 def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list[dict[str, Any]]:
@@ -139,6 +140,7 @@ def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list
             f"entropy accuracy >= {ACCURACY_MIN:.0%}",
             acc,
             None if acc is None else acc >= ACCURACY_MIN,
+            "fraction",
         )
     )
     for other, name, bound in ((rnd, "random", RANDOM_ACTIONS_RATIO_MAX), (pou, "pouct", 1.0)):
@@ -157,6 +159,7 @@ def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list
                 f"entropy mean actions <= {bound:g}x {name}'s, at >= its accuracy",
                 ratio,
                 None if ratio is None or at_least is None else (ratio <= bound and at_least),
+                "ratio",
             )
         )
     speedup = (
@@ -169,6 +172,7 @@ def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list
             f"entropy decisions >= {POUCT_SPEEDUP_MIN:g}x faster than pouct's (median)",
             speedup,
             None if speedup is None else speedup >= POUCT_SPEEDUP_MIN,
+            "ratio",
         )
     )
     if manipulate:
@@ -179,6 +183,7 @@ def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list
                 f"converged in the goal of the right object within {MANIPULATION_ERROR_MAX_CM} cm",
                 rate,
                 None if rate is None else rate >= MANIPULATION_SUCCESS_MIN,
+                "fraction",
             )
         )
     return out

@@ -204,13 +204,13 @@ def confusion(summary: Mapping[str, Any], experiment: Mapping[str, Any]) -> byte
         ax.set_xticks(range(len(c["columns"])), c["columns"], rotation=45, ha="right", fontsize=8)
         ax.set_yticks(range(len(c["rows"])), c["rows"], fontsize=8)
         ax.set_xlabel("identified object")
-        ax.set_ylabel("object on the stand")
         acc = s["accuracy"]
         ax.set_title(
             f"{policy}: accuracy {'n/a' if acc is None else f'{100 * acc:.1f}%'} "
             f"({s['correct']} of {s['cases']})",
             fontsize=9,
         )
+    axes[0][0].set_ylabel("object on the stand")
     params = experiment.get("params", {})
     fig.suptitle(
         f"Identification, {params.get('noise_profile')} profile: {len(summary['objects'])} "

@@ -9,6 +9,10 @@
 - `experiment all` (`make experiments`): start a service on SQLite and a pool of workers, build one
   model per servo mode and noise profile by demonstration, run every roa grid and the
   convergence test in each mode under each profile, and write the report.
+- `experiment identification` (issue 14): every library object on the stand, M seeded identify
+  trials each per policy (entropy, random, POUCT), every library model a candidate; against
+  --service, or with --local its own service, models (one demo-build per library object) and
+  workers (`make experiments`). --docs replaces the identification section of results.md only.
 
 Every experiment runs under one noise profile (`--noise-profile`, default realistic; `all` takes
 `--profiles`, default both): it is the experiment's `params.noise_profile`.
@@ -30,10 +34,17 @@ from planner.paper import PAPER_GRID_SIZE
 from sim_worker.cli.commands import add_servo_mode_flag
 from sim_worker.errors import InvalidArgument, SimError
 from sim_worker.experiments.naming import experiment_slug
-from sim_worker.experiments.report import describe, download, write_report
+from sim_worker.experiments.report import (
+    describe,
+    download,
+    write_identification_report,
+    write_report,
+)
 from sim_worker.experiments.submit import (
     DEFAULT_NOISE_PROFILE,
+    IDENTIFY_TRIAL_KINDS,
     NOISE_PROFILES,
+    POLICIES,
     POST_SLIDE,
     ROA_ASPECTS,
     ROA_NOISE_KINDS,
@@ -41,6 +52,9 @@ from sim_worker.experiments.submit import (
     claim_priority,
     convergence_body,
     experiment_bodies,
+    identification_body,
+    parse_ids,
+    parse_names,
     parse_profiles,
     roa_body,
     submit_phases,
@@ -295,6 +309,147 @@ def _all(args: argparse.Namespace) -> int:
         return 0
 
 
+def _identification_body(args: argparse.Namespace, models: Sequence[int] | None) -> JsonDict:
+    from planner.objects import library_names
+
+    scene = (
+        None
+        if args.scene_objects is None
+        else parse_names(args.scene_objects, "--scene-objects", library_names())
+    )
+    return identification_body(
+        models,
+        scene,
+        args.seeds_per_object,
+        parse_names(args.policies, "--policies", POLICIES),
+        args.noise_profile,
+        args.max_actions,
+        args.stop_entropy_bits,
+        args.horizon,
+        args.trial_kind,
+        args.seed,
+        ServoMode(args.servo_mode),
+    )
+
+
+def _identification_notes(args: argparse.Namespace, built: Sequence[str]) -> list[str]:
+    notes = []
+    if built:
+        notes.append(
+            "Models: one per library object, built by `atg-worker demo-build --object NAME "
+            f"--noise-profile {args.noise_profile}` on a fresh service: " + ", ".join(built) + "."
+        )
+    return notes
+
+
+def _identification_finish(
+    client: ServiceClient, created: JsonDict, args: argparse.Namespace, wall_start: float,
+    built: Sequence[str] = (),
+) -> int:  # fmt: skip
+    (done,) = wait_for(client, [int(created["id"])], show=not args.quiet)
+    for path in download(client, done, Path(args.out) / experiment_slug(done)):
+        print(f"wrote {path}")
+    print(describe(done))
+    if args.docs:
+        command = "atg-worker experiment identification " + " ".join(sys.argv[3:])
+        path = write_identification_report(
+            client,
+            Path(args.docs),
+            command.strip(),
+            time.monotonic() - wall_start,
+            _identification_notes(args, built),
+        )
+        print(f"wrote {path}")
+    return 0
+
+
+def _identification(args: argparse.Namespace) -> int:
+    started = time.monotonic()
+    models = None if args.models is None else parse_ids(args.models, "--models")
+    body = _identification_body(args, models)
+    if not args.local:
+        if args.service is None:
+            raise InvalidArgument("--service", "(missing)", "a service URL, or --local")
+        with _client(args) as client:
+            created = client.create_experiment(body)
+            print(f"experiment {created['id']}: {created['progress']['total']} cases queued")
+            if args.no_wait:
+                return 0
+            return _identification_finish(client, created, args, started)
+    from planner.objects import library_names
+
+    out = Path(args.out)
+    objects = (
+        list(library_names())
+        if args.objects is None
+        else parse_names(args.objects, "--objects", library_names())
+    )
+    with LocalStack(out, args.port) as stack:
+        client = stack.start_service()
+        print(f"service: {stack.url} on SQLite {stack.db_path} (log: {stack.log_path})")
+        for name in objects:
+            model_id = _build_object_model(stack.url, stack.env, name, out, args.noise_profile)
+            print(f"model {model_id}: {name}")
+        created = client.create_experiment(body)
+        print(f"experiment {created['id']}: {created['progress']['total']} cases queued")
+        log_path = _start_workers(stack, args.workers, out, "workers.log")
+        print(f"workers: {args.workers} (log: {log_path})")
+        return _identification_finish(client, created, args, started, objects)
+
+
+def _build_object_model(url: str, env: dict[str, str], obj: str, out: Path, profile: str) -> int:
+    built = subprocess.run(
+        [console_script("atg-worker"), "demo-build", "--service", url, "--object", obj,
+         "--name", f"{obj}-{profile}", "--out", str(out / f"aspects-{obj}"),
+         "--noise-profile", profile],
+        env=env, capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    if built.returncode != 0:
+        raise SimError(f"demo-build --object {obj} failed: {built.stderr.strip()[-500:]}")
+    return int(built.stdout.strip().splitlines()[-1])
+
+
+def _identification_parser(kinds: argparse._SubParsersAction) -> None:
+    p = kinds.add_parser(
+        "identification",
+        help="identify each library object on the stand with every policy (issue 14)",
+    )
+    p.add_argument("--service", default=None, help="service base URL (else --local)")
+    p.add_argument(
+        "--local",
+        action="store_true",
+        help="start a service, build every library object's model, run --workers workers",
+    )
+    p.add_argument("--token", default=os.environ.get("ATG_API_TOKEN"), help="($ATG_API_TOKEN)")
+    p.add_argument("--retry-s", type=float, default=10.0, help="retry an unreachable service, s")
+    p.add_argument("--out", default="atg-output/identification", help="figures, CSV, database")
+    p.add_argument("--docs", default=None, help="replace the identification section of results.md")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-wait", action="store_true", help="submit and print the id only")
+    p.add_argument("--models", default=None, help="candidate model ids (default: the library's)")
+    p.add_argument("--objects", default=None, help="--local: library objects to build (all)")
+    p.add_argument(
+        "--scene-objects", default=None, help="objects on the stand (default: the candidates')"
+    )
+    p.add_argument("--seeds-per-object", type=grid_size, default=5, help="M (default 5)")
+    p.add_argument("--policies", default=",".join(POLICIES), help="comma-separated")
+    p.add_argument("--trial-kind", choices=IDENTIFY_TRIAL_KINDS, default="identify")
+    p.add_argument(
+        "--noise-profile",
+        choices=NOISE_PROFILES,
+        default=DEFAULT_NOISE_PROFILE,
+        help=f"the world every trial runs in (default: {DEFAULT_NOISE_PROFILE})",
+    )
+    p.add_argument("--max-actions", type=grid_size, default=20)
+    p.add_argument("--stop-entropy-bits", type=float, default=0.2)
+    p.add_argument("--horizon", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0)
+    add_servo_mode_flag(p)
+    p.add_argument("--workers", type=int, default=2, help="--local: worker processes")
+    p.add_argument("--port", type=int, default=None, help="--local: the service's port")
+    p.set_defaults(command=_identification)
+
+
 def grid_size(text: str) -> int:
     """An argparse type: cells per side, a whole number >= 1."""
     try:
@@ -370,6 +525,8 @@ def add_experiment(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("--note", action="append", help="a line for the report's notes; repeatable")
     _profiles_flag(rep, "the profiles' columns, in order; any other that ran follows")
     rep.set_defaults(command=_report)
+
+    _identification_parser(kinds)
 
     everything = kinds.add_parser(
         "all", help="service + workers + models + every experiment + docs/results.md"

@@ -28,4 +28,7 @@ def experiment_slug(e: Experiment) -> str:
             f"roa-{p['aspect']}-{p['noise']}-{e['servo_mode']}-{profile}-{size}x{size}-"
             f"{half_cm:g}cm"
         )
+    if e["kind"] == "identification":
+        kind = str((e.get("params") or {}).get("trial_kind", "identify"))
+        return f"identification-{kind}-{profile}"
     return f"convergence-{e['servo_mode']}-{profile}"

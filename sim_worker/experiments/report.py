@@ -14,9 +14,12 @@ from typing import Any
 from sim_worker.errors import InvalidArgument
 from sim_worker.experiments.naming import Experiment, experiment_slug
 from sim_worker.experiments.results import (
+    existing_section,
     false_convergences,
+    identification_section,
     latest_per_slug,
     report_markdown,
+    splice_section,
     violations,
 )
 from sim_worker.remote.client import ServiceClient
@@ -63,6 +66,20 @@ def download(client: ServiceClient, e: Experiment, out: Path) -> list[Path]:
 
 def describe(e: Experiment) -> str:
     s = e.get("summary") or {}
+    if e["kind"] == "identification":
+        parts = []
+        for policy, ps in s.get("policies", {}).items():
+            acc = ps.get("accuracy")
+            mean = ps.get("mean_actions")
+            ms = ps.get("median_decision_ms")
+            parts.append(
+                f"{policy}: accuracy {'n/a' if acc is None else f'{100 * acc:.1f}%'}, mean "
+                f"actions {'n/a' if mean is None else f'{mean:.2f}'}, median decision "
+                f"{'n/a' if ms is None else f'{ms:.3g} ms'}"
+            )
+        words = {None: "not measured", True: "met", False: "MISSED"}
+        verdicts = "; ".join(f"{t['target']}: {words[t['met']]}" for t in s.get("targets", []))
+        return f"experiment {e['id']} {experiment_slug(e)}: " + " | ".join(parts) + f"\n{verdicts}"
     if e["kind"] == "roa":
         bound = ">= " if s.get("radius_saturated") else ""
         return (
@@ -132,7 +149,34 @@ def write_report(
             path.write_bytes(client.get_experiment_plot(int(e["id"]), name))
             images.setdefault(int(e["id"]), []).append(str(path))
     path = docs / "results.md"
-    path.write_text(
-        report_markdown(experiments, images, command, machine(), wall_s, notes, profiles)
-    )
+    text = report_markdown(experiments, images, command, machine(), wall_s, notes, profiles)
+    if not any(e["kind"] == "identification" for e in experiments) and path.exists():
+        # The identification experiment runs on its own service: keep its last section.
+        text = splice_section(text, existing_section(path.read_text()))
+    path.write_text(text)
+    return path
+
+
+def write_identification_report(
+    client: ServiceClient,
+    docs: Path,
+    command: str,
+    wall_s: float | None = None,
+    notes: Sequence[str] = (),
+) -> Path:
+    """Download the finished identification experiments' figures into docs/images and replace
+    (or add) the identification section of docs/results.md, leaving the rest as it is."""
+    experiments = [e for e in finished_experiments(client) if e["kind"] == "identification"]
+    image_dir = docs / "images"
+    image_dir.mkdir(parents=True, exist_ok=True)
+    images: dict[int, list[str]] = {}
+    for e in latest_per_slug(experiments):
+        for name in e["plots"]:
+            path = image_dir / f"{experiment_slug(e)}-{name}.png"
+            path.write_bytes(client.get_experiment_plot(int(e["id"]), name))
+            images.setdefault(int(e["id"]), []).append(str(path))
+    path = docs / "results.md"
+    before = path.read_text() if path.exists() else "# Results\n"
+    section = identification_section(experiments, images, command, wall_s, notes)
+    path.write_text(splice_section(before, section))
     return path

@@ -92,6 +92,70 @@ def convergence_body(
     }
 
 
+#: The identification experiment's action choosers (the service's next-action policies).
+POLICIES: tuple[str, ...] = ("entropy", "random", "pouct")
+IDENTIFY_TRIAL_KINDS: tuple[str, ...] = ("identify", "identify-then-manipulate")
+
+
+def identification_body(
+    models: Sequence[int] | None = None,
+    scene_objects: Sequence[str] | None = None,
+    seeds_per_object: int = 5,
+    policies: Sequence[str] = POLICIES,
+    noise_profile: str = DEFAULT_NOISE_PROFILE,
+    max_actions: int = 20,
+    stop_entropy_bits: float = 0.2,
+    horizon: int = 2,
+    trial_kind: str = "identify",
+    seed: int = 0,
+    servo_mode: ServoMode = ServoMode.PROBE_GN,
+) -> JsonDict:
+    """The POST /experiments body of an identification experiment (models None: every posted
+    library object's newest model; scene_objects None: the candidates' objects)."""
+    params: JsonDict = {
+        "seeds_per_object": seeds_per_object,
+        "policies": list(policies),
+        "noise_profile": noise_profile,
+        "max_actions": max_actions,
+        "stop_entropy_bits": stop_entropy_bits,
+        "horizon": horizon,
+        "trial_kind": trial_kind,
+    }
+    if models is not None:
+        params["models"] = list(models)
+    if scene_objects is not None:
+        params["scene_objects"] = list(scene_objects)
+    return {
+        "kind": "identification",
+        "params": params,
+        "seed": seed,
+        "servo_mode": str(servo_mode),
+    }
+
+
+def parse_names(text: str, flag: str, choices: Sequence[str]) -> list[str]:
+    """'a,b' -> ['a', 'b'], each one of `choices` (order kept, duplicates dropped)."""
+    names = list(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+    expected = "a comma-separated list of " + ", ".join(choices)
+    if not names:
+        raise InvalidArgument(flag, text, expected)
+    for name in names:
+        if name not in choices:
+            raise InvalidArgument(flag, name, expected)
+    return names
+
+
+def parse_ids(text: str, flag: str) -> list[int]:
+    """'3,4,5' -> [3, 4, 5]: model ids."""
+    try:
+        ids = [int(n) for n in text.split(",") if n.strip()]
+    except ValueError:
+        ids = []
+    if not ids or any(i < 1 for i in ids):
+        raise InvalidArgument(flag, text, "a comma-separated list of model ids (>= 1)")
+    return ids
+
+
 def experiment_bodies(
     model_id: int,
     mode: ServoMode,

@@ -8,6 +8,8 @@ import csv
 import os
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -485,3 +487,124 @@ def test_the_report_notes_state_the_smaller_grids_and_the_claim_order() -> None:
     assert "--realistic-grid-size 17 --post-slide-grid-size 17" in notes[0]
     assert "after every grid has finished" in notes[1]
     assert notes[2].startswith("paper mode: funnel iteration cap 300")
+
+
+# --- identification (issue 14) ----------------------------------------------------------------
+
+ID_OBJECTS = ("awl", "screwdriver")
+
+
+def _identify_worker(url: str, trials: int) -> None:
+    """Play the worker: claim identify trials and finish each with one action, favouring the true
+    object's model (hand-made results: a test fixture, not a measurement)."""
+    finished = 0
+    with httpx.Client(base_url=url, timeout=10) as http:
+        names = {int(m["id"]): m["name"] for m in http.get("/models").json()["items"]}
+        while finished < trials:
+            r = http.post("/workers/claim", json={"worker_id": "fake", "lease_s": 30})
+            if r.status_code == 204:
+                time.sleep(0.2)
+                continue
+            claimed = r.json()
+            trial, token = claimed["trial"], claimed["lease_token"]
+            favoured = next(m for m in trial["models"] if names[m] == trial["scene_object"])
+            rows = [
+                {"model_id": m, "aspect": a, "likelihood": 0.9 if m == favoured else 0.1}
+                for m in trial["models"]
+                for a in ASPECTS
+            ]
+            tid = trial["id"]
+            for step in ("update", "predict", "update"):
+                body: dict[str, Any] = {"lease_token": token}
+                body.update({"likelihoods": rows} if step == "update" else {"action": "servo"})
+                assert http.post(f"/trials/{tid}/belief/{step}", json=body).is_success
+            action = {"action": "servo", "model_entropy_bits": 0.1, "decision_ms": 1.5}
+            result = {
+                "outcome": "succeeded",
+                "identification": {
+                    "actions": [action],
+                    "identified_model_id": favoured,
+                    "stop_reason": "entropy",
+                },
+            }
+            r = http.post(f"/trials/{tid}/result", json={"lease_token": token, "result": result})
+            assert r.is_success, r.text
+            finished += 1
+
+
+def test_experiment_identification_waits_and_writes_its_own_section_of_the_report(
+    live_server: LiveServer, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with httpx.Client(base_url=live_server.url, timeout=10) as http:
+        for name in ID_OBJECTS:
+            assert http.post("/models", json=screwdriver(name)).is_success
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "results.md").write_text("# Results\n\nThe paper's figures stay.\n")
+    n_trials = len(ID_OBJECTS) * 2 * 2
+    worker = threading.Thread(
+        target=_identify_worker, args=(live_server.url, n_trials), daemon=True
+    )
+    worker.start()
+    code = main(
+        ["experiment", "identification", "--service", live_server.url, "--seeds-per-object", "2",
+         "--policies", "entropy,random", "--docs", str(docs), "--out", str(tmp_path / "out"),
+         "--quiet"]
+    )  # fmt: skip
+    worker.join(timeout=60)
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "entropy: accuracy 100.0%, mean actions 1.00, median decision 1.5 ms" in out
+    text = (docs / "results.md").read_text()
+    assert text.startswith("# Results\n\nThe paper's figures stay.\n")
+    assert "## Identification: active belief over the object library" in text
+    assert "| entropy accuracy >= 95% | 100.0% | met |" in text
+    # Only entropy and random ran: the POUCT targets are not measured, never met.
+    assert "| entropy mean actions <= 1x pouct's, at >= its accuracy | n/a | not measured |" in text
+    assert "| entropy mean actions <= 0.7x random's, at >= its accuracy | 1.00x | MISSED |" in text
+    for name in ("confusion", "belief"):
+        image = docs / "images" / f"identification-identify-realistic-{name}.png"
+        assert image.exists() and f"]({'images/' + image.name})" in text
+    # A second run replaces the section, and the full report keeps it when the service has none.
+    from sim_worker.experiments.results import existing_section, splice_section
+
+    section = existing_section(text)
+    again = splice_section(text, section)
+    assert again == text and again.count("## Identification") == 1
+    assert splice_section("# New results\n", section).count("## Identification") == 1
+    assert "The paper's figures stay" not in splice_section("# New\n", section)
+
+
+def test_bad_identification_flags_name_the_choices(capsys: pytest.CaptureFixture[str]) -> None:
+    for flags, expected in (
+        (["--policies", "entropy,greedy"], "--policies: got 'greedy'; expected a comma-separated"),
+        (["--scene-objects", "teapot"], "--scene-objects: got 'teapot'"),
+        (["--models", "1,x"], "--models: got '1,x'; expected a comma-separated list of model ids"),
+        ([], "--service"),
+    ):
+        code = main(["experiment", "identification", "--quiet", *flags])
+        assert code == 2, flags
+        assert expected in capsys.readouterr().err, flags
+    with pytest.raises(SystemExit):
+        _args("experiment", "identification", "--seeds-per-object", "0")
+    assert "--seeds-per-object" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        _args("experiment", "identification", "--trial-kind", "manipulate")
+    assert "identify-then-manipulate" in capsys.readouterr().err
+
+
+def test_the_identification_body_carries_every_setting() -> None:
+    from sim_worker.experiments.submit import identification_body
+
+    body = identification_body([3, 4], ["awl"], 2, ["pouct"], "ideal", 7, 0.5, 1, "identify", 9)
+    assert body == {
+        "kind": "identification",
+        "params": {
+            "models": [3, 4], "scene_objects": ["awl"], "seeds_per_object": 2,
+            "policies": ["pouct"], "noise_profile": "ideal", "max_actions": 7,
+            "stop_entropy_bits": 0.5, "horizon": 1, "trial_kind": "identify",
+        },
+        "seed": 9,
+        "servo_mode": "probe-gn",
+    }  # fmt: skip
+    assert "models" not in identification_body()["params"]
