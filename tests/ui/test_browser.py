@@ -11,6 +11,9 @@ from __future__ import annotations
 import re
 import shutil
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
 from urllib.parse import urlparse
 
 import httpx
@@ -18,7 +21,6 @@ import pytest
 from playwright.sync_api import (
     Browser,
     Page,
-    Playwright,
     Request,
     Route,
     expect,
@@ -39,46 +41,59 @@ pytestmark = [
 ]
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    folder = tmp_path_factory.mktemp("ui")
+@dataclass
+class Stack:
+    server: LiveServer
+    api: httpx.Client
+    seeded: seed.Seeded
+    browser: Browser
+
+
+def _serve_and_seed(folder: Path) -> tuple[LiveServer, httpx.Client, seed.Seeded]:
     env = {"ATG_API_TOKEN": TOKEN, "ATG_OPEN_READS": "true"}
     live = start_server(f"sqlite:///{folder / 'atg.db'}", folder / "server.log", env=env)
-    yield live
-    stop_server(live)
-
-
-@pytest.fixture(scope="module")
-def api(server: LiveServer) -> Iterator[httpx.Client]:
-    headers = {"Authorization": f"Bearer {TOKEN}"}
-    with httpx.Client(base_url=server.url, headers=headers, timeout=30) as http:
-        yield http
-
-
-@pytest.fixture(scope="module")
-def seeded(api: httpx.Client) -> seed.Seeded:
+    api = httpx.Client(base_url=live.url, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=30)
     mid = seed.make_model(api)
     tid = seed.finished_trial(api, mid)
     other = seed.ok(api.post("/models", json=screwdriver("look-alike")), 201)["id"]
     identify = seed.identify_trial(api, mid, other)
-    return seed.Seeded(mid, tid, seed.experiment(api, mid), identify)
+    return live, api, seed.Seeded(mid, tid, seed.experiment(api, mid), identify)
 
 
 @pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    with sync_playwright() as p:
-        yield _launch(p)
-
-
-def _launch(p: Playwright) -> Browser:
-    return p.chromium.launch(executable_path=shutil.which("chromium"), args=["--no-sandbox"])
+def stack(tmp_path_factory: pytest.TempPathFactory, migrated_template: Path) -> Iterator[Stack]:
+    """The service (started and seeded in a thread) and Chromium (launched meanwhile)."""
+    folder = tmp_path_factory.mktemp("ui")
+    shutil.copyfile(migrated_template, folder / "atg.db")  # migrating a new file takes seconds
+    with ThreadPoolExecutor(max_workers=1) as pool, sync_playwright() as p:
+        started = pool.submit(_serve_and_seed, folder)
+        browser = p.chromium.launch(executable_path=shutil.which("chromium"), args=["--no-sandbox"])
+        live, api, seeded = started.result()
+        try:
+            yield Stack(live, api, seeded, browser)
+        finally:
+            api.close()
+            stop_server(live)
+            browser.close()
 
 
 @pytest.fixture
-def page(browser: Browser, server: LiveServer) -> Iterator[Page]:
+def api(stack: Stack) -> httpx.Client:
+    return stack.api
+
+
+@pytest.fixture
+def seeded(stack: Stack) -> seed.Seeded:
+    return stack.seeded
+
+
+@pytest.fixture
+def page(stack: Stack) -> Iterator[Page]:
     """A fresh context (no cookies) whose every request is recorded; any that would leave
     loopback is aborted, and the test fails on it."""
-    context = browser.new_context(base_url=server.url, viewport={"width": 1400, "height": 900})
+    context = stack.browser.new_context(
+        base_url=stack.server.url, viewport={"width": 1400, "height": 900}
+    )
     seen: list[str] = []
     outside: list[str] = []
 
