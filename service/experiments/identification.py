@@ -92,7 +92,8 @@ def _check_aspects(
     session: Session, cache: ModelCache, candidates: Sequence[int], params: IdentificationParams
 ) -> None:
     for mid in candidates:
-        model = domain_model(session, cache, mid, store=False)
+        # Stored: every trial's checks and belief then reuse it (the cache is the request's).
+        model = domain_model(session, cache, mid, store=True)
         for field in ("start", "goal"):
             aspect = getattr(params, field)
             if aspect not in model.aspect_names:
