@@ -67,6 +67,11 @@ class FunnelConfig:
     # its orientation at the funnel's start: the residual barely sees a turn of the small hand
     # combined with a shift of about 3 mm per degree (measured): a turned hand is not at the pose.
     epsilon_max_rotation_rad: float = math.radians(1.0)
+    # ... and with the hand's 3-D displacement from the target relative to the object
+    # (`target_error.hand_shift_m`) below this. 3 mm lies between the screwdriver aspects' 2 mm ε
+    # radius (where the estimate reads 2.2-2.4 mm, median over frames) and the tightest
+    # false-convergence bound, 5 mm (where it reads 4.5-5.9 mm; realistic frames, measured).
+    epsilon_shift_m: float = 0.003
     # Weight of the orientation hold in the Gauss-Newton step (`orientation.OrientationHold`): a
     # turn of 1 rad from the start costs as much as this many px at every used keypoint (573: one
     # degree as ten pixels, a nearly hard hold). 0 leaves the orientation to the image alone.

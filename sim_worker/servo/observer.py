@@ -85,6 +85,10 @@ class Observer:
             self.detect_kwargs["background_depth_m"] = table_depth()
         intr = getattr(scene, "intrinsics", None)
         self.fx_px = float(getattr(intr, "fx", 300.0))
+        # the pinhole model (fx, fy, cx, cy) px, when the scene has one: the metric ε-test
+        self.camera_px: tuple[float, float, float, float] | None = (
+            None if intr is None else (self.fx_px, float(intr.fy), float(intr.cx), float(intr.cy))
+        )
         t_depth = np.asarray(target.depth_m, np.float64)
         # (T, 4) = x_px, y_px, angle_rad, depth_px: the target in a Frame's units
         self.target_v = np.column_stack(

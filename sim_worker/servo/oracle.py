@@ -49,6 +49,13 @@ class OracleGnController:
         if frame.matched < setup.config.min_matched:
             return hold(setup.n_joints, float("nan"))
         proposal = gauss_newton_proposal(
-            frame, setup.observer.target_v, self.jacobian, self.static, setup.config, q, self._hold
+            frame,
+            setup.observer.target_v,
+            self.jacobian,
+            self.static,
+            setup.config,
+            q,
+            self._hold,
+            setup.observer.camera_px,
         )
         return self._streak.judge(proposal, setup.n_joints)

@@ -24,7 +24,12 @@ from sim_worker.servo.controller import ControllerSetup, Opening, Proposal, hold
 from sim_worker.servo.observer import Frame, SceneLike
 from sim_worker.servo.orientation import OrientationHold, rotation_from_joints
 from sim_worker.servo.probing import probe_jacobian, static_keypoints
-from sim_worker.servo.target_error import hand_error, relative_residual
+from sim_worker.servo.target_error import (
+    hand_error,
+    hand_keypoints,
+    hand_shift_m,
+    relative_residual,
+)
 
 
 def gauss_newton_proposal(
@@ -35,17 +40,30 @@ def gauss_newton_proposal(
     config: FunnelConfig,
     q: np.ndarray | None = None,
     hold: OrientationHold | None = None,
+    camera_px: tuple[float, float, float, float] | None = None,
 ) -> Proposal:
     """The single-frame ε-test and, when it fails, the damped Gauss-Newton step (probe-gn's and
     oracle-gn's).
 
     The ε-test: the hand's median relative residual below `Epsilon.residual_px`, with enough of
     the target's hand and object matched (`HandError.seen_enough`) and, given `hold` and the
-    sensed joints q, the hand turned by at most `epsilon_max_rotation_rad` from the start. The
+    sensed joints q, the hand turned by at most `epsilon_max_rotation_rad` from the start and, given
+    the camera's pinhole model camera_px, the hand's 3-D displacement from the target relative to
+    the object (`hand_shift_m`) below `epsilon_shift_m`. The
     step uses every controllable keypoint, trimmed: the forearm helps to steer, gross mismatches
     do not; with `hold` it also holds the start orientation (`gn_rotation_px_per_rad`)."""
     error = hand_error(frame, target_v, jacobian, config, static)
     converged = error.median_px < config.epsilon.residual_px and error.seen_enough(config)
+    if converged and camera_px is not None and static is not None:
+        shift_m = hand_shift_m(
+            frame,
+            target_v,
+            hand_keypoints(jacobian, config),
+            np.asarray(static, bool),
+            camera_px,
+            config.depth_ref_m,
+        )
+        converged = shift_m < config.epsilon_shift_m
     deviation = jac_rot = None
     if hold is not None and q is not None:
         deviation, jac_rot = hold.linearised(q)
@@ -163,6 +181,13 @@ class ProbeGnController:
             return hold(self._setup.n_joints, float("nan"))
         target_v = self._setup.observer.target_v
         proposal = gauss_newton_proposal(
-            frame, target_v, self.jacobian, self.static, cfg, q, self._hold
+            frame,
+            target_v,
+            self.jacobian,
+            self.static,
+            cfg,
+            q,
+            self._hold,
+            self._setup.observer.camera_px,
         )
         return self._streak.judge(proposal, self._setup.n_joints)

@@ -75,6 +75,19 @@ class HandError(NamedTuple):
         return self.hand_matched >= need_hand and self.static_matched >= need_static
 
 
+def hand_keypoints(jacobian: np.ndarray, config: FunnelConfig) -> np.ndarray:
+    """(T,) bool: the target keypoints J_v (4 T, n) shows the wrist joints to move (the hand)."""
+    rows_per = maths.GN_ROWS_PER_KEYPOINT
+    every = np.arange(jacobian.shape[0] // rows_per)
+    controllable = maths.controllable_keypoints(
+        jacobian, every, rows_per, config.controllable_px_per_rad
+    )
+    distal = maths.distal_keypoints(
+        jacobian, every, rows_per, config.gn_distal_joints, config.controllable_px_per_rad
+    )
+    return np.asarray(controllable & distal)
+
+
 def hand_error(
     frame: Frame,
     target_v: np.ndarray,
@@ -86,13 +99,7 @@ def hand_error(
     static keypoints (`relative_residual`), restricted to the hand (the keypoints the wrist
     joints move, per J_v). The forearm is left out: the redundant arm reaches the same hand pose
     in other forearm positions, and the forearm's many keypoints would outvote the hand's."""
-    rows_per = maths.GN_ROWS_PER_KEYPOINT
-    every = np.arange(target_v.shape[0])
-    hand = maths.controllable_keypoints(
-        jacobian, every, rows_per, config.controllable_px_per_rad
-    ) & maths.distal_keypoints(
-        jacobian, every, rows_per, config.gn_distal_joints, config.controllable_px_per_rad
-    )
+    hand = hand_keypoints(jacobian, config)
     fixed = np.zeros(target_v.shape[0], bool) if static is None else np.asarray(static, bool)
     index = frame.target_index
     matched_hand = hand[index]
@@ -108,3 +115,48 @@ def hand_error(
         static_matched=int(np.count_nonzero(fixed[index])),
         static_total=int(np.count_nonzero(fixed)),
     )
+
+
+def interquartile_mean(values: np.ndarray) -> np.ndarray:
+    """Per column (N, c) -> (c,): the mean of the values between the column's quartiles (a robust
+    mean: continuous below the keypoints' pixel quantisation, unmoved by a quarter of outliers)."""
+    lo, hi = np.percentile(values, [25.0, 75.0], axis=0)
+    inside = (values >= lo) & (values <= hi)
+    return np.asarray(np.sum(np.where(inside, values, 0.0), axis=0) / np.sum(inside, axis=0))
+
+
+def keypoints_3d_m(
+    v: np.ndarray, camera_px: tuple[float, float, float, float], depth_ref_m: float
+) -> np.ndarray:
+    """Camera-frame points (K, 3) m of keypoints v (K, 4) (x_px, y_px, angle, depth_px) by the
+    pinhole model camera_px = (fx, fy, cx, cy); depth_px is fx * depth_m / depth_ref_m."""
+    fx, fy, cx, cy = camera_px
+    z = v[:, 3] * depth_ref_m / fx
+    return np.column_stack([(v[:, 0] - cx) / fx * z, (v[:, 1] - cy) / fy * z, z])
+
+
+def hand_shift_m(
+    frame: Frame,
+    target_v: np.ndarray,
+    hand: np.ndarray,
+    static: np.ndarray,
+    camera_px: tuple[float, float, float, float],
+    depth_ref_m: float,
+) -> float:
+    """How far (m) the hand is from the target relative to the object, in 3-D: the keypoints
+    back-projected with their depth, each keypoint's displacement from its target point, the
+    object's (static keypoints') robust mean displacement subtracted, and the robust mean
+    (`interquartile_mean`) over the matched hand keypoints. Metric, so the line of sight (Z)
+    counts as much as the image plane; a mean over the hand, so per-keypoint depth noise and
+    pixel quantisation average out; a moved object moves its points the same way, without the
+    perspective change that biases image residuals. hand, static: (T,) bool. inf when fewer than
+    3 of either are matched."""
+    index = frame.target_index
+    on_hand, fixed = hand[index], static[index]
+    if np.count_nonzero(on_hand) < 3 or np.count_nonzero(fixed) < 3:
+        return float("inf")
+    d = keypoints_3d_m(frame.v, camera_px, depth_ref_m) - keypoints_3d_m(
+        target_v[index], camera_px, depth_ref_m
+    )
+    shift = interquartile_mean(d[on_hand]) - interquartile_mean(d[fixed])
+    return float(np.linalg.norm(shift))

@@ -10,6 +10,7 @@ import pytest
 
 from sim_worker.errors import InvalidArgument
 from sim_worker.servo import maths as servo
+from sim_worker.servo.observer import Frame
 
 
 def slow_potential(xy: np.ndarray, ang: np.ndarray, txy: np.ndarray, tang: np.ndarray) -> float:
@@ -278,3 +279,43 @@ def test_the_orientation_prior_holds_a_joint_the_image_cannot_see() -> None:
     )
     assert abs(held.delta_tau_rad[1]) < 1e-3
     np.testing.assert_allclose(held.delta_tau_rad[0], -2.0, atol=1e-3)
+
+
+def _frame_of(v: np.ndarray) -> Frame:
+    k = v.shape[0]
+    return Frame(v=v, target_index=np.arange(k), rgb=np.zeros((1, 1, 3)), response=np.ones(k))
+
+
+def test_the_hand_shift_is_metric_and_moves_with_the_object() -> None:
+    """hand_shift_m: 0 when hand and object moved together (even far, in depth); the hand's own
+    3-D displacement otherwise, along the line of sight as well as across it."""
+    from sim_worker.servo.target_error import hand_shift_m, keypoints_3d_m
+
+    camera = (300.0, 300.0, 160.0, 120.0)
+    ref_m = 0.6
+    rng = np.random.default_rng(3)
+    points = np.column_stack([rng.uniform(-0.1, 0.1, (40, 2)), rng.uniform(0.7, 0.9, 40)])
+    hand = np.zeros(40, bool)
+    hand[:20] = True
+    static = ~hand
+
+    def project(p: np.ndarray) -> np.ndarray:
+        fx, fy, cx, cy = camera
+        return np.column_stack(
+            [p[:, 0] / p[:, 2] * fx + cx, p[:, 1] / p[:, 2] * fy + cy, np.zeros(len(p)),
+             fx * p[:, 2] / ref_m]
+        )  # fmt: skip
+
+    target_v = project(points)
+    np.testing.assert_allclose(keypoints_3d_m(target_v, camera, ref_m), points, atol=1e-12)
+    together = project(points + np.array([0.03, -0.02, 0.05]))
+    assert hand_shift_m(_frame_of(together), target_v, hand, static, camera, ref_m) < 1e-9
+    moved = points.copy()
+    moved[hand] += np.array([0.0, 0.0, 0.005])  # 5 mm along the line of sight
+    shift = hand_shift_m(_frame_of(project(moved)), target_v, hand, static, camera, ref_m)
+    assert shift == pytest.approx(0.005, abs=1e-9)
+    outlier = project(moved)
+    outlier[0, 3] += 300.0  # one hand keypoint reads the background's depth
+    assert hand_shift_m(_frame_of(outlier), target_v, hand, static, camera, ref_m) == (
+        pytest.approx(0.005, abs=1e-9)
+    )
