@@ -10,7 +10,11 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from service.experiments.identification_summary import NOT_IDENTIFIED
+from service.experiments.identification_summary import (
+    NOT_IDENTIFIED,
+    IdentifyFacts,
+    identification_summary,
+)
 from tests.conftest import FakeClock
 from tests.service.factories import screwdriver, table_dump
 
@@ -260,3 +264,50 @@ def test_fewer_than_two_candidates_or_a_missing_one_queue_nothing(
     for kind, params in (("roa", roa), ("convergence", {})):
         r = client.post("/experiments", json={"kind": kind, "params": params})
         assert (r.status_code, r.json()["field"]) == (422, "model_id")
+
+
+def _facts(policy: str, correct: bool, **kw: Any) -> IdentifyFacts:
+    base: dict[str, Any] = {
+        "policy": policy,
+        "scene_object": "awl",
+        "seed_index": 0,
+        "trial_id": 1,
+        "dead": False,
+        "identified_object": "awl" if correct else "chisel",
+        "correct": correct,
+        "actions": 2,
+        "stop_reason": "entropy",
+        "decision_ms": (1.0, 3.0),
+        "true_object_p": (0.5, 0.7, 0.9),
+        "outcome": "succeeded",
+        "final_error_xy_cm": 0.3,
+        "manipulated": True,
+        "goal_converged": True,
+    }
+    return IdentifyFacts(**{**base, **kw})
+
+
+def test_targets_without_the_policies_they_compare_with_are_not_measured() -> None:
+    s = identification_summary([_facts("entropy", True)], ["entropy"], ["awl", "chisel"], False)
+    assert [t["met"] for t in s["targets"]] == [True, None, None, None]
+    assert s["ratios"] == {} and s["policies"]["entropy"]["median_decision_ms"] == 2.0
+
+
+def test_identify_then_manipulate_counts_only_the_right_object_converged_within_half_a_cm() -> None:
+    cases = [
+        _facts("entropy", True),
+        _facts("entropy", False),  # the wrong object, however well it was grasped
+        _facts("entropy", True, goal_converged=False),
+        _facts("entropy", True, final_error_xy_cm=0.6),
+        _facts("entropy", True, final_error_xy_cm=0.5),
+    ]
+    s = identification_summary(cases, ["entropy"], ["awl", "chisel"], True)
+    e = s["policies"]["entropy"]
+    assert (e["manipulation_success"], e["manipulation_success_rate"]) == (2, 0.4)
+    assert s["targets"][-1]["met"] is False and s["targets"][-1]["unit"] == "fraction"
+    assert (
+        "manipulation_success"
+        not in identification_summary(cases, ["entropy"], ["awl", "chisel"], False)["policies"][
+            "entropy"
+        ]
+    )
