@@ -34,6 +34,12 @@ NOT_A_CANDIDATE_OBJECT = (
     "the candidates' objects: {known}"
 )
 MODEL_ID_MISMATCH = "model_id {model_id} is not one of the candidates {models}"
+TOO_MANY_CASES = (
+    "{objects} scene objects x {seeds} seeds x {policies} policies = {total} trials; at most "
+    "{max_cases} per experiment"
+)
+# As many trials as the largest region-of-attraction grid (41 x 41), about.
+MAX_CASES = 2000
 CANDIDATE_ASPECT = "candidate model {model_id} ({name}) has no aspect {aspect!r}; known: {known}"
 # The default candidates are looked for among this many models at most.
 MAX_MODELS = 10_000
@@ -143,6 +149,18 @@ def fan_out(
     scene_objects = _scene_objects(params, objects)
     _check_aspects(session, cache, candidates, params)
     policies = list(dict.fromkeys(params.policies))
+    total = len(scene_objects) * params.seeds_per_object * len(policies)
+    if total > MAX_CASES:
+        raise InvalidInput(
+            "params.seeds_per_object",
+            TOO_MANY_CASES.format(
+                objects=len(scene_objects),
+                seeds=params.seeds_per_object,
+                policies=len(policies),
+                total=total,
+                max_cases=MAX_CASES,
+            ),
+        )
     for case in identification_cases(scene_objects, params.seeds_per_object, policies):
         trial_body = {
             "kind": params.trial_kind,

@@ -222,6 +222,7 @@ def test_a_case_the_worker_never_finished_counts_as_not_identified(
         ({"policies": ["entropy", "greedy"]}, "params.policies.1"),
         ({"policies": []}, "params.policies"),
         ({"seeds_per_object": 0}, "params.seeds_per_object"),
+        ({"seeds_per_object": 223}, "params.seeds_per_object"),  # 3 x 223 x 3 > 2000 trials
         ({"models": "one"}, "params.models"),
         ({"scene_objects": ["teapot"]}, "params.scene_objects[0]"),
         ({"scene_objects": ["tin-red"]}, "params.scene_objects[0]"),  # no candidate's object
