@@ -476,7 +476,7 @@ async def experiment_progress(request: Request, experiment_id: str) -> Response:
         eid = _id("experiment", experiment_id)
         await _complete_if_finished(request, eid)
         body = await run_in_threadpool(
-            _in_read, request, lambda s: views.experiment_progress(s, eid)
+            _in_read, request, lambda s: views.experiment_progress(s, eid, _facts(request))
         )
     except (UiDenied, NotFound) as exc:
         return JSONResponse({"detail": str(exc)}, status_code=404)

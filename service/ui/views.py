@@ -372,9 +372,22 @@ def _short(value: Any) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
-def experiment_progress(session: Session, experiment_id: int) -> dict[str, Any]:
+def experiment_progress(
+    session: Session, experiment_id: int, facts: FinishedTrialFacts
+) -> dict[str, Any]:
+    """What the running experiment's page polls: status, counts, and every case's row."""
     row = xrepo.get_experiment(session, experiment_id)
-    return {"status": row.status, "progress": xops.progress(session, row).model_dump()}
+    cases = [
+        {"trial_id": c.trial_id, "status": c.status, "outcome": c.outcome,
+         "converged": c.converged, "iterations": c.iterations,
+         "final_error_xy_cm": c.final_error_xy_cm}
+        for c in case_lines(session, experiment_id, facts)
+    ]  # fmt: skip
+    return {
+        "status": row.status,
+        "progress": xops.progress(session, row).model_dump(),
+        "cases": cases,
+    }
 
 
 def experiment_view(

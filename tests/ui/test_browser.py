@@ -333,6 +333,10 @@ def test_the_experiment_page_follows_the_progress_and_then_shows_the_results(
         want = seen[-1] + batch
         expect(box).to_have_attribute("data-finished", str(want), timeout=10_000)
         assert page.locator("#progress-text").inner_text() == f"{want} of {total} finished"
+        # The finished cases' rows fill in without a reload.
+        done_rows = page.locator("#cases tbody tr[data-status='done']")
+        expect(done_rows).to_have_count(want)
+        assert box.get_attribute("data-status") == "running"
         seen.append(want)
         if want == 3:
             shot(page, "experiment-running")

@@ -288,8 +288,11 @@ def test_the_progress_json_matches_the_experiment(
     seed.finish_queued(open_client, 4)
     body = open_client.get(f"/ui/experiments/{eid}/progress.json").json()
     rest = open_client.get(f"/experiments/{eid}").json()
-    assert body == {"status": rest["status"], "progress": rest["progress"]}
+    assert (body["status"], body["progress"]) == (rest["status"], rest["progress"])
     assert body["progress"]["finished"] == 4
+    cases = open_client.get(f"/experiments/{eid}/cases").json()["items"]
+    keys = ("trial_id", "status", "outcome", "converged", "iterations", "final_error_xy_cm")
+    assert body["cases"] == [{k: c[k] for k in keys} for c in cases]
     seed.finish_queued(open_client, seed.GRID**2 - 4)
     html = open_client.get(f"/ui/experiments/{eid}").text
     assert 'id="summary"' in html and "experiment.js" not in html
