@@ -143,7 +143,11 @@ def csrf_of(html: str) -> str:
 
 
 def run(n_aspects: int, n_edges: int, grid: int, repeats: int) -> dict[str, Any]:
-    folder = Path(tempfile.mkdtemp(prefix="atg-bench-ui-"))
+    with tempfile.TemporaryDirectory(prefix="atg-bench-ui-") as folder:
+        return _run(Path(folder), n_aspects, n_edges, grid, repeats)
+
+
+def _run(folder: Path, n_aspects: int, n_edges: int, grid: int, repeats: int) -> dict[str, Any]:
     settings = Settings(database_url=f"sqlite:///{folder / 'atg.db'}")
     client = TestClient(create_app(settings))
     t0 = time.perf_counter()
