@@ -35,6 +35,13 @@ Models = ObjectModel | Iterable[ObjectModel]
 
 _SUM_TOLERANCE = 1e-6
 
+#: The slip an executed open-loop slide is predicted with (see `predict`): the probability that
+#: it lands in an aspect its edges do not name. The observation likelihood is exp(10 (s - 1)) of
+#: an inlier score s in [0, 1]; at 0.05 on a 3-aspect model, an off-plan aspect whose score beats
+#: the planned one's by about a third of that range (ln(0.95 (3 - 1) / 0.05) / 10 = 0.36) wins one
+#: update, while every planned outcome keeps 95 % of its predicted mass.
+SLIDE_SLIP = 0.05
+
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Belief:
@@ -301,13 +308,31 @@ def belief_from(models: Models, weights: Mapping[Hypothesis, float]) -> Belief:
     return _trusted(hyps, w / total)
 
 
-def predict(belief: Belief, models: Models, action: str) -> Belief:
-    """b'(x') = sum_x P(x' | x, action) b(x). An action undefined at x leaves x in place."""
+def _slip_spread(j: Joint, p: np.ndarray) -> np.ndarray:
+    """(N,) each hypothesis' mass spread evenly over the other aspects of its own model (kept in
+    place in a model of one aspect)."""
+    size = np.bincount(j.model_of)[j.model_of]
+    mass = np.bincount(j.model_of, weights=p)[j.model_of]
+    others = np.maximum(size - 1, 1)
+    return np.where(size > 1, (mass - p) / others, p)
+
+
+def predict(belief: Belief, models: Models, action: str, slip: float = 0.0) -> Belief:
+    """b'(x') = sum_x P_slip(x' | x, action) b(x). An action undefined at x leaves x in place.
+
+    slip: the probability that the action lands in an aspect its outcome distribution does not
+    name. P_slip(x' | x, a) = (1 - slip) P(x' | x, a) + slip / (n - 1) for every other aspect x'
+    of x's model (n aspects), so an off-plan landing keeps a probability an observation can
+    raise; the model's own probability never moves. 0 (the default) is the model as learned.
+    """
+    slip = check_probability("slip", slip)
     j = joint(belief, models)
     t = j.transitions_t.get(action)
     if t is None:
         raise UnknownAction(action, j.actions, field="action")
     p = t @ belief.probabilities
+    if slip > 0.0:
+        p = (1.0 - slip) * p + slip * _slip_spread(j, belief.probabilities)
     # Rows of T sum to 1 up to rounding; renormalise so errors do not accumulate over steps.
     return _trusted(belief.hypotheses, p / p.sum())
 

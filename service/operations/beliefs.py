@@ -84,7 +84,7 @@ def predict_belief(
     session: Session, cache: ModelCache, belief_id: int, body: s.PredictIn, now: datetime
 ) -> tuple[BeliefRow, planner.Belief, BeliefContext]:
     row, b, ctx = load_belief(session, cache, belief_id, store=True)
-    b = planner.predict(b, ctx.models, body.action)
+    b = planner.predict(b, ctx.models, body.action, slip=body.slip)
     convert.belief_to_row(b, row, ctx.ids, now)
     _record(session, row, b, now, "predict", action=body.action)
     session.flush()

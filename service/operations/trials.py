@@ -284,7 +284,7 @@ def _book_edge_outcomes(
                     UNKNOWN_ASPECT.format(name=eo.landed_in, known=known_names(model.aspect_names)),
                 )
             model = record_landing(model, key, eo.landed_in, eo.error_m)
-        elif eo.landed_in_roa:
+        elif eo.landed_in_roa and eo.error_m is not None:
             model = planner.record_outcome(model, key, True, eo.error_m)
     if not outcomes:
         return
@@ -477,7 +477,9 @@ def predict_trial_belief(
     """Predict the trial's belief through an executed action, under the trial's lease."""
     trial = _leased_trial(session, trial_id, body.lease_token)
     assert trial.belief_id is not None  # _leased_trial checked it
-    return predict_belief(session, cache, trial.belief_id, s.PredictIn(action=body.action), now)
+    return predict_belief(
+        session, cache, trial.belief_id, s.PredictIn(action=body.action, slip=body.slip), now
+    )
 
 
 def update_trial_belief(

@@ -37,6 +37,9 @@ class BeliefOut(BaseModel):
 
 class PredictIn(Strict):
     action: Name
+    #: P(the action lands in an aspect its outcome distribution does not name), spread over the
+    #: other aspects of the model (planner.predict); 0: the model as learned.
+    slip: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
 
 
 class Likelihood(Strict):

@@ -163,14 +163,15 @@ class EdgeOutcome(Strict):
     edge's success, its stay, or an off-plan edge). Without it (older workers) only a converged
     funnel after the slide (`landed_in_roa`) books a success: a funnel that failed says nothing
     about where the slide landed. `error_m`: how far the funnel into the landed aspect moved
-    the hand. `model_id`: the model whose edge it is (default the trial's; an
-    identify-then-manipulate trial names the identified candidate)."""
+    the hand (null when no converged funnel into it followed). `model_id`: the model whose edge
+    it is (default the trial's; an identify-then-manipulate trial names the identified
+    candidate)."""
 
     source: Name
     target: Name
     action: Name
     landed_in_roa: bool
-    error_m: Length
+    error_m: Length | None = None
     landed_in: Name | None = None
     model_id: Id | None = None
 
@@ -205,6 +206,13 @@ class IdentificationIn(Strict):
     stop_reason: StopReason
 
 
+class ReplansIn(Strict):
+    """How often the worker replanned after a slide landed off its plan, and its bound."""
+
+    count: Annotated[int, Field(ge=0, le=1000)]
+    max: Annotated[int, Field(ge=0, le=1000)]
+
+
 class TrialResultIn(Strict):
     """A trial's result. The identify kinds add `identification`; identify-then-manipulate
     reports the manipulation of the identified model in the manipulate fields (outcome, steps,
@@ -223,6 +231,7 @@ class TrialResultIn(Strict):
     noise_profile: ProfileName | None = None
     tool_out_of_stand: bool | None = None
     identification: IdentificationIn | None = None
+    replans: ReplansIn | None = None
 
 
 class TrialResultOut(BaseModel):
@@ -241,6 +250,7 @@ class TrialResultOut(BaseModel):
     # object), "true_object" (the scene's: scene_object, else the trial model's object) and
     # "correct" (the two are the same library object).
     identification: dict[str, Any] | None = None
+    replans: dict[str, Any] | None = None
 
 
 class TrialOut(BaseModel):
@@ -316,6 +326,9 @@ class TrialPredictIn(Strict):
 
     lease_token: Token
     action: Name
+    #: P(the action lands in an aspect its outcome distribution does not name), spread over the
+    #: other aspects of the model (planner.predict); 0: the model as learned.
+    slip: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
 
 
 class TrialLikelihood(Strict):

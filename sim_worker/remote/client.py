@@ -164,8 +164,9 @@ class ServiceClient:
             json={"models": model_ids, "prior": list(prior) if prior is not None else None},
         )
 
-    def predict(self, belief_id: int, action: str) -> JsonDict:
-        return self._json("POST", f"/beliefs/{belief_id}/predict", json={"action": action})
+    def predict(self, belief_id: int, action: str, slip: float = 0.0) -> JsonDict:
+        body = {"action": action, "slip": slip}
+        return self._json("POST", f"/beliefs/{belief_id}/predict", json=body)
 
     def update_likelihoods(
         self, belief_id: int, likelihoods: Sequence[Mapping[str, Any]]
@@ -239,9 +240,12 @@ class ServiceClient:
     def release(self, trial_id: int, lease_token: str) -> JsonDict:
         return self._leased(trial_id, "release", {"lease_token": lease_token})
 
-    def predict_trial_belief(self, trial_id: int, lease_token: str, action: str) -> JsonDict:
-        """Predict the trial's one belief through an executed action (LeaseLost once lost)."""
-        body = {"lease_token": lease_token, "action": action}
+    def predict_trial_belief(
+        self, trial_id: int, lease_token: str, action: str, slip: float = 0.0
+    ) -> JsonDict:
+        """Predict the trial's one belief through an executed action (LeaseLost once lost), with
+        the probability `slip` of landing in an aspect its edges do not name."""
+        body = {"lease_token": lease_token, "action": action, "slip": slip}
         return self._leased(trial_id, "belief/predict", body)
 
     def update_trial_belief(

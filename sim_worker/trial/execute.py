@@ -1,11 +1,16 @@
 """Execute one trial: a plan's slides and funnels in the MuJoCo scene (the paper, section 5).
 
 For every slide: run it open loop (with the trial's kinematic noise on its target), observe,
-and let the Bayesian filter pick the most likely post-slide aspect from likelihoods of the
-observation under every aspect; replan when that is not the planned aspect (closed-loop
-structures only). For every funnel: servo into the aspect's ε-region with the aspect's
-visuomotor Jacobian (paper mode: the memorised one, learned further; probe-gn: the one measured at
-the aspect when the model was built) and post it back when the funnel converged.
+and let the Bayesian filter (the trial's one belief, predicted with a slip so an off-plan landing
+can be seen) pick the most likely post-slide aspect from likelihoods of the observation under
+every aspect. That aspect is where the slide landed, reported as its edge outcome whatever the
+next steps do. When it is not the planned aspect (closed-loop structures only), the executor
+first funnels into it when it has a funnel, then plans from there, at most MAX_REPLANS times.
+For every funnel: servo into the aspect's ε-region with the aspect's visuomotor Jacobian (paper
+mode: the memorised one, learned further; probe-gn: the one measured at the aspect when the
+model was built) and post it back when the funnel converged. A cloud-centre slide measures the
+object's cloud without the robot's own arm (its self-filter, by forward kinematics of its
+encoders); a hand-relative slide, from where the hand is.
 
 The trial runs in the world its noise profile names (`world_for`), with the robot using only what
 it senses (sim_worker.sim.robot.Robot: encoders, noisy frames, the camera pose it believes). The
@@ -28,7 +33,13 @@ import numpy as np
 import planner
 from planner import ActionKind, ObjectModel, ServoMode
 from planner.objects import ObjectSpec, library_names, load_object, object_from_wire
-from sim_worker.errors import InvalidArgument, ServiceRejected, ServiceUnavailable, SimError
+from sim_worker.errors import (
+    InvalidArgument,
+    LeaseLost,
+    ServiceRejected,
+    ServiceUnavailable,
+    SimError,
+)
 from sim_worker.remote.client import ServiceClient
 from sim_worker.servo import FunnelConfig, FunnelResult, jacobian_fits, run_funnel
 from sim_worker.sim.robot import Robot, world_for
@@ -50,6 +61,7 @@ from sim_worker.trial.result import (
     result_body,
     servo_rows,
 )
+from sim_worker.trial.self_filter import SelfFilter
 from sim_worker.trial.slides import SlideFailed, execute_slide
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_body
 from sim_worker.vision.figures import figure3_image
@@ -58,6 +70,9 @@ from sim_worker.vision.observation import Observation, observe
 from sim_worker.vision.target import ServoTarget, as_target
 
 Log = Callable[[str], None]
+#: Replans after off-plan landings a trial may make before it gives up: a plan of the library's
+#: length (two slides) recovers from one mislanding per slide with one to spare, and a slide
+#: that keeps landing elsewhere (a systematic error) stops after a few tries, not a lease.
 MAX_REPLANS = 3
 
 
@@ -73,10 +88,21 @@ class Replanner(Protocol):
 
 @dataclasses.dataclass(frozen=True, slots=True)
 class PendingSlide:
-    """A slide whose outcome the next funnel into its target will measure."""
+    """A slide that landed in `landed_in` (the belief's), whose error the next funnel into that
+    aspect measures."""
 
     step: PlannedStep
+    landed_in: str
     hand_after_m: np.ndarray  # (3,) m, the robot's forward kinematics
+
+    def outcome(self, converged: bool = False, hand_now_m: np.ndarray | None = None) -> EdgeOutcome:
+        """The slide's edge outcome; with `hand_now_m` (where a converged funnel into
+        `landed_in` left the hand), how far that funnel moved it: what the slide missed by."""
+        error_m = None
+        if converged and hand_now_m is not None:
+            error_m = float(np.linalg.norm((hand_now_m - self.hand_after_m)[:2]))
+        s = self.step
+        return EdgeOutcome(s.source, s.target, s.action, self.landed_in, converged, error_m)
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -136,13 +162,16 @@ def slide_step(
     index: int,
     current: str,
     aspect_filter: AspectFilter,
+    self_filter: SelfFilter | None = None,
 ) -> tuple[SlideRecord, np.ndarray]:
     """Run one slide from aspect `current`, observe and filter. Returns its record and the hand
     position (3,) m right after it (the robot's forward kinematics)."""
     noise = spec.slide_noise_m(step.action)
     monitor = StepMonitor(robot.scene)
     with robot.watching(monitor):
-        execute_slide(robot, assets.model.action(step.action), noise_xy_m=noise)
+        execute_slide(
+            robot, assets.model.action(step.action), noise_xy_m=noise, self_filter=self_filter
+        )
     hand_after_m = robot.hand_position_m()
     obs = observe(robot, with_truth=False)
     likelihoods = observation_likelihoods(as_target(obs, TARGET_KEYPOINTS), assets.targets)
@@ -182,10 +211,8 @@ def funnel_step(
     step: PlannedStep,
     index: int,
     rng: np.random.Generator,
-    pending: PendingSlide | None,
 ) -> FunnelRecord:
-    """Servo into `step.target`; memorise the J_v it learned in `assets` and measure the outcome
-    of the pending slide into the same aspect."""
+    """Servo into `step.target`; memorise the J_v it learned in `assets`."""
     target = step.target
     servo_target = assets.targets.get(target)
     if servo_target is None:
@@ -221,18 +248,6 @@ def funnel_step(
         if picture is not None:
             label = "converged" if which == "final" and result.converged else which
             pictures.append((label, picture))
-    outcome = None
-    if pending is not None and pending.step.target == target:
-        # How far the funnel had to move the hand is what the slide missed by: the robot's own
-        # forward kinematics, no ground truth.
-        correction_m = float(np.linalg.norm((robot.hand_position_m() - pending.hand_after_m)[:2]))
-        outcome = EdgeOutcome(
-            source=pending.step.source,
-            target=target,
-            action=pending.step.action,
-            landed_in_roa=bool(result.converged),
-            error_m=correction_m,
-        )
     return FunnelRecord(
         index=index,
         action=step.action,
@@ -244,7 +259,6 @@ def funnel_step(
         records=servo_rows(result.records),
         learned_jacobian=learned,
         pictures=tuple(pictures),
-        slide_outcome=outcome,
         error_cm=error_cm,
         max_contact_force_n=monitor.max_contact_force_n,
         tool_displacement_cm=monitor.tool_displacement_cm(),
@@ -343,6 +357,7 @@ def _run_steps(
 
     records: list[StepRecord] = []
     failures: list[str] = []
+    outcomes: list[EdgeOutcome] = []
     queue = list(spec.steps)
     if spec.closed_loop and model.aspect(spec.start).roa_radius_m > 0.0:
         # funnel-slide-funnel opens with a funnel when the robot starts inside a region of
@@ -351,6 +366,8 @@ def _run_steps(
     current = spec.start
     replans = 0
     pending: PendingSlide | None = None
+    # The robot's own body, from its nominal kinematic model (posed by its encoders per slide).
+    self_filter = SelfFilter(scene.ik.model, scene.ik.qpos_index)
 
     while queue:
         if stop is not None and stop.is_set():
@@ -358,9 +375,12 @@ def _run_steps(
         step = queue.pop(0)
         index = len(records)
         if step.kind == ActionKind.SLIDE:
+            if pending is not None:  # no funnel measured the slide before this one
+                outcomes.append(pending.outcome())
+                pending = None
             try:
                 slide, hand_after_m = slide_step(
-                    robot, assets, spec, step, index, current, aspect_filter
+                    robot, assets, spec, step, index, current, aspect_filter, self_filter
                 )
             except SlideFailed as exc:
                 # An unreachable target is an outcome of the trial (its noise or its sensing
@@ -374,7 +394,7 @@ def _run_steps(
                 f"-> most likely aspect {slide.most_likely_aspect}"
             )
             current = slide.most_likely_aspect
-            pending = PendingSlide(step, hand_after_m)
+            pending = PendingSlide(step, current, hand_after_m)
             if spec.closed_loop and not slide.landed_as_planned:
                 if replans >= MAX_REPLANS:
                     records.append(slide)
@@ -383,12 +403,23 @@ def _run_steps(
                 replans += 1
                 say(f"  replanning from {current} (planned {step.target})")
                 slide = dataclasses.replace(slide, replanned=True)
-                queue = list(replan(current))
-                pending = None
+                queue = _recovery(assets, current, replan(current))
             records.append(slide)
             continue
 
-        funnel = funnel_step(robot, assets, spec, step, index, rng, pending)
+        funnel = funnel_step(robot, assets, spec, step, index, rng)
+        obs = observe(robot, with_truth=False)
+        likelihoods = observation_likelihoods(as_target(obs, TARGET_KEYPOINTS), assets.targets)
+        believed = aspect_filter.after_funnel(funnel.aspect, step.action, likelihoods)
+        funnel = dataclasses.replace(funnel, most_likely_aspect=believed)
+        if pending is not None:
+            into_landing = funnel.aspect == pending.landed_in
+            outcomes.append(
+                pending.outcome(funnel.converged, robot.hand_position_m())
+                if into_landing
+                else pending.outcome()
+            )
+            pending = None
         if not funnel.converged:
             failures.append(f"funnel into {funnel.aspect} did not converge: {funnel.reason}")
         say(
@@ -396,9 +427,10 @@ def _run_steps(
             + ("converged" if funnel.converged else f"did not converge ({funnel.reason})")
             + f" in {funnel.iterations} iterations"
         )
-        pending = None
         records.append(funnel)
         current = funnel.aspect
+    if pending is not None:
+        outcomes.append(pending.outcome())
 
     reached = current == spec.goal
     if not reached and not failures:
@@ -413,7 +445,24 @@ def _run_steps(
         final_error_xy_cm=final_error_xy_cm,
         noise_profile=spec.noise_profile.name,
         tool_out_of_stand=out_of_stand,
+        edge_outcomes=tuple(outcomes),
+        max_replans=MAX_REPLANS,
     )
+
+
+def _recovery(
+    assets: ModelAssets, landed_in: str, plan: Sequence[PlannedStep]
+) -> list[PlannedStep]:
+    """The steps after an off-plan landing in `landed_in`: first a funnel into it when it has
+    one (a region of attraction and a stored view to servo to), so the plan from there starts
+    where the hand is, then the plan from there."""
+    steps = list(plan)
+    model = assets.model
+    if model.aspect(landed_in).roa_radius_m <= 0.0 or landed_in not in assets.targets:
+        return steps
+    if steps and steps[0].kind == ActionKind.FUNNEL and steps[0].target == landed_in:
+        return steps
+    return [_opening_funnel(model, landed_in), *steps]
 
 
 def _opening_funnel(model: ObjectModel, aspect: str) -> PlannedStep:
@@ -536,13 +585,17 @@ class TrialExecutor:
                 scene,
                 assets,
                 spec,
-                ServiceFilter(self.client, model_id),
+                # The trial's own belief, under its lease (the claimed body carries the token).
+                ServiceFilter(self.client, model_id, trial=trial),
                 replan,
                 stop=stop,
                 log=self.log,
             )
         except TrialAbandoned:
             raise
+        except LeaseLost as exc:
+            # Another worker holds the trial now: no result of ours may be posted for it.
+            raise TrialAbandoned(str(exc)) from exc
         except (ServiceUnavailable, ServiceRejected) as exc:
             if isinstance(exc, ServiceRejected) and exc.status < 500:
                 return TrialRecord.failed(str(exc))

@@ -64,15 +64,19 @@ class SlideRecord:
 
 @dataclass(frozen=True, slots=True)
 class EdgeOutcome:
-    """What a slide did, as the funnel after it measured: whether the funnel converged (the slide
-    landed in the region of attraction) and how far it moved the hand (X-Y, m, forward
-    kinematics)."""
+    """Where a planned slide `source -> target` landed: `landed_in`, the most likely aspect of
+    the trial's belief after the observation that followed it (the planned target, the source
+    for a stay, or another aspect), whatever the steps after it did. When the next step was a
+    funnel into `landed_in`: whether it converged (`landed_in_roa`) and, if it did, how far it
+    moved the hand (`error_m`, X-Y m, forward kinematics); otherwise False and None. A funnel
+    that failed is the funnel's failure, not the slide's."""
 
     source: str
     target: str
     action: str
-    landed_in_roa: bool
-    error_m: float
+    landed_in: str
+    landed_in_roa: bool = False
+    error_m: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,13 +88,13 @@ class FunnelRecord:
     records: the servo's per-iteration rows.
     learned_jacobian: the J_v (4 T, 7) to post back for the aspect, None when not memorised.
     pictures: (label, RGB (H, W', 3) uint8) match pictures, "start" and "final"/"converged".
-    slide_outcome: the outcome of the slide this funnel corrected, if it followed one into the
-        same aspect.
     error_cm, max_contact_force_n, tool_displacement_cm: as SlideRecord's.
     start_error_cm, start_error_xy_cm: the hand's distances from the aspect's demonstrated pose
         when the funnel started; max_excursion_cm: the largest distance of the hand from where
         the funnel started, over the funnel (all ground truth).
     diverged: the funnel stopped by its divergence or excursion test (`reason` says which).
+    most_likely_aspect: where the trial's belief put the hand after the funnel (its
+        observation), None when not filtered.
     """
 
     index: int
@@ -103,7 +107,6 @@ class FunnelRecord:
     records: tuple[ServoRow, ...]
     learned_jacobian: np.ndarray | None
     pictures: tuple[tuple[str, np.ndarray], ...]
-    slide_outcome: EdgeOutcome | None
     error_cm: float | None = None
     max_contact_force_n: float | None = None
     tool_displacement_cm: float | None = None
@@ -111,6 +114,7 @@ class FunnelRecord:
     start_error_xy_cm: float | None = None
     max_excursion_cm: float | None = None
     diverged: bool = False
+    most_likely_aspect: str | None = None
 
 
 StepRecord = SlideRecord | FunnelRecord
@@ -121,7 +125,9 @@ class TrialRecord:
     """A whole trial: its steps in order, why it failed (empty when it did not), whether it
     ended in the goal aspect, the final hand X-Y error against the goal (cm, ground truth), the
     name of the noise profile it ran under and whether the tool ended out of its stand (ground
-    truth); the last two are None when the trial could not run."""
+    truth); the last two are None when the trial could not run. `edge_outcomes`: where each
+    slide landed, in order; `max_replans`: the bound the executor held its replans to (None when
+    the trial could not run)."""
 
     steps: tuple[StepRecord, ...]
     failures: tuple[str, ...]
@@ -129,6 +135,8 @@ class TrialRecord:
     final_error_xy_cm: float | None
     noise_profile: str | None = None
     tool_out_of_stand: bool | None = None
+    edge_outcomes: tuple[EdgeOutcome, ...] = ()
+    max_replans: int | None = None
 
     @classmethod
     def failed(cls, reason: str) -> TrialRecord:
@@ -147,7 +155,7 @@ class TrialRecord:
 def result_body(trial: TrialRecord) -> dict[str, Any]:
     """The `result` of `POST /trials/{id}/result`."""
     funnels = [s for s in trial.steps if isinstance(s, FunnelRecord)]
-    return {
+    body: dict[str, Any] = {
         "outcome": "succeeded" if trial.succeeded else "failed",
         "reason": "; ".join(trial.failures) or None,
         "final_error_xy_cm": trial.final_error_xy_cm,
@@ -159,11 +167,11 @@ def result_body(trial: TrialRecord) -> dict[str, Any]:
                 "source": o.source,
                 "target": o.target,
                 "action": o.action,
+                "landed_in": o.landed_in,
                 "landed_in_roa": o.landed_in_roa,
                 "error_m": o.error_m,
             }
-            for o in (f.slide_outcome for f in funnels)
-            if o is not None
+            for o in trial.edge_outcomes
         ],
         "jacobians": {
             f.aspect: {
@@ -180,6 +188,9 @@ def result_body(trial: TrialRecord) -> dict[str, Any]:
             for label, rgb in f.pictures
         },
     }
+    if trial.max_replans is not None:
+        body["replans"] = {"count": trial.replans, "max": trial.max_replans}
+    return body
 
 
 def failed_body(reason: str) -> dict[str, Any]:
@@ -210,7 +221,7 @@ def _step_body(step: StepRecord) -> dict[str, Any]:
         "converged": step.converged,
         "iterations": step.iterations,
         "error_xy_cm": step.error_xy_cm,
-        "most_likely_aspect": None,
+        "most_likely_aspect": step.most_likely_aspect,
         "records": [list(row) for row in step.records],
         "error_cm": step.error_cm,
         "max_contact_force_n": step.max_contact_force_n,

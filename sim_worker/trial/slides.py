@@ -2,9 +2,11 @@
 
 σ̃ is the planner Action's parameters {dx_m, dy_m, dz_m}, an offset in world axes, metres:
 - "relative_to_cloud_centre": hand target = centre of the depth-segmented point cloud of the
-  current observation + offset; the hand takes the demonstrated grasp orientation.
-- "relative_to_hand": hand target = current hand position (forward kinematics) + offset; the
-  hand keeps its current orientation (a straight translation).
+  current observation + offset; the hand takes the demonstrated grasp orientation. With a
+  self-filter (sim_worker.trial.self_filter) the points of the robot's own arm are dropped first,
+  so the centre is the object's wherever the hand is.
+- "relative_to_hand": hand target = where the hand is now (forward kinematics of the encoders)
+  + offset; the hand keeps its current orientation (a straight translation).
 Kinematic noise (the paper's first kind) is an (dx, dy) in metres added to the target in the
 table's X-Y plane. Joint targets come from IK; the robot's `move_joints` executes them.
 Everything is read from the robot (sim_worker.sim.robot.Robot): its noisy point cloud, placed
@@ -18,9 +20,10 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-from sim_worker.errors import InvalidArgument, SimError, UnknownController
+from sim_worker.errors import InvalidArgument, SceneError, SimError, UnknownController
 from sim_worker.sim.ik import IkResult
 from sim_worker.sim.scene import GRASP_ROTATION
+from sim_worker.trial.self_filter import SelfFilter
 
 PARAMETER_NAMES = ("dx_m", "dy_m", "dz_m")
 
@@ -45,6 +48,10 @@ class SlideRobot(Protocol):
     def render_rgbd(self) -> tuple[np.ndarray, np.ndarray]: ...
 
     def tool_cloud_centre_m(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray: ...
+
+    def segment_cloud(self, depth: np.ndarray) -> np.ndarray: ...
+
+    def joint_positions(self) -> np.ndarray: ...
 
     def hand_position_m(self) -> np.ndarray: ...
 
@@ -100,26 +107,50 @@ def slide_offset_m(action: SlideAction) -> np.ndarray:
     return np.array([float(params[k]) for k in PARAMETER_NAMES])
 
 
-def _cloud_centre(scene: SlideRobot, rgb_depth: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+def object_cloud_centre_m(
+    robot: SlideRobot, depth: np.ndarray, self_filter: SelfFilter
+) -> np.ndarray:
+    """Centre (3,) world m of the robot's segmented cloud without the points of its own arm
+    (posed by forward kinematics of its encoders)."""
+    points = robot.segment_cloud(depth)
+    if len(points):
+        points = points[self_filter.keep(points, robot.joint_positions())]
+    if len(points) == 0:
+        raise SceneError("no pixel is above the table but the arm's: the object is not in view")
+    return np.asarray(points.mean(axis=0))
+
+
+def _cloud_centre(
+    scene: SlideRobot,
+    rgb_depth: tuple[np.ndarray, np.ndarray] | None,
+    self_filter: SelfFilter | None,
+) -> np.ndarray:
     rgb, depth = scene.render_rgbd() if rgb_depth is None else rgb_depth
-    return scene.tool_cloud_centre_m(rgb, depth)
+    if self_filter is None:
+        return scene.tool_cloud_centre_m(rgb, depth)
+    return object_cloud_centre_m(scene, depth, self_filter)
 
 
 def _reference_cloud(
-    scene: SlideRobot, rgb_depth: tuple[np.ndarray, np.ndarray] | None
+    scene: SlideRobot,
+    rgb_depth: tuple[np.ndarray, np.ndarray] | None,
+    self_filter: SelfFilter | None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    return _cloud_centre(scene, rgb_depth), GRASP_ROTATION
+    return _cloud_centre(scene, rgb_depth, self_filter), GRASP_ROTATION
 
 
 def _reference_hand(
-    scene: SlideRobot, rgb_depth: tuple[np.ndarray, np.ndarray] | None
+    scene: SlideRobot,
+    rgb_depth: tuple[np.ndarray, np.ndarray] | None,
+    self_filter: SelfFilter | None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    del rgb_depth
+    del rgb_depth, self_filter
     return scene.hand_position_m(), scene.hand_rotation()
 
 
 ReferenceFn = Callable[
-    [SlideRobot, "tuple[np.ndarray, np.ndarray] | None"], "tuple[np.ndarray, np.ndarray]"
+    [SlideRobot, "tuple[np.ndarray, np.ndarray] | None", "SelfFilter | None"],
+    "tuple[np.ndarray, np.ndarray]",
 ]
 CONTROLLERS: dict[str, ReferenceFn] = {
     "relative_to_cloud_centre": _reference_cloud,
@@ -132,11 +163,13 @@ def execute_slide(
     action: SlideAction,
     noise_xy_m: Sequence[float] = (0.0, 0.0),
     rgb_depth: tuple[np.ndarray, np.ndarray] | None = None,
+    self_filter: SelfFilter | None = None,
 ) -> SlideResult:
     """Run one slide open loop: target from the observation, IK, move_joints.
 
     rgb_depth: the current observation's (rgb (H, W, 3), depth (H, W)); rendered when None
-    (used by relative_to_cloud_centre only).
+    (used by relative_to_cloud_centre only). self_filter: drops the arm's own points from that
+    cloud (None: the whole segmented cloud, as the demonstration measured it with the arm parked).
     """
     reference_fn = CONTROLLERS.get(action.controller)
     if reference_fn is None:
@@ -145,7 +178,7 @@ def execute_slide(
     if noise.shape != (2,) or not np.all(np.isfinite(noise)):
         raise InvalidArgument("noise_xy_m", noise_xy_m, "(dx_m, dy_m), finite")
     offset = slide_offset_m(action)
-    reference, rotation = reference_fn(scene, rgb_depth)
+    reference, rotation = reference_fn(scene, rgb_depth, self_filter)
     target = reference + offset + np.array([noise[0], noise[1], 0.0])
     ik = scene.solve_ik(target, rotation)
     if not ik.converged and ik.position_error_m > 1e-3:

@@ -51,7 +51,9 @@ def _random_belief(models: list[ObjectModel], seed: int) -> Belief:
     return belief_from(models, weights)
 
 
-def _brute_predict(belief: Belief, models: list[ObjectModel], action: str) -> dict:
+def _brute_predict(
+    belief: Belief, models: list[ObjectModel], action: str, slip: float = 0.0
+) -> dict:
     by_name = {m.name: m for m in models}
     out = {h: 0.0 for h in belief.hypotheses}
     for (m, a), p in zip(belief.hypotheses, belief.probabilities, strict=True):
@@ -61,7 +63,10 @@ def _brute_predict(belief: Belief, models: list[ObjectModel], action: str) -> di
         else:
             dist = {a: 1.0}
         for target, q in dist.items():
-            out[(m, target)] += p * q
+            out[(m, target)] += p * q * (1.0 - slip)
+        others = [x.name for x in model.aspects if x.name != a]
+        for target in others:
+            out[(m, target)] += p * slip / len(others)
     return out
 
 
@@ -73,6 +78,54 @@ def test_predict_matches_a_loop_over_hypotheses() -> None:
         expected = _brute_predict(belief, models, action)
         for h in belief.hypotheses:
             assert got[h] == pytest.approx(expected[h], abs=1e-12)
+
+
+@pytest.mark.parametrize("slip", [0.01, 0.05, 0.5])
+def test_predict_with_slip_matches_a_loop_over_hypotheses(slip: float) -> None:
+    models = _models(0)
+    belief = _random_belief(models, 1)
+    for action in ("a0", "a1", "a2"):
+        got = predict(belief, models, action, slip=slip).as_dict()
+        expected = _brute_predict(belief, models, action, slip)
+        for h in belief.hypotheses:
+            assert got[h] == pytest.approx(expected[h], abs=1e-12)
+
+
+def test_slip_zero_is_the_learned_model_and_keeps_each_models_probability() -> None:
+    models = _models(6)
+    belief = _random_belief(models, 7)
+    plain = predict(belief, models, "a1")
+    assert np.array_equal(
+        predict(belief, models, "a1", slip=0.0).probabilities, plain.probabilities
+    )
+    slipped = predict(belief, models, "a1", slip=0.2)
+    for name, p in model_probabilities(plain).items():
+        assert model_probabilities(slipped)[name] == pytest.approx(p, abs=1e-12)
+
+
+def test_a_landing_the_model_cannot_predict_needs_the_slip_to_be_seen() -> None:
+    # From certainty at tool-in-view, slide-to-beside names hand-beside-tool or a stay only; an
+    # observation that clearly shows pregrasp cannot move a belief that gives it 0.
+    sd = screwdriver_model()
+    start = point_belief(sd, "tool-in-view")
+    sees_pregrasp = {
+        (sd.name, "tool-in-view"): math.exp(-6.0),
+        (sd.name, "hand-beside-tool"): math.exp(-6.0),
+        (sd.name, "pregrasp"): 1.0,
+    }
+    without = update_likelihood(predict(start, sd, "slide-to-beside"), sees_pregrasp)
+    assert without.probability(sd.name, "pregrasp") == 0.0
+    assert most_likely(without)[1] == "hand-beside-tool"
+    with_slip = update_likelihood(predict(start, sd, "slide-to-beside", slip=0.05), sees_pregrasp)
+    assert most_likely(with_slip)[1] == "pregrasp"
+
+
+@pytest.mark.parametrize("slip", [-0.01, 1.5, math.nan])
+def test_a_bad_slip_is_refused_naming_it(slip: float) -> None:
+    sd = screwdriver_model()
+    with pytest.raises(InvalidValue) as e:
+        predict(uniform_belief(sd), sd, "servo", slip=slip)
+    assert e.value.field == "slip"
 
 
 def test_an_action_only_some_models_have_leaves_the_others_in_place() -> None:

@@ -10,6 +10,7 @@ import pytest
 
 import planner
 from planner import ActionKind
+from planner.belief import SLIDE_SLIP
 from sim_worker.errors import LeaseLost
 from sim_worker.remote.client import ServiceClient
 from sim_worker.trial.filters import LocalFilter, ServiceFilter
@@ -118,3 +119,37 @@ def test_the_local_filter_keeps_one_belief_across_slides() -> None:
     fresh = LocalFilter(_chain_model())
     assert fresh.after_slide("b", "on", SEES_A) != "a"
     assert f.belief is not stayed
+
+
+SEES_C = {"a": 0.001, "b": 0.001, "c": 0.9}
+
+
+def test_a_landing_off_the_plan_is_seen_through_the_slip(server: LiveServer) -> None:
+    # "go" from a names b or a stay only; the slip leaves c a probability the observation raises.
+    with ServiceClient(server.url) as client:
+        model_id, trial = _claimed(client)
+        f = ServiceFilter(client, model_id, trial=trial)
+        assert f.slip == SLIDE_SLIP > 0.0
+        assert f.after_slide("a", "go", SEES_C) == "c"
+        steps = client.belief_history(int(str(trial["belief_id"])))["steps"]
+        predicted = {d["aspect"]: d["p"] for d in steps[1]["distribution"]}
+        assert predicted["c"] == pytest.approx(f.slip / 2)
+        # Without the slip the same observation cannot move the belief off {b, a}.
+        model_id, trial = _claimed(client)
+        exact = ServiceFilter(client, model_id, trial=trial, slip=0.0)
+        assert exact.after_slide("a", "go", SEES_C) == "b"
+
+
+def test_the_local_filter_sees_a_landing_off_the_plan_through_the_slip() -> None:
+    assert LocalFilter(_chain_model()).after_slide("a", "go", SEES_C) == "c"
+    assert LocalFilter(_chain_model(), slip=0.0).after_slide("a", "go", SEES_C) == "b"
+
+
+def test_a_bad_slip_is_refused_by_the_service_naming_it(server: LiveServer) -> None:
+    with ServiceClient(server.url) as client:
+        _, trial = _claimed(client)
+        body = {"lease_token": trial["lease_token"], "action": "go", "slip": 1.5}
+        response = client.request(
+            "POST", f"/trials/{trial['id']}/belief/predict", json=body, ok=(422,)
+        )
+        assert response.status_code == 422 and "slip" in response.text

@@ -14,7 +14,8 @@ from sim_worker.trial.execute import execute_plan
 from sim_worker.trial.filters import LocalFilter
 from sim_worker.trial.noise import directions_xy_m, grid_xy_m, paper_cases, random_directions_xy_m
 from sim_worker.trial.result import result_body
-from sim_worker.trial.slides import SlideFailed, execute_slide
+from sim_worker.trial.self_filter import SelfFilter
+from sim_worker.trial.slides import SlideFailed, execute_slide, object_cloud_centre_m
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_plan
 
 pytestmark = pytest.mark.sim
@@ -175,3 +176,43 @@ def test_a_trial_whose_slide_target_is_out_of_reach_fails_with_that_reason(
     body = result_body(trial)
     assert body["outcome"] == "failed" and body["reason"] == trial.failures[0]
     assert body["final_error_xy_cm"] is not None  # measured where the arm stayed
+
+
+def _self_filter(scene: Scene) -> SelfFilter:
+    return SelfFilter(scene.ik.model, scene.ik.qpos_index)
+
+
+def test_the_self_filter_keeps_the_objects_cloud_wherever_the_hand_is(
+    sim_scene: Scene, demo: Demonstration
+) -> None:
+    sim_scene.reset(q_arm=PARK_Q)
+    rgb, depth = sim_scene.render_rgbd()
+    parked = sim_scene.tool_cloud_centre_m(rgb, depth)
+    # The parked arm is out of view: the filter drops nothing there.
+    np.testing.assert_allclose(
+        object_cloud_centre_m(sim_scene, depth, _self_filter(sim_scene)), parked
+    )
+    for aspect in ("hand-beside-tool", "pregrasp"):
+        sim_scene.reset(q_arm=demo.aspect(aspect).observation.joint_positions)
+        rgb, depth = sim_scene.render_rgbd()
+        whole = sim_scene.tool_cloud_centre_m(rgb, depth)
+        own = object_cloud_centre_m(sim_scene, depth, _self_filter(sim_scene))
+        assert np.linalg.norm(whole - parked) > 0.05  # the arm drags the whole cloud's centre
+        # The hand hides some of the object at pregrasp: the centre of what is left moves a bit.
+        assert np.linalg.norm(own - parked) < (1e-3 if aspect == "hand-beside-tool" else 1e-2)
+
+
+def test_a_cloud_centre_slide_with_the_hand_in_view_goes_where_the_demonstration_did(
+    sim_scene: Scene, demo: Demonstration
+) -> None:
+    action = demo.model.action("slide-to-beside")
+    demo_beside = demo.aspect("hand-beside-tool").observation.hand_pose_truth_m
+    assert demo_beside is not None
+    landed = {}
+    for filtered in (True, False):
+        # The hand already beside the tool, as after a slide that stayed and was replanned.
+        sim_scene.reset(q_arm=demo.aspect("hand-beside-tool").observation.joint_positions)
+        execute_slide(sim_scene, action, self_filter=_self_filter(sim_scene) if filtered else None)
+        landed[filtered] = np.linalg.norm(sim_scene.hand_relative_to_tool_m() - demo_beside)
+    assert landed[True] < 2e-3
+    assert landed[False] > 3e-2

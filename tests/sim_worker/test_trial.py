@@ -1,6 +1,6 @@
-"""Trial execution in the real scene with the in-process filter: replanning where a slide lands
-in another aspect, giving up after MAX_REPLANS, the spec read from a claimed trial body, and the
-result body the service accepts."""
+"""Trial execution in the real scene with the in-process filter: the spec read from a claimed
+trial body, the result body the service accepts, contacts and the start state (replanning after
+off-plan landings: test_replan.py)."""
 
 from __future__ import annotations
 
@@ -25,21 +25,15 @@ from sim_worker.sim.scene import Scene
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.assets import ModelAssets
 from sim_worker.trial.demonstration import Demonstration
-from sim_worker.trial.execute import MAX_REPLANS, execute_plan
+from sim_worker.trial.execute import execute_plan
 from sim_worker.trial.filters import LocalFilter
 from sim_worker.trial.result import (
-    FunnelRecord,
-    SlideRecord,
-    TrialRecord,
     failed_body,
     result_body,
 )
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_plan
 
 FSF = Structure.FUNNEL_SLIDE_FUNNEL
-# slide-to-pregrasp moves the hand 7 cm (+Y) from hand-beside-tool; these shorten that move.
-LANDS_2_CM_ON = (0.0, -0.05)
-DOES_NOT_MOVE = (0.0, -0.07)
 
 
 @pytest.fixture(scope="module")
@@ -47,94 +41,10 @@ def assets(demo: Demonstration) -> ModelAssets:
     return demo.assets()
 
 
-def _run(
-    scene: Scene, assets: ModelAssets, slide_offsets_m: dict[str, tuple[float, float]]
-) -> tuple[TrialRecord, list[str]]:
-    model = assets.model
-    replanned_from: list[str] = []
-
-    def replan(start: str) -> tuple[PlannedStep, ...]:
-        replanned_from.append(start)
-        return steps_from_plan(planner.plan(model, "pregrasp", FSF, start=start))
-
-    spec = TrialSpec(
-        start="tool-in-view",
-        goal="pregrasp",
-        structure=FSF,
-        steps=steps_from_plan(planner.plan(model, "pregrasp", FSF, start="tool-in-view")),
-        servo_mode=ServoMode.PROBE_GN,
-        seed=0,
-        slide_offsets_m=slide_offsets_m,
-    )
-    return execute_plan(scene, assets, spec, LocalFilter(model), replan), replanned_from
-
-
 def _validate(body: dict[str, Any]) -> None:
     from service.schemas import TrialResultIn
 
     TrialResultIn.model_validate(body)  # raises when the service would refuse it
-
-
-@pytest.mark.sim
-def test_a_slide_that_lands_short_is_replanned_from_the_aspect_the_filter_sees(
-    sim_scene: Scene, assets: ModelAssets
-) -> None:
-    trial, replanned_from = _run(sim_scene, assets, {"slide-to-pregrasp": LANDS_2_CM_ON})
-
-    slides = [s for s in trial.steps if isinstance(s, SlideRecord)]
-    short = slides[1]
-    # Ground truth: the hand stopped 5 cm short of pregrasp, still in hand-beside-tool's view.
-    assert short.error_xy_cm is not None and short.error_xy_cm == pytest.approx(5.0, abs=0.1)
-    assert (short.planned_aspect, short.most_likely_aspect) == ("pregrasp", "hand-beside-tool")
-    assert short.replanned and not short.landed_as_planned
-    assert replanned_from == ["hand-beside-tool"]
-    assert trial.replans == 1
-    # The rest is the new plan from hand-beside-tool: the slide again, then the funnel.
-    rest = trial.steps[short.index + 1 :]
-    assert [(type(s).__name__, s.action) for s in rest] == [
-        ("SlideRecord", "slide-to-pregrasp"),
-        ("FunnelRecord", "servo"),
-    ]
-    again, funnel = rest
-    assert isinstance(again, SlideRecord) and isinstance(funnel, FunnelRecord)
-    assert again.landed_as_planned and not again.replanned
-    assert funnel.converged and funnel.aspect == "pregrasp"
-    # The funnel corrects what the slides missed: the final error is inside the goal's region of
-    # attraction (ground truth, evaluation only).
-    goal_roa_cm = 100.0 * assets.model.aspect("pregrasp").roa_radius_m
-    assert trial.final_error_xy_cm is not None
-    assert again.error_xy_cm is not None and again.error_xy_cm > goal_roa_cm
-    assert trial.final_error_xy_cm < goal_roa_cm
-    assert trial.succeeded
-
-    body = result_body(trial)
-    _validate(body)
-    step = body["steps"][short.index]
-    assert step["kind"] == "slide" and step["aspect"] == "pregrasp"
-    assert step["most_likely_aspect"] == "hand-beside-tool"
-    assert [s["index"] for s in body["steps"]] == list(range(len(trial.steps)))
-    # Only the slide the funnel corrected is an edge outcome; the replanned one has none.
-    assert [(o["action"], o["landed_in_roa"]) for o in body["edge_outcomes"]] == [
-        ("slide-to-beside", True),
-        ("slide-to-pregrasp", True),
-    ]
-
-
-@pytest.mark.sim
-def test_a_slide_that_keeps_landing_elsewhere_fails_after_max_replans(
-    sim_scene: Scene, assets: ModelAssets
-) -> None:
-    trial, replanned_from = _run(sim_scene, assets, {"slide-to-pregrasp": DOES_NOT_MOVE})
-
-    assert replanned_from == ["hand-beside-tool"] * MAX_REPLANS
-    slides = [s for s in trial.steps if isinstance(s, SlideRecord)]
-    assert [s.replanned for s in slides] == [False] + [True] * MAX_REPLANS + [False]
-    assert all(s.most_likely_aspect == "hand-beside-tool" for s in slides)
-    assert not trial.succeeded and not trial.reached_goal
-    assert trial.failures == (f"gave up after {MAX_REPLANS} replans (at hand-beside-tool)",)
-    body = result_body(trial)
-    _validate(body)
-    assert body["outcome"] == "failed" and body["reason"] == trial.failures[0]
 
 
 def _claimed(**overrides: Any) -> dict[str, Any]:
