@@ -51,19 +51,26 @@ class OrientationHold:
 
     def __init__(self, rotation: RotationFn, q_start: np.ndarray) -> None:
         self._rotation = rotation
-        self._start = rotation(np.asarray(q_start, np.float64))
+        q0 = np.asarray(q_start, np.float64)
+        self._start = rotation(q0)
+        self._jacobian: np.ndarray | None = None
+        self._q0 = q0
 
     def deviation_rad(self, q: np.ndarray) -> np.ndarray:
         """Rotation vector (3,) rad, world axes, from the start orientation to the one at q."""
         return rotation_vector_rad(self._rotation(np.asarray(q, np.float64)) @ self._start.T)
 
     def linearised(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(deviation (3,) rad at q, its Jacobian (3, n) rad/rad by finite differences)."""
-        q = np.asarray(q, np.float64)
-        here = self.deviation_rad(q)
-        jac = np.empty((3, q.shape[0]))
-        for j in range(q.shape[0]):
-            moved = q.copy()
-            moved[j] += _FD_RAD
-            jac[:, j] = (self.deviation_rad(moved) - here) / _FD_RAD
-        return here, jac
+        """(deviation (3,) rad at q, its Jacobian (3, n) rad/rad). The Jacobian is measured once,
+        by finite differences at the start: a funnel moves the arm by a few centimetres, over
+        which the hand's angular Jacobian barely changes, and it saves n forward kinematics per
+        iteration."""
+        if self._jacobian is None:
+            q0 = self._q0
+            jac = np.empty((3, q0.shape[0]))
+            for j in range(q0.shape[0]):
+                moved = q0.copy()
+                moved[j] += _FD_RAD
+                jac[:, j] = self.deviation_rad(moved) / _FD_RAD
+            self._jacobian = jac
+        return self.deviation_rad(q), self._jacobian
