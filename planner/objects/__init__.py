@@ -6,7 +6,7 @@ from planner.objects.library import (
     load_object,
     load_pair,
 )
-from planner.objects.model import demonstrated_model
+from planner.objects.model import HEAD_VIEWPOINT, demonstrated_model
 from planner.objects.spec import (
     DemonstrationSpec,
     InlineFile,
@@ -19,6 +19,7 @@ from planner.objects.spec import (
 )
 
 __all__ = [
+    "HEAD_VIEWPOINT",
     "DemonstrationSpec",
     "InlineFile",
     "ObjectSpec",

@@ -8,6 +8,9 @@ from planner.errors import InvalidValue
 from planner.model import Action, ActionEdge, ActionKind, Aspect, ObjectModel
 from planner.objects.spec import CONTROLLER_NAMES, DemonstrationSpec
 
+#: The controller of the look actions: turn the head to the action's (pan_rad, tilt_rad).
+HEAD_VIEWPOINT = "head_viewpoint"
+
 
 def demonstrated_model(
     name: str, demo: DemonstrationSpec, offsets_m: Mapping[str, Sequence[float]]
@@ -40,25 +43,67 @@ def demonstrated_model(
             motor_resources=resources,
         )
     )
+    aspects = [
+        Aspect(
+            a.name,
+            epsilon_radius_m=a.epsilon_radius_m,
+            roa_radius_m=a.roa_radius_m,
+            appearance=a.appearance or a.name,
+        )
+        for a in demo.aspects
+    ]
+    edges = [
+        ActionEdge(
+            demo.aspects[i].name,
+            demo.aspects[i + 1].name,
+            edge.action,
+            error_bound_m=edge.error_bound_m,
+        )
+        for i, edge in enumerate(demo.edges)
+    ]
+    if demo.views:
+        _add_views(demo, aspects, actions, edges)
     return ObjectModel(
-        name=name,
-        aspects=tuple(
-            Aspect(
-                a.name,
-                epsilon_radius_m=a.epsilon_radius_m,
-                roa_radius_m=a.roa_radius_m,
-                appearance=a.appearance or a.name,
-            )
-            for a in demo.aspects
-        ),
-        actions=tuple(actions),
-        edges=tuple(
-            ActionEdge(
-                demo.aspects[i].name,
-                demo.aspects[i + 1].name,
-                edge.action,
-                error_bound_m=edge.error_bound_m,
-            )
-            for i, edge in enumerate(demo.edges)
-        ),
+        name=name, aspects=tuple(aspects), actions=tuple(actions), edges=tuple(edges)
     )
+
+
+def _add_views(
+    demo: DemonstrationSpec, aspects: list[Aspect], actions: list[Action], edges: list[ActionEdge]
+) -> None:
+    """The views' aspects, their look actions (the head-viewpoint controller, σ̃ = the head's
+    pan and tilt) and edges: into each view from the first aspect and every other view, and
+    back to the first aspect from every view by home_view_action."""
+    home = demo.aspects[0].name
+    head = ("head",)
+    for v in demo.views:
+        aspects.append(
+            Aspect(
+                v.name,
+                epsilon_radius_m=v.epsilon_radius_m,
+                roa_radius_m=0.0,
+                appearance=v.appearance or v.name,
+            )
+        )
+        actions.append(
+            Action(
+                v.action,
+                ActionKind.SLIDE,
+                controller=HEAD_VIEWPOINT,
+                parameters={"pan_rad": float(v.head.pan_rad), "tilt_rad": float(v.head.tilt_rad)},
+                motor_resources=head,
+            )
+        )
+        for source in [home] + [w.name for w in demo.views if w.name != v.name]:
+            edges.append(ActionEdge(source, v.name, v.action, error_bound_m=v.error_bound_m))
+    actions.append(
+        Action(
+            demo.home_view_action,
+            ActionKind.SLIDE,
+            controller=HEAD_VIEWPOINT,
+            parameters={"pan_rad": 0.0, "tilt_rad": 0.0},
+            motor_resources=head,
+        )
+    )
+    for v in demo.views:
+        edges.append(ActionEdge(v.name, home, demo.home_view_action, error_bound_m=v.error_bound_m))

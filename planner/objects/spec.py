@@ -314,10 +314,11 @@ class HandPose(_Strict):
 
 
 class HeadView(_Strict):
-    """A head viewpoint (placeholder until head actions exist: only the default view works)."""
+    """A head viewpoint: pan (left positive) and tilt (down positive), rad, within the head's
+    joint ranges (sim_worker.sim.head)."""
 
-    pan_rad: Number = 0.0
-    tilt_rad: Number = 0.0
+    pan_rad: Annotated[float, Field(strict=True, ge=-0.6, le=0.6, allow_inf_nan=False)] = 0.0
+    tilt_rad: Annotated[float, Field(strict=True, ge=-0.4, le=0.4, allow_inf_nan=False)] = 0.0
 
 
 class AspectSpec(_Strict):
@@ -344,6 +345,20 @@ class EdgeSpec(_Strict):
     error_bound_m: Positive
 
 
+class ViewSpec(_Strict):
+    """An information-gathering aspect: the first (parked) aspect seen from another head
+    viewpoint, reached by `action` (the head-viewpoint controller) from the first aspect and
+    from every other view. appearance: the label the model's sensor model gives it (default
+    the aspect's name); error_bound_m: ε_u of the look edges."""
+
+    name: Name
+    appearance: Name | None = None
+    action: Name
+    head: HeadView
+    epsilon_radius_m: Positive = 0.002
+    error_bound_m: Positive = 0.01
+
+
 class FunnelSpec(_Strict):
     """The funnel action every aspect with a region of attraction converges with."""
 
@@ -360,6 +375,9 @@ class DemonstrationSpec(_Strict):
     motor_resources: Annotated[list[Name], Field(min_length=1)] = Field(
         default_factory=lambda: ["right_arm"]
     )
+    #: Head viewpoints of the first aspect, and the action that turns the head back to it.
+    views: Annotated[list[ViewSpec], Field(max_length=8)] = Field(default_factory=list)
+    home_view_action: Name = "look-ahead"
 
     @model_validator(mode="after")
     def _consistent(self) -> DemonstrationSpec:
@@ -374,6 +392,19 @@ class DemonstrationSpec(_Strict):
         actions = [e.action for e in self.edges] + [self.funnel.action]
         if len(set(actions)) != len(actions):
             raise ValueError("edges: action names must be unique and differ from the funnel's")
+        if self.views:
+            view_names = [v.name for v in self.views]
+            if len(set(view_names + names)) != len(view_names) + len(names):
+                raise ValueError("views: names must be unique and differ from the aspects'")
+            looks = [v.action for v in self.views] + [self.home_view_action]
+            if len(set(looks)) != len(looks) or set(looks) & set(actions):
+                raise ValueError(
+                    "views: actions (and home_view_action) must be unique and differ from the "
+                    "edges' and the funnel's"
+                )
+            for i, v in enumerate(self.views):
+                if (v.head.pan_rad, v.head.tilt_rad) == (0.0, 0.0):
+                    raise ValueError(f"views.{i}.head: the default viewpoint is the first aspect")
         if self.aspects[0].hand != "park":
             raise ValueError("aspects.0.hand: the first aspect is the parked arm ('park')")
         for i, aspect in enumerate(self.aspects[1:], start=1):

@@ -170,6 +170,7 @@ def run_demo(
                 f"less (the paper: {paper_opened:.2f} -> {paper_closed:.2f} cm, "
                 f"{PAPER_REDUCTION_PCT:.1f}%)"
             )
+        run_identify_demo(stack, client, model_id, out_dir, noise_profile, servo_mode)
         print(f"\npictures: {out_dir}/ ({len(pictures)} PNG: aspects, servo match pairs)")
         print(f"docs page (while the service runs): {url}/docs")
         print(
@@ -178,6 +179,95 @@ def run_demo(
         )
         print(f"demo finished in {time.monotonic() - started:.0f} s")
         return 0
+
+
+#: The identify-then-manipulate part: a look-alike of the screwdriver on the stand, the
+#: screwdriver, the look-alike and a distinct driver as candidates.
+IDENTIFY_SCENE_OBJECT = "awl"
+IDENTIFY_OTHERS = ("awl", "hex-driver")
+IDENTIFY_MAX_ACTIONS = 6
+
+
+def run_identify_demo(
+    stack: LocalStack,
+    client: ServiceClient,
+    screwdriver_id: int,
+    out_dir: Path,
+    noise_profile: str,
+    servo_mode: ServoMode,
+) -> dict[str, Any]:
+    """Build the other candidates, queue one identify-then-manipulate trial with the look-alike
+    on the stand, run a worker for it and print its actions, model entropies, the identified
+    object and the final pregrasp error. Returns the trial."""
+    from planner.noise_profile import PROFILES
+    from planner.objects import load_object
+    from sim_worker.sim.robot import world_for
+    from sim_worker.sim.scene import Scene
+    from sim_worker.trial.demonstration import build_demonstration, post_demonstration
+
+    profile = PROFILES[noise_profile]
+    ids = [screwdriver_id]
+    for name in IDENTIFY_OTHERS:
+        with Scene(world=world_for(profile), object_spec=load_object(name)) as scene:
+            demo = build_demonstration(scene, profile=profile)
+        ids.append(post_demonstration(client, demo, description="built by atg-worker demo"))
+    names = ", ".join(
+        f"{n} (model {i})" for n, i in zip(("screwdriver", *IDENTIFY_OTHERS), ids, strict=True)
+    )
+    print(f"\nidentify-then-manipulate: candidates {names}; on the stand: {IDENTIFY_SCENE_OBJECT}")
+    trial = client.create_trial(
+        {
+            "kind": "identify-then-manipulate",
+            "models": ids,
+            "scene_object": IDENTIFY_SCENE_OBJECT,
+            "max_actions": IDENTIFY_MAX_ACTIONS,
+            "start": "tool-in-view",
+            "goal": "pregrasp",
+            "structure": str(Structure.FUNNEL_SLIDE_FUNNEL),
+            "servo_mode": str(servo_mode),
+            "noise": {"profile": noise_profile},
+            "seed": 7,
+        }
+    )
+    worker = stack.start(
+        "run", "--service", stack.url, "--exit-when-idle", "--max-trials", "1",
+        "--out", str(out_dir),
+    )  # fmt: skip
+    code = worker.wait(timeout=600)
+    if code != 0:
+        raise SimError(f"the worker exited with code {code}")
+    trial = client.get_trial(int(trial["id"]))
+    _print_identify(trial)
+    return trial
+
+
+def _print_identify(trial: dict[str, Any]) -> None:
+    result = trial.get("result") or {}
+    found = result.get("identification") or {}
+    history = trial.get("belief_history") or []
+    first = next((s for s in history if s.get("kind") == "update"), None)
+    print(f"trial {trial['id']}: {trial['status']}, manipulation {result.get('outcome', '-')}")
+    if first is not None:
+        print(f"  first observation: model entropy {first['model_entropy_bits']:.3f} bits")
+    for i, a in enumerate(found.get("actions", []), start=1):
+        print(
+            f"  {i}. {a['action']:<12} model entropy {a['model_entropy_bits']:.3f} bits "
+            f"(decision {a['decision_ms']:.1f} ms)"
+        )
+    if found:
+        verdict = "right" if found.get("correct") else "WRONG"
+        print(
+            f"  identified: {found.get('identified_object')} (model "
+            f"{found.get('identified_model_id')}), true object {found.get('true_object')}: "
+            f"{verdict}; stopped by {found.get('stop_reason')}"
+        )
+    final = result.get("final_error_xy_cm")
+    if final is not None:
+        print(f"  final hand X-Y error vs the identified model's pregrasp: {final:.2f} cm")
+    if result.get("reason"):
+        print(f"  reason: {result['reason']}")
+    if trial.get("dead_reason"):
+        print(f"  dead: {trial['dead_reason']}")
 
 
 def _profile_text(name: str) -> str:

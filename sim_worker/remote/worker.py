@@ -106,7 +106,12 @@ def _run_one(
 
     with Lease(client, trial_id, token, config.lease_s) as lease:
         try:
-            result = executor.run(trial, stop=lease.lost)
+            if trial.get("kind") in ("identify", "identify-then-manipulate"):
+                from sim_worker.trial.identify import execute_identify
+
+                result = execute_identify(executor, trial, stop=lease.lost)
+            else:
+                result = executor.run(trial, stop=lease.lost)
         except TrialAbandoned as exc:
             # A lost lease noticed between steps (the trial is someone else's now), or the
             # service gone mid-trial (the lease will expire and the trial run again).

@@ -21,7 +21,8 @@ import numpy as np
 
 from planner.noise_profile import IDEAL, NoiseProfile
 from sim_worker.errors import InvalidArgument, SceneError, UnknownChoice
-from sim_worker.sim.camera import CameraPose, plane_depth_m
+from sim_worker.sim.camera import CameraPose, plane_depth_m, pose_from_mujoco
+from sim_worker.sim.head import camera_frame
 from sim_worker.sim.ik import IkResult
 from sim_worker.sim.scene import GRASP_ROTATION, Scene
 from sim_worker.sim.segmentation import segment_above_fitted_table
@@ -77,7 +78,8 @@ class Robot:
         self.intrinsics = scene.intrinsics
         self.arm_joint_names = scene.arm_joint_names
         self.width_px, self.height_px = scene.width_px, scene.height_px
-        self._camera = believed_camera_pose(scene.true_camera_pose_for_sensor(), self.errors)
+        self._camera_at: tuple[float, float] | None = None
+        self._camera = self.camera_pose()
         self._table_depth: np.ndarray | None = None
         self._listeners: list[MoveListener] = []
 
@@ -153,13 +155,33 @@ class Robot:
             return rgb, depth
         return noisy_frame(rgb, depth, self.profile, self.errors, self._frames)
 
+    def head_joint_positions(self) -> tuple[float, float]:
+        """The head's encoders: (pan, tilt) rad."""
+        return self.scene.head_joint_positions()
+
+    def move_head(self, pan_rad: float, tilt_rad: float) -> tuple[float, float]:
+        """Turn the head to (pan, tilt) rad; returns its encoder reading."""
+        reached = self.scene.move_head(pan_rad, tilt_rad)
+        for listener in tuple(self._listeners):
+            listener()
+        return reached
+
     def camera_pose(self) -> CameraPose:
-        """The head camera pose the robot believes (optical frame)."""
+        """The head camera pose the robot believes (optical frame): its head's kinematic model
+        at the head encoders, with the trial's camera calibration error."""
+        head = self.head_joint_positions()
+        if head != self._camera_at:
+            rest_m, rest_rot = self.scene.camera_rest_frame()
+            nominal = pose_from_mujoco(*camera_frame(rest_m, rest_rot, *head))
+            self._camera = believed_camera_pose(nominal, self.errors)
+            self._camera_at = head
+            self._table_depth = None
         return self._camera
 
     def table_depth_m(self) -> np.ndarray:
         """Z-depth (H, W) float32 of the table plane through every pixel, seen from the believed
-        camera pose (cached: the head does not move)."""
+        camera pose (cached until the head moves)."""
+        self.camera_pose()
         if self._table_depth is None:
             self._table_depth = plane_depth_m(
                 self.intrinsics, self._camera, self.scene.table_top_z_m
@@ -179,7 +201,7 @@ class Robot:
         return segment_above_fitted_table(
             depth,
             self.intrinsics,
-            self._camera,
+            self.camera_pose(),
             self.scene.table_top_z_m,
             self.scene.table_xy_bounds_m,
         )

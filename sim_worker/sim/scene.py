@@ -49,6 +49,7 @@ from sim_worker.sim.contact_world import (
     contact_spec,
     peg_socket_m,
 )
+from sim_worker.sim.head import camera_frame, check_head
 from sim_worker.sim.ik import ArmIk, IkResult
 from sim_worker.sim.object_mjcf import TOOL_JOINT, TOOL_TIP_SITE, object_mjcf
 from sim_worker.sim.segmentation import segment_cloud
@@ -301,6 +302,14 @@ class Scene:
         self._upper = m.jnt_range[joint_ids, 1].copy()
         actuator_ids = [_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in ARM_JOINT_NAMES]
         self._actuator_index = np.array(actuator_ids)
+        camera_body = int(m.cam_bodyid[self.camera_id])
+        if np.any(m.body_pos[camera_body] != 0.0) or np.any(
+            m.body_quat[camera_body] != [1, 0, 0, 0]
+        ):
+            raise SceneError(f"{SCENE_XML}: the head camera's body must be at the world origin")
+        self._camera_rest_pos = m.cam_pos[self.camera_id].copy()
+        self._camera_rest_quat = m.cam_quat[self.camera_id].copy()
+        self._head_rad = (0.0, 0.0)
         self.intrinsics: Intrinsics = intrinsics_from_fovy(
             float(m.cam_fovy[self.camera_id]), self.width_px, self.height_px
         )
@@ -404,6 +413,7 @@ class Scene:
             raise InvalidArgument("stand_yaw_rad", stand_yaw_rad, "a finite angle (rad)")
         q = PARK_Q if q_arm is None else self._check_q("q_arm", q_arm)
         mujoco.mj_resetData(self.model, self.data)
+        self._place_camera(0.0, 0.0)
         shift = offset + jitter
         self.data.mocap_pos[self.tool_mocap_id] = self.tool_nominal_pos_m + np.array(
             [shift[0], shift[1], 0.0]
@@ -436,6 +446,49 @@ class Scene:
         mujoco.mj_forward(self.model, self.data)
         self._handle_at_reset_m = self._handle_m()
         self._last_move = MoveReport(self.joint_positions(), 0.0, 0.0, True)
+
+    # -- head ----------------------------------------------------------------------------------
+
+    def _place_camera(self, pan_rad: float, tilt_rad: float) -> None:
+        m = self.model
+        if (pan_rad, tilt_rad) == (0.0, 0.0):
+            # exactly the scene file's pose, so the default view renders as it always has
+            m.cam_pos[self.camera_id] = self._camera_rest_pos
+            m.cam_quat[self.camera_id] = self._camera_rest_quat
+        else:
+            rest_rot = np.empty(9)
+            mujoco.mju_quat2Mat(rest_rot, self._camera_rest_quat)
+            position, rotation = camera_frame(
+                self._camera_rest_pos, rest_rot.reshape(3, 3), pan_rad, tilt_rad
+            )
+            quat = np.empty(4)
+            mujoco.mju_mat2Quat(quat, rotation.reshape(-1))
+            m.cam_pos[self.camera_id] = position
+            m.cam_quat[self.camera_id] = quat
+        if self._head_rad != (pan_rad, tilt_rad):
+            self._table_depth = None
+        self._head_rad = (pan_rad, tilt_rad)
+
+    def move_head(self, pan_rad: float, tilt_rad: float) -> tuple[float, float]:
+        """Turn the head (and its camera) to pan_rad (left positive), tilt_rad (down positive);
+        returns the head's joint angles. The head's servos are stiff and the head carries
+        nothing, so it is placed kinematically in both worlds; the arm and object are untouched."""
+        pan, tilt = check_head(pan_rad, tilt_rad)
+        self._place_camera(pan, tilt)
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+        return self._head_rad
+
+    def head_joint_positions(self) -> tuple[float, float]:
+        """The head's (pan, tilt) rad."""
+        return self._head_rad
+
+    def camera_rest_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """The head camera's nominal pose at head (0, 0): position (3,) m and MuJoCo camera
+        rotation (3, 3) (the robot's kinematic model of its head)."""
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, self._camera_rest_quat)
+        return self._camera_rest_pos.copy(), rot.reshape(3, 3)
 
     def joint_positions(self) -> np.ndarray:
         """Arm joint positions (7,) rad, in arm_joint_names order."""
@@ -657,7 +710,7 @@ class Scene:
 
     def table_depth_m(self) -> np.ndarray:
         """Z-depth (H, W) float32 of the table plane per pixel, from the true camera pose
-        (cached: the head does not move). Ground truth: the robot's is `Robot.table_depth_m`."""
+        (cached until the head moves). Ground truth: the robot's is `Robot.table_depth_m`."""
         self._truth("table_depth_m")
         if self._table_depth is None:
             self._table_depth = plane_depth_m(

@@ -100,6 +100,8 @@ class Demonstration:
     seed: int = 0
     #: The object demonstrated on: posted with the model (`object`), so a worker can rebuild it.
     object_spec: ObjectSpec | None = None
+    #: The aspects that are head views of the first (information gathering), after the chain.
+    view_names: tuple[str, ...] = ()
 
     def aspect(self, name: str) -> DemoAspect:
         for a in self.aspects:
@@ -271,9 +273,35 @@ def build_demonstration(
         seed=seed,
         object_spec=scene.object_spec,
     )
-    if not calibrate:
+    if calibrate:
+        demo = dataclasses.replace(demo, calibrations=calibrate_demonstration(scene, demo, robot))
+    if not spec.views:
         return demo
-    return dataclasses.replace(demo, calibrations=calibrate_demonstration(scene, demo, robot))
+    # Last, so the chain's observations and calibrations draw the frame noise they always drew.
+    views = _observe_views(scene, robot, spec, kind, max_features, object_offset_m)
+    return dataclasses.replace(
+        demo, aspects=demo.aspects + views, view_names=tuple(v.name for v in views)
+    )
+
+
+def _observe_views(
+    scene: Scene,
+    robot: Robot,
+    spec: DemonstrationSpec,
+    kind: str,
+    max_features: int,
+    object_offset_m: Sequence[float],
+) -> tuple[DemoAspect, ...]:
+    """The first aspect seen from each of the spec's head viewpoints, the arm parked; the head
+    is turned back to its default view after."""
+    scene.reset(object_offset_m=object_offset_m, q_arm=PARK_Q)
+    marked = []
+    for view in spec.views:
+        robot.move_head(float(view.head.pan_rad), float(view.head.tilt_rad))
+        observation = _observe(scene, robot, kind, max_features)
+        marked.append(_aspect(scene, robot, view.name, observation))
+    robot.move_head(0.0, 0.0)
+    return tuple(marked)
 
 
 def calibrate_demonstration(
@@ -303,8 +331,9 @@ def calibrate_demonstration(
 
 
 def aspects_figure(demo: Demonstration, gap_px: int = 4) -> np.ndarray:
-    """The paper's Figure 6: the aspect images side by side, (H, n W + (n - 1) gap, 3) uint8."""
-    images = [a.observation.rgb for a in demo.aspects]
+    """The paper's Figure 6: the demonstrated chain's aspect images (not the head views) side
+    by side, (H, n W + (n - 1) gap, 3) uint8."""
+    images = [a.observation.rgb for a in demo.aspects if a.name not in demo.view_names]
     h = images[0].shape[0]
     gap = np.full((h, gap_px, 3), 255, np.uint8)
     parts: list[np.ndarray] = []

@@ -57,7 +57,8 @@ def test_every_library_object_loads_and_round_trips(name: str) -> None:
 
 
 def test_screwdriver_spec_describes_the_paper_model() -> None:
-    demo = load_demonstration("screwdriver")
+    # The paper's model is the demonstrated chain; the head views add aspects and look edges.
+    demo = load_demonstration("screwdriver").model_copy(update={"views": []})
     offsets = {"slide-to-beside": (0.0, -0.07, 0.0), "slide-to-pregrasp": (0.0, 0.07, 0.0)}
     model = demonstrated_model("screwdriver", demo, offsets)
     assert model_to_body(model) == model_to_body(screwdriver_model())

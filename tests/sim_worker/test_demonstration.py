@@ -30,15 +30,22 @@ from sim_worker.vision.observation import Observation
 pytestmark = pytest.mark.sim
 
 ASPECT_NAMES = ("tool-in-view", "hand-beside-tool", "pregrasp")
+VIEW_NAMES = ("tool-from-left", "tool-from-right", "tool-from-above")
+LOOKS = ("look-left", "look-right", "look-down", "look-ahead")
 
 
 def test_the_model_has_the_paper_names_and_demonstrated_parameters(demo: Demonstration) -> None:
     reference = planner.screwdriver_model()
     model = demo.model
-    assert model.aspects == reference.aspects
-    assert model.edges == reference.edges
-    assert [a.name for a in model.actions] == [a.name for a in reference.actions]
-    for mine, theirs in zip(model.actions, reference.actions, strict=True):
+    # The paper's chain, then the head views of the parked aspect (information gathering).
+    assert model.aspects[:3] == reference.aspects
+    assert [a.name for a in model.aspects[3:]] == list(VIEW_NAMES)
+    chain = [e for e in model.edges if e.action not in LOOKS]
+    assert tuple(chain) == reference.edges
+    arm = [a for a in model.actions if a.name not in LOOKS]
+    assert [a.name for a in arm] == [a.name for a in reference.actions]
+    assert {a.controller for a in model.actions if a.name in LOOKS} == {"head_viewpoint"}
+    for mine, theirs in zip(arm, reference.actions, strict=True):
         assert (mine.kind, mine.controller, mine.motor_resources) == (
             theirs.kind,
             theirs.controller,
@@ -89,7 +96,7 @@ def test_the_demonstrated_poses_are_the_intended_ones(demo: Demonstration) -> No
 def test_the_model_body_follows_the_contract(demo: Demonstration) -> None:
     body = planner.model_to_body(demo.model, "demo")
     assert set(body) == {"name", "description", "aspects", "actions", "edges"}
-    assert [a["name"] for a in body["aspects"]] == list(ASPECT_NAMES)
+    assert [a["name"] for a in body["aspects"]] == list(ASPECT_NAMES + VIEW_NAMES)
     assert body["actions"][0]["kind"] == "slide"
     assert set(body["actions"][0]["parameters"]) == {"dx_m", "dy_m", "dz_m"}
     assert body["edges"][0] == {
@@ -105,7 +112,7 @@ def test_the_model_body_follows_the_contract(demo: Demonstration) -> None:
 def test_aspect_images_are_saved(demo: Demonstration, tmp_path: Path) -> None:
     paths = save_aspect_images(demo, tmp_path / "aspects")
     assert sorted(p.name for p in paths) == sorted(
-        [f"{n}.png" for n in ASPECT_NAMES] + ["aspects.png"]
+        [f"{n}.png" for n in ASPECT_NAMES + VIEW_NAMES] + ["aspects.png"]
     )
     figure = aspects_figure(demo)
     assert figure.shape == (240, 3 * 320 + 8, 3)
@@ -243,7 +250,7 @@ def test_posting_creates_the_model_then_each_observation_then_each_calibration(
     assert post_demonstration(client, demo) == 7
     assert client.calls == (
         [("create", "screwdriver")]
-        + [("put", n) for n in ASPECT_NAMES]
+        + [("put", n) for n in ASPECT_NAMES + VIEW_NAMES]
         + [("calibration", "hand-beside-tool"), ("calibration", "pregrasp")]
     )
 
@@ -260,7 +267,7 @@ def test_a_failure_half_way_deletes_the_model(demo: Demonstration) -> None:
 
 
 def test_a_calibration_the_service_refuses_deletes_the_model(demo: Demonstration) -> None:
-    client = FakeClient(fail_on_put=len(ASPECT_NAMES) + 1)
+    client = FakeClient(fail_on_put=len(ASPECT_NAMES + VIEW_NAMES) + 1)
     with pytest.raises(DemonstrationError, match="calibration -> 404"):
         post_demonstration(client, demo)
     assert client.calls[-2:] == [("calibration", "hand-beside-tool"), ("delete", 7)]

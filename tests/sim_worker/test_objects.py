@@ -78,10 +78,20 @@ def test_the_spec_built_screwdriver_gives_the_recorded_model_and_observations(
     expected = model_to_body(screwdriver_model())
     expected["actions"][0]["parameters"] = slide1
     expected["actions"][1]["parameters"] = slide2
-    assert model_to_body(demo.model) == expected
+    # The head views come after the demonstrated chain: without them the body is the recorded one.
+    views = {v.name for v in load_demonstration("screwdriver").views}
+    looks = {"look-left", "look-right", "look-down", "look-ahead"}
+    body = model_to_body(demo.model)
+    body["aspects"] = [a for a in body["aspects"] if a["name"] not in views]
+    body["actions"] = [a for a in body["actions"] if a["name"] not in looks]
+    body["edges"] = [e for e in body["edges"] if e["action"] not in looks]
+    assert body == expected
+    assert {a.name for a in demo.aspects} == set(observations) | views
     for aspect in demo.aspects:
-        body = json.dumps(aspect.observation.to_body(), sort_keys=True).encode()
-        assert hashlib.sha256(body).hexdigest() == observations[aspect.name], aspect.name
+        if aspect.name in views:
+            continue
+        body_bytes = json.dumps(aspect.observation.to_body(), sort_keys=True).encode()
+        assert hashlib.sha256(body_bytes).hexdigest() == observations[aspect.name], aspect.name
 
 
 @pytest.fixture(scope="module", params=library_names())
@@ -98,8 +108,15 @@ def test_each_library_object_renders_and_builds_its_model(
     obj = scene.object_spec
     spec = load_demonstration(obj.name)
     assert demo.model.name == obj.name
-    assert [a.name for a in demo.model.aspects] == [a.name for a in spec.aspects]
-    assert [e.action for e in demo.model.edges] == [e.action for e in spec.edges]
+    views = [v.name for v in spec.views]
+    assert [a.name for a in demo.model.aspects] == [a.name for a in spec.aspects] + views
+    n_chain = len(spec.edges)
+    assert [e.action for e in demo.model.edges][:n_chain] == [e.action for e in spec.edges]
+    assert [a.name for a in demo.aspects] == [a.name for a in spec.aspects] + views
+    # Each head view still sees the object (it carries keypoints) and parks the arm.
+    for aspect in demo.aspects[len(spec.aspects) :]:
+        assert len(aspect.observation.keypoints) > 10, aspect.name
+    chain = demo.aspects[: len(spec.aspects)]
     assert demo.object_spec == obj
     # The object is what the camera sees at the first aspect, and it carries keypoints.
     scene.reset()
@@ -108,13 +125,13 @@ def test_each_library_object_renders_and_builds_its_model(
     assert len(demo.aspects[0].observation.keypoints) > 10
     # Every later aspect's hand is where its spec puts it, relative to the grasp site.
     grasp = scene.tool_handle_position_m()
-    for aspect, aspect_spec in zip(demo.aspects[1:], spec.aspects[1:], strict=True):
+    for aspect, aspect_spec in zip(chain[1:], spec.aspects[1:], strict=True):
         assert isinstance(aspect_spec.hand, HandPose)
         goal = grasp + np.asarray(aspect_spec.hand.position_m)
         assert np.linalg.norm(aspect.hand_truth_m - goal) <= DEMO_TOLERANCE_M
     # The slides' σ̃ are the demonstrated offsets: the last is the final straight move.
     last = demo.model.action(spec.edges[-1].action).parameters
-    move = demo.aspects[-1].hand_m - demo.aspects[-2].hand_m
+    move = chain[-1].hand_m - chain[-2].hand_m
     np.testing.assert_allclose([last["dx_m"], last["dy_m"], last["dz_m"]], move)
 
 

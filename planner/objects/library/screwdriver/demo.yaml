@@ -19,3 +19,13 @@ edges:
   - {action: slide-to-pregrasp, controller: relative-to-hand, error_bound_m: 0.003}
 funnel: {action: servo, controller: visual_servo}
 motor_resources: [right_arm]
+# Information gathering: the parked view from three other head viewpoints. Each object's views
+# carry its own appearance label, the sensor model's claim that they tell it apart.
+views:
+  - {name: tool-from-left, appearance: screwdriver-from-left, action: look-left,
+     head: {pan_rad: 0.15, tilt_rad: 0.0}}
+  - {name: tool-from-right, appearance: screwdriver-from-right, action: look-right,
+     head: {pan_rad: -0.15, tilt_rad: 0.0}}
+  - {name: tool-from-above, appearance: screwdriver-from-above, action: look-down,
+     head: {pan_rad: 0.0, tilt_rad: 0.12}}
+home_view_action: look-ahead

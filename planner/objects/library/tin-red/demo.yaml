@@ -9,3 +9,13 @@ aspects:
 edges:
   - {action: slide-to-beside, controller: relative-to-cloud-centre, error_bound_m: 0.015}
   - {action: slide-to-pregrasp, controller: relative-to-hand, error_bound_m: 0.003}
+# Information gathering: the parked view from three other head viewpoints. Each object's views
+# carry its own appearance label, the sensor model's claim that they tell it apart.
+views:
+  - {name: tin-from-left, appearance: tin-red-from-left, action: look-left,
+     head: {pan_rad: 0.15, tilt_rad: 0.0}}
+  - {name: tin-from-right, appearance: tin-red-from-right, action: look-right,
+     head: {pan_rad: -0.15, tilt_rad: 0.0}}
+  - {name: tin-from-above, appearance: tin-red-from-above, action: look-down,
+     head: {pan_rad: 0.0, tilt_rad: 0.12}}
+home_view_action: look-ahead

@@ -1,0 +1,56 @@
+"""The head's pan/tilt kinematics: where the head camera is for given joint angles (pure maths).
+
+The head turns about a neck pivot at the head sphere's centre: pan about the world's vertical
+axis, then tilt about the panned horizontal axis (positive tilt looks further down). At
+(0, 0) the camera is exactly where the scene file puts it. The same function gives the true
+camera pose (true joints) and the one the robot believes (its head encoders, then its
+camera calibration error).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim_worker.errors import InvalidArgument
+
+#: The neck pivot (world m): the centre of the head sphere in tool_stand.xml.
+HEAD_PIVOT_M = np.array([0.1, 0.0, 1.33])
+#: Joint ranges (rad) of pan (left positive) and tilt (down positive).
+PAN_RANGE_RAD = (-0.6, 0.6)
+TILT_RANGE_RAD = (-0.4, 0.4)
+HEAD_PIVOT_M.setflags(write=False)
+
+
+def check_head(pan_rad: float, tilt_rad: float) -> tuple[float, float]:
+    """(pan, tilt) as floats, or InvalidArgument naming the joint and its range."""
+    for name, value, (low, high) in (
+        ("pan_rad", pan_rad, PAN_RANGE_RAD),
+        ("tilt_rad", tilt_rad, TILT_RANGE_RAD),
+    ):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InvalidArgument(name, value, f"an angle in [{low}, {high}] rad")
+        if not (math.isfinite(value) and low <= value <= high):
+            raise InvalidArgument(name, value, f"an angle in [{low}, {high}] rad")
+    return float(pan_rad), float(tilt_rad)
+
+
+def head_rotation(pan_rad: float, tilt_rad: float) -> np.ndarray:
+    """World rotation (3, 3) of the head: Rz(pan) @ Ry(tilt) (tilt about the world y axis at
+    zero pan, so a positive tilt turns the forward axis down)."""
+    cp, sp = math.cos(pan_rad), math.sin(pan_rad)
+    ct, st = math.cos(tilt_rad), math.sin(tilt_rad)
+    rz = np.array([[cp, -sp, 0.0], [sp, cp, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[ct, 0.0, st], [0.0, 1.0, 0.0], [-st, 0.0, ct]])
+    return rz @ ry
+
+
+def camera_frame(
+    rest_position_m: np.ndarray, rest_rotation: np.ndarray, pan_rad: float, tilt_rad: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The camera's position (3,) m and rotation (3, 3) (any camera frame convention: the head
+    rotation is applied on the left) for head angles, from its pose at rest (0, 0)."""
+    turn = head_rotation(pan_rad, tilt_rad)
+    position = HEAD_PIVOT_M + turn @ (np.asarray(rest_position_m, float) - HEAD_PIVOT_M)
+    return position, turn @ np.asarray(rest_rotation, float)

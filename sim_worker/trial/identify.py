@@ -1,0 +1,359 @@
+"""Identify trials: which candidate model is the object on the stand? (Ruiken et al. 2016)
+
+The scene holds the trial's `scene_object` (ground truth: the robot never reads it). The worker
+fetches every candidate model, observes, and posts the observation's likelihood under EVERY
+aspect of EVERY candidate to the trial's one belief; it asks the service for the next action
+(the trial's policy), predicts the belief with it, executes it and observes again, until the
+service's stop test says stop or `max_actions` actions have run. The identified model is the
+largest model marginal of the belief after the last update. For "identify-then-manipulate" the
+head turns back to its default view and the identified model's plan from where the belief puts
+the robot is executed (execute.py's steps), on the same belief.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from planner import ActionKind, PlannerError
+from planner.belief import SLIDE_SLIP
+from planner.objects import HEAD_VIEWPOINT
+from sim_worker.errors import (
+    InvalidArgument,
+    LeaseLost,
+    ServiceRejected,
+    ServiceUnavailable,
+    SimError,
+)
+from sim_worker.remote.client import ServiceClient
+from sim_worker.sim.robot import Robot, world_for
+from sim_worker.sim.scene import Scene
+from sim_worker.sim.sensor import draw_trial_errors
+from sim_worker.trial.assets import TARGET_KEYPOINTS, ModelAssets
+from sim_worker.trial.execute import TrialAbandoned, TrialExecutor, _run_steps, funnel_step
+from sim_worker.trial.filters import ServiceFilter
+from sim_worker.trial.result import TrialRecord, result_body
+from sim_worker.trial.self_filter import SelfFilter
+from sim_worker.trial.slides import SlideFailed, execute_slide
+from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_body
+from sim_worker.vision.likelihood import observation_likelihoods
+from sim_worker.vision.observation import observe
+from sim_worker.vision.target import as_target
+
+Log = Callable[[str], None]
+IDENTIFY_KINDS = ("identify", "identify-then-manipulate")
+#: Head actions land where they are commanded (no slip); arm actions are predicted with the
+#: manipulation's slip (the filter's default).
+HEAD_SLIP = 0.0
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class IdentifyStep:
+    """One executed identification action and what the belief said after it."""
+
+    action: str
+    model_entropy_bits: float
+    decision_ms: float
+    expected_entropy_bits: float | None
+    request_ms: float
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class Identification:
+    """The identification part of a trial: its actions, the model it identified, why it
+    stopped, and the belief's model entropy after the first observation."""
+
+    steps: tuple[IdentifyStep, ...]
+    identified_model_id: int
+    stop_reason: str
+    initial_model_entropy_bits: float
+
+    def body(self) -> dict[str, Any]:
+        """The result's `identification` (/tmp/contract-identify.md)."""
+        return {
+            "actions": [dataclasses.asdict(s) for s in self.steps],
+            "identified_model_id": self.identified_model_id,
+            "stop_reason": self.stop_reason,
+        }
+
+
+def candidate_ids(trial: Mapping[str, Any]) -> list[int]:
+    """The trial's candidate model ids (`models`), at least two."""
+    models = trial.get("models")
+    if not isinstance(models, list) or len(models) < 2:
+        raise InvalidArgument("models", models, "at least two candidate model ids")
+    return [int(m) for m in models]
+
+
+def likelihood_rows(robot: Robot, assets: Mapping[int, ModelAssets]) -> list[dict[str, Any]]:
+    """The current observation's likelihood under every stored aspect of every candidate."""
+    current = as_target(observe(robot, with_truth=False), TARGET_KEYPOINTS)
+    rows: list[dict[str, Any]] = []
+    for model_id, a in assets.items():
+        for aspect, p in observation_likelihoods(current, a.targets).items():
+            rows.append({"model_id": model_id, "aspect": aspect, "likelihood": p})
+    return rows
+
+
+def most_likely_model(belief: Mapping[str, Any]) -> int:
+    """The candidate with the largest model marginal of a belief body."""
+    marginal: dict[int, float] = {}
+    for h in belief["distribution"]:
+        marginal[int(h["model_id"])] = marginal.get(int(h["model_id"]), 0.0) + float(h["p"])
+    return max(marginal, key=lambda m: marginal[m])
+
+
+def most_likely_aspect(belief: Mapping[str, Any], model_id: int) -> str:
+    own = [h for h in belief["distribution"] if int(h["model_id"]) == model_id]
+    return str(max(own, key=lambda h: float(h["p"]))["aspect"])
+
+
+class ActionRunner:
+    """Executes one model action in the scene by its controller: head viewpoints turn the head;
+    slides run open loop; a funnel servos into the most likely aspect when it has a region of
+    attraction (else nothing moves)."""
+
+    def __init__(self, robot: Robot, spec: TrialSpec, rng: np.random.Generator, log: Log) -> None:
+        self.robot = robot
+        self.spec = spec
+        self.rng = rng
+        self.log = log
+        self.self_filter = SelfFilter(robot.scene.ik.model, robot.scene.ik.qpos_index)
+
+    def run(
+        self, assets: ModelAssets, action_name: str, belief: Mapping[str, Any], model_id: int
+    ) -> None:
+        action = assets.model.action(action_name)
+        if action.controller == HEAD_VIEWPOINT:
+            params = action.parameters
+            self.robot.move_head(float(params["pan_rad"]), float(params["tilt_rad"]))
+            return
+        if action.kind == ActionKind.SLIDE:
+            try:
+                execute_slide(
+                    self.robot,
+                    action,
+                    noise_xy_m=self.spec.slide_noise_m(action_name),
+                    self_filter=self.self_filter,
+                )
+            except SlideFailed as exc:
+                self.log(f"  {action_name}: {exc}")
+            return
+        target = most_likely_aspect(belief, model_id)
+        aspect = assets.model.aspect(target)
+        if aspect.roa_radius_m <= 0.0 or target not in assets.targets:
+            return
+        step = PlannedStep(ActionKind.FUNNEL, action_name, target, target)
+        funnel_step(self.robot, assets, self.spec, step, 0, self.rng)
+
+
+def identify(
+    client: ServiceClient,
+    trial: Mapping[str, Any],
+    robot: Robot,
+    assets: Mapping[int, ModelAssets],
+    spec: TrialSpec,
+    stop: threading.Event | None = None,
+    log: Log | None = None,
+) -> tuple[Identification, ServiceFilter, ActionRunner]:
+    """Observe, ask, predict, act, until the service says stop or max_actions actions ran."""
+    say = log or (lambda _line: None)
+    trial_id = int(trial["id"])
+    token = str(trial["lease_token"])
+    max_actions = int(trial.get("max_actions") or 20)
+    belief_filter = ServiceFilter(client, int(trial["model_id"]), trial=trial)
+    if belief_filter.trial_id is None:
+        raise SimError("an identify trial needs its own belief (belief_id) and lease_token")
+    runner = ActionRunner(robot, spec, np.random.default_rng(spec.seed), say)
+    belief = belief_filter.update(likelihood_rows(robot, assets))
+    initial = float(belief["model_entropy_bits"])
+    say(f"  observed: model entropy {initial:.3f} bits")
+    steps: list[IdentifyStep] = []
+    stop_reason = "max_actions"
+    while True:
+        if stop is not None and stop.is_set():
+            raise TrialAbandoned("the lease was lost")
+        t0 = time.perf_counter()
+        decision = client.next_trial_action(trial_id, token)
+        request_ms = (time.perf_counter() - t0) * 1e3
+        if decision.get("stop"):
+            stop_reason = "entropy"
+            break
+        if len(steps) >= max_actions:
+            break
+        action = str(decision["action"])
+        owner = most_likely_model(belief)
+        if not any(a.name == action for a in assets[owner].model.actions):
+            owner = next(
+                m for m, a in assets.items() if any(x.name == action for x in a.model.actions)
+            )
+        head = assets[owner].model.action(action).controller == HEAD_VIEWPOINT
+        belief_filter.slip = HEAD_SLIP if head else SLIDE_SLIP
+        belief_filter.predict(action, spec.start)
+        runner.run(assets[owner], action, belief, owner)
+        belief = belief_filter.update(likelihood_rows(robot, assets))
+        expected = decision.get("expected_entropy_bits")
+        steps.append(
+            IdentifyStep(
+                action=action,
+                model_entropy_bits=float(belief["model_entropy_bits"]),
+                decision_ms=float(decision.get("decision_ms") or 0.0),
+                expected_entropy_bits=None if expected is None else float(expected),
+                request_ms=request_ms,
+            )
+        )
+        say(
+            f"  action {len(steps)}: {action} -> model entropy "
+            f"{steps[-1].model_entropy_bits:.3f} bits"
+        )
+    result = Identification(tuple(steps), most_likely_model(belief), stop_reason, initial)
+    return result, belief_filter, runner
+
+
+def run_identify_trial(
+    client: ServiceClient,
+    trial: Mapping[str, Any],
+    scene: Scene,
+    assets: Mapping[int, ModelAssets],
+    spec: TrialSpec,
+    stop: threading.Event | None = None,
+    log: Log | None = None,
+) -> dict[str, Any]:
+    """The result body of a claimed identify trial run in `scene` (holding its scene object)."""
+    say = log or (lambda _line: None)
+    kind = str(trial.get("kind"))
+    if kind not in IDENTIFY_KINDS:
+        raise InvalidArgument("kind", kind, "one of " + ", ".join(IDENTIFY_KINDS))
+    profile = spec.noise_profile
+    if scene.world != world_for(profile):
+        raise InvalidArgument("scene.world", scene.world, f"the world of {profile.name}")
+    errors = draw_trial_errors(profile, spec.seed, joint_count=len(scene.arm_joint_names))
+    first = assets[int(trial["model_id"])].observations.get(spec.start)
+    scene.reset(
+        object_offset_m=spec.object_offset_m,
+        q_arm=first.joint_positions if first is not None else None,
+        stand_jitter_m=errors.tool_xy_jitter_m,
+        stand_yaw_rad=errors.tool_yaw_jitter_rad,
+    )
+    robot = Robot(scene, profile, errors)
+    with scene.guarded():
+        found, belief_filter, runner = identify(client, trial, robot, assets, spec, stop, say)
+        if kind == "identify":
+            with scene.evaluation():
+                out_of_stand = scene.tool_out_of_stand()
+            record = TrialRecord(
+                steps=(),
+                failures=()
+                if found.stop_reason == "entropy"
+                else (
+                    "model entropy still above the stop threshold after "
+                    f"{len(found.steps)} actions",
+                ),
+                reached_goal=found.stop_reason == "entropy",
+                final_error_xy_cm=None,
+                noise_profile=profile.name,
+                tool_out_of_stand=out_of_stand,
+            )
+            body = result_body(record)
+        else:
+            body = _manipulate(
+                client, trial, robot, assets, spec, found, belief_filter, runner, stop, say
+            )
+    body["identification"] = found.body()
+    return body
+
+
+def _manipulate(
+    client: ServiceClient,
+    trial: Mapping[str, Any],
+    robot: Robot,
+    assets: Mapping[int, ModelAssets],
+    spec: TrialSpec,
+    found: Identification,
+    belief_filter: ServiceFilter,
+    runner: ActionRunner,
+    stop: threading.Event | None,
+    say: Log,
+) -> dict[str, Any]:
+    """Plan and execute the identified model's manipulation from where the belief puts the
+    robot, after turning the head back to the default view the model's arm aspects were seen
+    from."""
+    model_id = found.identified_model_id
+    chosen = assets[model_id]
+    belief = belief_filter.last or {}
+    home = [
+        a.name
+        for a in chosen.model.actions
+        if a.controller == HEAD_VIEWPOINT and not any(a.parameters.values())
+    ]
+    if robot.head_joint_positions() != (0.0, 0.0) and home:
+        belief_filter.slip = HEAD_SLIP
+        belief_filter.predict(home[0], spec.start)
+        runner.run(chosen, home[0], belief, model_id)
+        belief = belief_filter.update(likelihood_rows(robot, assets))
+    start = most_likely_aspect(belief, model_id) if belief else spec.start
+    plan = client.plan(model_id, spec.goal, spec.structure.value, start=start)
+    steps = steps_from_body(plan["steps"])
+    say(f"  manipulating {chosen.model.name} (model {model_id}) from {start}: {len(steps)} steps")
+    manip_spec = dataclasses.replace(spec, start=start, steps=tuple(steps))
+    belief_filter.model_id = model_id
+    belief_filter.slip = SLIDE_SLIP
+
+    def replan(start: str) -> Sequence[PlannedStep]:
+        return steps_from_body(
+            client.plan(model_id, spec.goal, spec.structure.value, start=start)["steps"]
+        )
+
+    record = _run_steps(robot, chosen, manip_spec, belief_filter, replan, stop, say)
+    body = result_body(record)
+    for outcome in body["edge_outcomes"]:
+        outcome["model_id"] = model_id
+    if model_id != int(trial["model_id"]):
+        body["jacobians"] = {}  # keyed by the trial model's aspects: these are another model's
+    return body
+
+
+def execute_identify(
+    executor: TrialExecutor, trial: Mapping[str, Any], stop: threading.Event | None = None
+) -> dict[str, Any]:
+    """The result body of a claimed identify trial, run with the executor's scenes and model
+    cache; errors that are the trial's outcome become a failed result (with the identification
+    so far unknown: the service then refuses it and the worker fails the trial with the
+    rejection), a lost lease or a service gone mid-trial raise TrialAbandoned."""
+    from sim_worker.trial.result import failed_body
+
+    trial_id = int(trial["id"])
+    try:
+        spec = TrialSpec.from_trial(trial)
+        ids = candidate_ids(trial)
+        assets: dict[int, ModelAssets] = {}
+        bodies: dict[int, Mapping[str, Any]] = {}
+        for model_id in ids:
+            assets[model_id], bodies[model_id] = executor._load(model_id)
+        model_id = int(trial["model_id"])
+        if model_id not in assets:
+            assets[model_id], bodies[model_id] = executor._load(model_id)
+        for m in ids:
+            executor._jacobians(m, assets[m], spec.servo_mode)
+        obj = executor.object_for(model_id, bodies[model_id], spec)
+        scene = executor.scene_for(world_for(spec.noise_profile), obj)
+        executor.log(
+            f"trial {trial_id}: {trial.get('kind')} among {len(ids)} models "
+            f"({obj.name} in the scene)"
+        )
+        return run_identify_trial(executor.client, trial, scene, assets, spec, stop, executor.log)
+    except TrialAbandoned:
+        raise
+    except LeaseLost as exc:
+        raise TrialAbandoned(str(exc)) from exc
+    except (ServiceUnavailable, ServiceRejected) as exc:
+        if isinstance(exc, ServiceRejected) and exc.status < 500:
+            return failed_body(str(exc))
+        raise TrialAbandoned(f"the service became unavailable: {exc}") from exc
+    except (SimError, PlannerError) as exc:
+        return failed_body(str(exc))
