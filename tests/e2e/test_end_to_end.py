@@ -134,8 +134,9 @@ def test_a_certified_plan_runs_through_service_and_worker_and_the_model_learns(
     after = httpx.get(f"{live_server.url}/models/{model_id}").json()
     attempts = {e["action"]: e["successes"] + e["failures"] for e in after["edges"]}
     attempts_before = {e["action"]: e["successes"] + e["failures"] for e in before["edges"]}
-    assert attempts["slide-to-beside"] == attempts_before["slide-to-beside"] + 1
-    assert attempts["slide-to-pregrasp"] == attempts_before["slide-to-pregrasp"] + 1
+    # Every executed slide books where it landed, the open-loop trial's too: one each per trial.
+    assert attempts["slide-to-beside"] == attempts_before["slide-to-beside"] + 2
+    assert attempts["slide-to-pregrasp"] == attempts_before["slide-to-pregrasp"] + 2
     for aspect in ("hand-beside-tool", "pregrasp"):
         jac = httpx.get(f"{live_server.url}/models/{model_id}/aspects/{aspect}/jacobian")
         assert jac.status_code == 200
