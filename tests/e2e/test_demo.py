@@ -40,6 +40,14 @@ def test_the_demo_runs_the_whole_job_and_stops_what_it_started(tmp_path: Path) -
     assert len(finals) == 2
     closed, opened = finals
     assert closed < opened
+    # The identify-then-manipulate trial: a look-alike on the stand, its actions and model
+    # entropies, the identified object and the final error against its pregrasp.
+    assert "identify-then-manipulate: candidates screwdriver" in text
+    assert "on the stand: awl" in text
+    entropies = [float(x) for x in re.findall(r"model entropy ([0-9.]+) bits \(decision", text)]
+    assert 1 <= len(entropies) <= 6, text
+    assert re.search(r"identified: \S+ \(model \d+\), true object awl: (right|WRONG)", text)
+    assert re.search(r"vs the identified model's pregrasp: [0-9.]+ cm", text), text
     assert "/docs" in text
     pngs = sorted(p.name for p in out.rglob("*.png"))
     assert len(pngs) >= 7, pngs  # 3 aspects + the figure + 2 funnels x (start, converged)
