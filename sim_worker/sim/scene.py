@@ -96,6 +96,9 @@ SETTLE_MAX_STEPS = 4000
 # hangs below the table top) go through it.
 LIFT_Q = np.array([-0.95, 0.0, 0.0, 2.2, 0.0, -1.2, 0.0])
 PATH_CHECK_STEP_RAD = 0.05
+# When the leg from LIFT_Q down to a target collides, the planner tries a second waypoint with
+# the hand this far above the target.
+APPROACH_RISE_M = 0.05
 
 # Moves in the contact world: the command ramps to the target at a joint speed a real arm's
 # trajectory generator would allow, then physics runs until every arm joint has been slower
@@ -538,15 +541,24 @@ class Scene:
 
     def _contact_move(self, q: np.ndarray) -> MoveReport:
         """Contact world: ramp the command to q, through LIFT_Q when the straight joint path
-        would collide and the two legs through LIFT_Q do not (a one-waypoint planner)."""
+        would collide and the two legs through LIFT_Q do not, else through LIFT_Q and the hand
+        APPROACH_RISE_M above the target when those three legs are free (a planner of one or
+        two waypoints); otherwise straight."""
         start = self.data.ctrl[self._actuator_index].copy()
         legs = [q]
-        if (
-            not self._path_is_free(start, q)
-            and self._path_is_free(start, LIFT_Q)
-            and self._path_is_free(LIFT_Q, q)
-        ):
-            legs = [LIFT_Q.copy(), q]
+        if not self._path_is_free(start, q) and self._path_is_free(start, LIFT_Q):
+            if self._path_is_free(LIFT_Q, q):
+                legs = [LIFT_Q.copy(), q]
+            else:
+                # A low target (an object on the table) whose leg from LIFT_Q sweeps the hand
+                # through the table: come down onto it from above.
+                above = self._above(q)
+                if (
+                    above is not None
+                    and self._path_is_free(LIFT_Q, above)
+                    and self._path_is_free(above, q)
+                ):
+                    legs = [LIFT_Q.copy(), above, q]
         t0, max_force, settled = self.data.time, 0.0, True
         for leg_end in legs:
             leg_start = self.data.ctrl[self._actuator_index].copy()
@@ -558,6 +570,13 @@ class Scene:
             max_force = max(max_force, report.max_contact_force_n)
             settled = report.settled
         return MoveReport(self.joint_positions(), max_force, float(self.data.time - t0), settled)
+
+    def _above(self, q: np.ndarray) -> np.ndarray | None:
+        """Joints (7,) with the hand APPROACH_RISE_M above where q puts it, at q's hand
+        orientation (IK seeded at q), or None when no configuration reaches it."""
+        hand_m, rotation = self.ik.forward(q)
+        raised = self.ik.solve(hand_m + np.array([0.0, 0.0, APPROACH_RISE_M]), rotation, q)
+        return np.clip(raised.q, self._lower, self._upper) if raised.converged else None
 
     def _path_is_free(self, q0: np.ndarray, q1: np.ndarray) -> bool:
         """Whether no robot geom penetrates a world geom along the straight joint path q0 -> q1
