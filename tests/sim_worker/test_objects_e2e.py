@@ -36,7 +36,7 @@ def _run(*args: str, timeout_s: float = 300) -> subprocess.CompletedProcess[str]
 def _trial(server: LiveServer, model_id: int, **overrides: Any) -> int:
     body = {
         "model_id": model_id,
-        "start": "tin-in-view",
+        "start": "tool-in-view",
         "goal": "pregrasp",
         "structure": "funnel-slide-funnel",
         "noise": {"slide_offsets_m": {"slide-to-beside": [0.005, 0.0]}},
@@ -65,8 +65,8 @@ def test_a_tin_model_runs_its_trials_in_its_own_scene_or_the_trials(
     swapped = _trial(live_server, model_id, scene_object="tin-blue")
     worker = _run("run", "--service", live_server.url, "--exit-when-idle", "--out", str(tmp_path))
     assert worker.returncode == 0, worker.stderr
-    assert f"trial {own}: funnel-slide-funnel tin-in-view -> pregrasp (tin-red)" in worker.stderr
-    assert f"trial {swapped}: funnel-slide-funnel tin-in-view -> pregrasp (tin-blue)" in (
+    assert f"trial {own}: funnel-slide-funnel tool-in-view -> pregrasp (tin-red)" in worker.stderr
+    assert f"trial {swapped}: funnel-slide-funnel tool-in-view -> pregrasp (tin-blue)" in (
         worker.stderr
     )
     for trial_id in (own, swapped):

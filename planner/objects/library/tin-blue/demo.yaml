@@ -1,9 +1,12 @@
 # The tin's pregrasp: the tin alone in view, the hand 7 cm to the robot's right of the tin's
-# middle, then straight in, thumb and fingers either side of the tin.
+# middle, then straight in, thumb and fingers either side of the tin. The aspect names are the
+# library's shared ones (every model a candidate of one trial, one start and goal); the
+# appearance labels are the tin's own.
 aspects:
-  - {name: tin-in-view, hand: park, epsilon_radius_m: 0.002, roa_radius_m: 0.0}
-  - {name: hand-beside-tin, hand: {position_m: [0.0, -0.07, 0.0]}, epsilon_radius_m: 0.002,
-     roa_radius_m: 0.015}
+  - {name: tool-in-view, appearance: tin-in-view, hand: park, epsilon_radius_m: 0.002,
+     roa_radius_m: 0.0}
+  - {name: hand-beside-tool, appearance: hand-beside-tin, hand: {position_m: [0.0, -0.07, 0.0]},
+     epsilon_radius_m: 0.002, roa_radius_m: 0.015}
   - {name: pregrasp, hand: {position_m: [0.0, 0.0, 0.0]}, approach: straight, waypoints: 10,
      epsilon_radius_m: 0.002, roa_radius_m: 0.005}
 edges:
@@ -12,10 +15,10 @@ edges:
 # Information gathering: the parked view from three other head viewpoints. Each object's views
 # carry its own appearance label, the sensor model's claim that they tell it apart.
 views:
-  - {name: tin-from-left, appearance: tin-blue-from-left, action: look-left,
+  - {name: tool-from-left, appearance: tin-blue-from-left, action: look-left,
      head: {pan_rad: 0.15, tilt_rad: 0.0}}
-  - {name: tin-from-right, appearance: tin-blue-from-right, action: look-right,
+  - {name: tool-from-right, appearance: tin-blue-from-right, action: look-right,
      head: {pan_rad: -0.15, tilt_rad: 0.0}}
-  - {name: tin-from-above, appearance: tin-blue-from-above, action: look-down,
+  - {name: tool-from-above, appearance: tin-blue-from-above, action: look-down,
      head: {pan_rad: 0.0, tilt_rad: 0.12}}
 home_view_action: look-ahead
