@@ -63,6 +63,39 @@ def demonstrated_model(
     ]
     if demo.views:
         _add_views(demo, aspects, actions, edges)
+    for m in demo.manual:
+        aspects.append(
+            Aspect(
+                m.name,
+                epsilon_radius_m=m.epsilon_radius_m,
+                roa_radius_m=0.0,
+                appearance=m.appearance or m.name,
+            )
+        )
+        params = {"waypoints": float(m.waypoints)}
+        for vector, values in (
+            ("approach", m.approach_m),
+            ("start", m.start_m),
+            ("push", m.push_m),
+        ):
+            for axis, value in zip(("dx", "dy", "dz"), values, strict=True):
+                params[f"{vector}_{axis}_m"] = float(value)
+        actions.append(
+            Action(
+                m.action,
+                ActionKind.SLIDE,
+                controller=m.controller,
+                parameters=params,
+                motor_resources=resources,
+            )
+        )
+        first, second = demo.aspects[0].name, demo.aspects[1].name
+        edges.append(ActionEdge(first, m.name, m.action, error_bound_m=m.error_bound_m))
+        edges.append(
+            ActionEdge(
+                m.name, second, demo.edges[0].action, error_bound_m=demo.edges[0].error_bound_m
+            )
+        )
     return ObjectModel(
         name=name, aspects=tuple(aspects), actions=tuple(actions), edges=tuple(edges)
     )

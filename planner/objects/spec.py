@@ -359,6 +359,25 @@ class ViewSpec(_Strict):
     error_bound_m: Positive = 0.01
 
 
+class ManualSpec(_Strict):
+    """A manual information-gathering action on the object, from the first (parked) aspect: the
+    push controller reaches `approach_m`, then `start_m` (both relative to the cloud centre of
+    the object), pushes by `push_m` in `waypoints` straight steps and parks again; `name` is
+    the aspect it leaves (the object alone, moved). Its edges: from the first aspect by
+    `action`, and on to the second aspect by the first edge's cloud-centre slide."""
+
+    name: Name
+    appearance: Name | None = None
+    action: Name
+    controller: Literal["push"] = "push"
+    approach_m: Vec3
+    start_m: Vec3
+    push_m: Vec3
+    waypoints: Annotated[int, Field(strict=True, ge=1, le=100)] = 10
+    epsilon_radius_m: Positive = 0.002
+    error_bound_m: Positive = 0.015
+
+
 class FunnelSpec(_Strict):
     """The funnel action every aspect with a region of attraction converges with."""
 
@@ -378,6 +397,8 @@ class DemonstrationSpec(_Strict):
     #: Head viewpoints of the first aspect, and the action that turns the head back to it.
     views: Annotated[list[ViewSpec], Field(max_length=8)] = Field(default_factory=list)
     home_view_action: Name = "look-ahead"
+    #: Manual actions on the object from the first aspect (after the views when both exist).
+    manual: Annotated[list[ManualSpec], Field(max_length=4)] = Field(default_factory=list)
 
     @model_validator(mode="after")
     def _consistent(self) -> DemonstrationSpec:
@@ -405,6 +426,24 @@ class DemonstrationSpec(_Strict):
             for i, v in enumerate(self.views):
                 if (v.head.pan_rad, v.head.tilt_rad) == (0.0, 0.0):
                     raise ValueError(f"views.{i}.head: the default viewpoint is the first aspect")
+        if self.manual:
+            taken = names + [v.name for v in self.views]
+            manual_names = [m.name for m in self.manual]
+            if len(set(manual_names + taken)) != len(manual_names) + len(taken):
+                raise ValueError(
+                    "manual: names must be unique and differ from the aspects' and views'"
+                )
+            used = actions + [v.action for v in self.views] + [self.home_view_action]
+            manual_actions = [m.action for m in self.manual]
+            if len(set(manual_actions)) != len(manual_actions) or set(manual_actions) & set(used):
+                raise ValueError(
+                    "manual: actions must be unique and differ from every other action"
+                )
+            if not self.edges or self.edges[0].controller != "relative-to-cloud-centre":
+                raise ValueError(
+                    "manual: the first edge must be a relative-to-cloud-centre slide (it leads on "
+                    "from the pushed object)"
+                )
         if self.aspects[0].hand != "park":
             raise ValueError("aspects.0.hand: the first aspect is the parked arm ('park')")
         for i, aspect in enumerate(self.aspects[1:], start=1):

@@ -43,6 +43,7 @@ from planner.objects import (
     object_to_wire,
 )
 from planner.objects.spec import AspectSpec, HandPose
+from sim_worker.actions.push import PushParameters, run_push
 from sim_worker.errors import DemonstrationError, InvalidArgument, SimError
 from sim_worker.servo import Calibration
 from sim_worker.sim.robot import Robot, world_for
@@ -100,7 +101,7 @@ class Demonstration:
     seed: int = 0
     #: The object demonstrated on: posted with the model (`object`), so a worker can rebuild it.
     object_spec: ObjectSpec | None = None
-    #: The aspects that are head views of the first (information gathering), after the chain.
+    #: The information-gathering aspects (head views, manual actions), after the chain.
     view_names: tuple[str, ...] = ()
 
     def aspect(self, name: str) -> DemoAspect:
@@ -275,13 +276,37 @@ def build_demonstration(
     )
     if calibrate:
         demo = dataclasses.replace(demo, calibrations=calibrate_demonstration(scene, demo, robot))
-    if not spec.views:
+    if not spec.views and not spec.manual:
         return demo
     # Last, so the chain's observations and calibrations draw the frame noise they always drew.
     views = _observe_views(scene, robot, spec, kind, max_features, object_offset_m)
+    manual = _observe_manual(scene, robot, spec, demo.model, kind, max_features, object_offset_m)
     return dataclasses.replace(
-        demo, aspects=demo.aspects + views, view_names=tuple(v.name for v in views)
+        demo,
+        aspects=demo.aspects + views + manual,
+        view_names=tuple(v.name for v in views + manual),
     )
+
+
+def _observe_manual(
+    scene: Scene,
+    robot: Robot,
+    spec: DemonstrationSpec,
+    model: ObjectModel,
+    kind: str,
+    max_features: int,
+    object_offset_m: Sequence[float],
+) -> tuple[DemoAspect, ...]:
+    """The aspect each manual action leaves, run by its own controller from the parked arm (the
+    object put back in place first: a demonstrator resets the scene between demonstrations)."""
+    marked = []
+    for manual in spec.manual:
+        scene.reset(object_offset_m=object_offset_m, q_arm=PARK_Q)
+        run_push(robot, PushParameters.from_action(model.action(manual.action).parameters))
+        observation = _observe(scene, robot, kind, max_features)
+        marked.append(_aspect(scene, robot, manual.name, observation))
+    scene.reset(object_offset_m=object_offset_m, q_arm=PARK_Q)
+    return tuple(marked)
 
 
 def _observe_views(
@@ -294,6 +319,8 @@ def _observe_views(
 ) -> tuple[DemoAspect, ...]:
     """The first aspect seen from each of the spec's head viewpoints, the arm parked; the head
     is turned back to its default view after."""
+    if not spec.views:
+        return ()
     scene.reset(object_offset_m=object_offset_m, q_arm=PARK_Q)
     marked = []
     for view in spec.views:

@@ -23,6 +23,7 @@ import numpy as np
 from planner import ActionKind, PlannerError
 from planner.belief import SLIDE_SLIP
 from planner.objects import HEAD_VIEWPOINT
+from sim_worker.actions.push import PUSH, PushParameters, run_push
 from sim_worker.errors import (
     InvalidArgument,
     LeaseLost,
@@ -132,6 +133,12 @@ class ActionRunner:
         if action.controller == HEAD_VIEWPOINT:
             params = action.parameters
             self.robot.move_head(float(params["pan_rad"]), float(params["tilt_rad"]))
+            return
+        if action.controller == PUSH:
+            try:
+                run_push(self.robot, PushParameters.from_action(action.parameters))
+            except SimError as exc:  # an unreachable push is an outcome; the belief sees it
+                self.log(f"  {action_name}: {exc}")
             return
         if action.kind == ActionKind.SLIDE:
             try:

@@ -22,3 +22,8 @@ views:
   - {name: tool-from-above, appearance: tin-red-from-above, action: look-down,
      head: {pan_rad: 0.0, tilt_rad: 0.12}}
 home_view_action: look-ahead
+# A manual action through contacts: push the tin 9 cm to the robot's left, 4 cm above the table.
+manual:
+  - {name: tool-pushed, appearance: tin-red-pushed, action: push-aside, controller: push,
+     approach_m: [0.0, -0.07, 0.0], start_m: [0.0, -0.05, -0.08], push_m: [0.0, 0.09, 0.0],
+     waypoints: 10}

@@ -1,0 +1,1 @@
+"""Controllers of information-gathering manual actions (the arm acting on the object)."""
