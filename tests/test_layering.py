@@ -19,7 +19,17 @@ FORBIDDEN = {
 # pydantic and yaml: the object and demonstration specs (planner/objects); pomdp_py: POUCT.
 PLANNER_THIRD_PARTY = {"numpy", "scipy", "filterpy", "pydantic", "yaml", "pomdp_py"}
 # sim_worker's one-concept folders; each is checked on its own so a new one cannot slip by.
-SIM_WORKER_PACKAGES = ("sim", "vision", "servo", "trial", "remote", "experiments", "cli", "objects")
+SIM_WORKER_PACKAGES = (
+    "sim",
+    "vision",
+    "servo",
+    "trial",
+    "remote",
+    "experiments",
+    "cli",
+    "objects",
+    "actions",
+)
 
 
 def imported_roots(path: Path) -> set[str]:
