@@ -173,9 +173,11 @@ def run_demo(
         run_identify_demo(stack, client, model_id, out_dir, noise_profile, servo_mode)
         print(f"\npictures: {out_dir}/ ({len(pictures)} PNG: aspects, servo match pairs)")
         print(f"docs page (while the service runs): {url}/docs")
+        print(f"browser view (while the service runs): {url}/ui/models/{model_id}")
         print(
             "to browse this run again: atg-service serve --database-url "
-            f"sqlite:///{stack.db_path.resolve()}  then open http://127.0.0.1:8000/docs"
+            f"sqlite:///{stack.db_path.resolve()}  then open "
+            f"http://127.0.0.1:8000/ui/models/{model_id} (or /docs)"
         )
         print(f"demo finished in {time.monotonic() - started:.0f} s")
         return 0

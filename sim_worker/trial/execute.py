@@ -317,7 +317,7 @@ def execute_plan(
         return TrialRecord.failed(refused)
     robot = Robot(scene, profile, errors)
     with scene.guarded():
-        return _run_steps(robot, assets, spec, aspect_filter, replan, stop, log)
+        return run_steps(robot, assets, spec, aspect_filter, replan, stop, log)
 
 
 def _unphysical_start(scene: Scene, spec: TrialSpec) -> str | None:
@@ -339,7 +339,7 @@ def _unphysical_start(scene: Scene, spec: TrialSpec) -> str | None:
     )
 
 
-def _run_steps(
+def run_steps(
     robot: Robot,
     assets: ModelAssets,
     spec: TrialSpec,
@@ -348,6 +348,8 @@ def _run_steps(
     stop: threading.Event | None,
     log: Log | None,
 ) -> TrialRecord:
+    """Execute spec's steps on robot with assets' model: slides, funnels, landings through
+    aspect_filter and replans through replan, until the goal, a failure or stop is set."""
     say = log or (lambda _line: None)
     model = assets.model
     scene = robot.scene

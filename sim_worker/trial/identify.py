@@ -36,7 +36,7 @@ from sim_worker.sim.robot import Robot, world_for
 from sim_worker.sim.scene import Scene
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.assets import TARGET_KEYPOINTS, ModelAssets
-from sim_worker.trial.execute import TrialAbandoned, TrialExecutor, _run_steps, funnel_step
+from sim_worker.trial.execute import TrialAbandoned, TrialExecutor, funnel_step, run_steps
 from sim_worker.trial.filters import ServiceFilter
 from sim_worker.trial.result import TrialRecord, result_body
 from sim_worker.trial.self_filter import SelfFilter
@@ -316,7 +316,7 @@ def _manipulate(
             client.plan(model_id, spec.goal, spec.structure.value, start=start)["steps"]
         )
 
-    record = _run_steps(robot, chosen, manip_spec, belief_filter, replan, stop, say)
+    record = run_steps(robot, chosen, manip_spec, belief_filter, replan, stop, say)
     body = result_body(record)
     for outcome in body["edge_outcomes"]:
         outcome["model_id"] = model_id

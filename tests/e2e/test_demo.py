@@ -49,6 +49,8 @@ def test_the_demo_runs_the_whole_job_and_stops_what_it_started(tmp_path: Path) -
     assert re.search(r"identified: \S+ \(model \d+\), true object awl: (right|WRONG)", text)
     assert re.search(r"vs the identified model's pregrasp: [0-9.]+ cm", text), text
     assert "/docs" in text
+    ui_line = r"browser view \(while the service runs\): http://127\.0\.0\.1:\d+/ui/models/\d+"
+    assert re.search(ui_line, text), text
     pngs = sorted(p.name for p in out.rglob("*.png"))
     assert len(pngs) >= 7, pngs  # 3 aspects + the figure + 2 funnels x (start, converged)
     # Everything it started is gone: the service's port no longer answers.
