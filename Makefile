@@ -56,7 +56,8 @@ bench: $(STAMP)
 # The paper's section 5 regenerated under both noise profiles, side by side (estimated 40-50
 # minutes on 2 cores): regions of attraction (relative, object, post-slide) and the 72-case
 # convergence test in both servo modes; rewrites docs/results.md and docs/images/. Then the
-# identification experiment (issue 14) on its own service: its own section of docs/results.md.
+# object library's pictures (docs/objects.md) and per-object targets (issue 13), and the
+# identification experiment (issue 14) on its own service: each its own section of results.md.
 experiments: $(STAMP)
 	$(BIN)/atg-worker experiment all --out atg-output/experiments --docs docs --workers 2 \
 	  --profiles ideal,realistic --modes probe-gn,paper --grid-size 17 \
@@ -64,6 +65,7 @@ experiments: $(STAMP)
 	  --max-iterations 1000 --paper-max-iterations 200 --paper-grid-size 9 \
 	  --half-range hand-beside-tool/relative=0.12
 	$(BIN)/atg-worker objects --write-docs docs
+	$(BIN)/atg-worker object-targets --docs docs
 	$(BIN)/atg-worker experiment identification --local --out atg-output/identification \
 	  --docs docs --workers 2 --seeds-per-object 5 --noise-profile realistic --quiet
 

@@ -1,13 +1,20 @@
-"""`atg-worker objects`: list the object library; --write-docs makes docs/objects.md."""
+"""`atg-worker objects`: list the object library; --write-docs makes docs/objects.md.
+`atg-worker object-targets`: each object's targets in process; --docs writes its results.md
+section."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+import time
+from datetime import UTC, datetime
 from pathlib import Path
+
+from planner.objects import library_names
 
 
 def _objects(args: argparse.Namespace) -> int:
-    from planner.objects import library_names, load_pair
+    from planner.objects import load_pair
 
     for name in library_names():
         obj, demo = load_pair(name)
@@ -55,6 +62,7 @@ def _object_targets(args: argparse.Namespace) -> int:
 
     if args.cases < 1:
         raise InvalidArgument("--cases", args.cases, "a whole number >= 1")
+    started_s = time.monotonic()
     rows = []
     for name in args.object:
         result = measure_object(
@@ -72,7 +80,45 @@ def _object_targets(args: argparse.Namespace) -> int:
     print(table)
     if args.out:
         Path(args.out).write_text(table, encoding="utf-8")
+    if args.docs:
+        path = write_targets_section(Path(args.docs), rows, args, time.monotonic() - started_s)
+        print(f"wrote the object library's section of {path}")
     return 0
+
+
+def write_targets_section(
+    docs: Path, rows: list[str], args: argparse.Namespace, wall_s: float
+) -> Path:
+    """Replace (or add) the object library's section of docs/results.md, leaving the rest."""
+    from sim_worker.experiments.results import OBJECTS_SECTION, section_markers, splice_section
+    from sim_worker.objects.targets import TABLE_HEADER
+
+    start, end = section_markers(OBJECTS_SECTION)
+    command = "atg-worker object-targets " + " ".join(sys.argv[2:])
+    when = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
+    section = [
+        start,
+        "## Object library: funnel-slide-funnel per object (issue 13)",
+        "",
+        f"Generated {when} by `{command}` in {wall_s / 60:.1f} min: each object's model built by "
+        f"its demonstration (build seed {args.build_seed}), then {args.cases} seeded "
+        f"funnel-slide-funnel trials from its first aspect to its last under the paper's "
+        f"slide-noise magnitudes, noise profile `{args.noise_profile}`, servo mode "
+        f"`{args.servo_mode}`, in process (sim_worker/objects/targets.py).",
+        "",
+        "Targets: >= 95 % converge into the last aspect; mean final X-Y error <= 0.5 cm; every "
+        "aspect >= 100 keypoints after the depth filter. A missed target is named in the last "
+        "column.",
+        "",
+        *TABLE_HEADER,
+        *rows,
+        "",
+        end,
+    ]
+    path = docs / "results.md"
+    before = path.read_text(encoding="utf-8") if path.exists() else "# Results\n"
+    path.write_text(splice_section(before, section, OBJECTS_SECTION), encoding="utf-8")
+    return path
 
 
 def add_object_targets(sub: argparse._SubParsersAction) -> None:
@@ -88,11 +134,23 @@ def add_object_targets(sub: argparse._SubParsersAction) -> None:
         "markdown row per object: converged cases, mean final X-Y error, each aspect's "
         "keypoints after the depth filter, and the issue's targets it misses.",
     )
-    p.add_argument("--object", nargs="+", default=["screwdriver"], metavar="NAME_OR_FILE")
+    p.add_argument(
+        "--object",
+        nargs="+",
+        default=list(library_names()),
+        metavar="NAME_OR_FILE",
+        help="default: every library object",
+    )
     p.add_argument("--demo", default=None, metavar="FILE", help="with one --object only")
     p.add_argument("--cases", type=int, default=24)
     p.add_argument("--build-seed", type=int, default=0)
     p.add_argument("--out", default=None, metavar="FILE", help="also write the table here")
+    p.add_argument(
+        "--docs",
+        default=None,
+        metavar="DIR",
+        help="also replace the object library's section of DIR/results.md",
+    )
     add_noise_profile_flag(p)
     add_servo_mode_flag(p)
     p.set_defaults(command=_object_targets)

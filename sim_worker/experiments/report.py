@@ -14,6 +14,7 @@ from typing import Any
 from sim_worker.errors import InvalidArgument
 from sim_worker.experiments.naming import Experiment, experiment_slug
 from sim_worker.experiments.results import (
+    OBJECTS_SECTION,
     existing_section,
     false_convergences,
     identification_section,
@@ -150,9 +151,13 @@ def write_report(
             images.setdefault(int(e["id"]), []).append(str(path))
     path = docs / "results.md"
     text = report_markdown(experiments, images, command, machine(), wall_s, notes, profiles)
-    if not any(e["kind"] == "identification" for e in experiments) and path.exists():
-        # The identification experiment runs on its own service: keep its last section.
-        text = splice_section(text, existing_section(path.read_text()))
+    if path.exists():
+        old = path.read_text()
+        if not any(e["kind"] == "identification" for e in experiments):
+            # The identification experiment runs on its own service: keep its last section.
+            text = splice_section(text, existing_section(old))
+        # So do the object library's targets (`atg-worker object-targets --docs`).
+        text = splice_section(text, existing_section(old, OBJECTS_SECTION), OBJECTS_SECTION)
     path.write_text(text)
     return path
 

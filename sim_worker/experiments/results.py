@@ -562,6 +562,8 @@ def _project_targets(by_profile: Mapping[str, Experiment], shown: Sequence[str])
 
 IDENTIFICATION_START = "<!-- identification: start -->"
 IDENTIFICATION_END = "<!-- identification: end -->"
+#: The object library's targets (issue 13), written by `atg-worker object-targets --docs`.
+OBJECTS_SECTION = "objects"
 POLICY_LABELS = MappingProxyType(
     {
         "entropy": "entropy (greedy expected model entropy)",
@@ -677,13 +679,19 @@ def _identification_experiment(e: Experiment, images: Mapping[int, list[str]]) -
     return lines
 
 
-def splice_section(text: str, section: Sequence[str]) -> str:
-    """`text` with its identification section (between the markers) replaced by `section`, or
-    with `section` appended when it has none."""
+def section_markers(name: str) -> tuple[str, str]:
+    """The start and end comments of results.md's section `name` (written by its own command)."""
+    return f"<!-- {name}: start -->", f"<!-- {name}: end -->"
+
+
+def splice_section(text: str, section: Sequence[str], name: str = "identification") -> str:
+    """`text` with its section `name` (between the markers) replaced by `section`, or with
+    `section` appended when it has none."""
     body = "\n".join(section).rstrip() + "\n" if section else ""
-    start, end = text.find(IDENTIFICATION_START), text.find(IDENTIFICATION_END)
+    start_mark, end_mark = section_markers(name)
+    start, end = text.find(start_mark), text.find(end_mark)
     if start >= 0 and end > start:
-        after = text[end + len(IDENTIFICATION_END) :].lstrip("\n")
+        after = text[end + len(end_mark) :].lstrip("\n")
         merged = text[:start] + body + ("\n" + after if after else "")
         return merged.rstrip() + "\n"
     if not body:
@@ -691,9 +699,10 @@ def splice_section(text: str, section: Sequence[str]) -> str:
     return text.rstrip() + "\n\n" + body
 
 
-def existing_section(text: str) -> list[str]:
-    """The identification section of a results.md, markers included ([] when it has none)."""
-    start, end = text.find(IDENTIFICATION_START), text.find(IDENTIFICATION_END)
+def existing_section(text: str, name: str = "identification") -> list[str]:
+    """The section `name` of a results.md, markers included ([] when it has none)."""
+    start_mark, end_mark = section_markers(name)
+    start, end = text.find(start_mark), text.find(end_mark)
     if start < 0 or end < start:
         return []
-    return text[start : end + len(IDENTIFICATION_END)].splitlines()
+    return text[start : end + len(end_mark)].splitlines()

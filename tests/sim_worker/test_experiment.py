@@ -608,3 +608,30 @@ def test_the_identification_body_carries_every_setting() -> None:
         "servo_mode": "probe-gn",
     }  # fmt: skip
     assert "models" not in identification_body()["params"]
+
+
+def test_the_object_library_section_is_replaced_alone_and_kept_by_other_writers(
+    tmp_path: Path,
+) -> None:
+    import argparse
+
+    from sim_worker.cli.objects import write_targets_section
+    from sim_worker.experiments.results import OBJECTS_SECTION, existing_section, splice_section
+
+    docs = tmp_path
+    (docs / "results.md").write_text("# Results\n\nThe paper's figures stay.\n")
+    args = argparse.Namespace(
+        build_seed=0, cases=24, noise_profile="realistic", servo_mode="probe-gn"
+    )
+    write_targets_section(docs, ["| awl | 20/24 (83%) | ... |"], args, 60.0)
+    write_targets_section(docs, ["| chisel | 22/24 (92%) | ... |"], args, 60.0)
+    text = (docs / "results.md").read_text()
+    assert text.count("## Object library") == 1
+    assert "| chisel |" in text and "| awl |" not in text
+    assert "The paper's figures stay." in text
+    section = existing_section(text, OBJECTS_SECTION)
+    # A full report rewrites everything else and keeps the section.
+    kept = splice_section("# New results\n", section, OBJECTS_SECTION)
+    assert "| chisel |" in kept and "The paper's figures stay" not in kept
+    # The identification section is another section: splicing one leaves the other.
+    assert existing_section(kept) == []
