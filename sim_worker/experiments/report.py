@@ -130,6 +130,21 @@ def finished_experiments(client: ServiceClient) -> list[JsonDict]:
     return [client.get_experiment(int(e["id"])) for e in items if e["status"] == "done"]
 
 
+def download_figures(
+    client: ServiceClient, experiments: Sequence[Experiment], image_dir: Path
+) -> dict[int, list[str]]:
+    """Each experiment's plots (the latest of each slug) as image_dir/<slug>-<plot>.png, by
+    experiment id."""
+    image_dir.mkdir(parents=True, exist_ok=True)
+    images: dict[int, list[str]] = {}
+    for e in latest_per_slug(experiments):
+        for name in e["plots"]:
+            path = image_dir / f"{experiment_slug(e)}-{name}.png"
+            path.write_bytes(client.get_experiment_plot(int(e["id"]), name))
+            images.setdefault(int(e["id"]), []).append(str(path))
+    return images
+
+
 def write_report(
     client: ServiceClient,
     docs: Path,
@@ -141,14 +156,7 @@ def write_report(
     """Download every finished experiment's figures into docs/images (the profile in each file
     name) and write docs/results.md."""
     experiments = finished_experiments(client)
-    image_dir = docs / "images"
-    image_dir.mkdir(parents=True, exist_ok=True)
-    images: dict[int, list[str]] = {}
-    for e in latest_per_slug(experiments):
-        for name in e["plots"]:
-            path = image_dir / f"{experiment_slug(e)}-{name}.png"
-            path.write_bytes(client.get_experiment_plot(int(e["id"]), name))
-            images.setdefault(int(e["id"]), []).append(str(path))
+    images = download_figures(client, experiments, docs / "images")
     path = docs / "results.md"
     text = report_markdown(experiments, images, command, machine(), wall_s, notes, profiles)
     if path.exists():
@@ -172,14 +180,7 @@ def write_identification_report(
     """Download the finished identification experiments' figures into docs/images and replace
     (or add) the identification section of docs/results.md, leaving the rest as it is."""
     experiments = [e for e in finished_experiments(client) if e["kind"] == "identification"]
-    image_dir = docs / "images"
-    image_dir.mkdir(parents=True, exist_ok=True)
-    images: dict[int, list[str]] = {}
-    for e in latest_per_slug(experiments):
-        for name in e["plots"]:
-            path = image_dir / f"{experiment_slug(e)}-{name}.png"
-            path.write_bytes(client.get_experiment_plot(int(e["id"]), name))
-            images.setdefault(int(e["id"]), []).append(str(path))
+    images = download_figures(client, experiments, docs / "images")
     path = docs / "results.md"
     before = path.read_text() if path.exists() else "# Results\n"
     section = identification_section(experiments, images, command, wall_s, notes)
