@@ -22,7 +22,7 @@ from service.middleware import BodyLimit
 from service.routers import aspects, beliefs, experiments, health, models, plans, trials
 from service.settings import Settings, get_settings
 from service.ui import router as ui_router
-from service.ui import static_files as ui_static_files
+from service.ui import static_router as ui_static_router
 
 DESCRIPTION = """Belief-space planning over Aspect Transition Graph object models.
 
@@ -144,7 +144,7 @@ def create_app(settings: Settings | None = None, clock: Clock = system_clock) ->
     )
     for router in routers:
         app.include_router(router)
-    app.mount("/ui/static", ui_static_files(), name="ui-static")  # before /ui's catch-all 404
+    app.include_router(ui_static_router)  # before /ui's catch-all 404
     app.include_router(ui_router)
     app.add_middleware(BodyLimit, max_body_bytes=settings.max_body_bytes)
     return app

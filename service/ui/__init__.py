@@ -2,14 +2,7 @@
 
 from __future__ import annotations
 
-from starlette.staticfiles import StaticFiles
-
 from service.ui.pages import router
-from service.ui.render import STATIC_DIR
+from service.ui.static import router as static_router
 
-
-def static_files() -> StaticFiles:
-    return StaticFiles(directory=STATIC_DIR)
-
-
-__all__ = ["router", "static_files"]
+__all__ = ["router", "static_router"]

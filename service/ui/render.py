@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from fastapi import Request
@@ -11,7 +10,6 @@ from jinja2 import Environment, PackageLoader, StrictUndefined
 
 from service.ui.access import Viewer, set_cookie
 
-STATIC_DIR = Path(__file__).with_name("static")
 # Every asset is the service's own: the browser is told to load nothing from anywhere else.
 CSP = (
     "default-src 'self'; img-src 'self' data:; style-src 'self'; script-src 'self'; "

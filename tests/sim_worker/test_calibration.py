@@ -140,7 +140,9 @@ def test_a_calibration_round_trips_through_the_service(
         assert got is not None
         _same(calibration_from_body(got), demo.calibrations["pregrasp"])
         flags = {a["name"]: a["has_calibration"] for a in client.get_model(model_id)["aspects"]}
-        assert flags == {"tool-in-view": False, "hand-beside-tool": False, "pregrasp": True}
+        # Only pregrasp's calibration was put (the head views are aspects too, never calibrated).
+        assert flags == {a.name: a.name == "pregrasp" for a in demo.aspects}
+        assert len(flags) == len(demo.model.aspects) and flags["pregrasp"]
         # A new observation was not measured against this calibration: the service drops it.
         pregrasp = demo.aspect("pregrasp").observation.to_body()
         client.put_observation(model_id, "pregrasp", pregrasp)

@@ -52,7 +52,10 @@ def test_likelihoods_rank_the_observed_aspect_first(
     assert all(v > 0.0 for v in values.values())
     ranked = sorted(values, key=values.__getitem__, reverse=True)
     assert ranked[0] == name
-    assert values[ranked[0]] > 5.0 * values[ranked[1]]  # a distinct winner
+    # The head views (tool-from-left, ...) see the same parked scene from a head turned a few
+    # degrees, so only the chain's other aspects must be far behind.
+    chain = [n for n in ("tool-in-view", "hand-beside-tool", "pregrasp") if n != name]
+    assert all(values[name] > 5.0 * values[other] for other in chain), values  # a distinct winner
 
 
 def test_scores_count_inliers_not_just_matches(
@@ -91,7 +94,10 @@ def test_likelihoods_rank_each_demonstrated_aspect_first(
     values = likelihood.observation_likelihoods(current, targets)
     ranked = sorted(values, key=values.__getitem__, reverse=True)
     assert ranked[0] == name
-    assert values[ranked[0]] > 5.0 * values[ranked[1]]
+    # The head views (tool-from-left, ...) see the same parked scene from a head turned a few
+    # degrees, so only the chain's other aspects must be far behind.
+    chain = [n for n in ("tool-in-view", "hand-beside-tool", "pregrasp") if n != name]
+    assert all(values[name] > 5.0 * values[other] for other in chain), values
 
 
 @pytest.mark.parametrize("method", ["crosscheck", "ratio"])

@@ -354,3 +354,14 @@ def test_an_identify_trial_shows_its_identification_and_the_belief_over_models(
         drawn = [float(v) for v in re.findall(r'data-p="([0-9.]+)"', series.group(1))]
         assert drawn == pytest.approx(want, abs=1e-6)
     assert 'data-aspect="sd-a:pregrasp"' in html  # the joint belief names model and aspect
+
+
+def test_the_static_assets_are_served_from_memory_and_nothing_else(
+    open_client: TestClient,
+) -> None:
+    css = open_client.get("/ui/static/ui.css")
+    assert css.status_code == 200 and css.headers["content-type"].startswith("text/css")
+    js = open_client.get("/ui/static/experiment.js")
+    assert js.status_code == 200 and js.headers["content-type"].startswith("text/javascript")
+    for name in ("nope.css", "..%2Frender.py", "__init__.py", "%2e%2e%2f%2e%2e%2fapp.py"):
+        assert open_client.get(f"/ui/static/{name}").status_code == 404, name
