@@ -58,6 +58,7 @@ from db.repo.trials import (
     heartbeat,
     list_trials,
     release,
+    trial_of_belief,
 )
 
 __all__ = [
@@ -108,4 +109,5 @@ __all__ = [
     "put_observation",
     "release",
     "touch_model",
+    "trial_of_belief",
 ]

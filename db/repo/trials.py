@@ -38,6 +38,13 @@ def get_trial(session: Session, trial_id: int) -> TrialRow:
     return row
 
 
+def trial_of_belief(session: Session, belief_id: int) -> int | None:
+    """The id of the trial whose belief this is (None for a free-standing belief)."""
+    return session.scalars(
+        select(TrialRow.id).where(TrialRow.belief_id == belief_id).limit(1)
+    ).first()
+
+
 def list_trials(
     session: Session, status: str | None, limit: int, offset: int
 ) -> tuple[Sequence[TrialRow], int]:

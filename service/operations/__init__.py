@@ -19,7 +19,9 @@ from service.operations.beliefs import (
     load_belief,
     next_action,
     predict_belief,
+    predict_free_belief,
     update_belief,
+    update_free_belief,
 )
 from service.operations.models import (
     add_edge,
@@ -58,9 +60,11 @@ __all__ = [
     "patch_edge",
     "plan",
     "predict_belief",
+    "predict_free_belief",
     "put_calibration",
     "put_jacobian",
     "put_observation",
     "result_digest",
     "update_belief",
+    "update_free_belief",
 ]

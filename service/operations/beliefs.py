@@ -13,7 +13,7 @@ from datetime import datetime
 from sqlalchemy.orm import Session
 
 import planner
-from db import repo
+from db import Conflict, repo
 from db.repo import beliefs as belief_repo
 from db.tables import BeliefRow
 from planner.identification import SCORES
@@ -78,6 +78,39 @@ def load_belief(
     row = repo.get_belief(session, belief_id)
     ctx = _context(session, cache, [int(i) for i in row.model_ids], store=store)
     return row, convert.belief_to_domain(row, ctx.names), ctx
+
+
+def refuse_trial_belief(session: Session, belief_id: int) -> None:
+    """A trial's belief is stepped only under its lease (POST /trials/{id}/belief/...), so the
+    generic belief routes refuse it: another caller could otherwise move a running trial's
+    belief."""
+    trial_id = repo.trial_of_belief(session, belief_id)
+    if trial_id is not None:
+        raise Conflict(
+            f"belief {belief_id} is trial {trial_id}'s: step it through "
+            f"POST /trials/{trial_id}/belief/predict or /update with the trial's lease_token",
+            field="belief_id",
+        )
+
+
+def predict_free_belief(
+    session: Session, cache: ModelCache, belief_id: int, body: s.PredictIn, now: datetime
+) -> tuple[BeliefRow, planner.Belief, BeliefContext]:
+    """POST /beliefs/{id}/predict: a belief that no trial owns."""
+    refuse_trial_belief(session, belief_id)
+    return predict_belief(session, cache, belief_id, body, now)
+
+
+def update_free_belief(
+    session: Session,
+    cache: ModelCache,
+    belief_id: int,
+    body: s.LikelihoodUpdate | s.AppearanceUpdate,
+    now: datetime,
+) -> tuple[BeliefRow, planner.Belief, BeliefContext]:
+    """POST /beliefs/{id}/update: a belief that no trial owns."""
+    refuse_trial_belief(session, belief_id)
+    return update_belief(session, cache, belief_id, body, now)
 
 
 def predict_belief(

@@ -80,7 +80,7 @@ async def predict(
 ) -> Response:
     async with write_gate(sessions):
         body_json = await run_in_threadpool(
-            _write, sessions, ops.predict_belief, cache, belief_id, body, now
+            _write, sessions, ops.predict_free_belief, cache, belief_id, body, now
         )
     return json_response(body_json)
 
@@ -102,7 +102,7 @@ async def update(
     # transaction and the serialisation, where a SessionDep route takes several.
     async with write_gate(sessions):
         body_json = await run_in_threadpool(
-            _write, sessions, ops.update_belief, cache, belief_id, body, now
+            _write, sessions, ops.update_free_belief, cache, belief_id, body, now
         )
     return json_response(body_json)
 

@@ -696,3 +696,30 @@ def test_a_manipulate_trial_has_no_next_action(client: TestClient) -> None:
     c = _claim(client)
     r = client.post(f"/trials/{tid}/next-action", json={"lease_token": c["lease_token"]})
     assert (r.status_code, r.json()["field"]) == (422, "kind")
+
+
+def test_the_generic_belief_routes_refuse_a_trials_belief(client: TestClient) -> None:
+    mid = _model(client)
+    t = client.post("/trials", json=trial(mid)).json()
+    bid = t["belief_id"]
+    likelihoods = [{"model_id": mid, "aspect": "pregrasp", "likelihood": 1.0}]
+    for path, body in (
+        ("update", {"likelihoods": likelihoods}),
+        ("predict", {"action": "slide-to-beside"}),
+    ):
+        r = client.post(f"/beliefs/{bid}/{path}", json=body)
+        assert r.status_code == 409, r.text
+        assert r.json()["field"] == "belief_id"
+        assert f"POST /trials/{t['id']}/belief/predict or /update" in r.json()["detail"]
+    # Nothing was written: the history is still the creation alone.
+    assert [s["kind"] for s in client.get(f"/trials/{t['id']}").json()["belief_history"]] == [
+        "create"
+    ]
+    # A free-standing belief is stepped as before.
+    free = client.post(
+        "/beliefs",
+        json={"models": [mid], "prior": [{"model_id": mid, "aspect": "pregrasp", "p": 1.0}]},
+    )
+    assert free.status_code in (200, 201), free.text
+    r = client.post(f"/beliefs/{free.json()['id']}/update", json={"likelihoods": likelihoods})
+    assert r.status_code == 200, r.text
