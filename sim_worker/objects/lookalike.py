@@ -29,7 +29,7 @@ LOOKALIKE_PAIRS: tuple[tuple[str, str], ...] = (
     ("screwdriver", "chisel"),
     ("tin-red", "tin-blue"),
 )
-#: Pairs that do look different, measured the same way for contrast (a red hexagonal handle).
+#: Pairs that do look different (a red hexagonal handle), compared the same way for contrast.
 CONTROL_PAIRS: tuple[tuple[str, str], ...] = (("screwdriver", "hex-driver"),)
 #: The issue's bound: a pair the default head view cannot tell apart.
 LOOKALIKE_RATIO_MAX = 3.0

@@ -65,12 +65,11 @@ class FunnelConfig:
     epsilon_frames: int = 3
     # ... and with the hand's orientation (forward kinematics of the sensed joints) within this of
     # its orientation at the funnel's start: the residual barely sees a turn of the small hand
-    # combined with a shift of about 3 mm per degree (measured): a turned hand is not at the pose.
+    # combined with a shift of its grasp site, so a turned hand is not at the pose (design.md 5.11).
     epsilon_max_rotation_rad: float = math.radians(1.0)
     # ... and with the hand's 3-D displacement from the target relative to the object
-    # (`target_error.hand_shift_m`) below this. 3 mm lies between the screwdriver aspects' 2 mm ε
-    # radius (where the estimate reads 2.2-2.4 mm, median over frames) and the tightest
-    # false-convergence bound, 5 mm (where it reads 4.5-5.9 mm; realistic frames, measured).
+    # (`target_error.hand_shift_m`) below this: between the aspects' 2 mm ε radius and the
+    # tightest false-convergence bound, 5 mm (its readings at both: design.md 5.11).
     epsilon_shift_m: float = 0.003
     # Weight of the orientation hold in the Gauss-Newton step (`orientation.OrientationHold`): a
     # turn of 1 rad from the start costs as much as this many px at every used keypoint (573: one
