@@ -8,10 +8,6 @@ import numpy as np
 import pytest
 
 from planner import (
-    Action,
-    ActionEdge,
-    ActionKind,
-    Aspect,
     Belief,
     InvalidValue,
     ObjectModel,
@@ -25,24 +21,7 @@ from planner import (
     update_appearance,
 )
 from planner.examples import random_model
-
-
-def _twins() -> list[ObjectModel]:
-    """Two models that look alike at rest; only "probe" shows which is which."""
-    actions = (Action("probe", ActionKind.SLIDE), Action("nudge", ActionKind.SLIDE))
-    models = []
-    for name, colour in (("A", "red"), ("B", "blue")):
-        aspects = (
-            Aspect("rest", 0.001, 0.01, "grey"),
-            Aspect("probed", 0.001, 0.01, colour),
-            Aspect("nudged", 0.001, 0.01, "grey"),
-        )
-        edges = (
-            ActionEdge("rest", "probed", "probe", 0.001),
-            ActionEdge("rest", "nudged", "nudge", 0.001),
-        )
-        models.append(ObjectModel(name, aspects, actions, edges))
-    return models
+from tests.planner.twins import twins
 
 
 def _brute_value(belief: Belief, models: list[ObjectModel], depth: int, delta: float) -> float:
@@ -80,7 +59,7 @@ def _brute_score(
 
 
 def test_next_action_picks_the_only_action_that_tells_the_twins_apart() -> None:
-    models = _twins()
+    models = twins()
     belief = belief_from(models, {("A", "rest"): 1.0, ("B", "rest"): 1.0})
     choice = next_action(belief, models, delta=0.1)
     assert choice.action == "probe"
@@ -127,7 +106,7 @@ def test_a_longer_horizon_never_expects_more_entropy(seed: int) -> None:
 
 
 def test_random_action_is_seeded_and_covers_the_actions() -> None:
-    models = _twins()
+    models = twins()
     belief = uniform_belief(models)
     draws = [random_action(belief, models, np.random.default_rng(s)) for s in range(40)]
     assert set(draws) == {"nudge", "probe"}
@@ -146,7 +125,7 @@ def test_random_action_is_seeded_and_covers_the_actions() -> None:
     ],
 )
 def test_next_action_rejects_bad_arguments(kwargs: dict, field: str) -> None:
-    models = _twins()
+    models = twins()
     with pytest.raises(InvalidValue) as e:
         next_action(uniform_belief(models), models, **kwargs)
     assert e.value.field == field

@@ -25,24 +25,7 @@ from planner import (
     uniform_belief,
 )
 from planner.examples import random_model
-
-
-def _twins() -> list[ObjectModel]:
-    """Two models alike at rest; "probe" shows a colour that tells them apart, "nudge" does not."""
-    actions = (Action("nudge", ActionKind.SLIDE), Action("probe", ActionKind.SLIDE))
-    models = []
-    for name, colour in (("A", "red"), ("B", "blue")):
-        aspects = (
-            Aspect("rest", 0.001, 0.01, "grey"),
-            Aspect("probed", 0.001, 0.01, colour),
-            Aspect("nudged", 0.001, 0.01, "grey"),
-        )
-        edges = (
-            ActionEdge("rest", "probed", "probe", 0.001),
-            ActionEdge("rest", "nudged", "nudge", 0.001),
-        )
-        models.append(ObjectModel(name, aspects, actions, edges))
-    return models
+from tests.planner.twins import twins
 
 
 def _hidden_twins() -> list[ObjectModel]:
@@ -71,7 +54,7 @@ def _at_rest(models: list[ObjectModel]) -> Belief:
 
 @pytest.mark.parametrize("horizon", [1, 2])
 def test_the_entropy_policy_takes_the_action_that_separates_the_twins(horizon: int) -> None:
-    models = _twins()
+    models = twins(("nudge", "probe"))
     d = choose_action(_at_rest(models), models, "entropy", horizon=horizon)
     assert d.action == "probe"
     assert d.candidates["probe"] < d.candidates["nudge"]
@@ -101,7 +84,7 @@ def test_only_a_two_step_look_ahead_sees_that_opening_first_pays() -> None:
 def test_pouct_also_prefers_the_separating_action(seed: int) -> None:
     # A sampled search: with 1000 simulations 2 of 20 seeds still chose "nudge" here, with 3000
     # none did, so the test gives it 3000.
-    models = _twins()
+    models = twins(("nudge", "probe"))
     d = choose_action(_at_rest(models), models, "pouct", seed=seed, pouct=PouctBudget(3000))
     assert d.action == "probe"
     assert d.candidates["probe"] > d.candidates["nudge"]
@@ -121,7 +104,7 @@ def test_pouct_is_repeatable_for_a_seed() -> None:
 
 
 def test_pouct_stops_searching_at_its_time_bound() -> None:
-    models = _twins()
+    models = twins(("nudge", "probe"))
     budget = PouctBudget(num_sims=10**7, max_time_s=0.05)
     d = choose_action(_at_rest(models), models, "pouct", seed=0, pouct=budget)
     assert 0 < d.simulations < 10**7
@@ -130,7 +113,7 @@ def test_pouct_stops_searching_at_its_time_bound() -> None:
 
 
 def test_the_random_policy_is_seeded_and_scores_every_action_equally() -> None:
-    models = _twins()
+    models = twins(("nudge", "probe"))
     belief = _at_rest(models)
     draws = [choose_action(belief, models, "random", seed=s).action for s in range(30)]
     assert set(draws) == {"nudge", "probe"}
@@ -141,7 +124,7 @@ def test_the_random_policy_is_seeded_and_scores_every_action_equally() -> None:
 
 
 def test_the_stop_test_compares_the_model_entropy_with_its_threshold() -> None:
-    models = _twins()
+    models = twins(("nudge", "probe"))
     sure = belief_from(models, {("A", "rest"): 0.99, ("B", "rest"): 0.01})
     assert model_entropy_bits(sure) < 0.2
     assert should_stop(sure) is True
@@ -163,7 +146,7 @@ def test_the_stop_test_compares_the_model_entropy_with_its_threshold() -> None:
     ],
 )
 def test_bad_arguments_name_the_field(kwargs: dict, field: str, says: str) -> None:
-    models = _twins()
+    models = twins(("nudge", "probe"))
     with pytest.raises(InvalidValue) as e:
         choose_action(uniform_belief(models), models, **kwargs)
     assert e.value.field == field
@@ -186,7 +169,7 @@ def test_a_bad_pouct_budget_names_the_field(kwargs: dict, field: str) -> None:
 
 
 def test_pouct_searches_in_parallel_threads_stay_repeatable() -> None:
-    models = _twins()
+    models = twins(("nudge", "probe"))
     belief = uniform_belief(models)
     budget = PouctBudget(300)
     alone = {
