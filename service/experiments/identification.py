@@ -16,11 +16,10 @@ from db.tables import TrialRow, TrialStatus
 from planner.objects import library_names
 from service import schemas as s
 from service.cache import ModelCache
-from service.errors import InvalidInput, known_names
+from service.errors import InvalidInput
 from service.experiments.identification_summary import IdentifyFacts
 from service.experiments.scene_objects import declared_object, object_of
 from service.experiments.schemas import ExperimentIn, IdentificationParams
-from service.operations.models import domain_model
 
 FEWER_THAN_TWO = "an identification experiment needs two or more candidate models; found {found}"
 NO_LIBRARY_MODELS = (
@@ -40,7 +39,6 @@ TOO_MANY_CASES = (
 )
 # As many trials as the largest region-of-attraction grid (41 x 41), about.
 MAX_CASES = 2000
-CANDIDATE_ASPECT = "candidate model {model_id} ({name}) has no aspect {aspect!r}; known: {known}"
 # The default candidates are looked for among this many models at most.
 MAX_MODELS = 10_000
 
@@ -94,26 +92,6 @@ def _scene_objects(params: IdentificationParams, objects: dict[int, str]) -> lis
     return chosen
 
 
-def _check_aspects(
-    session: Session, cache: ModelCache, candidates: Sequence[int], params: IdentificationParams
-) -> None:
-    for mid in candidates:
-        # Stored: every trial's checks and belief then reuse it (the cache is the request's).
-        model = domain_model(session, cache, mid, store=True)
-        for field in ("start", "goal"):
-            aspect = getattr(params, field)
-            if aspect not in model.aspect_names:
-                raise InvalidInput(
-                    f"params.{field}",
-                    CANDIDATE_ASPECT.format(
-                        model_id=mid,
-                        name=model.name,
-                        aspect=aspect,
-                        known=known_names(model.aspect_names),
-                    ),
-                )
-
-
 def identification_cases(
     scene_objects: Sequence[str], seeds_per_object: int, policies: Sequence[str]
 ) -> list[dict[str, Any]]:
@@ -138,7 +116,7 @@ def fan_out(
     """Validate, create one identify trial (with its belief) per case into `out`; returns the
     experiment's model id (its first candidate) and its resolved params."""
     # The trials module calls back into the experiments on a trial's completion.
-    from service.operations.trials import create_trial
+    from service.operations.trials import check_candidate_aspects, create_trial
 
     candidates = _candidates(session, params)
     if body.model_id is not None and body.model_id not in candidates:
@@ -147,7 +125,15 @@ def fan_out(
         )
     objects = {mid: object_of(repo.get_model(session, mid)) for mid in candidates}
     scene_objects = _scene_objects(params, objects)
-    _check_aspects(session, cache, candidates, params)
+    # Stored: every trial's checks and belief then reuse it (the cache is the request's).
+    check_candidate_aspects(
+        session,
+        cache,
+        candidates,
+        {"start": params.start, "goal": params.goal},
+        field_prefix="params.",
+        store=True,
+    )
     policies = list(dict.fromkeys(params.policies))
     total = len(scene_objects) * params.seeds_per_object * len(policies)
     if total > MAX_CASES:

@@ -6,7 +6,7 @@ import hashlib
 import itertools
 import json
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from datetime import datetime
 from typing import Any
 
@@ -62,7 +62,7 @@ MODELS_DISTINCT = "list each candidate model once; {model_id} appears more than 
 MODEL_NOT_CANDIDATE = "model_id {model_id} is not one of the candidate models {models}"
 MODEL_NOT_OF_TRIAL = "model {model_id} is not the trial's model or one of its candidates {models}"
 NOT_IDENTIFY = "trial {trial_id} is a {kind} trial; only the identify kinds choose actions"
-CANDIDATE_ASPECT = "model {model_id} ({name}) has no aspect {aspect!r}; known: {known}"
+CANDIDATE_ASPECT = "candidate model {model_id} ({name}) has no aspect {aspect!r}; known: {known}"
 IDENTIFICATION_REQUIRED = "a {kind} trial's result needs identification"
 IDENTIFICATION_FORBIDDEN = "only the identify kinds' results carry identification; kind is {kind}"
 IDENTIFIED_NOT_CANDIDATE = "identified_model_id {model_id} is not one of the candidates {models}"
@@ -113,17 +113,23 @@ def _check_scene_object(name: str | None) -> None:
         raise UnknownName(name, library_names(), field="scene_object")
 
 
-def _check_aspects_of_candidates(
-    session: Session, cache: ModelCache, candidates: list[int], body: s.TrialIn
+def check_candidate_aspects(
+    session: Session,
+    cache: ModelCache,
+    candidates: Sequence[int],
+    aspects: Mapping[str, str],
+    *,
+    field_prefix: str = "",
+    store: bool = False,
 ) -> None:
-    """Every candidate exists (404 otherwise) and has the trial's start and goal aspects."""
+    """Every candidate exists (404 otherwise) and has each aspect of `aspects` (field -> name);
+    store keeps the compiled models in the cache for the rest of the request."""
     for mid in candidates:
-        model = domain_model(session, cache, mid, store=False)
-        for field in ("start", "goal"):
-            aspect = getattr(body, field)
+        model = domain_model(session, cache, mid, store=store)
+        for field, aspect in aspects.items():
             if aspect not in model.aspect_names:
                 raise InvalidInput(
-                    field,
+                    field_prefix + field,
                     CANDIDATE_ASPECT.format(
                         model_id=mid,
                         name=model.name,
@@ -157,7 +163,9 @@ def create_trial(session: Session, cache: ModelCache, body: s.TrialIn, now: date
     model_id, candidates = _candidates(body)
     _check_scene_object(body.scene_object)
     if candidates is not None:
-        _check_aspects_of_candidates(session, cache, candidates, body)
+        check_candidate_aspects(
+            session, cache, candidates, {"start": body.start, "goal": body.goal}
+        )
     model = domain_model(session, cache, model_id, store=False)
     actions = [a.name for a in model.actions]
     for name in body.noise.slide_offsets_m:
