@@ -91,11 +91,12 @@ def demonstrated_model(
         )
         first, second = demo.aspects[0].name, demo.aspects[1].name
         edges.append(ActionEdge(first, m.name, m.action, error_bound_m=m.error_bound_m))
-        edges.append(
-            ActionEdge(
-                m.name, second, demo.edges[0].action, error_bound_m=demo.edges[0].error_bound_m
+        if m.controller == "push":
+            edges.append(
+                ActionEdge(
+                    m.name, second, demo.edges[0].action, error_bound_m=demo.edges[0].error_bound_m
+                )
             )
-        )
     return ObjectModel(
         name=name, aspects=tuple(aspects), actions=tuple(actions), edges=tuple(edges)
     )

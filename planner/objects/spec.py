@@ -19,7 +19,15 @@ import hashlib
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from planner.errors import PlannerError
 
@@ -37,6 +45,8 @@ CONTROLLER_NAMES = {
 }
 #: Declared and part-density masses may differ by this fraction (rounding of a declared mass).
 MASS_TOLERANCE = 0.02
+#: A topple's push must move the hand at least this far across the table, m.
+TOPPLE_MIN_PUSH_M = 0.01
 NAME_PATTERN = r"^[a-z0-9][a-z0-9_-]{0,62}$"
 
 Name = Annotated[str, Field(pattern=NAME_PATTERN)]
@@ -360,22 +370,45 @@ class ViewSpec(_Strict):
 
 
 class ManualSpec(_Strict):
-    """A manual information-gathering action on the object, from the first (parked) aspect: the
-    push controller reaches `approach_m`, then `start_m` (both relative to the cloud centre of
-    the object), pushes by `push_m` in `waypoints` straight steps and parks again; `name` is
-    the aspect it leaves (the object alone, moved). Its edges: from the first aspect by
-    `action`, and on to the second aspect by the first edge's cloud-centre slide."""
+    """A manual information-gathering action on the object, from the first (parked) aspect,
+    run by its controller from the parked arm: the hand reaches `approach_m`, then `start_m`,
+    pushes by `push_m` in `waypoints` straight steps through contacts and parks again; `name` is
+    the aspect it leaves (the object alone, moved). controller "push": targets relative to the
+    object's cloud centre; the pushed object still stands, so the pushed aspect leads on to the
+    second aspect by the first edge's cloud-centre slide. controller "topple": targets relative
+    to the cloud's top centre, `start_m` at or below the top and `push_m` across the table (its
+    horizontal part at least TOPPLE_MIN_PUSH_M), so it tips the object over; nothing leads on
+    from a toppled object (its demonstrated slides are for the standing one)."""
 
     name: Name
     appearance: Name | None = None
     action: Name
-    controller: Literal["push"] = "push"
+    controller: Literal["push", "topple"] = "push"
     approach_m: Vec3
     start_m: Vec3
     push_m: Vec3
     waypoints: Annotated[int, Field(strict=True, ge=1, le=100)] = 10
     epsilon_radius_m: Positive = 0.002
     error_bound_m: Positive = 0.015
+
+    @field_validator("start_m")
+    @classmethod
+    def _topple_start(cls, start_m: list[float], info: ValidationInfo) -> list[float]:
+        if info.data.get("controller") == "topple" and start_m[2] > 0.0:
+            raise ValueError("a topple pushes at or below the object's top (dz <= 0)")
+        return start_m
+
+    @field_validator("push_m")
+    @classmethod
+    def _topple_push(cls, push_m: list[float], info: ValidationInfo) -> list[float]:
+        if (
+            info.data.get("controller") == "topple"
+            and math.hypot(push_m[0], push_m[1]) < TOPPLE_MIN_PUSH_M
+        ):
+            raise ValueError(
+                f"a topple pushes across the table by at least {TOPPLE_MIN_PUSH_M} m horizontally"
+            )
+        return push_m
 
 
 class FunnelSpec(_Strict):
@@ -439,7 +472,10 @@ class DemonstrationSpec(_Strict):
                 raise ValueError(
                     "manual: actions must be unique and differ from every other action"
                 )
-            if not self.edges or self.edges[0].controller != "relative-to-cloud-centre":
+            pushes = any(m.controller == "push" for m in self.manual)
+            if pushes and (
+                not self.edges or self.edges[0].controller != "relative-to-cloud-centre"
+            ):
                 raise ValueError(
                     "manual: the first edge must be a relative-to-cloud-centre slide (it leads on "
                     "from the pushed object)"

@@ -14,18 +14,33 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_worker.errors import SimError
+from sim_worker.actions.motion import (
+    IK_TOLERANCE_M,
+    VECTORS,
+    ManualActionFailed,
+    manual_parameters,
+    reach,
+    straight,
+    vectors_from,
+)
 from sim_worker.sim.robot import Robot
-from sim_worker.sim.scene import GRASP_ROTATION, PARK_Q
+from sim_worker.sim.scene import PARK_Q
 
 #: The controller's name in a model's action.
 PUSH = "push"
-#: A reach that misses its IK target by more than this is refused before the arm moves, m.
-IK_TOLERANCE_M = 1e-3
-VECTORS = ("approach", "start", "push")
+
+__all__ = [
+    "IK_TOLERANCE_M",
+    "PUSH",
+    "VECTORS",
+    "PushFailed",
+    "PushParameters",
+    "push_parameters",
+    "run_push",
+]
 
 
-class PushFailed(SimError):
+class PushFailed(ManualActionFailed):
     """The push could not be carried out (a target out of reach, no object in view)."""
 
 
@@ -41,41 +56,11 @@ class PushParameters:
     @classmethod
     def from_action(cls, parameters: Mapping[str, float]) -> PushParameters:
         """From a model action's σ̃: {approach,start,push}_{dx,dy,dz}_m and waypoints."""
-        try:
-            vectors = [
-                np.array([float(parameters[f"{v}_{axis}_m"]) for axis in ("dx", "dy", "dz")])
-                for v in VECTORS
-            ]
-            waypoints = int(parameters["waypoints"])
-        except KeyError as exc:
-            raise PushFailed(f"push action parameters: missing {exc.args[0]!r}") from None
-        return cls(vectors[0], vectors[1], vectors[2], max(1, waypoints))
+        return cls(*vectors_from(parameters, "push", PushFailed))
 
 
-def push_parameters(
-    approach_m: np.ndarray, start_m: np.ndarray, push_m: np.ndarray, waypoints: int
-) -> dict[str, float]:
-    """The action's σ̃ for PushParameters.from_action."""
-    out: dict[str, float] = {"waypoints": float(waypoints)}
-    for name, vector in zip(VECTORS, (approach_m, start_m, push_m), strict=True):
-        for axis, value in zip(("dx", "dy", "dz"), vector, strict=True):
-            out[f"{name}_{axis}_m"] = float(value)
-    return out
-
-
-def _reach(robot: Robot, target_m: np.ndarray) -> None:
-    ik = robot.solve_ik(target_m, GRASP_ROTATION)
-    if ik.position_error_m > IK_TOLERANCE_M:
-        raise PushFailed(
-            f"push: {np.round(target_m, 3).tolist()} m is out of reach "
-            f"(IK residual {ik.position_error_m * 1e3:.1f} mm)"
-        )
-    robot.move_joints(ik.q)
-
-
-def _straight(robot: Robot, start_m: np.ndarray, end_m: np.ndarray, steps: int) -> None:
-    for fraction in np.linspace(0.0, 1.0, steps + 1)[1:]:
-        _reach(robot, start_m + fraction * (end_m - start_m))
+#: The action's σ̃ for PushParameters.from_action.
+push_parameters = manual_parameters
 
 
 def run_push(robot: Robot, parameters: PushParameters) -> np.ndarray:
@@ -89,10 +74,10 @@ def run_push(robot: Robot, parameters: PushParameters) -> np.ndarray:
     approach = centre + parameters.approach_m
     start = centre + parameters.start_m
     end = start + parameters.push_m
-    _reach(robot, approach)
-    _straight(robot, approach, start, 4)
-    _straight(robot, start, end, parameters.waypoints)
-    _straight(robot, end, start, 2)
-    _straight(robot, start, approach, 2)
+    reach(robot, approach, "push", PushFailed)
+    straight(robot, approach, start, 4, "push", PushFailed)
+    straight(robot, start, end, parameters.waypoints, "push", PushFailed)
+    straight(robot, end, start, 2, "push", PushFailed)
+    straight(robot, start, approach, 2, "push", PushFailed)
     robot.move_joints(PARK_Q.copy())
     return np.asarray(centre)

@@ -43,7 +43,7 @@ from planner.objects import (
     object_to_wire,
 )
 from planner.objects.spec import AspectSpec, HandPose
-from sim_worker.actions.push import PushParameters, run_push
+from sim_worker.actions.manual import run_manual_action
 from sim_worker.errors import DemonstrationError, InvalidArgument, SimError
 from sim_worker.servo import Calibration
 from sim_worker.sim.robot import Robot, world_for
@@ -302,7 +302,7 @@ def _observe_manual(
     marked = []
     for manual in spec.manual:
         scene.reset(object_offset_m=object_offset_m, q_arm=PARK_Q)
-        run_push(robot, PushParameters.from_action(model.action(manual.action).parameters))
+        run_manual_action(robot, model.action(manual.action))
         observation = _observe(scene, robot, kind, max_features)
         marked.append(_aspect(scene, robot, manual.name, observation))
     scene.reset(object_offset_m=object_offset_m, q_arm=PARK_Q)

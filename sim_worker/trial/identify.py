@@ -23,7 +23,7 @@ import numpy as np
 from planner import ActionKind, PlannerError
 from planner.belief import SLIDE_SLIP
 from planner.objects import HEAD_VIEWPOINT
-from sim_worker.actions.push import PUSH, PushParameters, run_push
+from sim_worker.actions.manual import MANUAL_CONTROLLERS, run_manual_action
 from sim_worker.errors import (
     InvalidArgument,
     LeaseLost,
@@ -134,10 +134,10 @@ class ActionRunner:
             params = action.parameters
             self.robot.move_head(float(params["pan_rad"]), float(params["tilt_rad"]))
             return
-        if action.controller == PUSH:
+        if action.controller in MANUAL_CONTROLLERS:
             try:
-                run_push(self.robot, PushParameters.from_action(action.parameters))
-            except SimError as exc:  # an unreachable push is an outcome; the belief sees it
+                run_manual_action(self.robot, action)
+            except SimError as exc:  # a failed manual action is an outcome; the belief sees it
                 self.log(f"  {action_name}: {exc}")
             return
         if action.kind == ActionKind.SLIDE:

@@ -202,3 +202,56 @@ def test_wire_file_checks_sha256_and_size() -> None:
     ).model_dump()
     with pytest.raises(SpecError, match="at most"):
         object_from_wire(wire)
+
+
+def _tin_demo_raw() -> dict:
+    return yaml.safe_load((LIBRARY / "tin-red" / "demo.yaml").read_text())
+
+
+def _topple_index(raw: dict) -> int:
+    return next(i for i, m in enumerate(raw["manual"]) if m["controller"] == "topple")
+
+
+def test_the_tins_topple_edge_leads_from_the_first_aspect_and_nowhere_on() -> None:
+    spec = load_demonstration("tin-red")
+    topple = next(m for m in spec.manual if m.controller == "topple")
+    model = demonstrated_model("tin-red", spec, {e.action: (0.0, 0.0, 0.0) for e in spec.edges})
+    action = model.action(topple.action)
+    assert action.controller == "topple"
+    assert action.parameters["start_dz_m"] == topple.start_m[2] <= 0.0
+    into = [e for e in model.edges if e.target == topple.name]
+    assert [(e.source, e.action) for e in into] == [("tool-in-view", topple.action)]
+    # a toppled tin is not where the standing tin's slides lead from
+    assert not [e for e in model.edges if e.source == topple.name]
+    assert model.aspect(topple.name).roa_radius_m == 0.0
+
+
+def test_a_topple_pushing_from_above_the_top_names_start_m(tmp_path: Path) -> None:
+    raw = _tin_demo_raw()
+    i = _topple_index(raw)
+    raw["manual"][i]["start_m"] = [0.0, -0.05, 0.01]
+    err = _error(tmp_path, raw, "demo.yaml")
+    assert err.field == f"manual.{i}.start_m" and "dz <= 0" in str(err)
+    # the same start is a push's own business (relative to the cloud centre)
+    raw["manual"][i]["controller"] = "push"
+    assert load_demonstration(_write(tmp_path, "demo.yaml", raw)).manual[i].start_m[2] == 0.01
+
+
+@pytest.mark.parametrize("push", [[0.0, 0.0, 0.05], [0.005, 0.005, 0.0]])
+def test_a_topple_not_pushing_across_the_table_names_push_m(
+    tmp_path: Path, push: list[float]
+) -> None:
+    raw = _tin_demo_raw()
+    i = _topple_index(raw)
+    raw["manual"][i]["push_m"] = push
+    err = _error(tmp_path, raw, "demo.yaml")
+    assert err.field == f"manual.{i}.push_m" and "across the table" in str(err)
+
+
+def test_manual_controller_choices(tmp_path: Path) -> None:
+    raw = _tin_demo_raw()
+    i = _topple_index(raw)
+    raw["manual"][i]["controller"] = "flip"
+    err = _error(tmp_path, raw, "demo.yaml")
+    assert err.field == f"manual.{i}.controller"
+    assert "'push'" in str(err) and "'topple'" in str(err)

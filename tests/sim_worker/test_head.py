@@ -110,7 +110,8 @@ def test_every_library_demonstration_has_three_head_views_and_a_way_back() -> No
         for v in spec.views:
             assert any(e.source == first and e.target == v.name for e in model.edges)
             assert any(e.source == v.name and e.target == first for e in model.edges)
-            assert model.aspect(v.name).appearance.startswith(name)
+            # the tins share their views' labels: no head pose tells them apart
+            assert model.aspect(v.name).appearance.startswith(name.split("-")[0])
 
 
 def test_a_view_at_the_default_head_pose_or_a_duplicate_action_is_a_spec_error() -> None:

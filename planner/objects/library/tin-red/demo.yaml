@@ -12,18 +12,25 @@ aspects:
 edges:
   - {action: slide-to-beside, controller: relative-to-cloud-centre, error_bound_m: 0.015}
   - {action: slide-to-pregrasp, controller: relative-to-hand, error_bound_m: 0.003}
-# Information gathering: the parked view from three other head viewpoints. Each object's views
-# carry its own appearance label, the sensor model's claim that they tell it apart.
+# Information gathering: the parked view from three other head viewpoints. Their appearance
+# labels are the tins' shared ones, as is push-aside's: no head pose sees the labelled face and
+# push-aside leaves it unseen (likelihood ratio 1.00, design.md 7.5); only the topple's label
+# is the tin's own.
 views:
-  - {name: tool-from-left, appearance: tin-red-from-left, action: look-left,
+  - {name: tool-from-left, appearance: tin-from-left, action: look-left,
      head: {pan_rad: 0.15, tilt_rad: 0.0}}
-  - {name: tool-from-right, appearance: tin-red-from-right, action: look-right,
+  - {name: tool-from-right, appearance: tin-from-right, action: look-right,
      head: {pan_rad: -0.15, tilt_rad: 0.0}}
-  - {name: tool-from-above, appearance: tin-red-from-above, action: look-down,
+  - {name: tool-from-above, appearance: tin-from-above, action: look-down,
      head: {pan_rad: 0.0, tilt_rad: 0.12}}
 home_view_action: look-ahead
 # A manual action through contacts: push the tin 9 cm to the robot's left, 4 cm above the table.
 manual:
-  - {name: tool-pushed, appearance: tin-red-pushed, action: push-aside, controller: push,
+  - {name: tool-pushed, appearance: tin-pushed, action: push-aside, controller: push,
      approach_m: [0.0, -0.07, 0.0], start_m: [0.0, -0.05, -0.08], push_m: [0.0, 0.09, 0.0],
+     waypoints: 10}
+# A topple through contacts: the hand comes from the tin's right 2 cm below its top and pushes
+# 6 cm to the robot's left, so the tin falls onto its left face with the labelled face up.
+  - {name: tool-toppled, appearance: tin-red-toppled, action: topple, controller: topple,
+     approach_m: [0.0, -0.07, -0.02], start_m: [0.0, -0.05, -0.02], push_m: [0.0, 0.06, 0.0],
      waypoints: 10}

@@ -1,7 +1,8 @@
 # A spice tin standing on the table (no stand). tin-red and tin-blue are the same tin but for
-# the label on the back face (+x, away from the robot), which the head camera never sees.
+# the label on its right face (-y), which the head camera sees edge-on from behind while the tin
+# stands; toppled to the robot's left (the topple action), the tin lies with that face up.
 name: tin-red
-description: Upright spice tin on the table, 3.6 x 2.8 x 18 cm; its back label is red.
+description: Upright spice tin on the table, 3.6 x 2.8 x 18 cm; its right-side label is red.
 rests_on: table
 mass_kg: 0.2
 friction: 0.5
@@ -11,5 +12,5 @@ textures:
   label: {pattern: blobs, seed: 302, base_rgb: [220, 40, 40], specular: 0.1}
 parts:
   - {name: body, type: box, pos_m: [0, 0, 0.09], size_m: [0.018, 0.014, 0.09], texture: tin}
-  - {name: label, type: box, pos_m: [0.0185, 0, 0.09], size_m: [0.0005, 0.013, 0.08],
+  - {name: label, type: box, pos_m: [0, -0.0142, 0.09], size_m: [0.017, 0.0002, 0.08],
      texture: label, collides: false}

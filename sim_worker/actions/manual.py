@@ -1,0 +1,27 @@
+"""Runs a model's manual action by its controller (push, topple): one entry for the
+demonstration and the identify trial."""
+
+from __future__ import annotations
+
+from planner.model import Action
+from sim_worker.actions.push import PUSH, PushParameters, run_push
+from sim_worker.actions.topple import TOPPLE, ToppleParameters, run_topple
+from sim_worker.errors import SimError
+from sim_worker.sim.robot import Robot
+
+#: The controllers of manual actions.
+MANUAL_CONTROLLERS = (PUSH, TOPPLE)
+
+
+def run_manual_action(robot: Robot, action: Action) -> None:
+    """Carry out `action` (a manual controller's) from the parked arm; PushFailed/ToppleFailed
+    as its controller raises them."""
+    if action.controller == PUSH:
+        run_push(robot, PushParameters.from_action(action.parameters))
+    elif action.controller == TOPPLE:
+        run_topple(robot, ToppleParameters.from_action(action.parameters))
+    else:
+        raise SimError(
+            f"action {action.name!r}: controller {action.controller!r} is not a manual one "
+            f"(one of {', '.join(MANUAL_CONTROLLERS)})"
+        )

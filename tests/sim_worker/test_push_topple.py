@@ -1,0 +1,101 @@
+"""The topple: a manual action that tips the tin over through contacts, by its own controller,
+so that its labelled face (the only difference between tin-red and tin-blue) faces up."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.model import Action, ActionKind
+from planner.noise_profile import IDEAL, PROFILES
+from planner.objects import demonstrated_model, load_demonstration, load_object
+from sim_worker.actions.manual import MANUAL_CONTROLLERS, run_manual_action
+from sim_worker.actions.topple import TOPPLE, ToppleFailed, ToppleParameters, run_topple
+from sim_worker.errors import SimError
+from sim_worker.sim.robot import Robot
+from sim_worker.sim.scene import PARK_Q, Scene
+from sim_worker.sim.sensor import draw_trial_errors
+
+pytestmark = pytest.mark.sim
+
+
+def _topple_action(name: str = "tin-red") -> Action:
+    spec = load_demonstration(name)
+    model = demonstrated_model(name, spec, {e.action: (0.0, 0.0, 0.0) for e in spec.edges})
+    action = model.action(next(m.action for m in spec.manual if m.controller == TOPPLE))
+    assert action.controller == TOPPLE
+    return action
+
+
+def _label_normal(scene: Scene, name: str) -> np.ndarray:
+    """The labelled face's outward normal in the world (the label is on the tin's -y face)."""
+    spec = load_object(name)
+    label = spec.part("label")
+    assert label.pos_m[1] < -spec.part("body").size_m[1]  # outside the body's -y face
+    rotation = scene.data.xmat[scene.body_id(name)].reshape(3, 3)
+    return -rotation[:, 1]
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_the_topple_tips_the_tin_over_through_contacts_label_up(seed: int) -> None:
+    profile = PROFILES["realistic"]
+    errors = draw_trial_errors(profile, seed, 7)
+    forces: list[float] = []
+    with Scene(world="contact", object_spec=load_object("tin-red")) as scene:
+        scene.reset(
+            stand_jitter_m=errors.tool_xy_jitter_m, stand_yaw_rad=errors.tool_yaw_jitter_rad
+        )
+        robot = Robot(scene, profile, errors)
+        before = scene.tool_handle_position_m()
+        assert scene.tool_tilt_rad() < 0.05
+        # standing, the labelled face looks sideways, away from the head camera at y = 0
+        assert abs(_label_normal(scene, "tin-red")[2]) < 0.05
+
+        def read_force() -> None:
+            with scene.evaluation():
+                forces.append(scene.last_move.max_contact_force_n)
+
+        with robot.watching(read_force), scene.guarded():
+            run_manual_action(robot, _topple_action())
+        moved = scene.tool_handle_position_m() - before
+        # the hand touched the tin, which fell to the robot's left (+y) onto its left face
+        assert max(forces) > 0.5, forces
+        assert moved[1] > 0.05 and moved[2] < -0.05, moved
+        assert scene.tool_tilt_rad() > np.radians(80)
+        assert _label_normal(scene, "tin-red")[2] > 0.95
+        assert np.allclose(robot.joint_positions(), PARK_Q, atol=0.05)
+
+
+def test_in_the_ideal_world_nothing_collides_and_the_tin_stays_standing() -> None:
+    with Scene(world="ideal", object_spec=load_object("tin-blue")) as scene:
+        scene.reset()
+        robot = Robot(scene, IDEAL)
+        before = scene.tool_handle_position_m()
+        top = run_topple(robot, ToppleParameters.from_action(_topple_action("tin-blue").parameters))
+        assert np.array_equal(scene.tool_handle_position_m(), before)
+        # the targets are relative to the cloud's top: the tin is 18 cm tall
+        assert top[2] - scene.table_top_z_m == pytest.approx(0.18, abs=0.01)
+
+
+def test_a_topple_out_of_reach_is_refused_before_the_arm_moves() -> None:
+    far = ToppleParameters(np.array([0.0, 0.0, 2.0]), np.zeros(3), np.array([0.0, 0.1, 0.0]), 2)
+    with Scene(world="ideal", object_spec=load_object("tin-red")) as scene:
+        scene.reset()
+        with pytest.raises(ToppleFailed, match=r"topple: .* out of reach"):
+            run_topple(Robot(scene, IDEAL), far)
+        assert np.array_equal(scene.joint_positions(), PARK_Q)
+    without_push = {"waypoints": 2.0} | {
+        f"{v}_{axis}_m": 0.0 for v in ("approach", "start") for axis in ("dx", "dy", "dz")
+    }
+    with pytest.raises(ToppleFailed, match="missing 'push_dx_m'"):
+        ToppleParameters.from_action(without_push)
+
+
+def test_a_controller_that_is_not_a_manual_one_is_refused_by_name() -> None:
+    with Scene(world="ideal", object_spec=load_object("tin-red")) as scene:
+        scene.reset()
+        robot = Robot(scene, IDEAL)
+        with pytest.raises(SimError, match="'visual_servo' is not a manual one") as info:
+            run_manual_action(robot, Action("servo", ActionKind.FUNNEL, controller="visual_servo"))
+        assert all(c in str(info.value) for c in MANUAL_CONTROLLERS)
+        assert np.array_equal(scene.joint_positions(), PARK_Q)
