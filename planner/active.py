@@ -2,30 +2,51 @@
 
 The value of a belief b is the entropy of its marginal over model identity, H_M(b). One step
 ahead, action a is scored by E_z[H_M(b_{a,z})], where b_a = predict(b, a) and z is the appearance
-label seen afterwards under the δ sensor model (planner.belief). With horizon k the score is
-the expectimax (here expectimin) over k actions and k observations, enumerated exactly:
-V_0(b) = H_M(b), V_k(b) = min_a E_z[V_{k-1}(b_{a,z})]. Beliefs of one depth are processed as
-one (B, N) batch, so the cost is numpy work, not Python loops over hypotheses.
+label seen afterwards. With horizon k the score is the expectimin over k actions and k
+observations, enumerated exactly: V_0(b) = H_M(b), V_k(b) = min_a E_z[V_{k-1}(b_{a,z})].
+
+Two sensor models (SENSORS):
+- "per-look": every look draws a fresh label under the δ model (1 - δ the stored label, δ/(K-1)
+  each other), so looking again at the same aspect is new evidence.
+- "per-view" (the default): the label is a function of the view, and its error belongs to the
+  view (the same frame looks the same again), so a view already observed tells nothing new.
+  An outcome that leaves the aspect where it was, or that lands in an aspect already seen,
+  yields one more observation, "repeat", which every such hypothesis shows with probability 1;
+  only a new view yields a δ-model label. "Already seen" is a probability per hypothesis: the
+  largest P(aspect | model) of the belief, of the `history` given and of the look-ahead's own
+  beliefs. When several actions expect the same entropy, the one most likely to show a new view
+  is taken.
+
+Every action of one depth is scored in one batch, and the labels that no new view's mass
+carries all give the same posterior, so they are expanded once (weighted by their count).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
 
 from planner.belief import Belief, Joint, Models, joint
+from planner.cache import cached
 from planner.errors import InvalidValue
 from planner.model import check_probability
 
 MAX_HORIZON = 4
 # Largest (beliefs x hypotheses) batch one depth of the enumeration may hold (160 MB of floats).
 MAX_BATCH_VALUES = 20_000_000
+# Numbers one batch of the enumeration materialises at most; larger batches run in row chunks.
+CHUNK_VALUES = 4_000_000
 # Scores closer than this count as equal; the first action in name order wins the tie.
 TIE_BITS = 1e-12
+
+Sensor = Literal["per-view", "per-look"]
+SENSORS: tuple[Sensor, ...] = ("per-view", "per-look")
+DEFAULT_SENSOR: Sensor = "per-view"
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,45 +96,215 @@ def sensor_tables(j: Joint, delta: float) -> SensorTables:
     return SensorTables(hit, other, j.label_of, k, m, label_model_t, onehot)
 
 
-def _scores(beliefs: np.ndarray, j: Joint, t: SensorTables, depth: int) -> np.ndarray:
+def check_sensor(sensor: object) -> Sensor:
+    if sensor not in SENSORS:
+        raise InvalidValue("sensor", sensor, "one of " + ", ".join(SENSORS))
+    return sensor
+
+
+@dataclass(frozen=True, slots=True)
+class _Structure:
+    """What the look-ahead needs of a joint, independent of δ (built once per joint).
+
+    stacked_t: (A*N, N) CSR; rows a*N .. (a+1)*N - 1 are action a's T^T.
+    stay: (A, N) probability that action a leaves hypothesis n where it is (T's diagonal).
+    A cell is one (label, model) pair that some hypothesis has: cells_t (C, N) CSR sums a row's
+    mass per cell, cell_model (C,) is each cell's model. labels_t (K, N) CSR sums it per label.
+    """
+
+    n_actions: int
+    n_labels: int
+    label_of: np.ndarray
+    model_of: np.ndarray
+    stacked_t: sp.csr_matrix
+    stay: np.ndarray
+    cells_t: sp.csr_matrix
+    cell_model: np.ndarray
+    labels_t: sp.csr_matrix
+    model_onehot: np.ndarray
+
+
+def _structure(j: Joint) -> _Structure:
+    mats = [j.transitions_t[a] for a in j.actions]
+    n, k, m = len(j.hypotheses), len(j.labels), len(j.model_names)
+    rows, ones = np.arange(n), np.ones(n)
+    onehot = np.zeros((n, m))
+    onehot[rows, j.model_of] = 1.0
+    cells, cell_of = np.unique(j.label_of * m + j.model_of, return_inverse=True)
+    return _Structure(
+        n_actions=len(mats),
+        n_labels=k,
+        label_of=np.asarray(j.label_of),
+        model_of=np.asarray(j.model_of),
+        stacked_t=sp.csr_matrix(sp.vstack(mats, format="csr")),
+        stay=np.stack([np.asarray(t.diagonal(), dtype=float) for t in mats]),
+        cells_t=sp.csr_matrix((ones, (cell_of, rows)), shape=(len(cells), n)),
+        cell_model=cells % m,
+        labels_t=sp.csr_matrix((ones, (j.label_of, rows)), shape=(k, n)),
+        model_onehot=onehot,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class _Search:
+    s: _Structure
+    hit: float
+    other: float
+
+
+def _seen_after(rows: np.ndarray, seen: np.ndarray, st: _Structure) -> np.ndarray:
+    """seen, raised to each row's P(aspect | model) (the row's robot is at that aspect)."""
+    mass = (rows @ st.model_onehot)[:, st.model_of]
+    given = np.divide(rows, mass, out=np.zeros_like(rows), where=mass > 0.0)
+    return np.maximum(seen, given)
+
+
+def _values(beliefs: np.ndarray, seen: np.ndarray | None, s: _Search, depth: int) -> np.ndarray:
+    """(B,) V_depth of each row, in chunks of rows that keep each batch under CHUNK_VALUES."""
+    b, n = beliefs.shape
+    st = s.s
+    # A batch holds (A, B, N) masses and, below depth 1, up to A*(K+2) children per row.
+    width = st.n_actions * n * (st.n_labels + 2 if depth > 1 else 1)
+    step = max(1, CHUNK_VALUES // width)
+    if b <= step:
+        return _scores(beliefs, seen, s, depth).min(axis=0)
+    out = np.empty(b)
+    for lo in range(0, b, step):
+        part = None if seen is None else seen[lo : lo + step]
+        out[lo : lo + step] = _scores(beliefs[lo : lo + step], part, s, depth).min(axis=0)
+    return out
+
+
+def _per_row(m_t: sp.csr_matrix, rows: np.ndarray) -> np.ndarray:
+    """(R, G) each row's mass summed per group, for a (G, N) 0/1 matrix m_t."""
+    return np.asarray(m_t @ rows.T).T
+
+
+def _scores(beliefs: np.ndarray, seen: np.ndarray | None, s: _Search, depth: int) -> np.ndarray:
     """(A, B) expected model entropy (bits) after taking each action first, then acting well.
 
-    beliefs: (B, N) rows that sum to 1 (or all-zero rows, which score 0 and carry weight 0).
+    beliefs: (B, N) rows that sum to 1; seen: (B, N) P(each hypothesis' view was observed), or
+    None for the per-look sensor (every look fresh).
+    Label z's joint with model m is q[z, m] = base[m] + c * same[z, m] (c = hit - other): base is
+    the mass every label gets, same the fresh mass whose stored label is z. Only the (label,
+    model) cells some hypothesis has can differ from base, so sums over q run over the cells.
     """
+    st = s.s
     b, n = beliefs.shape
-    out = np.empty((len(j.actions), b))
-    for ai, action in enumerate(j.actions):
-        predicted = np.asarray((j.transitions_t[action] @ beliefs.T).T)  # (B, N)
-        # q[b, z, m] = P(z, model m): `other` everywhere plus (hit - other) on the stored label.
-        same = np.asarray((t.label_model_t @ predicted.T).T).reshape(b, t.n_labels, t.n_models)
-        mass = predicted @ t.model_onehot  # (B, M)
-        q = t.other * mass[:, None, :] + (t.hit - t.other) * same  # (B, K, M)
-        p_z = q.sum(axis=2)  # (B, K)
-        if depth == 1:
-            # sum_z p(z) H(q_z / p(z)) = sum_z [p(z) log p(z) - sum_m q log q], no division.
-            out[ai] = _xlog2x(p_z).sum(axis=1) - _xlog2x(q).sum(axis=(1, 2))
-            continue
-        posterior = np.repeat(t.other * predicted[:, None, :], t.n_labels, axis=1)  # (B, K, N)
-        cols = np.arange(n)
-        posterior[:, t.label_of, cols] += (t.hit - t.other) * predicted
-        posterior /= np.where(p_z > 0.0, p_z, 1.0)[:, :, None]
-        values = _scores(posterior.reshape(-1, n), j, t, depth - 1).min(axis=0)  # (B*K,)
-        out[ai] = np.sum(p_z * values.reshape(p_z.shape), axis=1)
-    return np.maximum(out, 0.0)
+    a_n, k = st.n_actions, st.n_labels
+    r_n = a_n * b
+    predicted = np.asarray(st.stacked_t @ beliefs.T).reshape(a_n, n, b).transpose(0, 2, 1)
+    fresh, repeat = _split(predicted, beliefs, seen, st)
+    c = s.hit - s.other
+    base = s.other * fresh  # (R, N) every label's share of the fresh mass
+    by_label = _per_row(st.labels_t, fresh)  # (R, K)
+    p_base = base.sum(axis=1)  # (R,) P(z) of a label no fresh mass carries
+    p_label = p_base[:, None] + c * by_label  # (R, K)
+    if depth == 1:
+        # sum_z p(z) H(q_z / p(z)) = sum_z p(z) log p(z) - sum_{z,m} q log q; every label has the
+        # base terms, the cells add their corrections (0 where they hold no fresh mass), and
+        # the repeat is one more observation.
+        base_m = base @ st.model_onehot  # (R, M)
+        base_cell = base_m[:, st.cell_model]  # (R, C)
+        q_cell = base_cell + c * _per_row(st.cells_t, fresh)
+        sum_q = k * _xlog2x(base_m).sum(axis=1) + (_xlog2x(q_cell) - _xlog2x(base_cell)).sum(1)
+        sum_p = k * _xlog2x(p_base) + (_xlog2x(p_label) - _xlog2x(p_base[:, None])).sum(axis=1)
+        if repeat is not None:
+            sum_q += _xlog2x(repeat @ st.model_onehot).sum(axis=1)
+            sum_p += _xlog2x(repeat.sum(axis=1))
+        return np.maximum(sum_p - sum_q, 0.0).reshape(a_n, b)
+    carried = by_label > 0.0
+    lr, lz = np.nonzero(carried & (p_label > 0.0))
+    p_lab = p_label[lr, lz]
+    labelled = base[lr] + c * fresh[lr] * (st.label_of[None, :] == lz[:, None])
+    # Every label no fresh mass carries gives the same posterior: expanded once, weighted by count.
+    n_rest = k - carried.sum(axis=1)
+    rest = np.nonzero((n_rest > 0) & (p_base > 0.0))[0]
+    rows = [labelled / p_lab[:, None], base[rest] / p_base[rest][:, None]]
+    owners = [lr, rest]
+    weights = [p_lab, n_rest[rest] * p_base[rest]]
+    if repeat is not None:
+        p_repeat = repeat.sum(axis=1)
+        again = np.nonzero(p_repeat > 0.0)[0]
+        rows.append(repeat[again] / p_repeat[again][:, None])
+        owners.append(again)
+        weights.append(p_repeat[again])
+    children, owner = np.concatenate(rows), np.concatenate(owners)
+    child_seen = None if seen is None else _seen_after(children, seen[owner % b], st)
+    values = _values(children, child_seen, s, depth - 1)
+    out = np.bincount(owner, weights=np.concatenate(weights) * values, minlength=r_n)
+    return np.maximum(out.reshape(a_n, b), 0.0)
+
+
+def _split(
+    predicted: np.ndarray, beliefs: np.ndarray, seen: np.ndarray | None, st: _Structure
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """(R, N) predicted mass that shows a new view, and (R, N) mass that repeats one (None for
+    the per-look sensor, where every look is new). Rows are (action, belief) pairs."""
+    a_n, b, n = predicted.shape
+    if seen is None:
+        return predicted.reshape(a_n * b, n), None
+    moved = np.maximum(predicted - st.stay[:, None, :] * beliefs[None], 0.0)
+    fresh = moved * (1.0 - seen)[None]
+    return fresh.reshape(a_n * b, n), (predicted - fresh).reshape(a_n * b, n)
+
+
+def _seen_from(belief: Belief, history: Sequence[Belief], st: _Structure) -> np.ndarray:
+    rows = [belief.probabilities]
+    for i, earlier in enumerate(history):
+        if not isinstance(earlier, Belief) or earlier.hypotheses != belief.hypotheses:
+            raise InvalidValue(
+                f"history[{i}]", "other hypotheses", "beliefs over the belief's own hypotheses"
+            )
+        rows.append(earlier.probabilities)
+    stacked = np.stack(rows)
+    return _seen_after(stacked, np.zeros_like(stacked), st).max(axis=0)
+
+
+def search_scores(
+    belief: Belief,
+    models: Models,
+    horizon: int,
+    delta: float,
+    sensor: Sensor = DEFAULT_SENSOR,
+    history: Sequence[Belief] = (),
+) -> tuple[np.ndarray, np.ndarray]:
+    """(A,) every action's expected model entropy `horizon` steps ahead, and (A,) the probability
+    that its outcome shows a new view (1 under the per-look sensor), in joint action order."""
+    j = joint(belief, models)
+    st = cached("lookahead", (j,), lambda: _structure(j))
+    k = st.n_labels
+    hit, other = (1.0 - delta, delta / (k - 1)) if k > 1 else (1.0, 0.0)
+    s = _Search(st, hit, other)
+    root = belief.probabilities[None, :]
+    seen = _seen_from(belief, history, st)[None, :] if sensor == "per-view" else None
+    predicted = np.asarray(st.stacked_t @ root.T).reshape(st.n_actions, -1, 1).transpose(0, 2, 1)
+    fresh, _ = _split(predicted, root, seen, st)
+    return _scores(root, seen, s, horizon)[:, 0], fresh.sum(axis=1)
 
 
 def next_action(
-    belief: Belief, models: Models, horizon: int = 1, delta: float = 0.1
+    belief: Belief,
+    models: Models,
+    horizon: int = 1,
+    delta: float = 0.1,
+    sensor: Sensor = DEFAULT_SENSOR,
+    history: Sequence[Belief] = (),
 ) -> ActionChoice:
     """The action minimising the expected entropy over model identity `horizon` steps ahead.
 
     Actions are shared by name across models; one undefined at an aspect leaves it in place.
-    The enumeration holds K^(horizon-1) beliefs of N hypotheses at once (K labels), so a
-    horizon that would need more than MAX_BATCH_VALUES numbers is refused.
+    sensor: "per-view" (a view already observed tells nothing new) or "per-look" (every look a
+        fresh δ-model label); see the module's docstring.
+    history: earlier beliefs over the same hypotheses (e.g. after each update so far); with the
+        per-view sensor they say which views were probably observed already.
+    A horizon whose K^(horizon-1) beliefs of N hypotheses (K labels) would need more than
+    MAX_BATCH_VALUES numbers is refused.
     """
     if isinstance(horizon, bool) or not isinstance(horizon, int) or not 1 <= horizon <= MAX_HORIZON:
         raise InvalidValue("horizon", horizon, f"a whole number from 1 to {MAX_HORIZON}")
     delta = check_probability("delta", delta)
+    sensor = check_sensor(sensor)
     j = joint(belief, models)
     if not j.actions:
         raise InvalidValue("models", "no actions", "models with at least one action")
@@ -125,8 +316,10 @@ def next_action(
         raise InvalidValue(
             "horizon", horizon, f"at most {feasible} for {n} hypotheses and {k} labels"
         )
-    scores = _scores(belief.probabilities[None, :], j, sensor_tables(j, delta), horizon)[:, 0]
-    best = int(np.argmax(scores <= scores.min() + TIE_BITS))
+    scores, new_view = search_scores(belief, models, horizon, delta, sensor, history)
+    tied = scores <= scores.min() + TIE_BITS
+    # Among equals, the likeliest new view; then the first in name order.
+    best = int(np.argmax(tied & (new_view >= new_view[tied].max() - TIE_BITS)))
     return ActionChoice(
         action=j.actions[best],
         expected_entropy_bits=float(scores[best]),

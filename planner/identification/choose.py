@@ -1,8 +1,10 @@
 """One entry point for the three action choosers of active identification, and the stop test.
 
 "entropy": planner.active.next_action, the action minimising the expected entropy over model
-identity `horizon` actions ahead (exact enumeration). "random": a uniformly random action.
-"pouct": pomdp_py's POUCT over the same models and δ sensor model (planner.identification.pouct).
+identity `horizon` actions ahead (exact enumeration, under the per-view sensor by default: a view
+already observed tells nothing new). "random": a uniformly random action.
+"pouct": pomdp_py's POUCT over the same models and the per-look δ sensor model
+(planner.identification.pouct).
 Every decision is timed; the stop test (model entropy < stop_entropy_bits) is reported with it.
 """
 
@@ -10,14 +12,14 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Literal
 
 import numpy as np
 
-from planner.active import next_action
+from planner.active import DEFAULT_SENSOR, Sensor, next_action
 from planner.belief import Belief, Models, joint, model_entropy_bits
 from planner.errors import InvalidValue
 from planner.identification.budget import PouctBudget
@@ -90,6 +92,8 @@ def choose_action(
     seed: int | np.random.Generator | None = None,
     pouct: PouctBudget | None = None,
     stop_entropy_bits: float = STOP_ENTROPY_BITS,
+    sensor: Sensor = DEFAULT_SENSOR,
+    history: Sequence[Belief] = (),
 ) -> Decision:
     """The next action under `policy`, its scores, the stop test and the decision's wall time.
 
@@ -98,6 +102,8 @@ def choose_action(
     seed: seeds the random and pouct policies (an int, a numpy Generator, or None for fresh
         entropy); the entropy policy is deterministic.
     pouct: POUCT's budget (PouctBudget() when None).
+    sensor, history: the entropy policy's sensor model and the earlier beliefs that say which
+        views were seen (planner.active.next_action).
     """
     policy = check_policy(policy)
     delta = check_probability("delta", delta)
@@ -113,7 +119,9 @@ def choose_action(
     simulations = 0
     t0 = time.perf_counter()
     if policy == "entropy":
-        choice = next_action(belief, models, horizon=horizon, delta=delta)
+        choice = next_action(
+            belief, models, horizon=horizon, delta=delta, sensor=sensor, history=history
+        )
         action, candidates, expected = (
             choice.action,
             dict(choice.candidates),

@@ -1,4 +1,5 @@
-"""Active identification against a brute-force expectimin over actions and labels."""
+"""Active identification against a brute-force expectimin over actions and labels, under the
+per-look sensor (every look a fresh δ-model label: planner.update_appearance is its filter)."""
 
 from __future__ import annotations
 
@@ -61,7 +62,7 @@ def _brute_score(
 def test_next_action_picks_the_only_action_that_tells_the_twins_apart() -> None:
     models = twins()
     belief = belief_from(models, {("A", "rest"): 1.0, ("B", "rest"): 1.0})
-    choice = next_action(belief, models, delta=0.1)
+    choice = next_action(belief, models, delta=0.1, sensor="per-look")
     assert choice.action == "probe"
     # nudge only ever shows grey: still one bit. probe lands with P 0.75 in each twin (0.375 of
     # the belief per twin, 0.125 left at rest); delta 0.1 over three labels: 0.9 right, 0.05 each
@@ -87,7 +88,7 @@ def test_next_action_matches_brute_force_expectimin(horizon: int) -> None:
         random_model(rng, f"m{i}", 4, 8, 3, labels=["r", "g", "b"], max_count=2) for i in range(3)
     ]
     belief = uniform_belief(models)
-    choice = next_action(belief, models, horizon=horizon, delta=0.15)
+    choice = next_action(belief, models, horizon=horizon, delta=0.15, sensor="per-look")
     labels = sorted({a.appearance for m in models for a in m.aspects})
     for action, bits in choice.candidates.items():
         expected = _brute_score(belief, models, action, horizon, 0.15, labels)
@@ -135,7 +136,7 @@ def test_models_with_a_single_label_give_no_information() -> None:
     rng = np.random.default_rng(30)
     models = [random_model(rng, f"m{i}", 4, 8, 2, labels=["grey"]) for i in range(3)]
     belief = belief_from(models, {("m0", "x0"): 2.0, ("m1", "x1"): 1.0, ("m2", "x2"): 1.0})
-    choice = next_action(belief, models, horizon=2)
+    choice = next_action(belief, models, horizon=2, sensor="per-look")
     for bits in choice.candidates.values():
         assert bits == pytest.approx(model_entropy_bits(belief), abs=1e-12)
 
