@@ -3,6 +3,8 @@ action and one label at a time, every label expanded, for both sensor models."""
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -45,16 +47,16 @@ def _ref_value(p, seen, j, hit, other, depth) -> float:  # type: ignore[no-untyp
 
 def _ref_score(p, seen, j, action, hit, other, depth) -> float:  # type: ignore[no-untyped-def]
     """E_z[V_{depth-1}] after `action` from belief p; seen None means the per-look sensor."""
-    t = j.transitions_t[action]
+    t = j.transitions_t[action]  # a dense (N, N) array here: see _reference
     predicted = t @ p
     if seen is None:
         fresh, repeat = predicted, np.zeros_like(predicted)
     else:
-        stayed = t.diagonal() * p
+        stayed = np.diagonal(t) * p
         fresh = np.maximum(predicted - stayed, 0.0) * (1.0 - seen)
         repeat = predicted - fresh
     total = 0.0
-    outcomes = [fresh * np.where(j.label_of == z, hit, other) for z in range(len(j.labels))]
+    outcomes = [fresh * np.where(j.label_of == z, hit, other) for z in range(len(j.label_names))]
     for joint_z in [*outcomes, repeat]:
         p_z = float(joint_z.sum())
         if p_z == 0.0:
@@ -66,8 +68,15 @@ def _ref_score(p, seen, j, action, hit, other, depth) -> float:  # type: ignore[
 
 
 def _reference(belief: Belief, models, horizon, delta, sensor, history=()):  # type: ignore[no-untyped-def]
-    j = joint(belief, models)
-    k = len(j.labels)
+    full = joint(belief, models)
+    j = SimpleNamespace(
+        actions=full.actions,
+        label_names=full.labels,
+        label_of=full.label_of,
+        model_of=full.model_of,
+        transitions_t={a: t.toarray() for a, t in full.transitions_t.items()},
+    )
+    k = len(full.labels)
     hit, other = (1.0 - delta, delta / (k - 1)) if k > 1 else (1.0, 0.0)
     seen = None
     if sensor == "per-view":
@@ -108,9 +117,11 @@ def test_the_batched_look_ahead_matches_the_reference(sensor: str, seed: int, ho
     _check_same(belief, models, horizon, 0.05 + 0.05 * seed, sensor)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sensor", ["per-view", "per-look"])
 def test_the_look_ahead_matches_the_reference_at_the_library_size(sensor: str) -> None:
-    """6 models of 7 aspects, 10 shared actions, labels mostly per model (as in the library)."""
+    """6 models of 7 aspects, 10 shared actions, labels mostly per model (as in the library);
+    slow because the reference expands every label one at a time (~15 s each)."""
     rng = np.random.default_rng(5)
     models = []
     for i in range(6):
@@ -121,6 +132,19 @@ def test_the_look_ahead_matches_the_reference_at_the_library_size(sensor: str) -
     _check_same(belief, models, 2, 0.1, sensor, history)
     after = update_appearance(predict(belief, models, "a3"), models, "o2-1", 0.1)
     _check_same(after, models, 2, 0.1, sensor, (*history, belief))
+
+
+@pytest.mark.parametrize("sensor", ["per-view", "per-look"])
+def test_the_look_ahead_matches_the_reference_with_own_labels_and_a_history(sensor: str) -> None:
+    """The library's shape, smaller: labels mostly per model, a belief two steps in."""
+    rng = np.random.default_rng(6)
+    models = []
+    for i in range(4):
+        own = [f"o{i}-{k}" for k in range(3)] + ["shared"]
+        models.append(random_model(rng, f"m{i}", 5, 14, 5, labels=own, max_count=4))
+    first = update_appearance(uniform_belief(models), models, "shared", 0.1)
+    second = update_appearance(predict(first, models, "a2"), models, "o1-0", 0.1)
+    _check_same(second, models, 2, 0.1, sensor, (uniform_belief(models), first))
 
 
 def test_chunked_batches_give_the_same_scores(monkeypatch: pytest.MonkeyPatch) -> None:
