@@ -231,6 +231,11 @@ def _run(folder: Path, n_aspects: int, n_edges: int, grid: int, repeats: int) ->
         "model_cold_ratio_to_rest_cold": round(
             next(r["median_ms"] for r in rows if r["page"] == "model_cold") / baseline_cold_ms, 2
         ),
+        "model_cold_ratio_to_model_cached": round(
+            next(r["median_ms"] for r in rows if r["page"] == "model_cold")
+            / next(r["median_ms"] for r in rows if r["page"] == "model"),
+            2,
+        ),
         "rest_plan_ms": round(rest_plan_ms, 2),
         "max_ratio_to_rest_model_get": max(r["ratio_to_rest_model_get"] for r in rows),
         "all_within_target": all(r["within_target"] for r in rows) and running_ms <= TARGET_MS,

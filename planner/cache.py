@@ -44,6 +44,17 @@ def cached(kind: str, keys: tuple[object, ...], build: Callable[[], V]) -> V:
     return value
 
 
+def forget(obj: object) -> None:
+    """Drop every structure compiled with `obj` among its keys, so a model the caller has
+    replaced (a new version) does not stay alive here, with its compiled graphs, until 32
+    newer entries of each kind push it out."""
+    with _lock:
+        for table in _tables.values():
+            dead = [k for k, (keys, _) in table.items() if any(o is obj for o in keys)]
+            for k in dead:
+                del table[k]
+
+
 def clear() -> None:
     """Forget every compiled structure (benchmarks use it to measure cold calls)."""
     with _lock:

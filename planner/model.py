@@ -171,10 +171,19 @@ class ActionEdge:
     stats: OutcomeStats = field(default_factory=OutcomeStats)
 
     def __post_init__(self) -> None:
-        check_name("edge.source", self.source)
-        check_name("edge.target", self.target)
-        check_name("edge.action", self.action)
-        check_nonnegative(f"edges[{self.key}].error_bound_m", self.error_bound_m)
+        s, t, a, bound = self.source, self.target, self.action, self.error_bound_m
+        # The usual valid edge in one test (models of 10,000 edges are built per request);
+        # anything else takes the named checks, which accept the same values or say why not.
+        if (
+            type(s) is str and type(t) is str and type(a) is str
+            and s.strip() and t.strip() and a.strip()
+            and type(bound) is float and 0.0 <= bound < math.inf
+        ):  # fmt: skip
+            return
+        check_name("edge.source", s)
+        check_name("edge.target", t)
+        check_name("edge.action", a)
+        check_nonnegative(f"edges[{self.key}].error_bound_m", bound)
 
     @property
     def key(self) -> str:

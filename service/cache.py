@@ -14,6 +14,7 @@ from collections.abc import Hashable
 from typing import Generic, TypeVar
 
 import planner
+from planner.cache import forget
 
 V = TypeVar("V")
 
@@ -36,18 +37,31 @@ class VersionCache(Generic[V]):
 
     def put(self, model_id: int, version: Hashable, value: V) -> None:
         with self._lock:
+            old = self._items.get(model_id)
             self._items[model_id] = (version, value)
             self._items.move_to_end(model_id)
+            released = [old[1]] if old is not None and old[1] is not value else []
             while len(self._items) > self.size:
-                self._items.popitem(last=False)
+                released.append(self._items.popitem(last=False)[1][1])
+        for v in released:
+            self.released(v)
 
     def drop(self, model_id: int) -> None:
         with self._lock:
-            self._items.pop(model_id, None)
+            old = self._items.pop(model_id, None)
+        if old is not None:
+            self.released(old[1])
+
+    def released(self, value: V) -> None:
+        """Called (outside the lock) for a value this cache no longer holds."""
 
 
 class ModelCache(VersionCache[planner.ObjectModel]):
     """Compiled planner models (plans, beliefs and analysis use them)."""
+
+    def released(self, value: planner.ObjectModel) -> None:
+        # Its plan graph and transitions would otherwise outlive it in planner.cache.
+        forget(value)
 
 
 class ModelJsonCache(VersionCache[bytes]):

@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from html import escape
+from typing import overload
+
+import numpy as np
 
 NODE_W = 170.0
 NODE_H_IMAGE = 128.0
@@ -51,6 +54,74 @@ class Edge:
         return f"{self.source}->{self.target}:{self.action}"
 
 
+class EdgeTable(Sequence[Edge]):
+    """A model's edges as columns; an Edge is made only when one is read. A cached page holds
+    10,000 edges as eight lists instead of 10,000 objects the garbage collector would walk."""
+
+    def __init__(
+        self,
+        ids: Sequence[int],
+        sources: Sequence[str],
+        targets: Sequence[str],
+        actions: Sequence[str],
+        probabilities: Sequence[float],
+        successes: Sequence[int],
+        failures: Sequence[int],
+        error_bounds_m: Sequence[float],
+    ) -> None:
+        self._columns = (
+            ids,
+            sources,
+            targets,
+            actions,
+            probabilities,
+            successes,
+            failures,
+            error_bounds_m,
+        )
+        if len({len(c) for c in self._columns}) > 1:
+            raise ValueError("edge columns of different lengths")
+
+    @classmethod
+    def of(cls, edges: Sequence[Edge]) -> EdgeTable:
+        return cls(
+            [e.id for e in edges], [e.source for e in edges], [e.target for e in edges],
+            [e.action for e in edges], [e.probability for e in edges],
+            [e.successes for e in edges], [e.failures for e in edges],
+            [e.error_bound_m for e in edges],
+        )  # fmt: skip
+
+    @property
+    def columns(
+        self,
+    ) -> tuple[
+        Sequence[int], Sequence[str], Sequence[str], Sequence[str], Sequence[float],
+        Sequence[int], Sequence[int], Sequence[float],
+    ]:  # fmt: skip
+        return self._columns
+
+    def __len__(self) -> int:
+        return len(self._columns[0])
+
+    @overload
+    def __getitem__(self, i: int) -> Edge: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[Edge]: ...
+
+    def __getitem__(self, i: int | slice) -> Edge | list[Edge]:
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        ids, sources, targets, actions, probabilities, successes, failures, bounds = self._columns
+        return Edge(
+            ids[i], sources[i], targets[i], actions[i], probabilities[i], successes[i],
+            failures[i], bounds[i],
+        )  # fmt: skip
+
+    def __iter__(self) -> Iterator[Edge]:
+        return (self[k] for k in range(len(self)))
+
+
 @dataclass(frozen=True, slots=True)
 class PlanOverlay:
     """Which edges (by key) and funnels (by aspect) a plan uses, with their step indices."""
@@ -62,14 +133,15 @@ class PlanOverlay:
     goal: str | None = None
 
 
-def layers(names: Sequence[str], edges: Sequence[Edge]) -> list[list[str]]:
-    """Breadth-first layers from the aspects nothing leads into (or the first aspect)."""
+def layers(names: Sequence[str], sources: Sequence[str], targets: Sequence[str]) -> list[list[str]]:
+    """Breadth-first layers from the aspects nothing leads into (or the first aspect); edge i
+    goes from sources[i] to targets[i]."""
     out_edges: dict[str, list[str]] = {n: [] for n in names}
     has_in: set[str] = set()
-    for e in edges:
-        if e.source != e.target:
-            out_edges[e.source].append(e.target)
-            has_in.add(e.target)
+    for source, target in zip(sources, targets, strict=True):
+        if source != target:
+            out_edges[source].append(target)
+            has_in.add(target)
     depth: dict[str, int] = {}
 
     def walk(starts: Sequence[str]) -> None:
@@ -94,11 +166,11 @@ def layers(names: Sequence[str], edges: Sequence[Edge]) -> list[list[str]]:
 
 
 def layout(
-    names: Sequence[str], edges: Sequence[Edge], node_h: float
+    names: Sequence[str], sources: Sequence[str], targets: Sequence[str], node_h: float
 ) -> tuple[dict[str, tuple[float, float]], float, float]:
     """Node centres (px) and the drawing's width and height. Layered left to right when the
     graph is shallow and narrow enough; otherwise a square grid in breadth-first order."""
-    ls = layers(names, edges)
+    ls = layers(names, sources, targets)
     if len(ls) > MAX_LAYERS or max(len(layer) for layer in ls) > MAX_LAYER_SIZE:
         order = [n for layer in ls for n in layer]
         cols = max(1, math.ceil(math.sqrt(len(order))))
@@ -126,30 +198,49 @@ def layout(
     return pos, width, height
 
 
-def _border(
-    cx: float, cy: float, dx: float, dy: float, hw: float, hh: float
-) -> tuple[float, float]:
-    """Where the ray from a box's centre along (dx, dy) leaves the box."""
-    t = min(hw / abs(dx) if dx else math.inf, hh / abs(dy) if dy else math.inf)
-    return cx + dx * t, cy + dy * t
-
-
-def _edge_path(
-    a: tuple[float, float], b: tuple[float, float], hh: float
-) -> tuple[str, tuple[float, float], bool]:
-    """A quadratic curve from box a to box b, bent to its left so that a->b and b->a part;
-    its midpoint, and whether it bulges downwards (its label then goes below it)."""
-    (ax, ay), (bx, by) = a, b
+def _edge_paths(
+    a: np.ndarray, b: np.ndarray, hh: float
+) -> tuple[list[str], list[tuple[float, float]], list[bool]]:
+    """Quadratic curves from boxes a to boxes b ((E, 2) centres), each bent to its left so that
+    a->b and b->a part; their midpoints, and whether each bulges downwards (its label then goes
+    below it). Element-wise float maths in the scalar formula's order, so every path is the
+    same string as one drawn edge by edge."""
+    ax, ay, bx, by = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
     dx, dy = bx - ax, by - ay
-    length = math.hypot(dx, dy) or 1.0
+    length = np.array(
+        [math.hypot(x, y) or 1.0 for x, y in zip(dx.tolist(), dy.tolist(), strict=True)]
+    )
     nx, ny = -dy / length, dx / length
-    bend = min(40.0, 0.15 * length)
+    bend = np.minimum(40.0, 0.15 * length)
     cx, cy = (ax + bx) / 2 + nx * bend, (ay + by) / 2 + ny * bend
     hw = NODE_W / 2 + 2
     sx, sy = _border(ax, ay, cx - ax, cy - ay, hw, hh + 2)
     ex, ey = _border(bx, by, cx - bx, cy - by, hw + 4, hh + 6)
-    mid = (0.25 * sx + 0.5 * cx + 0.25 * ex, 0.25 * sy + 0.5 * cy + 0.25 * ey)
-    return f"M{sx:.1f},{sy:.1f} Q{cx:.1f},{cy:.1f} {ex:.1f},{ey:.1f}", mid, ny > 0
+    mx, my = 0.25 * sx + 0.5 * cx + 0.25 * ex, 0.25 * sy + 0.5 * cy + 0.25 * ey
+    paths = [
+        f"M{p:.1f},{q:.1f} Q{r:.1f},{s:.1f} {t:.1f},{u:.1f}"
+        for p, q, r, s, t, u in zip(
+            sx.tolist(),
+            sy.tolist(),
+            cx.tolist(),
+            cy.tolist(),
+            ex.tolist(),
+            ey.tolist(),
+            strict=True,
+        )
+    ]
+    return paths, list(zip(mx.tolist(), my.tolist(), strict=True)), (ny > 0).tolist()
+
+
+def _border(
+    cx: np.ndarray, cy: np.ndarray, dx: np.ndarray, dy: np.ndarray, hw: float, hh: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where the rays from boxes' centres along (dx, dy) leave the boxes."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tx = np.where(dx != 0, hw / np.abs(dx), math.inf)
+        ty = np.where(dy != 0, hh / np.abs(dy), math.inf)
+        t = np.where(ty < tx, ty, tx)
+        return cx + dx * t, cy + dy * t
 
 
 def _loop_path(c: tuple[float, float], hh: float) -> tuple[str, tuple[float, float], bool]:
@@ -163,13 +254,11 @@ def _loop_path(c: tuple[float, float], hh: float) -> tuple[str, tuple[float, flo
 
 
 def edge_numbers(e: Edge) -> str:
-    return (
-        f"P={e.probability:.2f} · n={e.successes}/{e.failures} · εu={e.error_bound_m * 100:.2f} cm"
-    )
+    return _numbers(e.probability, e.successes, e.failures, e.error_bound_m)
 
 
-def edge_label(e: Edge) -> str:
-    return f"{e.action} · {edge_numbers(e)}"
+def _numbers(probability: float, successes: int, failures: int, error_bound_m: float) -> str:
+    return f"P={probability:.2f} · n={successes}/{failures} · εu={error_bound_m * 100:.2f} cm"
 
 
 @dataclass(frozen=True, slots=True)
@@ -188,7 +277,9 @@ class Drawing:
 def draw(nodes: Sequence[Node], edges: Sequence[Edge]) -> Drawing:
     thumbs = len(nodes) <= MAX_THUMBNAILS and any(n.image_url for n in nodes)
     node_h = NODE_H_IMAGE if thumbs else NODE_H
-    pos, width, height = layout([n.name for n in nodes], edges, node_h)
+    table = edges if isinstance(edges, EdgeTable) else EdgeTable.of(edges)
+    ids, sources, targets, actions, probabilities, successes, failures, bounds = table.columns
+    pos, width, height = layout([n.name for n in nodes], sources, targets, node_h)
     labelled = len(edges) <= MAX_LABELLED_EDGES
     hh = node_h / 2
     head = (
@@ -202,24 +293,40 @@ def draw(nodes: Sequence[Node], edges: Sequence[Edge]) -> Drawing:
     out = ['<g class="edges">']
     paths: dict[str, str] = {}
     mids: dict[str, tuple[float, float]] = {}
-    for e in edges:
-        if e.source == e.target:
-            d, (lx, ly), below = _loop_path(pos[e.source], hh)
+    # Names repeat across edges: each is escaped once. escape() works character by character,
+    # so the escaped key and label are the escaped parts joined (the numbers need none).
+    esc = {n.name: escape(n.name) for n in nodes}
+    for action in set(actions):
+        if action not in esc:
+            esc[action] = escape(action)
+    moving = [i for i, (s, t) in enumerate(zip(sources, targets, strict=True)) if s != t]
+    curves = _edge_paths(
+        np.array([pos[sources[i]] for i in moving], dtype=float).reshape(-1, 2),
+        np.array([pos[targets[i]] for i in moving], dtype=float).reshape(-1, 2),
+        hh,
+    )
+    curve_of = {i: j for j, i in enumerate(moving)}
+    for i in range(len(table)):
+        raw_source, raw_target, raw_action = sources[i], targets[i], actions[i]
+        j = curve_of.get(i)
+        if j is None:
+            d, (lx, ly), below = _loop_path(pos[raw_source], hh)
         else:
-            d, (lx, ly), below = _edge_path(pos[e.source], pos[e.target], hh)
-        key = escape(e.key)
-        paths[e.key], mids[e.key] = d, (lx, ly)
-        label = escape(edge_label(e))
+            d, (lx, ly), below = curves[0][j], curves[1][j], curves[2][j]
+        raw_key = f"{raw_source}->{raw_target}:{raw_action}"
+        paths[raw_key], mids[raw_key] = d, (lx, ly)
+        source, target, action = esc[raw_source], esc[raw_target], esc[raw_action]
+        numbers = _numbers(probabilities[i], successes[i], failures[i], bounds[i])
         out.append(
-            f'<g class="edge" data-edge-id="{e.id}" data-key="{key}">'
-            f"<title>{escape(e.source)} → {escape(e.target)}: {label}</title>"
+            f'<g class="edge" data-edge-id="{ids[i]}" data-key="{source}-&gt;{target}:{action}">'
+            f"<title>{source} → {target}: {action} · {numbers}</title>"
             f'<path d="{d}" marker-end="url(#arrow)"/>'
         )
         if labelled:
             out.append(
                 f'<text x="{lx:.1f}" y="{ly + 16 if below else ly - 20:.1f}" class="edge-label">'
-                f'<tspan x="{lx:.1f}">{escape(e.action)}</tspan>'
-                f'<tspan x="{lx:.1f}" dy="13">{escape(edge_numbers(e))}</tspan></text>'
+                f'<tspan x="{lx:.1f}">{action}</tspan>'
+                f'<tspan x="{lx:.1f}" dy="13">{numbers}</tspan></text>'
             )
         out.append("</g>")
     out.append("</g>")

@@ -154,8 +154,10 @@ class ModelGraph:
 
 
 def model_graph(session: Session, model_id: int, name: str) -> ModelGraph:
-    """Column reads, no ORM rows: a 10,000-edge model compiles in a fraction of the time."""
-    aspects = session.execute(
+    """Column reads on the session's connection (Core rows, no ORM loading): a 10,000-edge model
+    compiles in a fraction of the time."""
+    conn = session.connection()
+    aspects = conn.execute(
         select(
             AspectRow.id, AspectRow.name, AspectRow.epsilon_radius_m, AspectRow.roa_radius_m,
             AspectRow.appearance,
@@ -163,7 +165,7 @@ def model_graph(session: Session, model_id: int, name: str) -> ModelGraph:
         .where(AspectRow.model_id == model_id)
         .order_by(AspectRow.id)
     ).all()  # fmt: skip
-    actions = session.execute(
+    actions = conn.execute(
         select(
             ActionRow.id, ActionRow.name, ActionRow.kind, ActionRow.controller,
             ActionRow.parameters, ActionRow.motor_resources,
@@ -171,7 +173,7 @@ def model_graph(session: Session, model_id: int, name: str) -> ModelGraph:
         .where(ActionRow.model_id == model_id)
         .order_by(ActionRow.id)
     ).all()  # fmt: skip
-    edges = session.execute(
+    edges = conn.execute(
         select(
             EdgeRow.id, EdgeRow.source_id, EdgeRow.target_id, EdgeRow.action_id,
             EdgeRow.error_bound_m, EdgeRow.successes, EdgeRow.failures,
@@ -181,6 +183,16 @@ def model_graph(session: Session, model_id: int, name: str) -> ModelGraph:
     ).all()  # fmt: skip
     names = {int(a[0]): str(a[1]) for a in aspects}
     action_names = {int(a[0]): str(a[1]) for a in actions}
+    # Edges share one (immutable) OutcomeStats per count pair: a few dozen objects, not 10,000.
+    stats: dict[tuple[int, int], planner.OutcomeStats] = {}
+    domain_edges = []
+    for _, source, target, action, bound, successes, failures in edges:
+        counts = stats.get((successes, failures))
+        if counts is None:
+            counts = stats[successes, failures] = planner.OutcomeStats(successes, failures, ())
+        domain_edges.append(
+            planner.ActionEdge(names[source], names[target], action_names[action], bound, counts)
+        )
     model = planner.ObjectModel(
         name,
         tuple(planner.Aspect(a[1], a[2], a[3], a[4]) for a in aspects),
@@ -188,15 +200,6 @@ def model_graph(session: Session, model_id: int, name: str) -> ModelGraph:
             planner.Action(a[1], planner.ActionKind(a[2]), a[3], dict(a[4]), tuple(a[5]))
             for a in actions
         ),
-        tuple(
-            planner.ActionEdge(
-                names[e[1]],
-                names[e[2]],
-                action_names[e[3]],
-                e[4],
-                planner.OutcomeStats(e[5], e[6], ()),
-            )
-            for e in edges
-        ),
+        tuple(domain_edges),
     )
     return ModelGraph(model, [int(e[0]) for e in edges], observed_aspect_names(session, model_id))

@@ -18,7 +18,8 @@ import planner
 from db import repo
 from db.repo import experiments as xrepo
 from db.tables import ExperimentStatus, ModelRow, TrialRow, TrialStatus
-from planner.transition import outcome_probabilities
+from planner.cache import forget
+from planner.plan import plan_graph
 from service.cache import VersionCache
 from service.experiments import operations as xops
 from service.experiments.plots import PLOTS
@@ -91,14 +92,25 @@ def model_base(session: Session, model_id: int) -> ModelBase:
         )
         for a in domain.aspects
     ]
-    probabilities: Sequence[float] = outcome_probabilities(domain).tolist() if domain.edges else []
-    edges = [
-        graph.Edge(
-            i, e.source, e.target, e.action, p, e.stats.successes, e.stats.failures,
-            e.error_bound_m,
-        )
-        for i, e, p in zip(g.edge_ids, domain.edges, probabilities, strict=True)
-    ]  # fmt: skip
+    # The plan graph analyse() compiles holds P(target | source, a) of every edge already.
+    probabilities: Sequence[float] = (
+        plan_graph(domain).edge_probability.tolist() if domain.edges else []
+    )
+    es = domain.edges
+    edges = graph.EdgeTable(
+        g.edge_ids,
+        [e.source for e in es],
+        [e.target for e in es],
+        [e.action for e in es],
+        probabilities,
+        [e.stats.successes for e in es],
+        [e.stats.failures for e in es],
+        [e.error_bound_m for e in es],
+    )
+    analysis = planner.analyse(domain)
+    # This model is built for the page only: its compiled graph must not outlive it in the
+    # planner's cache (a 10,000-edge graph per model version would pile up there).
+    forget(domain)
     return ModelBase(
         id=model_id,
         name=head.name,
@@ -107,7 +119,7 @@ def model_base(session: Session, model_id: int) -> ModelBase:
         nodes=nodes,
         edges=edges,
         actions=domain.actions,
-        analysis=planner.analyse(domain),
+        analysis=analysis,
         drawing=graph.draw(nodes, edges),
     )
 

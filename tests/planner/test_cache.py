@@ -26,3 +26,14 @@ def test_each_kind_is_bounded_and_keeps_its_recent_entries() -> None:
     # the oldest were evicted and are rebuilt; the newest still hit
     assert cache.cached("t-bound", (keys[0],), lambda: -1) == -1
     assert cache.cached("t-bound", (keys[-1],), lambda: -1) == len(keys) - 1
+
+
+def test_forget_drops_every_structure_built_from_an_object_and_only_those() -> None:
+    kept, gone = object(), object()
+    cache.cached("t-forget-a", (gone,), lambda: "a")
+    cache.cached("t-forget-b", (kept, gone), lambda: "b")
+    cache.cached("t-forget-a", (kept,), lambda: "k")
+    cache.forget(gone)
+    assert cache.cached("t-forget-a", (gone,), lambda: "rebuilt") == "rebuilt"
+    assert cache.cached("t-forget-b", (kept, gone), lambda: "rebuilt") == "rebuilt"
+    assert cache.cached("t-forget-a", (kept,), lambda: "rebuilt") == "k"

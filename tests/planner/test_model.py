@@ -33,6 +33,12 @@ from planner import (
         (lambda: Action("u", ActionKind.SLIDE, parameters={"dx_m": math.nan}),
          "actions[u].parameters.dx_m"),
         (lambda: ActionEdge("a", "b", "u", -0.001), "edges[a->b:u].error_bound_m"),
+        (lambda: ActionEdge("a", "b", "u", math.nan), "edges[a->b:u].error_bound_m"),
+        (lambda: ActionEdge("a", "b", "u", math.inf), "edges[a->b:u].error_bound_m"),
+        (lambda: ActionEdge("a", "b", "u", True), "edges[a->b:u].error_bound_m"),
+        (lambda: ActionEdge(" ", "b", "u", 0.001), "edge.source"),
+        (lambda: ActionEdge("a", "", "u", 0.001), "edge.target"),
+        (lambda: ActionEdge("a", "b", 3, 0.001), "edge.action"),  # type: ignore[arg-type]
         (lambda: OutcomeStats(successes=-1), "stats.successes"),
         (lambda: OutcomeStats(failures=1.5), "stats.failures"),  # type: ignore[arg-type]
         (lambda: OutcomeStats(errors_m=(0.001, -0.002)), "stats.errors_m"),
@@ -43,6 +49,12 @@ def test_bad_values_name_their_field(build: object, field: str) -> None:
         build()  # type: ignore[operator]
     assert e.value.field == field
     assert field in str(e.value)
+
+
+def test_an_edge_accepts_a_whole_number_bound_and_a_str_subclass_name() -> None:
+    # Outside the constructor's fast path, the named checks still accept these.
+    e = ActionEdge(ActionKind.SLIDE, "b", "u", 0)
+    assert (e.source, e.error_bound_m) == ("slide", 0)
 
 
 def test_duplicate_and_unknown_names_are_refused() -> None:

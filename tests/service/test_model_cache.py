@@ -167,3 +167,23 @@ def test_a_belief_update_after_an_edge_is_added_uses_the_new_edge(client: TestCl
     moved = client.post(f"/beliefs/{bid}/predict", json={"action": "slide"}).json()
     p = {h["aspect"]: h["p"] for h in moved["distribution"]}
     assert p["a0"] > 0.5, moved
+
+
+def test_a_compiled_model_the_cache_lets_go_of_leaves_the_planner_cache_too() -> None:
+    # Otherwise every replaced version's plan graph stays alive in planner.cache.
+    import planner
+    from planner.cache import cached
+    from service.cache import ModelCache
+
+    models = ModelCache(size=1)
+    old, new, other = (planner.screwdriver_model() for _ in range(3))
+    for m in (old, new, other):
+        cached("t-released", (m,), lambda: "built")
+    models.put(1, "v1", old)
+    models.put(1, "v2", new)  # replaces old
+    models.put(2, "v1", other)  # evicts new
+    assert cached("t-released", (old,), lambda: "rebuilt") == "rebuilt"
+    assert cached("t-released", (new,), lambda: "rebuilt") == "rebuilt"
+    assert cached("t-released", (other,), lambda: "rebuilt") == "built"
+    models.drop(2)
+    assert cached("t-released", (other,), lambda: "rebuilt") == "rebuilt"
