@@ -26,6 +26,7 @@ from service.experiments.plots import PLOTS
 from service.experiments.schemas import Progress
 from service.operations import beliefs as belief_ops
 from service.ui import charts, graph, queries
+from service.ui.collector import collector_paused
 from service.ui.queries import trial_image_names
 
 EDGES_PER_PAGE = 200
@@ -134,7 +135,8 @@ def model_view(
     version = repo.model_version(session, model_id)
     base = pages.get(model_id, version)
     if base is None:
-        base = model_base(session, model_id)
+        with collector_paused():
+            base = model_base(session, model_id)
         pages.put(model_id, version, base)
     plan_view = None
     if plan is not None:
