@@ -7,7 +7,7 @@ RUN apt-get update \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /app
 # uv.lock's versions (the Makefile's uv), the postgres extra, into a venv on PATH.
-ENV UV_PROJECT_ENVIRONMENT=/opt/atg UV_PYTHON_DOWNLOADS=never PATH=/opt/atg/bin:$PATH
+ENV UV_PROJECT_ENVIRONMENT=/opt/atg UV_PYTHON_DOWNLOADS=never UV_COMPILE_BYTECODE=1 PATH=/opt/atg/bin:$PATH
 RUN pip install --no-cache-dir uv==0.13.15
 COPY pyproject.toml uv.lock README.md LICENSE ./
 COPY planner planner

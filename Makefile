@@ -14,7 +14,9 @@ export UV_PROJECT_ENVIRONMENT := $(VENV)
 export UV_SYSTEM_CERTS := 1
 export UV_PYTHON_DOWNLOADS := never
 export MUJOCO_GL ?= egl
-export PYTHONDONTWRITEBYTECODE := 1
+# Installed packages get their bytecode at install: without it every service, worker and test
+# process of a fresh clone recompiles fastapi, sqlalchemy, scipy... from source on import.
+export UV_COMPILE_BYTECODE := 1
 
 .PHONY: install lock demo test test-slow lint bench experiments clean
 
