@@ -175,7 +175,8 @@ def start_server(db_url: str, log: Path, env: dict[str, str] | None = None) -> L
             cwd=ROOT,
         )
     url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 30
+    # Generous: on a loaded 2-core machine a cold start (imports) has taken over 30 s.
+    deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         if proc.poll() is not None:
             raise RuntimeError(f"atg-service exited with {proc.returncode}: {log.read_text()}")
