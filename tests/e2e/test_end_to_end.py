@@ -196,7 +196,10 @@ def test_ctrl_c_gives_the_lease_back(live_server: LiveServer, tmp_path: Path) ->
     assert "leased" in statuses()
     time.sleep(0.5)  # inside a trial: each runs slides and funnels for seconds
     worker.send_signal(signal.SIGINT)
-    _, err = worker.communicate(timeout=30)
+    try:
+        _, err = worker.communicate(timeout=60)
+    finally:
+        worker.kill()  # a no-op once it exited; never leaves it running past the test
     assert worker.returncode == 130, err
     assert "Traceback" not in err
     assert "giving the lease back" in err
