@@ -75,6 +75,9 @@ class FunnelConfig:
     # turn of 1 rad from the start costs as much as this many px at every used keypoint (573: one
     # degree as ten pixels, a nearly hard hold). 0 leaves the orientation to the image alone.
     gn_rotation_px_per_rad: float = 10.0 * math.degrees(1.0)
+    # Weight of the self-motion hold (`self_motion.SelfMotionHold`): the arm's elbow swivel away
+    # from the funnel's start costs this many px per rad at every used keypoint. 0: no hold.
+    gn_self_motion_px_per_rad: float = 100.0
 
     def max_matched_for(self, mode: ServoMode) -> int:
         """The keypoint cap of a mode's observations: the paper's potential is quadratic in K."""

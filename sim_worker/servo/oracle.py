@@ -12,8 +12,14 @@ from sim_worker.servo import maths
 from sim_worker.servo.controller import ControllerSetup, Opening, Proposal, hold
 from sim_worker.servo.observer import Frame
 from sim_worker.servo.orientation import OrientationHold
-from sim_worker.servo.probe_gn import EpsilonStreak, gauss_newton_proposal, orientation_hold
+from sim_worker.servo.probe_gn import (
+    EpsilonStreak,
+    gauss_newton_proposal,
+    orientation_hold,
+    self_motion_hold,
+)
 from sim_worker.servo.probing import measure_at
+from sim_worker.servo.self_motion import SelfMotionHold
 
 
 class OracleGnController:
@@ -33,9 +39,11 @@ class OracleGnController:
         self.static = setup.static
         self._streak = EpsilonStreak(setup.config.epsilon_frames)
         self._hold: OrientationHold | None = None
+        self._self_motion: SelfMotionHold | None = None
 
     def start(self, frame: Frame, q: np.ndarray, max_iterations: int) -> Opening:
         self._hold = orientation_hold(self._setup.scene, q)
+        self._self_motion = self_motion_hold(self._setup.scene, q)
         return Opening([])
 
     def learn(self, before: Frame, after: Frame, delta_q_rad: np.ndarray) -> None:
@@ -57,5 +65,6 @@ class OracleGnController:
             q,
             self._hold,
             setup.observer.camera_px,
+            self._self_motion,
         )
         return self._streak.judge(proposal, setup.n_joints)

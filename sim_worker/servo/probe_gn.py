@@ -4,7 +4,8 @@ J_v (4 T, n) adds each keypoint's depth (pixel-equivalent units) against the lin
 ambiguity. It is measured by n orthogonal probe moves from the start (one joint at a time,
 Broyden with mu = 1) unless a memorised J_v is given, and the step is a Levenberg-Marquardt step
 on the hand keypoints' residuals relative to the static (object) keypoints, with the hand's
-orientation held at the start's by proprioception (`orientation.OrientationHold`). The ε-test is
+orientation and the arm's self-motion held at the start's by proprioception
+(`orientation.OrientationHold`, `self_motion.SelfMotionHold`). The ε-test is
 the hand keypoints' median relative residual below `Epsilon.residual_px`, with enough of the hand
 and of the object matched and the hand not turned from its start, on `epsilon_frames`
 consecutive frames with the arm held still (`EpsilonStreak`): the potential is outlier-sensitive
@@ -24,6 +25,7 @@ from sim_worker.servo.controller import ControllerSetup, Opening, Proposal, hold
 from sim_worker.servo.observer import Frame, SceneLike
 from sim_worker.servo.orientation import OrientationHold, rotation_from_joints
 from sim_worker.servo.probing import probe_jacobian, static_keypoints
+from sim_worker.servo.self_motion import SelfMotionHold, pose_from_joints
 from sim_worker.servo.target_error import (
     hand_error,
     hand_keypoints,
@@ -41,6 +43,7 @@ def gauss_newton_proposal(
     q: np.ndarray | None = None,
     hold: OrientationHold | None = None,
     camera_px: tuple[float, float, float, float] | None = None,
+    self_motion: SelfMotionHold | None = None,
 ) -> Proposal:
     """The single-frame ε-test and, when it fails, the damped Gauss-Newton step (probe-gn's and
     oracle-gn's).
@@ -51,7 +54,8 @@ def gauss_newton_proposal(
     the camera's pinhole model camera_px, the hand's 3-D displacement from the target relative to
     the object (`hand_shift_m`) below `epsilon_shift_m`. The
     step uses every controllable keypoint, trimmed: the forearm helps to steer, gross mismatches
-    do not; with `hold` it also holds the start orientation (`gn_rotation_px_per_rad`)."""
+    do not; with `hold` it also holds the start orientation (`gn_rotation_px_per_rad`), and with
+    `self_motion` the arm's self-motion (`gn_self_motion_px_per_rad`)."""
     error = hand_error(frame, target_v, jacobian, config, static)
     converged = error.median_px < config.epsilon.residual_px and error.seen_enough(config)
     if converged and camera_px is not None and static is not None:
@@ -73,11 +77,9 @@ def gauss_newton_proposal(
     residual, rows, weights = relative_residual(frame, target_v, jacobian, config, static)
     step = np.zeros(jacobian.shape[1])
     if not converged and residual.shape[0] > 0:
-        prior = None
-        if deviation is not None and jac_rot is not None and config.gn_rotation_px_per_rad > 0:
-            # as heavy as gn_rotation_px_per_rad px/rad at every keypoint of the residual
-            w = config.gn_rotation_px_per_rad * float(np.sqrt(residual.shape[0]))
-            prior = (w * jac_rot, w * deviation)
+        orientation = None if deviation is None or jac_rot is None else (jac_rot, deviation)
+        swivel = None if self_motion is None or q is None else self_motion.linearised(q)
+        prior = gn_prior(residual.shape[0], config, orientation, swivel)
         step = maths.gn_step(
             residual,
             rows,
@@ -89,6 +91,33 @@ def gauss_newton_proposal(
             prior=prior,
         ).delta_tau_rad
     return Proposal(step, converged, error.median_px, error.median_px)
+
+
+def gn_prior(
+    n_keypoints: int,
+    config: FunnelConfig,
+    orientation: tuple[np.ndarray, np.ndarray] | None,
+    self_motion: tuple[np.ndarray, np.ndarray] | None,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The Gauss-Newton step's proprioceptive prior rows and residual, weighted: the orientation
+    hold (J_omega (3, n), deviation (3,) rad) and the self-motion hold (N (n, n), N (q - q_start)
+    (n,) rad), each as heavy as its px/rad weight at every one of the residual's n_keypoints."""
+    scale = float(np.sqrt(n_keypoints))
+    parts = []
+    if orientation is not None and config.gn_rotation_px_per_rad > 0:
+        parts.append((config.gn_rotation_px_per_rad * scale, orientation))
+    if self_motion is not None and config.gn_self_motion_px_per_rad > 0:
+        parts.append((config.gn_self_motion_px_per_rad * scale, self_motion))
+    if not parts:
+        return None
+    rows = np.vstack([w * np.asarray(r, np.float64) for w, (r, _) in parts])
+    return rows, np.concatenate([w * np.asarray(e, np.float64) for w, (_, e) in parts])
+
+
+def self_motion_hold(scene: SceneLike, q: np.ndarray) -> SelfMotionHold | None:
+    """The start self-motion to hold, when the scene has forward kinematics of hand poses."""
+    pose = pose_from_joints(scene)
+    return None if pose is None else SelfMotionHold(pose, q)
 
 
 def orientation_hold(scene: SceneLike, q: np.ndarray) -> OrientationHold | None:
@@ -142,10 +171,12 @@ class ProbeGnController:
         self.static = setup.static
         self._streak = EpsilonStreak(setup.config.epsilon_frames)
         self._hold: OrientationHold | None = None
+        self._self_motion: SelfMotionHold | None = None
 
     def start(self, frame: Frame, q: np.ndarray, max_iterations: int) -> Opening:
         cfg = self._setup.config
         self._hold = orientation_hold(self._setup.scene, q)
+        self._self_motion = self_motion_hold(self._setup.scene, q)
         if self._memorised and not cfg.probe_when_memorised:
             return Opening([])
         if q.shape[0] + 1 > max_iterations:
@@ -189,5 +220,6 @@ class ProbeGnController:
             q,
             self._hold,
             self._setup.observer.camera_px,
+            self._self_motion,
         )
         return self._streak.judge(proposal, self._setup.n_joints)
