@@ -1,10 +1,11 @@
 """Pausing Python's cyclic garbage collector while a page builds a large acyclic structure.
 
 A 10,000-edge model page allocates ~100,000 container objects (rows, planner edges, layout
-tuples) that reference counting frees; none is in a cycle. With the collector running, each
-build promotes them all and sets off full collections over every live object of the process
-(measured: 150-450 ms of a 400 ms first view). Reference counting still frees everything
-while the collector is paused; it runs again as soon as the last build ends.
+tuples), an experiment page tens of thousands of lists parsing 289 results; reference counting
+frees them all, none is in a cycle. With the collector running, each build promotes them and
+sets off full collections over every live object of the process (measured: 150-450 ms of a
+400 ms first view). Reference counting still frees everything while the collector is paused;
+it runs again as soon as the last build ends.
 """
 
 from __future__ import annotations

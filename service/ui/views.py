@@ -333,10 +333,12 @@ def case_lines(session: Session, experiment_id: int, cache: FinishedTrialFacts) 
     final = (TrialStatus.DONE, TrialStatus.DEAD)
     facts = {h.trial_id: cache.get(h.trial_id) for h in heads if h.status in final}
     missing = [tid for tid, f in facts.items() if f is None]
-    for trial in queries.trials_by_id(session, missing):
-        facts[trial.id] = fresh = case_facts(trial)
-        if trial.status in final:
-            cache.put(trial.id, fresh)
+    # 289 parsed results are tens of thousands of short-lived lists (see collector.py).
+    with collector_paused():
+        for trial in queries.trials_by_id(session, missing):
+            facts[trial.id] = fresh = case_facts(trial)
+            if trial.status in final:
+                cache.put(trial.id, fresh)
     out = []
     for h in heads:
         f = facts.get(h.trial_id)
