@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from datetime import datetime
 
+import numpy as np
 from sqlalchemy.orm import Session
 
 import planner
@@ -209,6 +210,13 @@ def next_action(
     session: Session, cache: ModelCache, belief_id: int, body: s.NextActionIn
 ) -> s.NextActionOut:
     _row, b, ctx = load_belief(session, cache, belief_id, store=True)
+    # The beliefs after each observation so far say which views were seen (the entropy policy's
+    # per-view sensor); predictions saw nothing.
+    history = tuple(
+        planner.Belief(b.hypotheses, np.asarray(step.probabilities, dtype=float))
+        for step in belief_repo.history(session, belief_id)
+        if step.kind == "update"
+    )
     budget = planner.PouctBudget(
         num_sims=body.pouct_sims,
         max_depth=body.pouct_depth,
@@ -223,6 +231,7 @@ def next_action(
         seed=body.seed,
         pouct=budget,
         stop_entropy_bits=body.stop_entropy_bits,
+        history=history,
     )
     return s.NextActionOut(
         policy=d.policy,

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+import planner
+from planner.wire import model_from_body
 from service.errors import MODEL_NOT_IN_BELIEF
 from tests.service.factories import screwdriver, table_dump
 
@@ -228,3 +232,61 @@ def test_the_history_of_a_two_model_belief_shows_the_model_entropy_fall(
     bits = [s["model_entropy_bits"] for s in client.get(f"/beliefs/{bid}/history").json()["steps"]]
     assert bits[0] == pytest.approx(1.0) and bits[1] == pytest.approx(1.0)
     assert bits[2] < 0.5
+
+
+def _viewer(name: str, colour: str) -> dict[str, Any]:
+    """A head that looks at view-a (this model's colour) or view-b (grey) and back home."""
+    aspect = {"epsilon_radius_m": 0.002, "roa_radius_m": 0.0}
+    look = {"kind": "slide", "controller": "head_viewpoint"}
+    edges = [("rest", "view-a", "look-a"), ("rest", "view-b", "look-b")]
+    edges += [("view-a", "rest", "home"), ("view-b", "rest", "home")]
+    return {
+        "name": name,
+        "aspects": [
+            {**aspect, "name": "rest", "appearance": "grey"},
+            {**aspect, "name": "view-a", "appearance": colour},
+            {**aspect, "name": "view-b", "appearance": "grey"},
+        ],
+        "actions": [{**look, "name": a} for a in ("look-a", "look-b", "home")],
+        "edges": [
+            {"source": a, "target": b, "action": act, "error_bound_m": 0.01} for a, b, act in edges
+        ],
+    }
+
+
+def test_next_action_counts_the_views_the_beliefs_history_has_seen(client: TestClient) -> None:
+    """An ambiguous look at view-a, then home: the entropy policy's per-view sensor knows view-a
+    was seen, because the service passes the belief's updates as its history."""
+    ids = [
+        client.post("/models", json=_viewer(n, c)).json()["id"]
+        for n, c in (("A", "red"), ("B", "blue"))
+    ]
+    prior = [{"model_id": m, "aspect": "rest", "p": 0.5} for m in ids]
+    bid = client.post("/beliefs", json={"models": ids, "prior": prior}).json()["id"]
+    flat = [
+        {"model_id": m, "aspect": a, "likelihood": 1.0}
+        for m in ids
+        for a in ("rest", "view-a", "view-b")
+    ]
+    for action in ("look-a", "home"):
+        assert client.post(f"/beliefs/{bid}/predict", json={"action": action}).status_code == 200
+        assert client.post(f"/beliefs/{bid}/update", json={"likelihoods": flat}).status_code == 200
+    got = client.post(f"/beliefs/{bid}/next-action", json={"horizon": 1}).json()
+
+    bodies = {m: client.get(f"/models/{m}").json() for m in ids}
+    names = {m: body["name"] for m, body in bodies.items()}
+    models = [model_from_body(body) for body in bodies.values()]
+    steps = client.get(f"/beliefs/{bid}/history").json()["steps"]
+
+    def belief(step: dict[str, Any]) -> planner.Belief:
+        hyps = tuple((names[d["model_id"]], d["aspect"]) for d in step["distribution"])
+        return planner.Belief(hyps, np.array([d["p"] for d in step["distribution"]]))
+
+    updates = tuple(belief(st) for st in steps if st["kind"] == "update")
+    assert len(updates) == 2
+    with_history = planner.choose_action(updates[-1], models, horizon=1, history=updates)
+    without = planner.choose_action(updates[-1], models, horizon=1)
+    assert got["candidates"] == pytest.approx(dict(with_history.candidates), abs=1e-12)
+    # Without the history look-a would promise to tell red from blue; with it, it is a repeat.
+    assert without.action == "look-a"
+    assert with_history.candidates["look-a"] > without.candidates["look-a"] + 0.1
