@@ -147,15 +147,11 @@ def _trial_belief(
     start: str,
     now: datetime,
 ) -> BeliefRow:
-    """The trial's one belief: at certainty on the start aspect of its model (manipulate), or
-    uniform over every aspect of every candidate (identify)."""
-    if candidates is None:
-        prior = [s.Hypothesis(model_id=model_id, aspect=start, p=1.0)]
-        row, _b, _ctx = create_belief(
-            session, cache, s.BeliefIn(models=[model_id], prior=prior), now
-        )
-    else:
-        row, _b, _ctx = create_belief(session, cache, s.BeliefIn(models=candidates), now)
+    """The trial's one belief on the start aspect, where the robot knows its arm and head are:
+    at certainty in its model (manipulate), or uniform over the candidates (identify)."""
+    models = [model_id] if candidates is None else candidates
+    prior = [s.Hypothesis(model_id=m, aspect=start, p=1.0 / len(models)) for m in models]
+    row, _b, _ctx = create_belief(session, cache, s.BeliefIn(models=models, prior=prior), now)
     return row
 
 

@@ -434,7 +434,7 @@ def test_a_manipulate_trial_gets_one_belief_at_certainty_on_its_start(
     assert listed["belief_id"] == t["belief_id"] and listed["belief_history"] is None
 
 
-def test_an_identify_trial_is_uniform_over_its_candidates_with_default_settings(
+def test_an_identify_trial_is_uniform_over_its_candidates_at_the_start_with_default_settings(
     client: TestClient,
 ) -> None:
     m1 = _model(client)
@@ -452,8 +452,14 @@ def test_an_identify_trial_is_uniform_over_its_candidates_with_default_settings(
     assert settings == ("entropy", 20, 0.2, 2)
     (created,) = t["belief_history"]
     probs = _hypotheses(created)
-    assert len(probs) == 6 and all(abs(p - 1 / 6) < 1e-12 for p in probs.values())
+    # The robot knows where its own arm and head are: only which object it faces is unknown.
+    assert len(probs) == 6
+    assert {h: p for h, p in probs.items() if p > 0.0} == {
+        (m2, "tool-in-view"): 0.5,
+        (m1, "tool-in-view"): 0.5,
+    }
     assert abs(created["model_entropy_bits"] - 1.0) < 1e-12
+    assert abs(created["entropy_bits"] - 1.0) < 1e-12
     claimed = _claim(client)["trial"]
     assert claimed["models"] == [m2, m1] and claimed["policy"] == "entropy"
 
