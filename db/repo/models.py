@@ -99,11 +99,11 @@ def delete_model(session: Session, model_id: int) -> None:
     model = session.get(ModelRow, model_id)
     if model is None:
         raise NotFound("model", model_id)
-    busy = session.execute(
-        select(func.count(TrialRow.id)).where(
-            TrialRow.model_id == model_id, TrialRow.status.in_(ACTIVE)
-        )
-    ).scalar_one()
+    active = session.execute(
+        select(TrialRow.model_id, TrialRow.candidate_model_ids).where(TrialRow.status.in_(ACTIVE))
+    ).all()
+    # An identify trial needs every candidate it names, not only its first (model_id).
+    busy = sum(1 for mid, candidates in active if mid == model_id or model_id in (candidates or ()))
     if busy:
         raise Conflict(MODEL_BUSY.format(model_id=model_id, n=busy))
     session.delete(model)

@@ -142,6 +142,21 @@ def test_deleting_a_model_with_queued_trials_is_409_and_keeps_it(
     assert table_dump(db_url) == before
 
 
+def test_deleting_a_candidate_of_a_queued_identify_trial_is_409_and_keeps_it(
+    client: TestClient, db_url: str
+) -> None:
+    first = client.post("/models", json=screwdriver()).json()["id"]
+    other = client.post("/models", json=screwdriver("look-alike")).json()["id"]
+    body = {**trial(first), "kind": "identify", "models": [first, other]}
+    del body["model_id"]
+    assert client.post("/trials", json=body).status_code == 201, body
+    before = table_dump(db_url)
+    r = client.delete(f"/models/{other}")
+    assert r.status_code == 409
+    assert r.json()["detail"] == MODEL_BUSY.format(model_id=other, n=1)
+    assert table_dump(db_url) == before
+
+
 def test_deleting_a_model_removes_its_rows(client: TestClient, db_url: str) -> None:
     before = table_dump(db_url)
     mid = client.post("/models", json=screwdriver()).json()["id"]
