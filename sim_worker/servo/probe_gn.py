@@ -78,7 +78,9 @@ def gauss_newton_proposal(
     step = np.zeros(jacobian.shape[1])
     if not converged and residual.shape[0] > 0:
         orientation = None if deviation is None or jac_rot is None else (jac_rot, deviation)
-        swivel = None if self_motion is None or q is None else self_motion.linearised(q)
+        swivel = None
+        if self_motion is not None and q is not None and config.gn_self_motion_px_per_rad > 0:
+            swivel = self_motion.linearised(q)
         prior = gn_prior(residual.shape[0], config, orientation, swivel)
         step = maths.gn_step(
             residual,
