@@ -63,7 +63,7 @@ MODEL_NOT_CANDIDATE = "model_id {model_id} is not one of the candidate models {m
 MODEL_NOT_OF_TRIAL = "model {model_id} is not the trial's model or one of its candidates {models}"
 NOT_IDENTIFY = "trial {trial_id} is a {kind} trial; only the identify kinds choose actions"
 CANDIDATE_ASPECT = "candidate model {model_id} ({name}) has no aspect {aspect!r}; known: {known}"
-IDENTIFICATION_REQUIRED = "a {kind} trial's result needs identification"
+IDENTIFICATION_REQUIRED = "a {kind} trial's succeeded result needs identification"
 IDENTIFICATION_FORBIDDEN = "only the identify kinds' results carry identification; kind is {kind}"
 IDENTIFIED_NOT_CANDIDATE = "identified_model_id {model_id} is not one of the candidates {models}"
 IDENTIFIED_NOT_MOST_LIKELY = (
@@ -356,6 +356,8 @@ def _identification(
             )
         return None
     if ident is None:
+        if result.outcome == "failed":
+            return None  # it failed before it identified anything (a scene or service error)
         raise InvalidInput("result.identification", IDENTIFICATION_REQUIRED.format(kind=trial.kind))
     field = "result.identification"
     candidates = [int(i) for i in trial.candidate_model_ids or ()]

@@ -38,7 +38,7 @@ from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.assets import TARGET_KEYPOINTS, ModelAssets
 from sim_worker.trial.execute import TrialAbandoned, TrialExecutor, funnel_step, run_steps
 from sim_worker.trial.filters import ServiceFilter
-from sim_worker.trial.result import TrialRecord, result_body
+from sim_worker.trial.result import TrialRecord, failed_body, result_body
 from sim_worker.trial.self_filter import SelfFilter
 from sim_worker.trial.slides import SlideFailed, execute_slide
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_body
@@ -107,6 +107,11 @@ def most_likely_model(belief: Mapping[str, Any]) -> int:
     for h in belief["distribution"]:
         marginal[int(h["model_id"])] = marginal.get(int(h["model_id"]), 0.0) + float(h["p"])
     return max(marginal, key=lambda m: marginal[m])
+
+
+def defined_at(assets: ModelAssets, action: str, aspect: str) -> bool:
+    """Whether the model has an edge by `action` out of `aspect`."""
+    return any(e.action == action and e.source == aspect for e in assets.model.edges)
 
 
 def most_likely_aspect(belief: Mapping[str, Any], model_id: int) -> str:
@@ -202,7 +207,13 @@ def identify(
         head = assets[owner].model.action(action).controller == HEAD_VIEWPOINT
         belief_filter.slip = HEAD_SLIP if head else SLIDE_SLIP
         belief_filter.predict(action, spec.start)
-        runner.run(assets[owner], action, belief, owner)
+        where = most_likely_aspect(belief, owner)
+        if defined_at(assets[owner], action, where):
+            runner.run(assets[owner], action, belief, owner)
+        else:
+            # The models say such an action leaves the object where it is; run from elsewhere a
+            # slide or a look would go where no model predicts (a second relative slide, say).
+            say(f"  {action}: not run, {assets[owner].model.name} has no such edge from {where}")
         belief = belief_filter.update(likelihood_rows(robot, assets))
         expected = decision.get("expected_entropy_bits")
         steps.append(
@@ -268,9 +279,17 @@ def run_identify_trial(
             )
             body = result_body(record)
         else:
-            body = _manipulate(
-                client, trial, robot, assets, spec, found, belief_filter, runner, stop, say
-            )
+            try:
+                body = _manipulate(
+                    client, trial, robot, assets, spec, found, belief_filter, runner, stop, say
+                )
+            except (ServiceRejected, PlannerError) as exc:
+                if isinstance(exc, ServiceRejected) and exc.status >= 500:
+                    raise
+                # The identification stands; its manipulation failed (e.g. no plan from a
+                # toppled tin), and the result says so with the identification.
+                say(f"  manipulation not possible: {exc}")
+                body = failed_body(f"the identified model's manipulation: {exc}")
     body["identification"] = found.body()
     return body
 
@@ -332,7 +351,6 @@ def execute_identify(
     cache; errors that are the trial's outcome become a failed result (with the identification
     so far unknown: the service then refuses it and the worker fails the trial with the
     rejection), a lost lease or a service gone mid-trial raise TrialAbandoned."""
-    from sim_worker.trial.result import failed_body
 
     trial_id = int(trial["id"])
     try:

@@ -197,6 +197,20 @@ def test_bad_identify_results_are_refused_naming_the_field_and_store_nothing(
     assert client.get(f"/trials/{tid}").json()["status"] == "leased"
 
 
+def test_an_identify_trial_that_failed_before_identifying_may_omit_the_identification(
+    client: TestClient,
+) -> None:
+    tid, token, _sd, _awl = _run(client, "awl")
+    failed = {**_identify_result(0), "outcome": "failed", "reason": "the scene blew up"}
+    del failed["identification"]
+    r = _post(client, tid, token, failed)
+    assert r.status_code == 200, r.text
+    stored = client.get(f"/trials/{tid}").json()
+    assert stored["status"] == "done" and stored["result"]["outcome"] == "failed"
+    assert stored["result"]["reason"] == "the scene blew up"
+    assert stored["result"]["identification"] is None
+
+
 def test_a_manipulate_result_may_not_carry_an_identification(client: TestClient) -> None:
     sd, _awl = _models(client)
     tid = int(client.post("/trials", json=trial(sd)).json()["id"])
