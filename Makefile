@@ -59,7 +59,8 @@ bench: $(STAMP)
 # minutes on 2 cores): regions of attraction (relative, object, post-slide) and the 72-case
 # convergence test in both servo modes; rewrites docs/results.md and docs/images/. Then the
 # object library's pictures (docs/objects.md) and per-object targets (issue 13), and the
-# identification experiment (issue 14) on its own service: each its own section of results.md.
+# identification experiments (issue 14: identify, and identify-then-manipulate) on their own
+# service: each its own section of results.md.
 experiments: $(STAMP)
 	$(BIN)/atg-worker experiment all --out atg-output/experiments --docs docs --workers 2 \
 	  --profiles ideal,realistic --modes probe-gn,paper --grid-size 17 \
@@ -69,7 +70,8 @@ experiments: $(STAMP)
 	$(BIN)/atg-worker objects --write-docs docs
 	$(BIN)/atg-worker object-targets --docs docs
 	$(BIN)/atg-worker experiment identification --local --out atg-output/identification \
-	  --docs docs --workers 2 --seeds-per-object 5 --noise-profile realistic --quiet
+	  --docs docs --workers 2 --seeds-per-object 5 --noise-profile realistic --quiet \
+	  --trial-kind identify,identify-then-manipulate
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

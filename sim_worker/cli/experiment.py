@@ -309,7 +309,9 @@ def _all(args: argparse.Namespace) -> int:
         return 0
 
 
-def _identification_body(args: argparse.Namespace, models: Sequence[int] | None) -> JsonDict:
+def _identification_body(
+    args: argparse.Namespace, models: Sequence[int] | None, trial_kind: str
+) -> JsonDict:
     from planner.objects import library_names
 
     scene = (
@@ -326,7 +328,7 @@ def _identification_body(args: argparse.Namespace, models: Sequence[int] | None)
         args.max_actions,
         args.stop_entropy_bits,
         args.horizon,
-        args.trial_kind,
+        trial_kind,
         args.seed,
         ServoMode(args.servo_mode),
     )
@@ -343,13 +345,13 @@ def _identification_notes(args: argparse.Namespace, built: Sequence[str]) -> lis
 
 
 def _identification_finish(
-    client: ServiceClient, created: JsonDict, args: argparse.Namespace, wall_start: float,
-    built: Sequence[str] = (),
+    client: ServiceClient, created: Sequence[JsonDict], args: argparse.Namespace,
+    wall_start: float, built: Sequence[str] = (),
 ) -> int:  # fmt: skip
-    (done,) = wait_for(client, [int(created["id"])], show=not args.quiet)
-    for path in download(client, done, Path(args.out) / experiment_slug(done)):
-        print(f"wrote {path}")
-    print(describe(done))
+    for done in wait_for(client, [int(c["id"]) for c in created], show=not args.quiet):
+        for path in download(client, done, Path(args.out) / experiment_slug(done)):
+            print(f"wrote {path}")
+        print(describe(done))
     if args.docs:
         command = "atg-worker experiment identification " + " ".join(sys.argv[3:])
         path = write_identification_report(
@@ -366,13 +368,13 @@ def _identification_finish(
 def _identification(args: argparse.Namespace) -> int:
     started = time.monotonic()
     models = None if args.models is None else parse_ids(args.models, "--models")
-    body = _identification_body(args, models)
+    kinds = parse_names(args.trial_kind, "--trial-kind", IDENTIFY_TRIAL_KINDS)
+    bodies = [_identification_body(args, models, kind) for kind in kinds]
     if not args.local:
         if args.service is None:
             raise InvalidArgument("--service", "(missing)", "a service URL, or --local")
         with _client(args) as client:
-            created = client.create_experiment(body)
-            print(f"experiment {created['id']}: {created['progress']['total']} cases queued")
+            created = _create_identification(client, bodies)
             if args.no_wait:
                 return 0
             return _identification_finish(client, created, args, started)
@@ -390,11 +392,20 @@ def _identification(args: argparse.Namespace) -> int:
         for name in objects:
             model_id = _build_object_model(stack.url, stack.env, name, out, args.noise_profile)
             print(f"model {model_id}: {name}")
-        created = client.create_experiment(body)
-        print(f"experiment {created['id']}: {created['progress']['total']} cases queued")
+        created = _create_identification(client, bodies)
         log_path = _start_workers(stack, args.workers, out, "workers.log")
         print(f"workers: {args.workers} (log: {log_path})")
         return _identification_finish(client, created, args, started, objects)
+
+
+def _create_identification(client: ServiceClient, bodies: Sequence[JsonDict]) -> list[JsonDict]:
+    """One identification experiment per trial kind, in order."""
+    created = []
+    for body in bodies:
+        c = client.create_experiment(body)
+        print(f"experiment {c['id']}: {c['progress']['total']} cases queued")
+        created.append(c)
+    return created
 
 
 def _build_object_model(url: str, env: dict[str, str], obj: str, out: Path, profile: str) -> int:
@@ -433,7 +444,11 @@ def _identification_parser(kinds: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seeds-per-object", type=grid_size, default=5, help="M (default 5)")
     p.add_argument("--policies", default=",".join(POLICIES), help="comma-separated")
-    p.add_argument("--trial-kind", choices=IDENTIFY_TRIAL_KINDS, default="identify")
+    p.add_argument(
+        "--trial-kind",
+        default="identify",
+        help="comma-separated, one experiment each: " + ", ".join(IDENTIFY_TRIAL_KINDS),
+    )
     p.add_argument(
         "--noise-profile",
         choices=NOISE_PROFILES,

@@ -580,6 +580,7 @@ def test_bad_identification_flags_name_the_choices(capsys: pytest.CaptureFixture
         (["--policies", "entropy,greedy"], "--policies: got 'greedy'; expected a comma-separated"),
         (["--scene-objects", "teapot"], "--scene-objects: got 'teapot'"),
         (["--models", "1,x"], "--models: got '1,x'; expected a comma-separated list of model ids"),
+        (["--trial-kind", "identify,manipulate"], "--trial-kind: got 'manipulate'; expected"),
         ([], "--service"),
     ):
         code = main(["experiment", "identification", "--quiet", *flags])
@@ -588,9 +589,6 @@ def test_bad_identification_flags_name_the_choices(capsys: pytest.CaptureFixture
     with pytest.raises(SystemExit):
         _args("experiment", "identification", "--seeds-per-object", "0")
     assert "--seeds-per-object" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        _args("experiment", "identification", "--trial-kind", "manipulate")
-    assert "identify-then-manipulate" in capsys.readouterr().err
 
 
 def test_the_identification_body_carries_every_setting() -> None:
