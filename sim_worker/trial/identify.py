@@ -348,9 +348,9 @@ def execute_identify(
     executor: TrialExecutor, trial: Mapping[str, Any], stop: threading.Event | None = None
 ) -> dict[str, Any]:
     """The result body of a claimed identify trial, run with the executor's scenes and model
-    cache; errors that are the trial's outcome become a failed result (with the identification
-    so far unknown: the service then refuses it and the worker fails the trial with the
-    rejection), a lost lease or a service gone mid-trial raise TrialAbandoned."""
+    cache; errors that are the trial's outcome become a failed result (without an
+    identification, which a failed identify result may omit), a lost lease or a service gone
+    mid-trial raise TrialAbandoned."""
 
     trial_id = int(trial["id"])
     try:
