@@ -185,6 +185,8 @@ def test_ctrl_c_gives_the_lease_back(live_server: LiveServer, tmp_path: Path) ->
         stderr=subprocess.PIPE,
         text=True,
         env=_env(),
+        # As in a terminal: a suite started in the background inherits SIGINT ignored.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
 
     def statuses() -> list[str]:
@@ -199,7 +201,9 @@ def test_ctrl_c_gives_the_lease_back(live_server: LiveServer, tmp_path: Path) ->
     try:
         _, err = worker.communicate(timeout=60)
     finally:
-        worker.kill()  # a no-op once it exited; never leaves it running past the test
+        if worker.poll() is None:  # never left running past the test, nor its pipes open
+            worker.kill()
+            worker.communicate()
     assert worker.returncode == 130, err
     assert "Traceback" not in err
     assert "giving the lease back" in err
