@@ -1,5 +1,6 @@
-"""What the manual-action controllers share: IK reaches refused when out of reach, and the σ̃
-layout of their three vectors (approach, start, push)."""
+"""What the manual-action controllers share: the object's cloud as the robot senses it, IK
+reaches refused when out of reach, the approach-push-back-out motion, and the σ̃ layout of its
+three vectors (approach, start, push)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 
 from sim_worker.errors import SimError
 from sim_worker.sim.robot import Robot
-from sim_worker.sim.scene import GRASP_ROTATION
+from sim_worker.sim.scene import GRASP_ROTATION, PARK_Q
 
 #: A reach that misses its IK target by more than this is refused before the arm moves, m.
 IK_TOLERANCE_M = 1e-3
@@ -45,6 +46,38 @@ def straight(
     """A straight line from `start_m` to `end_m` in `steps` reaches."""
     for fraction in np.linspace(0.0, 1.0, steps + 1)[1:]:
         reach(robot, start_m + fraction * (end_m - start_m), what, failure)
+
+
+def object_cloud(robot: Robot, what: str, failure: type[ManualActionFailed]) -> np.ndarray:
+    """(N, 3) m: the points above the table in the parked arm's view; `failure` when none."""
+    _, depth = robot.render_rgbd()
+    points = robot.segment_cloud(depth)
+    if len(points) == 0:
+        raise failure(f"{what}: no object above the table in view")
+    return np.asarray(points)
+
+
+def push_and_park(
+    robot: Robot,
+    origin_m: np.ndarray,
+    approach_m: np.ndarray,
+    start_m: np.ndarray,
+    push_m: np.ndarray,
+    waypoints: int,
+    what: str,
+    failure: type[ManualActionFailed],
+) -> None:
+    """Reach origin + approach, go straight to origin + start, push by `push_m` in `waypoints`
+    steps, back out the same way and park."""
+    approach = origin_m + approach_m
+    start = origin_m + start_m
+    end = start + push_m
+    reach(robot, approach, what, failure)
+    straight(robot, approach, start, 4, what, failure)
+    straight(robot, start, end, waypoints, what, failure)
+    straight(robot, end, start, 2, what, failure)
+    straight(robot, start, approach, 2, what, failure)
+    robot.move_joints(PARK_Q.copy())
 
 
 def vectors_from(

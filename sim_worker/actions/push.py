@@ -19,12 +19,11 @@ from sim_worker.actions.motion import (
     VECTORS,
     ManualActionFailed,
     manual_parameters,
-    reach,
-    straight,
+    object_cloud,
+    push_and_park,
     vectors_from,
 )
 from sim_worker.sim.robot import Robot
-from sim_worker.sim.scene import PARK_Q
 
 #: The controller's name in a model's action.
 PUSH = "push"
@@ -66,18 +65,7 @@ push_parameters = manual_parameters
 def run_push(robot: Robot, parameters: PushParameters) -> np.ndarray:
     """Push the object as `parameters` say (the arm parked at the start); returns the cloud
     centre (3,) m the push was measured from."""
-    _, depth = robot.render_rgbd()
-    points = robot.segment_cloud(depth)
-    if len(points) == 0:
-        raise PushFailed("push: no object above the table in view")
-    centre = points.mean(axis=0)
-    approach = centre + parameters.approach_m
-    start = centre + parameters.start_m
-    end = start + parameters.push_m
-    reach(robot, approach, "push", PushFailed)
-    straight(robot, approach, start, 4, "push", PushFailed)
-    straight(robot, start, end, parameters.waypoints, "push", PushFailed)
-    straight(robot, end, start, 2, "push", PushFailed)
-    straight(robot, start, approach, 2, "push", PushFailed)
-    robot.move_joints(PARK_Q.copy())
+    centre = object_cloud(robot, "push", PushFailed).mean(axis=0)
+    p = parameters
+    push_and_park(robot, centre, p.approach_m, p.start_m, p.push_m, p.waypoints, "push", PushFailed)
     return np.asarray(centre)

@@ -15,9 +15,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_worker.actions.motion import ManualActionFailed, reach, straight, vectors_from
+from sim_worker.actions.motion import (
+    ManualActionFailed,
+    object_cloud,
+    push_and_park,
+    vectors_from,
+)
 from sim_worker.sim.robot import Robot
-from sim_worker.sim.scene import PARK_Q
 
 #: The controller's name in a model's action.
 TOPPLE = "topple"
@@ -46,10 +50,7 @@ class ToppleParameters:
 
 
 def _top_centre(robot: Robot) -> np.ndarray:
-    _, depth = robot.render_rgbd()
-    points = robot.segment_cloud(depth)
-    if len(points) == 0:
-        raise ToppleFailed("topple: no object above the table in view")
+    points = object_cloud(robot, "topple", ToppleFailed)
     centre = points.mean(axis=0)
     centre[2] = float(np.percentile(points[:, 2], TOP_PERCENTILE))
     return np.asarray(centre)
@@ -60,13 +61,8 @@ def run_topple(robot: Robot, parameters: ToppleParameters) -> np.ndarray:
     cloud's top centre (3,) m the targets were measured from. ToppleFailed when a target is out
     of reach (before the arm moves there)."""
     top = _top_centre(robot)
-    approach = top + parameters.approach_m
-    start = top + parameters.start_m
-    end = start + parameters.push_m
-    reach(robot, approach, "topple", ToppleFailed)
-    straight(robot, approach, start, 4, "topple", ToppleFailed)
-    straight(robot, start, end, parameters.waypoints, "topple", ToppleFailed)
-    straight(robot, end, start, 2, "topple", ToppleFailed)
-    straight(robot, start, approach, 2, "topple", ToppleFailed)
-    robot.move_joints(PARK_Q.copy())
+    p = parameters
+    push_and_park(
+        robot, top, p.approach_m, p.start_m, p.push_m, p.waypoints, "topple", ToppleFailed
+    )
     return top
