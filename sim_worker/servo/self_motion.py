@@ -73,7 +73,8 @@ class SelfMotionHold:
     def linearised(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N (n, n), N (q - q_start) (n,) rad) at the sensed joints q, N measured at q: the
         hand's Jacobian changes along the funnel's path, and a hand motion at q must cost
-        nothing. Seven forward kinematics per call; they cost microseconds."""
+        nothing. Eight forward kinematics and a pseudo-inverse per call: about 0.5-1 ms of
+        the iteration (design.md 5.13)."""
         q = np.asarray(q, np.float64)
         projector = null_space_projector(hand_jacobian(self._pose, q))
         return projector, projector @ (q - self._q0)
