@@ -253,10 +253,6 @@ def _loop_path(c: tuple[float, float], hh: float) -> tuple[str, tuple[float, flo
     )
 
 
-def edge_numbers(e: Edge) -> str:
-    return _numbers(e.probability, e.successes, e.failures, e.error_bound_m)
-
-
 def _numbers(probability: float, successes: int, failures: int, error_bound_m: float) -> str:
     return f"P={probability:.2f} · n={successes}/{failures} · εu={error_bound_m * 100:.2f} cm"
 
