@@ -6,9 +6,10 @@ from collections.abc import Mapping, Sequence
 
 from planner.errors import InvalidValue
 from planner.model import Action, ActionEdge, ActionKind, Aspect, ObjectModel
-from planner.objects.spec import CONTROLLER_NAMES, DemonstrationSpec
+from planner.objects.spec import CONTROLLER_NAMES, DemonstrationSpec, HeadView
 
-#: The controller of the look actions: turn the head to the action's (pan_rad, tilt_rad).
+#: The controller of the look actions: turn the head to the action's (pan_rad, tilt_rad) with
+#: the lens at its zoom (σ̃ "zoom", 1 when absent).
 HEAD_VIEWPOINT = "head_viewpoint"
 
 
@@ -102,6 +103,15 @@ def demonstrated_model(
     )
 
 
+def _head_parameters(head: HeadView) -> dict[str, float]:
+    """A look's σ̃: the head's pan and tilt, and the lens's zoom when it is not the default (so
+    the home look, and every look at zoom 1, carry pan and tilt only)."""
+    out = {"pan_rad": float(head.pan_rad), "tilt_rad": float(head.tilt_rad)}
+    if head.zoom != 1.0:
+        out["zoom"] = float(head.zoom)
+    return out
+
+
 def _add_views(
     demo: DemonstrationSpec, aspects: list[Aspect], actions: list[Action], edges: list[ActionEdge]
 ) -> None:
@@ -124,7 +134,7 @@ def _add_views(
                 v.action,
                 ActionKind.SLIDE,
                 controller=HEAD_VIEWPOINT,
-                parameters={"pan_rad": float(v.head.pan_rad), "tilt_rad": float(v.head.tilt_rad)},
+                parameters=_head_parameters(v.head),
                 motor_resources=head,
             )
         )

@@ -325,10 +325,16 @@ class HandPose(_Strict):
 
 class HeadView(_Strict):
     """A head viewpoint: pan (left positive) and tilt (down positive), rad, within the head's
-    joint ranges (sim_worker.sim.head)."""
+    joint ranges, and the lens's zoom (focal-length multiple of the default field of view,
+    1 = the default) within its range (sim_worker.sim.head)."""
 
     pan_rad: Annotated[float, Field(strict=True, ge=-0.6, le=0.6, allow_inf_nan=False)] = 0.0
     tilt_rad: Annotated[float, Field(strict=True, ge=-0.4, le=0.4, allow_inf_nan=False)] = 0.0
+    zoom: Annotated[float, Field(strict=True, ge=1.0, le=20.0, allow_inf_nan=False)] = 1.0
+
+    def is_default(self) -> bool:
+        """The default view: head at (0, 0), lens at zoom 1."""
+        return (self.pan_rad, self.tilt_rad, self.zoom) == (0.0, 0.0, 1.0)
 
 
 class AspectSpec(_Strict):
@@ -457,7 +463,7 @@ class DemonstrationSpec(_Strict):
                     "edges' and the funnel's"
                 )
             for i, v in enumerate(self.views):
-                if (v.head.pan_rad, v.head.tilt_rad) == (0.0, 0.0):
+                if v.head.is_default():
                     raise ValueError(f"views.{i}.head: the default viewpoint is the first aspect")
         if self.manual:
             taken = names + [v.name for v in self.views]
@@ -497,7 +503,7 @@ class DemonstrationSpec(_Strict):
     @classmethod
     def _head_default(cls, aspects: list[AspectSpec]) -> list[AspectSpec]:
         for a in aspects:
-            if a.head is not None and (a.head.pan_rad, a.head.tilt_rad) != (0.0, 0.0):
+            if a.head is not None and not a.head.is_default():
                 raise ValueError(f"aspect {a.name!r}: head actions do not exist yet")
         return aspects
 

@@ -24,13 +24,15 @@ def _objects(args: argparse.Namespace) -> int:
         return 0
     # Imported here so listing does not load MuJoCo.
     from sim_worker.objects.docs import write_docs
-    from sim_worker.objects.lookalike import CONTROL_PAIRS, LOOKALIKE_PAIRS, pair_ratios
+    from sim_worker.objects.lookalike import CONTROL_PAIRS, LOOKALIKE_PAIRS, view_ratios
 
     ratios = []
     if args.ratio_seeds > 0:
         for first, second in LOOKALIKE_PAIRS + CONTROL_PAIRS:
-            ratios.append(pair_ratios(first, second, seeds=range(args.ratio_seeds)))
-            print(f"look-alikes {first} / {second}: largest ratio {ratios[-1].worst:.2f}")
+            rows = view_ratios(first, second, seeds=range(args.ratio_seeds))
+            ratios += rows
+            views = ", ".join(f"{r.view} {r.least:.2f}-{r.worst:.2f}" for r in rows)
+            print(f"{first} / {second}: ratios {views}")
     page = write_docs(Path(args.write_docs), ratios)
     print(f"wrote {page}")
     return 0
@@ -43,7 +45,7 @@ def add_objects(sub: argparse._SubParsersAction) -> None:
         description="List the library's objects (planner/objects/library): name, where it "
         "rests, mass, the demonstration's aspects. --write-docs DIR renders every aspect of "
         "every object to DIR/images/objects/ and writes DIR/objects.md, with the look-alike "
-        "pairs' likelihood ratios at the first observation.",
+        "pairs' likelihood ratios at the first observation and after each head view.",
     )
     p.add_argument("--write-docs", metavar="DIR", default=None, help="e.g. docs")
     p.add_argument(

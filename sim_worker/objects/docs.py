@@ -13,7 +13,7 @@ from pathlib import Path
 
 from planner.noise_profile import IDEAL
 from planner.objects import library_names, load_pair
-from sim_worker.objects.lookalike import LOOKALIKE_RATIO_MAX, PairRatios
+from sim_worker.objects.lookalike import LOOKALIKE_RATIO_MAX, PairRatios, ratio_table
 from sim_worker.sim.scene import Scene
 from sim_worker.trial.demonstration import build_demonstration
 from sim_worker.vision.observation import rgb_png
@@ -68,6 +68,7 @@ def objects_markdown(
             f"| {name} | {obj.rests_on} | {obj.mass_kg} kg | {parts} | {obj.description} |"
         )
     if ratios:
+        first_views = [r for r in ratios if r.view == ratios[0].view]
         lines += [
             "",
             "## Look-alike pairs",
@@ -82,10 +83,20 @@ def objects_markdown(
             "| pair | ratios, first true | ratios, second true | largest |",
             "|---|---|---|---|",
         ]
-        for r in ratios:
+        for r in first_views:
             first = ", ".join(f"{x:.2f}" for x in r.ratios_first_true)
             second = ", ".join(f"{x:.2f}" for x in r.ratios_second_true)
             lines.append(f"| {r.first} / {r.second} | {first} | {second} | {r.worst:.2f} |")
+        lines += [
+            "",
+            "After each head view (the same method against both models' aspects of that view;",
+            "smallest-largest ratio over both ways and every trial seed). Turning the head",
+            "about its neck shows the same few millimetres of steel; the zoom (tool-zoomed, a",
+            "20x narrower field of view at the steel between the stand's post and the handle)",
+            "resolves the tips. No head view sees the tins' labelled face (the topple does).",
+            "",
+            *ratio_table(ratios),
+        ]
     for name, rows in pictures.items():
         lines += ["", f"## {name}", ""]
         lines.append(" | ".join(aspect for aspect, _ in rows))

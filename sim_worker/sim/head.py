@@ -1,10 +1,11 @@
-"""The head's pan/tilt kinematics: where the head camera is for given joint angles (pure maths).
+"""The head's pan/tilt/zoom kinematics: where the head camera is and how wide it sees (pure maths).
 
 The head turns about a neck pivot at the head sphere's centre: pan about the world's vertical
 axis, then tilt about the panned horizontal axis (positive tilt looks further down). At
 (0, 0) the camera is exactly where the scene file puts it. The same function gives the true
 camera pose (true joints) and the one the robot believes (its head encoders, then its
-camera calibration error).
+camera calibration error). The camera's lens zooms: a zoom z narrows the field of view so that
+the focal length in pixels is z times the scene file's; the robot reads z from its zoom encoder.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ HEAD_PIVOT_M = np.array([0.1, 0.0, 1.33])
 #: Joint ranges (rad) of pan (left positive) and tilt (down positive).
 PAN_RANGE_RAD = (-0.6, 0.6)
 TILT_RANGE_RAD = (-0.4, 0.4)
+#: The lens's zoom range: focal-length multiples of the scene file's camera (1 = its fovy).
+ZOOM_RANGE = (1.0, 20.0)
 HEAD_PIVOT_M.setflags(write=False)
 
 
@@ -34,6 +37,25 @@ def check_head(pan_rad: float, tilt_rad: float) -> tuple[float, float]:
         if not (math.isfinite(value) and low <= value <= high):
             raise InvalidArgument(name, value, f"an angle in [{low}, {high}] rad")
     return float(pan_rad), float(tilt_rad)
+
+
+def check_zoom(zoom: float) -> float:
+    """The zoom as a float, or InvalidArgument naming `zoom` and its range."""
+    low, high = ZOOM_RANGE
+    if isinstance(zoom, bool) or not isinstance(zoom, int | float):
+        raise InvalidArgument("zoom", zoom, f"a focal-length multiple in [{low}, {high}]")
+    if not (math.isfinite(zoom) and low <= zoom <= high):
+        raise InvalidArgument("zoom", zoom, f"a focal-length multiple in [{low}, {high}]")
+    return float(zoom)
+
+
+def zoomed_fovy_deg(fovy_deg: float, zoom: float) -> float:
+    """The vertical field of view (degrees) at `zoom` of a lens whose fovy at zoom 1 is
+    fovy_deg: tan(fovy / 2) shrinks by the zoom. Zoom 1 returns fovy_deg itself."""
+    if zoom == 1.0:
+        return fovy_deg
+    half = math.atan(math.tan(math.radians(fovy_deg) / 2.0) / zoom)
+    return math.degrees(2.0 * half)
 
 
 def head_rotation(pan_rad: float, tilt_rad: float) -> np.ndarray:

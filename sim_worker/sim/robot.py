@@ -21,8 +21,14 @@ import numpy as np
 
 from planner.noise_profile import IDEAL, NoiseProfile
 from sim_worker.errors import InvalidArgument, SceneError, UnknownChoice
-from sim_worker.sim.camera import CameraPose, plane_depth_m, pose_from_mujoco
-from sim_worker.sim.head import camera_frame
+from sim_worker.sim.camera import (
+    CameraPose,
+    Intrinsics,
+    intrinsics_from_fovy,
+    plane_depth_m,
+    pose_from_mujoco,
+)
+from sim_worker.sim.head import camera_frame, zoomed_fovy_deg
 from sim_worker.sim.ik import IkResult
 from sim_worker.sim.scene import GRASP_ROTATION, Scene
 from sim_worker.sim.segmentation import segment_above_fitted_table
@@ -75,10 +81,11 @@ class Robot:
         self._offsets = offsets
         self._frames = frames if frames is not None else frame_generator(self.errors.seed)
         self._frame_noise = not profile.is_ideal()
-        self.intrinsics = scene.intrinsics
+        self._intrinsics_at: float | None = None
+        self._intrinsics = scene.intrinsics
         self.arm_joint_names = scene.arm_joint_names
         self.width_px, self.height_px = scene.width_px, scene.height_px
-        self._camera_at: tuple[float, float] | None = None
+        self._camera_at: tuple[tuple[float, float], float] | None = None
         self._camera = self.camera_pose()
         self._table_depth: np.ndarray | None = None
         self._listeners: list[MoveListener] = []
@@ -159,20 +166,36 @@ class Robot:
         """The head's encoders: (pan, tilt) rad."""
         return self.scene.head_joint_positions()
 
-    def move_head(self, pan_rad: float, tilt_rad: float) -> tuple[float, float]:
-        """Turn the head to (pan, tilt) rad; returns its encoder reading."""
-        reached = self.scene.move_head(pan_rad, tilt_rad)
+    def head_zoom(self) -> float:
+        """The lens's zoom encoder: focal-length multiple of the camera at zoom 1."""
+        return self.scene.head_zoom()
+
+    def move_head(self, pan_rad: float, tilt_rad: float, zoom: float = 1.0) -> tuple[float, float]:
+        """Turn the head to (pan, tilt) rad with the lens at `zoom`; returns the head's encoder
+        reading (pan, tilt)."""
+        reached = self.scene.move_head(pan_rad, tilt_rad, zoom)
         for listener in tuple(self._listeners):
             listener()
         return reached
 
+    @property
+    def intrinsics(self) -> Intrinsics:
+        """The camera's intrinsics as the robot knows them: its lens model (the camera at zoom
+        1) at the zoom encoder's reading."""
+        zoom = self.head_zoom()
+        if zoom != self._intrinsics_at:
+            fovy_deg = zoomed_fovy_deg(self.scene.camera_rest_fovy_deg(), zoom)
+            self._intrinsics = intrinsics_from_fovy(fovy_deg, self.width_px, self.height_px)
+            self._intrinsics_at = zoom
+        return self._intrinsics
+
     def camera_pose(self) -> CameraPose:
         """The head camera pose the robot believes (optical frame): its head's kinematic model
         at the head encoders, with the trial's camera calibration error."""
-        head = self.head_joint_positions()
+        head = (self.head_joint_positions(), self.head_zoom())
         if head != self._camera_at:
             rest_m, rest_rot = self.scene.camera_rest_frame()
-            nominal = pose_from_mujoco(*camera_frame(rest_m, rest_rot, *head))
+            nominal = pose_from_mujoco(*camera_frame(rest_m, rest_rot, *head[0]))
             self._camera = believed_camera_pose(nominal, self.errors)
             self._camera_at = head
             self._table_depth = None

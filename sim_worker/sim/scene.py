@@ -49,7 +49,7 @@ from sim_worker.sim.contact_world import (
     contact_spec,
     peg_socket_m,
 )
-from sim_worker.sim.head import camera_frame, check_head
+from sim_worker.sim.head import camera_frame, check_head, check_zoom, zoomed_fovy_deg
 from sim_worker.sim.ik import ArmIk, IkResult
 from sim_worker.sim.object_mjcf import TOOL_JOINT, TOOL_TIP_SITE, object_mjcf
 from sim_worker.sim.segmentation import segment_cloud
@@ -312,10 +312,13 @@ class Scene:
             raise SceneError(f"{SCENE_XML}: the head camera's body must be at the world origin")
         self._camera_rest_pos = m.cam_pos[self.camera_id].copy()
         self._camera_rest_quat = m.cam_quat[self.camera_id].copy()
+        self._camera_rest_fovy_deg = float(m.cam_fovy[self.camera_id])
         self._head_rad = (0.0, 0.0)
-        self.intrinsics: Intrinsics = intrinsics_from_fovy(
-            float(m.cam_fovy[self.camera_id]), self.width_px, self.height_px
+        self._zoom = 1.0
+        self._rest_intrinsics = intrinsics_from_fovy(
+            self._camera_rest_fovy_deg, self.width_px, self.height_px
         )
+        self.intrinsics: Intrinsics = self._rest_intrinsics
         try:
             self.renderer = RgbdRenderer(m, self.height_px, self.width_px)
         except Exception as exc:  # mujoco raises plain Exceptions when no GL context exists
@@ -416,7 +419,7 @@ class Scene:
             raise InvalidArgument("stand_yaw_rad", stand_yaw_rad, "a finite angle (rad)")
         q = PARK_Q if q_arm is None else self._check_q("q_arm", q_arm)
         mujoco.mj_resetData(self.model, self.data)
-        self._place_camera(0.0, 0.0)
+        self._place_camera(0.0, 0.0, 1.0)
         shift = offset + jitter
         self.data.mocap_pos[self.tool_mocap_id] = self.tool_nominal_pos_m + np.array(
             [shift[0], shift[1], 0.0]
@@ -452,7 +455,7 @@ class Scene:
 
     # -- head ----------------------------------------------------------------------------------
 
-    def _place_camera(self, pan_rad: float, tilt_rad: float) -> None:
+    def _place_camera(self, pan_rad: float, tilt_rad: float, zoom: float) -> None:
         m = self.model
         if (pan_rad, tilt_rad) == (0.0, 0.0):
             # exactly the scene file's pose, so the default view renders as it always has
@@ -468,16 +471,25 @@ class Scene:
             mujoco.mju_mat2Quat(quat, rotation.reshape(-1))
             m.cam_pos[self.camera_id] = position
             m.cam_quat[self.camera_id] = quat
-        if self._head_rad != (pan_rad, tilt_rad):
+        if zoom == 1.0:
+            m.cam_fovy[self.camera_id] = self._camera_rest_fovy_deg
+            self.intrinsics = self._rest_intrinsics
+        else:
+            fovy_deg = zoomed_fovy_deg(self._camera_rest_fovy_deg, zoom)
+            m.cam_fovy[self.camera_id] = fovy_deg
+            self.intrinsics = intrinsics_from_fovy(fovy_deg, self.width_px, self.height_px)
+        if (self._head_rad, self._zoom) != ((pan_rad, tilt_rad), zoom):
             self._table_depth = None
         self._head_rad = (pan_rad, tilt_rad)
+        self._zoom = zoom
 
-    def move_head(self, pan_rad: float, tilt_rad: float) -> tuple[float, float]:
-        """Turn the head (and its camera) to pan_rad (left positive), tilt_rad (down positive);
-        returns the head's joint angles. The head's servos are stiff and the head carries
-        nothing, so it is placed kinematically in both worlds; the arm and object are untouched."""
+    def move_head(self, pan_rad: float, tilt_rad: float, zoom: float = 1.0) -> tuple[float, float]:
+        """Turn the head (and its camera) to pan_rad (left positive), tilt_rad (down positive)
+        and set the lens to `zoom` (1: the scene file's field of view); returns the head's joint
+        angles. The head's servos are stiff and the head carries nothing, so it is placed
+        kinematically in both worlds; the arm and object are untouched."""
         pan, tilt = check_head(pan_rad, tilt_rad)
-        self._place_camera(pan, tilt)
+        self._place_camera(pan, tilt, check_zoom(zoom))
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
         return self._head_rad
@@ -485,6 +497,15 @@ class Scene:
     def head_joint_positions(self) -> tuple[float, float]:
         """The head's (pan, tilt) rad."""
         return self._head_rad
+
+    def head_zoom(self) -> float:
+        """The lens's zoom (focal-length multiple of the scene file's camera)."""
+        return self._zoom
+
+    def camera_rest_fovy_deg(self) -> float:
+        """The head camera's vertical field of view at zoom 1 (the scene file's fovy, degrees):
+        the robot's model of its lens."""
+        return self._camera_rest_fovy_deg
 
     def camera_rest_frame(self) -> tuple[np.ndarray, np.ndarray]:
         """The head camera's nominal pose at head (0, 0): position (3,) m and MuJoCo camera

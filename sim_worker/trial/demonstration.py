@@ -324,7 +324,7 @@ def _observe_views(
     scene.reset(object_offset_m=object_offset_m, q_arm=PARK_Q)
     marked = []
     for view in spec.views:
-        robot.move_head(float(view.head.pan_rad), float(view.head.tilt_rad))
+        robot.move_head(float(view.head.pan_rad), float(view.head.tilt_rad), float(view.head.zoom))
         observation = _observe(scene, robot, kind, max_features)
         marked.append(_aspect(scene, robot, view.name, observation))
     robot.move_head(0.0, 0.0)

@@ -137,7 +137,9 @@ class ActionRunner:
         action = assets.model.action(action_name)
         if action.controller == HEAD_VIEWPOINT:
             params = action.parameters
-            self.robot.move_head(float(params["pan_rad"]), float(params["tilt_rad"]))
+            self.robot.move_head(
+                float(params["pan_rad"]), float(params["tilt_rad"]), float(params.get("zoom", 1.0))
+            )
             return
         if action.controller in MANUAL_CONTROLLERS:
             try:
@@ -317,7 +319,7 @@ def _manipulate(
         for a in chosen.model.actions
         if a.controller == HEAD_VIEWPOINT and not any(a.parameters.values())
     ]
-    if robot.head_joint_positions() != (0.0, 0.0) and home:
+    if (robot.head_joint_positions(), robot.head_zoom()) != ((0.0, 0.0), 1.0) and home:
         belief_filter.slip = HEAD_SLIP
         belief_filter.predict(home[0], spec.start)
         runner.run(chosen, home[0], belief, model_id)

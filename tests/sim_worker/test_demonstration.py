@@ -30,8 +30,8 @@ from sim_worker.vision.observation import Observation
 pytestmark = pytest.mark.sim
 
 ASPECT_NAMES = ("tool-in-view", "hand-beside-tool", "pregrasp")
-VIEW_NAMES = ("tool-from-left", "tool-from-right", "tool-from-above")
-LOOKS = ("look-left", "look-right", "look-down", "look-ahead")
+VIEW_NAMES = ("tool-from-left", "tool-from-right", "tool-from-above", "tool-zoomed")
+LOOKS = ("look-left", "look-right", "look-down", "look-zoom", "look-ahead")
 
 
 def test_the_model_has_the_paper_names_and_demonstrated_parameters(demo: Demonstration) -> None:

@@ -79,8 +79,9 @@ def test_the_spec_built_screwdriver_gives_the_recorded_model_and_observations(
     expected["actions"][0]["parameters"] = slide1
     expected["actions"][1]["parameters"] = slide2
     # The head views come after the demonstrated chain: without them the body is the recorded one.
-    views = {v.name for v in load_demonstration("screwdriver").views}
-    looks = {"look-left", "look-right", "look-down", "look-ahead"}
+    spec = load_demonstration("screwdriver")
+    views = {v.name for v in spec.views}
+    looks = {v.action for v in spec.views} | {spec.home_view_action}
     body = model_to_body(demo.model)
     body["aspects"] = [a for a in body["aspects"] if a["name"] not in views]
     body["actions"] = [a for a in body["actions"] if a["name"] not in looks]

@@ -8,8 +8,10 @@ aspects:
 edges:
   - {action: slide-to-beside, controller: relative-to-cloud-centre, error_bound_m: 0.015}
   - {action: slide-to-pregrasp, controller: relative-to-hand, error_bound_m: 0.003}
-# Information gathering: the parked view from three other head viewpoints. Each object's views
-# carry its own appearance label, the sensor model's claim that they tell it apart.
+# Information gathering: the parked view from four other head viewpoints. Each view carries the
+# hex-driver's own label: its red hexagonal handle sets it apart in every one (likelihood ratios
+# 2.3-8.4 against the screwdriver, design.md 7.5). The last is a 20x zoom at the steel between
+# the stand's post and the handle.
 views:
   - {name: tool-from-left, appearance: hex-driver-from-left, action: look-left,
      head: {pan_rad: 0.15, tilt_rad: 0.0}}
@@ -17,4 +19,6 @@ views:
      head: {pan_rad: -0.15, tilt_rad: 0.0}}
   - {name: tool-from-above, appearance: hex-driver-from-above, action: look-down,
      head: {pan_rad: 0.0, tilt_rad: 0.12}}
+  - {name: tool-zoomed, appearance: hex-driver-zoomed, action: look-zoom,
+     head: {pan_rad: 0.073, tilt_rad: 0.011, zoom: 20.0}}
 home_view_action: look-ahead

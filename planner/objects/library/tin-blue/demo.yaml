@@ -12,7 +12,8 @@ aspects:
 edges:
   - {action: slide-to-beside, controller: relative-to-cloud-centre, error_bound_m: 0.015}
   - {action: slide-to-pregrasp, controller: relative-to-hand, error_bound_m: 0.003}
-# Information gathering: the parked view from three other head viewpoints. Their appearance
+# Information gathering: the parked view from four other head viewpoints (the last the stand
+# tools' 20x zoom, on the tin's front face). Their appearance
 # labels are the tins' shared ones, as is push-aside's: no head pose sees the labelled face and
 # push-aside leaves it unseen (likelihood ratio 1.00, design.md 7.5); only the topple's label
 # is the tin's own.
@@ -23,6 +24,8 @@ views:
      head: {pan_rad: -0.15, tilt_rad: 0.0}}
   - {name: tool-from-above, appearance: tin-from-above, action: look-down,
      head: {pan_rad: 0.0, tilt_rad: 0.12}}
+  - {name: tool-zoomed, appearance: tin-zoomed, action: look-zoom,
+     head: {pan_rad: 0.073, tilt_rad: 0.011, zoom: 20.0}}
 home_view_action: look-ahead
 # A manual action through contacts: push the tin 9 cm to the robot's left, 4 cm above the table.
 manual:
