@@ -16,6 +16,8 @@ source switched off leaves the others' draws unchanged.
 
 from __future__ import annotations
 
+import math
+import sys
 from dataclasses import dataclass
 from functools import lru_cache
 from statistics import NormalDist
@@ -78,10 +80,27 @@ def _normal_quantiles() -> np.ndarray:
     )
 
 
+def uniform_uint16(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Uniform 16-bit integers (shape), exactly `rng.integers(0, 2**16, shape, dtype=uint16)`.
+
+    That call fills the array from 32-bit draws, low half first, and PCG64 makes its 32-bit
+    draws from 64-bit outputs the same way; so when no 32-bit half is buffered and the count is
+    a multiple of 4, the raw 64-bit outputs viewed as uint16 are the same numbers, 3x faster."""
+    count = math.prod(shape)
+    bits = rng.bit_generator
+    if (
+        count % 4 == 0
+        and sys.byteorder == "little"
+        and isinstance(bits, np.random.PCG64)
+        and not bits.state["has_uint32"]
+    ):
+        return bits.random_raw(count // 4).view(np.uint16).reshape(shape)
+    return rng.integers(0, _QUANTILE_BINS, shape, dtype=np.uint16)
+
+
 def standard_normal_f32(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
     """Standard normal draws (shape) float32 by inverse-CDF lookup of 16-bit uniforms."""
-    index = rng.integers(0, _QUANTILE_BINS, shape, dtype=np.uint16)
-    return np.take(_normal_quantiles(), index)
+    return np.take(_normal_quantiles(), uniform_uint16(rng, shape))
 
 
 def _check_seed(seed: int) -> int:
@@ -147,9 +166,14 @@ def believed_camera_pose(true_pose: CameraPose, errors: TrialErrors) -> CameraPo
 def axial_sigma_m(depth_m: np.ndarray, profile: NoiseProfile) -> np.ndarray:
     """Axial σ (same shape as depth_m) m: scale · (a + b · (z − z0)²) (Nguyen et al. 2012)."""
     z = np.asarray(depth_m, np.float32)
-    dz = z - np.float32(profile.depth_axial_z0_m)
-    sigma = np.float32(profile.depth_axial_a_m) + np.float32(profile.depth_axial_b_per_m) * dz * dz
-    return np.float32(profile.depth_sigma_scale) * sigma
+    # in place, in the order scale · (a + (b · dz) · dz): each temporary image costs page faults
+    sigma = z - np.float32(profile.depth_axial_z0_m)
+    dz = sigma.copy()
+    sigma *= np.float32(profile.depth_axial_b_per_m)
+    sigma *= dz
+    sigma += np.float32(profile.depth_axial_a_m)
+    sigma *= np.float32(profile.depth_sigma_scale)
+    return sigma
 
 
 def depth_edge_mask(depth_m: np.ndarray, jump_m: float, width_px: int) -> np.ndarray:
@@ -201,8 +225,10 @@ def jitter_sampling_grid(
     v += np.arange(h, dtype=np.float32)[:, None]
     np.clip(u, 0.0, w - 1.0, out=u)
     np.clip(v, 0.0, h - 1.0, out=v)
-    u0 = np.minimum(u.astype(np.int32), max(w - 2, 0))
-    index = np.minimum(v.astype(np.int32), max(h - 2, 0))
+    u0 = u.astype(np.int32)
+    np.minimum(u0, max(w - 2, 0), out=u0)
+    index = v.astype(np.int32)
+    np.minimum(index, max(h - 2, 0), out=index)
     u -= u0  # now the fractional parts
     v -= index
     index *= w
@@ -212,8 +238,9 @@ def jitter_sampling_grid(
     du = 1 if w > 1 else 0
     dv = w if h > 1 else 0
     d00 = np.take(flat, index)
-    d10 = np.take(flat, index + dv)
-    index += du
+    index += dv
+    d10 = np.take(flat, index)
+    index += du - dv
     d01 = np.take(flat, index)
     index += dv
     d11 = np.take(flat, index)
@@ -249,7 +276,9 @@ def apply_depth_noise(
     clean = np.where(missing, np.float32(0.0), d)
     out, corner_min, corner_max = jitter_sampling_grid(clean, profile.depth_lateral_px, rng)
     if profile.depth_sigma_scale > 0.0:
-        out += standard_normal_f32(rng, out.shape) * axial_sigma_m(out, profile)
+        noise = axial_sigma_m(out, profile)
+        noise *= standard_normal_f32(rng, out.shape)
+        out += noise
     if profile.depth_edge_width_px > 0:
         jump = np.float32(profile.depth_edge_jump_m)
         missing |= (corner_max - corner_min) > jump
@@ -281,7 +310,9 @@ def apply_rgb_noise(
     if gain != 1.0:
         out *= np.float32(gain)
     if sigma_levels > 0.0:
-        out += standard_normal_f32(rng, out.shape) * np.float32(sigma_levels)
+        noise = standard_normal_f32(rng, out.shape)
+        noise *= np.float32(sigma_levels)
+        out += noise
     out += np.float32(offset_levels + 0.5)  # + 0.5: round to nearest on the uint8 cast
     np.clip(out, 0.0, 255.0, out=out)
     return out.astype(np.uint8)
