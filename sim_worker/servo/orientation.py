@@ -49,11 +49,15 @@ def rotation_from_joints(scene: Any) -> RotationFn | None:
 class OrientationHold:
     """The hand's orientation at the funnel's start and how far joints q turn it from there."""
 
-    def __init__(self, rotation: RotationFn, q_start: np.ndarray) -> None:
+    def __init__(
+        self, rotation: RotationFn, q_start: np.ndarray, jacobian_rad: np.ndarray | None = None
+    ) -> None:
+        """jacobian_rad: the hand's angular Jacobian (3, n) at q_start (world axes), when the
+        kinematic model gives it; else it is measured by finite differences."""
         self._rotation = rotation
         q0 = np.asarray(q_start, np.float64)
         self._start = rotation(q0)
-        self._jacobian: np.ndarray | None = None
+        self._jacobian = None if jacobian_rad is None else np.asarray(jacobian_rad, np.float64)
         self._q0 = q0
 
     def deviation_rad(self, q: np.ndarray) -> np.ndarray:
@@ -61,10 +65,9 @@ class OrientationHold:
         return rotation_vector_rad(self._rotation(np.asarray(q, np.float64)) @ self._start.T)
 
     def linearised(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(deviation (3,) rad at q, its Jacobian (3, n) rad/rad). The Jacobian is measured once,
-        by finite differences at the start: a funnel moves the arm by a few centimetres, over
-        which the hand's angular Jacobian barely changes, and it saves n forward kinematics per
-        iteration."""
+        """(deviation (3,) rad at q, its Jacobian (3, n) rad/rad). The Jacobian is taken once,
+        at the start (given, or by finite differences): a funnel moves the arm by a few
+        centimetres, over which the hand's angular Jacobian barely changes."""
         if self._jacobian is None:
             q0 = self._q0
             jac = np.empty((3, q0.shape[0]))

@@ -25,7 +25,7 @@ from sim_worker.servo.controller import ControllerSetup, Opening, Proposal, hold
 from sim_worker.servo.observer import Frame, SceneLike
 from sim_worker.servo.orientation import OrientationHold, rotation_from_joints
 from sim_worker.servo.probing import probe_jacobian, static_keypoints
-from sim_worker.servo.self_motion import SelfMotionHold, pose_from_joints
+from sim_worker.servo.self_motion import SelfMotionHold, jacobian_from_joints
 from sim_worker.servo.target_error import (
     hand_error,
     hand_keypoints,
@@ -117,15 +117,18 @@ def gn_prior(
 
 
 def self_motion_hold(scene: SceneLike, q: np.ndarray) -> SelfMotionHold | None:
-    """The start self-motion to hold, when the scene has forward kinematics of hand poses."""
-    pose = pose_from_joints(scene)
-    return None if pose is None else SelfMotionHold(pose, q)
+    """The start self-motion to hold, when the scene has the hand's kinematics."""
+    jacobian = jacobian_from_joints(scene)
+    return None if jacobian is None else SelfMotionHold(jacobian, q)
 
 
 def orientation_hold(scene: SceneLike, q: np.ndarray) -> OrientationHold | None:
     """The start orientation to hold, when the scene has forward kinematics of rotations."""
     rotation = rotation_from_joints(scene)
-    return None if rotation is None else OrientationHold(rotation, q)
+    if rotation is None:
+        return None
+    jacobian = jacobian_from_joints(scene)
+    return OrientationHold(rotation, q, None if jacobian is None else jacobian(q)[3:])
 
 
 class EpsilonStreak:

@@ -21,6 +21,7 @@ import numpy as np
 from sim_worker.servo.orientation import rotation_vector_rad
 
 PoseFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+JacobianFn = Callable[[np.ndarray], np.ndarray]
 _FD_RAD = 1e-4  # finite-difference step of the hand's Jacobian
 
 
@@ -39,6 +40,23 @@ def pose_from_joints(scene: Any) -> PoseFn | None:
         return np.asarray(position, np.float64), np.asarray(rotation, np.float64)
 
     return at
+
+
+def jacobian_from_joints(scene: Any) -> JacobianFn | None:
+    """The hand's 6-D Jacobian (6, n) at joints q (rows as `hand_jacobian`): the scene's analytic
+    one (a Robot's `hand_jacobian_from_joints`, a Scene's `ik.jacobian`), else finite
+    differences of its forward kinematics, else None."""
+    analytic = getattr(scene, "hand_jacobian_from_joints", None)
+    if not callable(analytic):
+        analytic = getattr(getattr(scene, "ik", None), "jacobian", None)
+    if callable(analytic):
+        jac = analytic
+        return lambda q: np.asarray(jac(np.asarray(q, np.float64)), np.float64)
+    pose = pose_from_joints(scene)
+    if pose is None:
+        return None
+    fk = pose
+    return lambda q: hand_jacobian(fk, q)
 
 
 def hand_jacobian(pose: PoseFn, q: np.ndarray) -> np.ndarray:
@@ -66,15 +84,14 @@ def null_space_projector(jacobian: np.ndarray, rcond: float = 1e-6) -> np.ndarra
 class SelfMotionHold:
     """The arm's self-motion held at the funnel's start."""
 
-    def __init__(self, pose: PoseFn, q_start: np.ndarray) -> None:
-        self._pose = pose
+    def __init__(self, jacobian: JacobianFn, q_start: np.ndarray) -> None:
+        self._jacobian = jacobian
         self._q0 = np.asarray(q_start, np.float64).copy()
 
     def linearised(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N (n, n), N (q - q_start) (n,) rad) at the sensed joints q, N measured at q: the
         hand's Jacobian changes along the funnel's path, and a hand motion at q must cost
-        nothing. Eight forward kinematics and a pseudo-inverse per call: about 0.5-1 ms of
-        the iteration (design.md 5.13)."""
+        nothing. One Jacobian (analytic: tens of microseconds) and a pseudo-inverse per call."""
         q = np.asarray(q, np.float64)
-        projector = null_space_projector(hand_jacobian(self._pose, q))
+        projector = null_space_projector(self._jacobian(q))
         return projector, projector @ (q - self._q0)

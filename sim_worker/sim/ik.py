@@ -85,6 +85,15 @@ class ArmIk:
             self.data.site_xmat[self.site_id].reshape(3, 3).copy(),
         )
 
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """The site's Jacobian (6, n) at joint positions q (n,): rows m/rad of position, then
+        rad/rad of angular velocity (world axes), by mj_jacSite (analytic)."""
+        self.data.qpos[self.qpos_index] = q
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.site_id)
+        return np.vstack([self._jacp[:, self.dof_index], self._jacr[:, self.dof_index]])
+
     def solve(
         self,
         target_pos_m: np.ndarray,

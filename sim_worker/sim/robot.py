@@ -122,6 +122,14 @@ class Robot:
             raise InvalidArgument("q", q, f"{self._offsets.size} finite joint positions (rad)")
         return self.scene.ik.forward(arr)
 
+    def hand_jacobian_from_joints(self, q: np.ndarray) -> np.ndarray:
+        """The hand grasp site's Jacobian (6, 7) at encoder-frame joints q (7,): position rows
+        m/rad, then angular rad/rad (world axes), of the robot's nominal kinematic model."""
+        arr = np.asarray(q, np.float64).reshape(-1)
+        if arr.shape != self._offsets.shape or not np.all(np.isfinite(arr)):
+            raise InvalidArgument("q", q, f"{self._offsets.size} finite joint positions (rad)")
+        return self.scene.ik.jacobian(arr)
+
     def hand_position_from_joints_m(self, q: np.ndarray) -> np.ndarray:
         """Hand position (3,) m by forward kinematics at encoder-frame joints q (7,)."""
         return self.hand_pose_from_joints(q)[0]

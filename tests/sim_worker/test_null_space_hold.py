@@ -55,7 +55,7 @@ def servo(
     returns the final joints and every step."""
     rows = image_rows(Q0, spurious)
     turn = OrientationHold(lambda q: pose(q)[1], Q0)  # as probe-gn holds it
-    swivel = SelfMotionHold(pose, Q0) if hold else None
+    swivel = SelfMotionHold(analytic_jacobian, Q0) if hold else None
     q, steps = Q0.copy(), []
     for _ in range(iterations):
         xy = PX_PER_M * (pose(q)[0][:2] - target_m[:2])
@@ -72,7 +72,7 @@ def servo(
 
 
 def self_motion_rad(q: np.ndarray) -> float:
-    return float(np.linalg.norm(SelfMotionHold(pose, Q0).linearised(q)[1]))
+    return float(np.linalg.norm(SelfMotionHold(analytic_jacobian, Q0).linearised(q)[1]))
 
 
 def test_the_hand_jacobian_and_its_null_space() -> None:
@@ -81,7 +81,7 @@ def test_the_hand_jacobian_and_its_null_space() -> None:
     projector = null_space_projector(jac)
     np.testing.assert_allclose(np.trace(projector), 1.0, atol=1e-6)  # one self-motion
     np.testing.assert_allclose(jac @ projector, 0.0, atol=1e-8)
-    swivel = SelfMotionHold(pose, Q0)
+    swivel = SelfMotionHold(analytic_jacobian, Q0)
     _, start = swivel.linearised(Q0)
     np.testing.assert_allclose(start, 0.0, atol=1e-12)
     # a hand motion (the least-norm joint motion for it) is no self-motion
@@ -100,7 +100,9 @@ def test_a_biased_residual_drives_the_self_motion_without_the_hold_and_not_with_
     for q in (free, held):  # either way the hand itself stays put
         assert np.linalg.norm(pose(q)[0] - at_pose) < 1e-3
     no_hold = dataclasses.replace(CONFIG, gn_self_motion_px_per_rad=0.0)
-    assert gn_prior(1, no_hold, None, SelfMotionHold(pose, Q0).linearised(free)) is None
+    assert (
+        gn_prior(1, no_hold, None, SelfMotionHold(analytic_jacobian, Q0).linearised(free)) is None
+    )
 
 
 def test_the_hold_does_not_resist_a_motion_of_the_hand() -> None:
