@@ -18,6 +18,7 @@ keypoint residuals relative to the static (object) keypoints used by the `probe-
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -33,9 +34,13 @@ def wrap_angle_rad(angle_rad: np.ndarray) -> np.ndarray:
     return np.pi - np.mod(np.pi - np.asarray(angle_rad, dtype=np.float64), 2.0 * np.pi)
 
 
+@lru_cache(maxsize=8)
 def pair_indices(k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The unordered pairs i < j of k keypoints: two (k (k - 1) / 2,) index arrays."""
+    """The unordered pairs i < j of k keypoints: two (k (k - 1) / 2,) index arrays, read-only
+    (cached: the matched count repeats from frame to frame)."""
     i, j = np.triu_indices(k, 1)
+    i.flags.writeable = False
+    j.flags.writeable = False
     return i, j
 
 
@@ -73,6 +78,15 @@ def controllable_pairs(
     return np.asarray(controllable[i] | controllable[j])
 
 
+def _pair_differences(
+    xy_px: np.ndarray, i: np.ndarray, j: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(x_j - x_i, y_j - y_i) (P,) each for the pairs (i, j) of xy_px (K, 2)."""
+    x = np.ascontiguousarray(xy_px[:, 0], np.float64)
+    y = np.ascontiguousarray(xy_px[:, 1], np.float64)
+    return np.take(x, j) - np.take(x, i), np.take(y, j) - np.take(y, i)
+
+
 def potential(
     current_xy_px: np.ndarray,
     current_angle_rad: np.ndarray,
@@ -97,17 +111,17 @@ def potential(
         i, j = i[mask], j[mask]
     if i.size == 0:
         return 0.0
-    # one pair difference per image, shared by both signatures (the hot loop's main cost)
-    dc = current_xy_px[j] - current_xy_px[i]
-    dt = target_xy_px[j] - target_xy_px[i]
-    s_d = np.hypot(dc[:, 0], dc[:, 1])
-    t_d = np.hypot(dt[:, 0], dt[:, 1])
+    # one pair difference per image and axis, shared by both signatures (the hot loop's main
+    # cost); gathered from contiguous coordinate columns, which is twice as fast as from rows
+    dcx, dcy = _pair_differences(current_xy_px, i, j)
+    dtx, dty = _pair_differences(target_xy_px, i, j)
+    s_d = np.hypot(dcx, dcy)
+    t_d = np.hypot(dtx, dty)
     # (omega - theta_i) - (omega~ - theta~_i), wrapped once: same as wrapping each signature first
-    e_a = wrap_angle_rad(
-        np.arctan2(dc[:, 1], dc[:, 0])
-        - np.arctan2(dt[:, 1], dt[:, 0])
-        - (current_angle_rad - target_angle_rad)[i]
-    )
+    e_a = np.arctan2(dcy, dcx)
+    e_a -= np.arctan2(dty, dtx)
+    e_a -= np.take(current_angle_rad - target_angle_rad, i)
+    e_a = wrap_angle_rad(e_a)
     total_d = float(t_d.sum())
     distance_term = float(np.mean((s_d - t_d) ** 2))
     squared = e_a * e_a

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import math
 
@@ -319,3 +320,20 @@ def test_the_hand_shift_is_metric_and_moves_with_the_object() -> None:
     assert hand_shift_m(_frame_of(outlier), target_v, hand, static, camera, ref_m) == (
         pytest.approx(0.005, abs=1e-9)
     )
+
+
+def test_the_potential_gives_the_values_it_gave_before_its_speedup() -> None:
+    """Bit for bit: sha256 of potentials over seeded sets (2-150 keypoints, with and without a
+    controllable mask), as commit bdcc02c computed them."""
+    rng = np.random.default_rng(0)
+    digest = hashlib.sha256()
+    for k in (2, 3, 10, 57, 150):
+        for _ in range(20):
+            xy = rng.uniform(0, 320, (k, 2))
+            ang = rng.uniform(-3, 3, k)
+            txy = xy + rng.normal(0, 2, (k, 2))
+            tang = ang + rng.normal(0, 0.1, k)
+            controllable = rng.random(k) < 0.5
+            digest.update(np.float64(servo.potential(xy, ang, txy, tang)).tobytes())
+            digest.update(np.float64(servo.potential(xy, ang, txy, tang, controllable)).tobytes())
+    assert digest.hexdigest() == "1d0a0cfdcddfb343e7b45e067248753d99d2ca5b1ad3a1dccbd3778dba69d163"
