@@ -161,7 +161,7 @@ def detect(
     )
     if not cv_kps or desc is None:
         return empty_keypoints(kind)
-    xy = np.array([k.pt for k in cv_kps], np.float32)
+    xy = np.asarray(cv2.KeyPoint.convert(cv_kps), np.float32).reshape(-1, 2)
     h, w = depth.shape
     cols = np.clip(np.rint(xy[:, 0]).astype(int), 0, w - 1)
     rows = np.clip(np.rint(xy[:, 1]).astype(int), 0, h - 1)

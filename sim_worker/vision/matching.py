@@ -61,6 +61,9 @@ class Matcher:
             else (ORB_MAX_HAMMING if kind == "orb" else None)
         )
         norm = cv2.NORM_HAMMING if kind == "orb" else cv2.NORM_L2
+        self._norm = norm
+        # BFMatcher's choice: integer distances for Hamming, float for L2
+        self._distance_type = cv2.CV_32S if kind == "orb" else cv2.CV_32F
         self._matcher = cv2.BFMatcher(norm, crossCheck=(method == "crosscheck"))
 
     def _check(self, descriptors: np.ndarray, name: str) -> np.ndarray:
@@ -89,13 +92,18 @@ class Matcher:
             t = np.fromiter((m.trainIdx for m in found), np.int64, len(found))
             d = np.fromiter((m.distance for m in found), np.float32, len(found))
         else:
-            pairs = self._matcher.knnMatch(cur, tgt, k=2)
-            good = [
-                p[0] for p in pairs if len(p) == 2 and p[0].distance < self.ratio * p[1].distance
-            ]
-            q = np.fromiter((m.queryIdx for m in good), np.int64, len(good))
-            t = np.fromiter((m.trainIdx for m in good), np.int64, len(good))
-            d = np.fromiter((m.distance for m in good), np.float32, len(good))
+            if tgt.shape[0] < 2:
+                return empty_matches()
+            # the two nearest per current keypoint as arrays: what BFMatcher.knnMatch computes
+            # (it calls batchDistance so), without a DMatch object per neighbour
+            dist, nearest = cv2.batchDistance(
+                cur, tgt, self._distance_type, normType=self._norm, K=2
+            )
+            best = dist[:, 0].astype(np.float64)
+            good = best < self.ratio * dist[:, 1].astype(np.float64)
+            q = np.flatnonzero(good).astype(np.int64)
+            t = nearest[good, 0].astype(np.int64)
+            d = best[good].astype(np.float32)
             # the ratio test alone lets two current keypoints claim one target keypoint
             order = np.argsort(d, kind="stable")
             _, first = np.unique(t[order], return_index=True)
