@@ -225,12 +225,14 @@ def jitter_sampling_grid(
     v += np.arange(h, dtype=np.float32)[:, None]
     np.clip(u, 0.0, w - 1.0, out=u)
     np.clip(v, 0.0, h - 1.0, out=v)
-    u0 = u.astype(np.int32)
+    # intp: np.take would convert any other index type on each of its four calls
+    u0 = u.astype(np.intp)
     np.minimum(u0, max(w - 2, 0), out=u0)
-    index = v.astype(np.int32)
+    index = v.astype(np.intp)
     np.minimum(index, max(h - 2, 0), out=index)
-    u -= u0  # now the fractional parts
-    v -= index
+    # now the fractional parts, exact in float32 (an integer below u, within 1 of it)
+    u -= u0.astype(np.float32)
+    v -= index.astype(np.float32)
     index *= w
     index += u0
     # Flat indices of the four corners; a 1-pixel-wide image repeats its one column or row.
