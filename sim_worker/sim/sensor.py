@@ -36,6 +36,7 @@ DEFAULT_JOINT_COUNT = 7
 _TRIAL_STREAM = 0x6E6F6973
 _FRAME_STREAM = 0x6672616D
 _QUANTILE_BINS = 1 << 16
+_FLOAT32_EXACT_INT = 1 << 24  # float32 holds every integer up to this exactly
 
 
 @dataclass(frozen=True, slots=True)
@@ -225,16 +226,22 @@ def jitter_sampling_grid(
     v += np.arange(h, dtype=np.float32)[:, None]
     np.clip(u, 0.0, w - 1.0, out=u)
     np.clip(v, 0.0, h - 1.0, out=v)
-    # intp: np.take would convert any other index type on each of its four calls
-    u0 = u.astype(np.intp)
-    np.minimum(u0, max(w - 2, 0), out=u0)
-    index = v.astype(np.intp)
-    np.minimum(index, max(h - 2, 0), out=index)
-    # now the fractional parts, exact in float32 (an integer below u, within 1 of it)
-    u -= u0.astype(np.float32)
-    v -= index.astype(np.float32)
-    index *= w
-    index += u0
+    # Corner and fractions in float32, all exact (u >= 0: floor is the integer part); the flat
+    # index as intp, which np.take would otherwise convert to on each of its four calls.
+    u0 = np.floor(u)
+    np.minimum(u0, np.float32(max(w - 2, 0)), out=u0)
+    v0 = np.floor(v)
+    np.minimum(v0, np.float32(max(h - 2, 0)), out=v0)
+    u -= u0  # now the fractional parts
+    v -= v0
+    if h * w <= _FLOAT32_EXACT_INT:
+        v0 *= np.float32(w)
+        v0 += u0
+        index = v0.astype(np.intp)
+    else:
+        index = v0.astype(np.intp)
+        index *= w
+        index += u0.astype(np.intp)
     # Flat indices of the four corners; a 1-pixel-wide image repeats its one column or row.
     flat = d.ravel()
     du = 1 if w > 1 else 0

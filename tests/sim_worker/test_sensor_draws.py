@@ -6,8 +6,10 @@ from __future__ import annotations
 import hashlib
 
 import numpy as np
+import pytest
 
 from planner.noise_profile import REALISTIC
+from sim_worker.sim import sensor
 from sim_worker.sim.sensor import (
     draw_trial_errors,
     frame_generator,
@@ -58,3 +60,15 @@ def test_realistic_frames_are_the_frames_drawn_before() -> None:
         digest.update(noisy_rgb.tobytes())
         digest.update(noisy_depth.tobytes())
     assert digest.hexdigest() == FRAMES_SHA256
+
+
+def test_the_jitters_integer_index_path_for_huge_images_gives_the_same_samples(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Beyond 2^24 pixels the flat index is built in integers: forced here on a small image."""
+    depth = np.random.default_rng(9).uniform(0.5, 1.5, (60, 80)).astype(np.float32)
+    fast = sensor.jitter_sampling_grid(depth, 0.8, np.random.default_rng(1))
+    monkeypatch.setattr(sensor, "_FLOAT32_EXACT_INT", 0)
+    integer = sensor.jitter_sampling_grid(depth, 0.8, np.random.default_rng(1))
+    for a, b in zip(fast, integer, strict=True):
+        np.testing.assert_array_equal(a, b)
