@@ -54,7 +54,7 @@ from planner import (
 from planner.belief import joint
 from planner.examples import random_model
 from planner.identification import DEFAULT_HORIZON
-from planner.objects import demonstrated_model, library_names, load_demonstration
+from planner.objects import demonstrated_model, library_names, load_demonstration, slide_actions
 
 SEED = 7
 N_PROBLEMS = 30
@@ -175,7 +175,9 @@ def library_models() -> list[ObjectModel]:
     out = []
     for name in library_names():
         demo = load_demonstration(name)
-        out.append(demonstrated_model(name, demo, {e.action: (0.0, 0.0, 0.0) for e in demo.edges}))
+        out.append(
+            demonstrated_model(name, demo, {a: (0.0, 0.0, 0.0) for a in slide_actions(demo)})
+        )
     return out
 
 

@@ -6,7 +6,7 @@ from planner.objects.library import (
     load_object,
     load_pair,
 )
-from planner.objects.model import HEAD_VIEWPOINT, demonstrated_model
+from planner.objects.model import HEAD_VIEWPOINT, demonstrated_model, slide_actions
 from planner.objects.spec import (
     DemonstrationSpec,
     InlineFile,
@@ -33,4 +33,5 @@ __all__ = [
     "load_pair",
     "object_from_wire",
     "object_to_wire",
+    "slide_actions",
 ]

@@ -12,29 +12,21 @@ from planner.objects.spec import CONTROLLER_NAMES, DemonstrationSpec
 HEAD_VIEWPOINT = "head_viewpoint"
 
 
+def slide_actions(demo: DemonstrationSpec) -> list[str]:
+    """The demonstrated slides whose offsets demonstrated_model needs: the edges', then those
+    of the chains after manual actions."""
+    return [e.action for e in demo.edges] + [a for m in demo.manual for a in m.follow_actions()]
+
+
 def demonstrated_model(
     name: str, demo: DemonstrationSpec, offsets_m: Mapping[str, Sequence[float]]
 ) -> ObjectModel:
     """The model `name` of `demo`: its aspects in order (appearance defaults to the aspect's
     name), one slide per edge with σ̃ = {dx_m, dy_m, dz_m} from offsets_m[action] (3,) m, then
-    the funnel action; every action drives demo.motor_resources."""
+    the funnel action, the views, the manual actions and the chains that follow them (their
+    slides' offsets from offsets_m too); every arm action drives demo.motor_resources."""
     resources = tuple(demo.motor_resources)
-    actions = []
-    for edge in demo.edges:
-        if edge.action not in offsets_m:
-            raise InvalidValue(f"offsets_m[{edge.action!r}]", None, "the slide's (dx, dy, dz) m")
-        d = [float(x) for x in offsets_m[edge.action]]
-        if len(d) != 3:
-            raise InvalidValue(f"offsets_m[{edge.action!r}]", d, "three numbers (dx, dy, dz) m")
-        actions.append(
-            Action(
-                edge.action,
-                ActionKind.SLIDE,
-                controller=CONTROLLER_NAMES[edge.controller],
-                parameters={"dx_m": d[0], "dy_m": d[1], "dz_m": d[2]},
-                motor_resources=resources,
-            )
-        )
+    actions = [_slide(e.action, e.controller, offsets_m, resources) for e in demo.edges]
     actions.append(
         Action(
             demo.funnel.action,
@@ -97,8 +89,44 @@ def demonstrated_model(
                     m.name, second, demo.edges[0].action, error_bound_m=demo.edges[0].error_bound_m
                 )
             )
+        source = m.name
+        for follow in m.then:
+            aspects.append(
+                Aspect(
+                    follow.name,
+                    epsilon_radius_m=follow.epsilon_radius_m,
+                    roa_radius_m=follow.roa_radius_m,
+                    appearance=follow.appearance or follow.name,
+                )
+            )
+            actions.append(_slide(follow.action, follow.controller, offsets_m, resources))
+            edges.append(
+                ActionEdge(source, follow.name, follow.action, error_bound_m=follow.error_bound_m)
+            )
+            source = follow.name
     return ObjectModel(
         name=name, aspects=tuple(aspects), actions=tuple(actions), edges=tuple(edges)
+    )
+
+
+def _slide(
+    action: str,
+    controller: str,
+    offsets_m: Mapping[str, Sequence[float]],
+    resources: tuple[str, ...],
+) -> Action:
+    """A demonstrated slide with σ̃ = {dx_m, dy_m, dz_m} from offsets_m[action]."""
+    if action not in offsets_m:
+        raise InvalidValue(f"offsets_m[{action!r}]", None, "the slide's (dx, dy, dz) m")
+    d = [float(x) for x in offsets_m[action]]
+    if len(d) != 3:
+        raise InvalidValue(f"offsets_m[{action!r}]", d, "three numbers (dx, dy, dz) m")
+    return Action(
+        action,
+        ActionKind.SLIDE,
+        controller=CONTROLLER_NAMES[controller],
+        parameters={"dx_m": d[0], "dy_m": d[1], "dz_m": d[2]},
+        motor_resources=resources,
     )
 
 

@@ -369,6 +369,25 @@ class ViewSpec(_Strict):
     error_bound_m: Positive = 0.01
 
 
+class FollowSpec(_Strict):
+    """An aspect after a manual action: the hand's grasp site at `position_m` in the object's
+    own frame as the action left it (it turns with the object; the demonstrator reads that
+    pose), at the grasp orientation, reached by `action`. The first follows the manual aspect
+    by a relative-to-cloud-centre slide (the arm parked, the moved object alone in view), each
+    later one the previous by a relative-to-hand slide. A funnel aspect named `<goal>-<suffix>`
+    (e.g. pregrasp-toppled) serves the trial goal `<goal>` where the goal itself is out of reach
+    (planner.objects.goals)."""
+
+    name: Name
+    appearance: Name | None = None
+    position_m: Vec3
+    action: Name
+    controller: Literal["relative-to-cloud-centre", "relative-to-hand"]
+    epsilon_radius_m: Positive = 0.002
+    roa_radius_m: NonNegative = 0.0
+    error_bound_m: Positive = 0.015
+
+
 class ManualSpec(_Strict):
     """A manual information-gathering action on the object, from the first (parked) aspect,
     run by its controller from the parked arm: the hand reaches `approach_m`, then `start_m`,
@@ -377,8 +396,9 @@ class ManualSpec(_Strict):
     object's cloud centre; the pushed object still stands, so the pushed aspect leads on to the
     second aspect by the first edge's cloud-centre slide. controller "topple": targets relative
     to the cloud's top centre, `start_m` at or below the top and `push_m` across the table (its
-    horizontal part at least TOPPLE_MIN_PUSH_M), so it tips the object over; nothing leads on
-    from a toppled object (its demonstrated slides are for the standing one)."""
+    horizontal part at least TOPPLE_MIN_PUSH_M), so it tips the object over; the chain's slides
+    do not lead on from a toppled object (they are for the standing one): `then` is the
+    topple's own chain of aspects from where the object lies."""
 
     name: Name
     appearance: Name | None = None
@@ -390,6 +410,7 @@ class ManualSpec(_Strict):
     waypoints: Annotated[int, Field(strict=True, ge=1, le=100)] = 10
     epsilon_radius_m: Positive = 0.002
     error_bound_m: Positive = 0.015
+    then: Annotated[list[FollowSpec], Field(max_length=4)] = Field(default_factory=list)
 
     @field_validator("start_m")
     @classmethod
@@ -409,6 +430,34 @@ class ManualSpec(_Strict):
                 f"a topple pushes across the table by at least {TOPPLE_MIN_PUSH_M} m horizontally"
             )
         return push_m
+
+    @field_validator("then")
+    @classmethod
+    def _chain(cls, then: list[FollowSpec], info: ValidationInfo) -> list[FollowSpec]:
+        if then and info.data.get("controller") != "topple":
+            raise ValueError(
+                "only a topple leads on by its own chain (a pushed object still stands and "
+                "leads on by the demonstration's first edge)"
+            )
+        for i, follow in enumerate(then):
+            wanted = "relative-to-cloud-centre" if i == 0 else "relative-to-hand"
+            if follow.controller != wanted:
+                where = "from the manual aspect" if i == 0 else f"from then.{i - 1}"
+                raise ValueError(
+                    f"then.{i}.controller is {follow.controller!r}; {wanted!r} {where}"
+                )
+        if then and then[-1].roa_radius_m <= 0.0:
+            raise ValueError(
+                f"then.{len(then) - 1}.roa_radius_m: the chain ends in a funnel aspect "
+                "(a region of attraction > 0)"
+            )
+        return then
+
+    def follow_names(self) -> list[str]:
+        return [f.name for f in self.then]
+
+    def follow_actions(self) -> list[str]:
+        return [f.action for f in self.then]
 
 
 class FunnelSpec(_Strict):
@@ -461,13 +510,13 @@ class DemonstrationSpec(_Strict):
                     raise ValueError(f"views.{i}.head: the default viewpoint is the first aspect")
         if self.manual:
             taken = names + [v.name for v in self.views]
-            manual_names = [m.name for m in self.manual]
+            manual_names = [n for m in self.manual for n in [m.name, *m.follow_names()]]
             if len(set(manual_names + taken)) != len(manual_names) + len(taken):
                 raise ValueError(
                     "manual: names must be unique and differ from the aspects' and views'"
                 )
             used = actions + [v.action for v in self.views] + [self.home_view_action]
-            manual_actions = [m.action for m in self.manual]
+            manual_actions = [a for m in self.manual for a in [m.action, *m.follow_actions()]]
             if len(set(manual_actions)) != len(manual_actions) or set(manual_actions) & set(used):
                 raise ValueError(
                     "manual: actions must be unique and differ from every other action"

@@ -14,6 +14,7 @@ from db import repo
 from db.repo.beliefs import history as belief_steps
 from db.tables import TrialRow, TrialStatus
 from planner.objects import library_names
+from planner.objects.goals import names_goal
 from service import schemas as s
 from service.cache import ModelCache
 from service.errors import InvalidInput
@@ -215,7 +216,7 @@ def identify_facts(
     into_goal = [
         st
         for st in result.get("steps") or []
-        if st.get("kind") == "funnel" and st.get("aspect") == goal
+        if st.get("kind") == "funnel" and names_goal(str(st.get("aspect")), goal)
     ]
     return IdentifyFacts(
         policy=str(case["policy"]),

@@ -50,6 +50,7 @@ from sim_worker.sim.robot import Robot, world_for
 from sim_worker.sim.scene import GRASP_ROTATION, PARK_Q, Scene
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.assets import (
+    TARGET_KEYPOINTS,
     ModelAssets,
     assets_from_observations,
     calibrate_in_place,
@@ -57,6 +58,7 @@ from sim_worker.trial.assets import (
 )
 from sim_worker.trial.calibration_body import calibration_to_body
 from sim_worker.vision.observation import Observation, observe, rgb_png
+from sim_worker.vision.target import as_target
 
 #: How far the demonstrated hand may end from the demonstrator's intent, m.
 DEMO_TOLERANCE_M = 1e-3
@@ -265,7 +267,9 @@ def build_demonstration(
             offsets[edge.action] = (target.hand_m - source_aspect.cloud_centre_m).tolist()
         else:
             offsets[edge.action] = (target.hand_m - source_aspect.hand_m).tolist()
-    model = demonstrated_model(name or scene.object_spec.name, spec, offsets)
+    # The chains after manual actions are demonstrated last; their slides' σ̃ are filled in then.
+    provisional = {a: (0.0, 0.0, 0.0) for m in spec.manual for a in m.follow_actions()}
+    model = demonstrated_model(name or scene.object_spec.name, spec, offsets | provisional)
     demo = Demonstration(
         model,
         tuple(aspects),
@@ -280,12 +284,34 @@ def build_demonstration(
         return demo
     # Last, so the chain's observations and calibrations draw the frame noise they always drew.
     views = _observe_views(scene, robot, spec, kind, max_features, object_offset_m)
-    manual = _observe_manual(scene, robot, spec, demo.model, kind, max_features, object_offset_m)
+    manual = _observe_manual(
+        scene, robot, spec, demo.model, kind, max_features, object_offset_m, calibrate
+    )
+    if manual.offsets_m:
+        model = demonstrated_model(model.name, spec, offsets | manual.offsets_m)
     return dataclasses.replace(
         demo,
-        aspects=demo.aspects + views + manual,
-        view_names=tuple(v.name for v in views + manual),
+        model=model,
+        aspects=demo.aspects + views + manual.aspects,
+        view_names=tuple(v.name for v in views + manual.aspects),
+        calibrations={**demo.calibrations, **manual.calibrations},
     )
+
+
+@dataclass(frozen=True, slots=True)
+class _ManualMarks:
+    """What the manual actions' demonstrations marked: their aspects and those of the chains
+    after them, those chains' slide offsets (3,) m and their funnel aspects' calibrations."""
+
+    aspects: tuple[DemoAspect, ...]
+    offsets_m: dict[str, Sequence[float]]
+    calibrations: dict[str, Calibration]
+
+
+def _object_pose(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Where the object lies now, (3,) m and (3, 3): the demonstrator's view (ground truth)."""
+    body = scene.body_id(scene.object_spec.name)
+    return scene.data.xpos[body].copy(), scene.data.xmat[body].reshape(3, 3).copy()
 
 
 def _observe_manual(
@@ -296,17 +322,44 @@ def _observe_manual(
     kind: str,
     max_features: int,
     object_offset_m: Sequence[float],
-) -> tuple[DemoAspect, ...]:
+    calibrate: bool = True,
+) -> _ManualMarks:
     """The aspect each manual action leaves, run by its own controller from the parked arm (the
-    object put back in place first: a demonstrator resets the scene between demonstrations)."""
-    marked = []
+    object put back in place first: a demonstrator resets the scene between demonstrations),
+    then the chain after it: the hand placed relative to where the object now lies, each funnel
+    aspect calibrated there (putting the object back would undo the action)."""
+    marked: list[DemoAspect] = []
+    offsets: dict[str, Sequence[float]] = {}
+    calibrations: dict[str, Calibration] = {}
     for manual in spec.manual:
         scene.reset(object_offset_m=object_offset_m, q_arm=PARK_Q)
         run_manual_action(robot, model.action(manual.action))
         observation = _observe(scene, robot, kind, max_features)
-        marked.append(_aspect(scene, robot, manual.name, observation))
+        centre_m = None
+        if manual.then:  # the chain's first slide is relative to this cloud's centre
+            centre_m = robot.tool_cloud_centre_m(observation.rgb, observation.depth_m)
+        source = _aspect(scene, robot, manual.name, observation, centre_m)
+        marked.append(source)
+        origin_m, rotation = _object_pose(scene)
+        for follow in manual.then:
+            target = origin_m + rotation @ np.asarray(follow.position_m, float)
+            _move_hand_to(scene, target, f"the pose of {follow.name!r}")
+            observation = _observe(scene, robot, kind, max_features)
+            reached = _aspect(scene, robot, follow.name, observation)
+            if follow.controller == "relative-to-cloud-centre":
+                assert source.cloud_centre_m is not None  # the spec starts it at the manual one
+                offsets[follow.action] = (reached.hand_m - source.cloud_centre_m).tolist()
+            else:
+                offsets[follow.action] = (reached.hand_m - source.hand_m).tolist()
+            aspect = model.aspect(follow.name)
+            if calibrate and needs_calibration(aspect):
+                target_view = as_target(observation, TARGET_KEYPOINTS)
+                with scene.guarded():
+                    calibrations[follow.name] = calibrate_in_place(robot, aspect, target_view)
+            marked.append(reached)
+            source = reached
     scene.reset(object_offset_m=object_offset_m, q_arm=PARK_Q)
-    return tuple(marked)
+    return _ManualMarks(tuple(marked), offsets, calibrations)
 
 
 def _observe_views(

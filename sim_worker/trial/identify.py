@@ -23,6 +23,7 @@ import numpy as np
 from planner import ActionKind, PlannerError
 from planner.belief import SLIDE_SLIP
 from planner.objects import HEAD_VIEWPOINT
+from planner.objects.goals import goal_aspects
 from sim_worker.actions.manual import MANUAL_CONTROLLERS, run_manual_action
 from sim_worker.errors import (
     InvalidArgument,
@@ -323,16 +324,18 @@ def _manipulate(
         runner.run(chosen, home[0], belief, model_id)
         belief = belief_filter.update(likelihood_rows(robot, assets))
     start = most_likely_aspect(belief, model_id) if belief else spec.start
-    plan = client.plan(model_id, spec.goal, spec.structure.value, start=start)
-    steps = steps_from_body(plan["steps"])
-    say(f"  manipulating {chosen.model.name} (model {model_id}) from {start}: {len(steps)} steps")
-    manip_spec = dataclasses.replace(spec, start=start, steps=tuple(steps))
+    goal, steps = _plan_to_goal(client, model_id, chosen, spec, start)
+    say(
+        f"  manipulating {chosen.model.name} (model {model_id}) from {start} to {goal}: "
+        f"{len(steps)} steps"
+    )
+    manip_spec = dataclasses.replace(spec, start=start, goal=goal, steps=tuple(steps))
     belief_filter.model_id = model_id
     belief_filter.slip = SLIDE_SLIP
 
     def replan(start: str) -> Sequence[PlannedStep]:
         return steps_from_body(
-            client.plan(model_id, spec.goal, spec.structure.value, start=start)["steps"]
+            client.plan(model_id, goal, spec.structure.value, start=start)["steps"]
         )
 
     record = run_steps(robot, chosen, manip_spec, belief_filter, replan, stop, say)
@@ -342,6 +345,27 @@ def _manipulate(
     if model_id != int(trial["model_id"]):
         body["jacobians"] = {}  # keyed by the trial model's aspects: these are another model's
     return body
+
+
+def _plan_to_goal(
+    client: ServiceClient, model_id: int, chosen: ModelAssets, spec: TrialSpec, start: str
+) -> tuple[str, Sequence[PlannedStep]]:
+    """The first of the trial goal's aspects (the goal, then its variants for a moved object:
+    planner.objects.goals) that the service plans a path to from `start`, and that plan; the
+    goal's own refusal when none is reachable."""
+    goals = goal_aspects(chosen.model, spec.goal) or (spec.goal,)
+    refused: ServiceRejected | None = None
+    for goal in goals:
+        try:
+            plan = client.plan(model_id, goal, spec.structure.value, start=start)
+        except ServiceRejected as exc:
+            if exc.status >= 500:
+                raise
+            refused = refused or exc
+            continue
+        return goal, steps_from_body(plan["steps"])
+    assert refused is not None
+    raise refused
 
 
 def execute_identify(

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import base64
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 import yaml
 
-from planner import PlannerError, model_to_body, screwdriver_model
+from planner import PlannerError, Structure, model_to_body, plan, screwdriver_model
+from planner.errors import UnreachableGoal
 from planner.objects import (
     InlineFile,
     SpecError,
@@ -23,7 +25,9 @@ from planner.objects import (
     load_pair,
     object_from_wire,
     object_to_wire,
+    slide_actions,
 )
+from planner.objects.goals import goal_aspects, names_goal
 from planner.objects.spec import MAX_FILE_BYTES
 
 LIBRARY = Path(__file__).resolve().parents[2] / "planner" / "objects" / "library"
@@ -212,18 +216,127 @@ def _topple_index(raw: dict) -> int:
     return next(i for i, m in enumerate(raw["manual"]) if m["controller"] == "topple")
 
 
-def test_the_tins_topple_edge_leads_from_the_first_aspect_and_nowhere_on() -> None:
+def test_the_tins_topple_leads_on_only_by_its_own_chain_to_a_pregrasp_variant() -> None:
     spec = load_demonstration("tin-red")
     topple = next(m for m in spec.manual if m.controller == "topple")
-    model = demonstrated_model("tin-red", spec, {e.action: (0.0, 0.0, 0.0) for e in spec.edges})
+    offsets = {a: (0.01 * i, 0.0, 0.0) for i, a in enumerate(slide_actions(spec))}
+    model = demonstrated_model("tin-red", spec, offsets)
     action = model.action(topple.action)
     assert action.controller == "topple"
     assert action.parameters["start_dz_m"] == topple.start_m[2] <= 0.0
     into = [e for e in model.edges if e.target == topple.name]
     assert [(e.source, e.action) for e in into] == [("tool-in-view", topple.action)]
-    # a toppled tin is not where the standing tin's slides lead from
-    assert not [e for e in model.edges if e.source == topple.name]
+    # the standing tin's slides do not lead on from the toppled tin: its own chain does
+    chain = [f.name for f in topple.then]
+    assert [(e.source, e.target) for e in model.edges if e.source == topple.name] == [
+        (topple.name, chain[0])
+    ]
+    assert [e.target for e in model.edges if e.source == chain[0]] == [chain[1]]
+    assert model.action(topple.then[0].action).controller == "relative_to_cloud_centre"
+    assert model.action(topple.then[1].action).controller == "relative_to_hand"
+    # each slide carries its own demonstrated offset
+    for f in topple.then:
+        assert model.action(f.action).parameters["dx_m"] == offsets[f.action][0]
     assert model.aspect(topple.name).roa_radius_m == 0.0
+    assert all(model.aspect(n).roa_radius_m > 0.0 for n in chain)
+    # the trial goal "pregrasp" is out of reach from the toppled tin; its variant is not
+    assert goal_aspects(model, "pregrasp") == ("pregrasp", "pregrasp-toppled")
+    with pytest.raises(UnreachableGoal):
+        plan(model, "pregrasp", Structure.FUNNEL_SLIDE_FUNNEL, start=topple.name)
+    steps = plan(model, "pregrasp-toppled", Structure.FUNNEL_SLIDE_FUNNEL, start=topple.name)
+    assert [(s.action, s.target) for s in steps.steps] == [
+        (topple.then[0].action, chain[0]),
+        ("servo", chain[0]),
+        (topple.then[1].action, chain[1]),
+        ("servo", chain[1]),
+    ]
+
+
+def test_a_demonstrated_model_needs_the_chains_slide_offsets() -> None:
+    spec = load_demonstration("tin-blue")
+    with pytest.raises(PlannerError, match="slide-to-pregrasp-toppled"):
+        demonstrated_model("tin-blue", spec, {a: (0.0, 0.0, 0.0) for a in slide_actions(spec)[:-1]})
+
+
+def test_goal_variants_are_funnel_aspects_named_after_the_goal() -> None:
+    spec = load_demonstration("tin-red")
+    model = demonstrated_model("tin-red", spec, {a: (0.0, 0.0, 0.0) for a in slide_actions(spec)})
+    assert names_goal("pregrasp", "pregrasp") and names_goal("pregrasp-toppled", "pregrasp")
+    assert not names_goal("pregrasping", "pregrasp") and not names_goal("tool-pregrasp", "pregrasp")
+    # a name alone is not a goal: the aspect must be one a funnel ends in
+    raw = _tin_demo_raw()
+    i = _topple_index(raw)
+    raw["manual"][i]["then"][0]["name"] = "pregrasp-above"
+    renamed = demonstration_from_wire(raw)
+    m2 = demonstrated_model("t", renamed, {a: (0.0, 0.0, 0.0) for a in slide_actions(renamed)})
+    assert goal_aspects(m2, "pregrasp") == ("pregrasp", "pregrasp-above", "pregrasp-toppled")
+    raw["manual"][i]["then"][0]["roa_radius_m"] = 0.0
+    no_funnel = demonstration_from_wire(raw)
+    m3 = demonstrated_model("t", no_funnel, {a: (0.0, 0.0, 0.0) for a in slide_actions(no_funnel)})
+    assert goal_aspects(m3, "pregrasp") == ("pregrasp", "pregrasp-toppled")
+    # variants are of a goal the model has: "hand-beside" is no aspect of the tin's
+    assert goal_aspects(model, "hand-beside") == ()
+    assert goal_aspects(model, "hand-beside-tool") == ("hand-beside-tool",)
+
+
+def _chain_error(tmp_path: Path, edit: Callable[[dict, int], None]) -> SpecError:
+    raw = _tin_demo_raw()
+    i = _topple_index(raw)
+    edit(raw, i)
+    return _error(tmp_path, raw, "demo.yaml")
+
+
+def test_bad_chains_after_a_manual_action_name_the_field(tmp_path: Path) -> None:
+    i = _topple_index(_tin_demo_raw())
+
+    def first_by_hand(raw: dict, i: int) -> None:
+        raw["manual"][i]["then"][0]["controller"] = "relative-to-hand"
+
+    err = _chain_error(tmp_path, first_by_hand)
+    assert err.field == f"manual.{i}.then" and "then.0.controller" in str(err)
+    assert "'relative-to-cloud-centre' from the manual aspect" in str(err)
+
+    def second_by_cloud(raw: dict, i: int) -> None:
+        raw["manual"][i]["then"][1]["controller"] = "relative-to-cloud-centre"
+
+    err = _chain_error(tmp_path, second_by_cloud)
+    assert err.field == f"manual.{i}.then" and "'relative-to-hand' from then.0" in str(err)
+
+    def ends_without_funnel(raw: dict, i: int) -> None:
+        raw["manual"][i]["then"][1]["roa_radius_m"] = 0.0
+
+    err = _chain_error(tmp_path, ends_without_funnel)
+    assert err.field == f"manual.{i}.then" and "then.1.roa_radius_m" in str(err)
+
+    def on_a_push(raw: dict, i: int) -> None:
+        raw["manual"][i]["controller"] = "push"
+
+    err = _chain_error(tmp_path, on_a_push)
+    assert err.field == f"manual.{i}.then" and "only a topple" in str(err)
+
+    def unknown_key(raw: dict, i: int) -> None:
+        raw["manual"][i]["then"][1]["grip"] = True
+
+    err = _chain_error(tmp_path, unknown_key)
+    assert err.field == f"manual.{i}.then.1.grip"
+
+    def non_numeric(raw: dict, i: int) -> None:
+        raw["manual"][i]["then"][0]["position_m"] = [0.0, "up", 0.0]
+
+    err = _chain_error(tmp_path, non_numeric)
+    assert err.field == f"manual.{i}.then.0.position_m.1"
+
+    def name_taken(raw: dict, i: int) -> None:
+        raw["manual"][i]["then"][1]["name"] = "pregrasp"
+
+    err = _chain_error(tmp_path, name_taken)
+    assert err.field == "(top level)" and "manual: names must be unique" in str(err)
+
+    def action_taken(raw: dict, i: int) -> None:
+        raw["manual"][i]["then"][1]["action"] = "slide-to-pregrasp"
+
+    err = _chain_error(tmp_path, action_taken)
+    assert "manual: actions must be unique" in str(err)
 
 
 def test_a_topple_pushing_from_above_the_top_names_start_m(tmp_path: Path) -> None:
@@ -232,8 +345,9 @@ def test_a_topple_pushing_from_above_the_top_names_start_m(tmp_path: Path) -> No
     raw["manual"][i]["start_m"] = [0.0, -0.05, 0.01]
     err = _error(tmp_path, raw, "demo.yaml")
     assert err.field == f"manual.{i}.start_m" and "dz <= 0" in str(err)
-    # the same start is a push's own business (relative to the cloud centre)
+    # the same start is a push's own business (relative to the cloud centre; a push has no chain)
     raw["manual"][i]["controller"] = "push"
+    del raw["manual"][i]["then"]
     assert load_demonstration(_write(tmp_path, "demo.yaml", raw)).manual[i].start_m[2] == 0.01
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from planner.noise_profile import IDEAL, PROFILES
-from planner.objects import demonstrated_model, load_demonstration, load_object
+from planner.objects import demonstrated_model, load_demonstration, load_object, slide_actions
 from sim_worker.actions.push import PUSH, PushFailed, PushParameters, run_push
 from sim_worker.sim.robot import Robot
 from sim_worker.sim.scene import PARK_Q, Scene
@@ -17,7 +17,7 @@ pytestmark = pytest.mark.sim
 
 def _push_action() -> PushParameters:
     spec = load_demonstration("tin-red")
-    model = demonstrated_model("tin-red", spec, {e.action: (0.0, 0.0, 0.0) for e in spec.edges})
+    model = demonstrated_model("tin-red", spec, {a: (0.0, 0.0, 0.0) for a in slide_actions(spec)})
     action = model.action(spec.manual[0].action)
     assert action.controller == PUSH
     # its edges: from the first aspect, and on by the cloud-centre slide

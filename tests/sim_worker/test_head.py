@@ -100,12 +100,12 @@ def test_the_believed_camera_pose_follows_the_encoders_with_the_trial_error(scen
 
 
 def test_every_library_demonstration_has_three_head_views_and_a_way_back() -> None:
-    from planner.objects import demonstrated_model, library_names
+    from planner.objects import demonstrated_model, library_names, slide_actions
 
     for name in library_names():
         spec = load_demonstration(name)
         assert len(spec.views) >= 3, name
-        model = demonstrated_model(name, spec, {e.action: (0.0, 0.0, 0.0) for e in spec.edges})
+        model = demonstrated_model(name, spec, {a: (0.0, 0.0, 0.0) for a in slide_actions(spec)})
         first = spec.aspects[0].name
         for v in spec.views:
             assert any(e.source == first and e.target == v.name for e in model.edges)

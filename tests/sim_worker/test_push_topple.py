@@ -8,7 +8,7 @@ import pytest
 
 from planner.model import Action, ActionKind
 from planner.noise_profile import IDEAL, PROFILES
-from planner.objects import demonstrated_model, load_demonstration, load_object
+from planner.objects import demonstrated_model, load_demonstration, load_object, slide_actions
 from sim_worker.actions.manual import MANUAL_CONTROLLERS, run_manual_action
 from sim_worker.actions.topple import TOPPLE, ToppleFailed, ToppleParameters, run_topple
 from sim_worker.errors import SimError
@@ -21,7 +21,7 @@ pytestmark = pytest.mark.sim
 
 def _topple_action(name: str = "tin-red") -> Action:
     spec = load_demonstration(name)
-    model = demonstrated_model(name, spec, {e.action: (0.0, 0.0, 0.0) for e in spec.edges})
+    model = demonstrated_model(name, spec, {a: (0.0, 0.0, 0.0) for a in slide_actions(spec)})
     action = model.action(next(m.action for m in spec.manual if m.controller == TOPPLE))
     assert action.controller == TOPPLE
     return action
