@@ -12,7 +12,7 @@ from typing import Any
 import httpx
 import pytest
 
-from planner.noise_profile import IDEAL
+from planner.noise_profile import IDEAL, PROFILES
 from planner.objects import load_object
 from sim_worker.remote.client import ServiceClient
 from sim_worker.sim.scene import Scene
@@ -109,3 +109,37 @@ def test_identify_trials_tell_a_distinct_driver_apart_and_report_a_look_alike_ho
     alike_result = trials[alike]["result"]
     stopped = alike_result["identification"]["stop_reason"] == "entropy"
     assert alike_result["outcome"] == ("succeeded" if stopped else "failed")
+
+
+@pytest.mark.slow
+def test_identify_then_manipulate_topples_a_look_alike_tin_and_grasps_it_lying(
+    live_server: LiveServer, tmp_path: Path
+) -> None:
+    """tin-red / tin-blue differ only by the label the topple shows; the toppled tin has no path
+    to the standing pregrasp, so the worker plans to the goal's variant pregrasp-toppled (both
+    models demonstrated through the real topple, realistic profile)."""
+    profile = PROFILES["realistic"]
+    with ServiceClient(live_server.url) as client:
+        ids = []
+        for name in ("tin-red", "tin-blue"):
+            with Scene(world="contact", object_spec=load_object(name)) as scene:
+                demo = build_demonstration(scene, profile=profile)
+            ids.append(post_demonstration(client, demo))
+    trial = _identify(
+        live_server.url,
+        ids,
+        "tin-blue",
+        kind="identify-then-manipulate",
+        max_actions=4,
+        noise={"profile": "realistic"},
+        seed=0,
+    )
+    _run_worker(live_server.url, 1, tmp_path / "out")
+    body = httpx.get(f"{live_server.url}/trials/{trial}", timeout=10).json()
+    result = body["result"]
+    found = result["identification"]
+    assert found["correct"] and "topple" in [a["action"] for a in found["actions"]], found
+    funnels = [s for s in result["steps"] if s["kind"] == "funnel"]
+    assert funnels and funnels[-1]["aspect"] == "pregrasp-toppled", result["steps"]
+    assert funnels[-1]["converged"], result.get("reason")
+    assert result["final_error_xy_cm"] <= 0.5

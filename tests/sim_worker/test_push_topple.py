@@ -1,20 +1,30 @@
 """The topple: a manual action that tips the tin over through contacts, by its own controller,
-so that its labelled face (the only difference between tin-red and tin-blue) faces up."""
+so that its labelled face (the only difference between tin-red and tin-blue) faces up; and the
+lying tin's own chain on to a pregrasp of it."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+import planner
+from planner import Structure
+from planner.errors import UnreachableGoal
 from planner.model import Action, ActionKind
 from planner.noise_profile import IDEAL, PROFILES
 from planner.objects import demonstrated_model, load_demonstration, load_object, slide_actions
+from planner.objects.goals import goal_aspects
 from sim_worker.actions.manual import MANUAL_CONTROLLERS, run_manual_action
 from sim_worker.actions.topple import TOPPLE, ToppleFailed, ToppleParameters, run_topple
 from sim_worker.errors import SimError
 from sim_worker.sim.robot import Robot
 from sim_worker.sim.scene import PARK_Q, Scene
 from sim_worker.sim.sensor import draw_trial_errors
+from sim_worker.trial.demonstration import build_demonstration
+from sim_worker.trial.execute import run_steps
+from sim_worker.trial.filters import LocalFilter
+from sim_worker.trial.result import FunnelRecord
+from sim_worker.trial.spec import TrialSpec, steps_from_plan
 
 pytestmark = pytest.mark.sim
 
@@ -99,3 +109,45 @@ def test_a_controller_that_is_not_a_manual_one_is_refused_by_name() -> None:
             run_manual_action(robot, Action("servo", ActionKind.FUNNEL, controller="visual_servo"))
         assert all(c in str(info.value) for c in MANUAL_CONTROLLERS)
         assert np.array_equal(scene.joint_positions(), PARK_Q)
+
+
+def test_a_toppled_tins_plan_reaches_the_lying_tin_pregrasp_through_contacts() -> None:
+    """The model demonstrated through the real topple (realistic, build seed 0) plans from the
+    toppled tin to pregrasp-toppled, and a trial (seed 0) that topples the tin runs that plan:
+    every funnel converges and the hand ends within 0.5 cm of the demonstrated pose relative to
+    the lying tin, which is still lying label up (ground truth for evaluation only)."""
+    profile = PROFILES["realistic"]
+    with Scene(world="contact", object_spec=load_object("tin-red")) as scene:
+        demo = build_demonstration(scene, profile=profile, seed=0)
+        model = demo.model
+        goals = goal_aspects(model, "pregrasp")
+        assert goals == ("pregrasp", "pregrasp-toppled")
+        with pytest.raises(UnreachableGoal):
+            planner.plan(model, "pregrasp", Structure.FUNNEL_SLIDE_FUNNEL, start="tool-toppled")
+        steps = steps_from_plan(
+            planner.plan(model, goals[1], Structure.FUNNEL_SLIDE_FUNNEL, start="tool-toppled")
+        )
+        errors = draw_trial_errors(profile, 0, 7)
+        scene.reset(
+            stand_jitter_m=errors.tool_xy_jitter_m, stand_yaw_rad=errors.tool_yaw_jitter_rad
+        )
+        robot = Robot(scene, profile, errors)
+        spec = TrialSpec(
+            start="tool-toppled",
+            goal=goals[1],
+            structure=Structure.FUNNEL_SLIDE_FUNNEL,
+            steps=steps,
+            noise_profile=profile,
+        )
+        with scene.guarded():
+            run_manual_action(robot, model.action("topple"))
+            record = run_steps(
+                robot, demo.assets(), spec, LocalFilter(model), lambda _s: (), None, None
+            )
+        funnels = [s for s in record.steps if isinstance(s, FunnelRecord)]
+        assert [f.aspect for f in funnels] == ["hand-beside-toppled", "pregrasp-toppled"]
+        assert all(f.converged for f in funnels), record.failures
+        assert record.succeeded and record.final_error_xy_cm is not None
+        assert record.final_error_xy_cm <= 0.5
+        assert scene.tool_tilt_rad() > np.radians(80)
+        assert _label_normal(scene, "tin-red")[2] > 0.95

@@ -32,16 +32,18 @@ manual:
 # A topple through contacts: the hand comes from the tin's right 2 cm below its top and pushes
 # 6 cm to the robot's left, so the tin falls onto its left face with the labelled face up.
 # Then the lying tin's pregrasp (positions in the tin's own frame, which the topple turned: its
-# z axis now points to the robot's left, its -y axis up). The hand goes 8 cm above the tin's
-# end, then down around it: the end between thumb and fingers, the palm 1.85 cm from the end
-# face as at the standing pregrasp, and as low as the palm allows (6 mm above the table).
+# z axis now points to the robot's left, its -y axis up). The hand goes 7 cm to the right of the
+# tin's end and 2.8 cm above the pregrasp (the fingers clear of the tin's top), then in and down
+# around it: the end between thumb and fingers, the palm 1.85 cm from the end face as at the
+# standing pregrasp, the grasp centre 5.2 cm above the table (the palm's lower edge 1 cm above
+# it; lower, the arm reaches the tin's end only with its elbow straight).
   - {name: tool-toppled, appearance: tin-red-toppled, action: topple, controller: topple,
      approach_m: [0.0, -0.07, -0.02], start_m: [0.0, -0.05, -0.02], push_m: [0.0, 0.06, 0.0],
      waypoints: 10,
      then: [
-       {name: hand-above-toppled, appearance: hand-above-tin, position_m: [0.0, -0.114, 0.014],
-        action: slide-above-toppled, controller: relative-to-cloud-centre,
-        roa_radius_m: 0.015},
+       {name: hand-beside-toppled, appearance: hand-beside-lying-tin,
+        position_m: [0.0, -0.066, -0.056], action: slide-beside-toppled,
+        controller: relative-to-cloud-centre, roa_radius_m: 0.015},
        {name: pregrasp-toppled, appearance: pregrasp-tin-toppled,
-        position_m: [0.0, -0.034, 0.014], action: slide-to-pregrasp-toppled,
+        position_m: [0.0, -0.038, 0.014], action: slide-to-pregrasp-toppled,
         controller: relative-to-hand, roa_radius_m: 0.005, error_bound_m: 0.003}]}
