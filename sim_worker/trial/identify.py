@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from planner import ActionKind, PlannerError
+from planner import ActionKind, ObjectModel, PlannerError
 from planner.belief import SLIDE_SLIP
 from planner.objects import HEAD_VIEWPOINT
 from planner.objects.goals import goal_aspects
@@ -324,7 +324,7 @@ def _manipulate(
         runner.run(chosen, home[0], belief, model_id)
         belief = belief_filter.update(likelihood_rows(robot, assets))
     start = most_likely_aspect(belief, model_id) if belief else spec.start
-    goal, steps = _plan_to_goal(client, model_id, chosen, spec, start)
+    goal, steps = plan_to_goal(client, model_id, chosen.model, spec, start)
     say(
         f"  manipulating {chosen.model.name} (model {model_id}) from {start} to {goal}: "
         f"{len(steps)} steps"
@@ -347,13 +347,13 @@ def _manipulate(
     return body
 
 
-def _plan_to_goal(
-    client: ServiceClient, model_id: int, chosen: ModelAssets, spec: TrialSpec, start: str
+def plan_to_goal(
+    client: ServiceClient, model_id: int, model: ObjectModel, spec: TrialSpec, start: str
 ) -> tuple[str, Sequence[PlannedStep]]:
     """The first of the trial goal's aspects (the goal, then its variants for a moved object:
     planner.objects.goals) that the service plans a path to from `start`, and that plan; the
     goal's own refusal when none is reachable."""
-    goals = goal_aspects(chosen.model, spec.goal) or (spec.goal,)
+    goals = goal_aspects(model, spec.goal) or (spec.goal,)
     refused: ServiceRejected | None = None
     for goal in goals:
         try:

@@ -3,6 +3,7 @@ trials run by a real `atg-worker run` process in MuJoCo, results checked against
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -12,11 +13,15 @@ from typing import Any
 import httpx
 import pytest
 
+from planner import Structure, model_to_body, screwdriver_model
 from planner.noise_profile import IDEAL, PROFILES
-from planner.objects import load_object
+from planner.objects import demonstrated_model, load_demonstration, load_object, slide_actions
+from sim_worker.errors import ServiceRejected
 from sim_worker.remote.client import ServiceClient
 from sim_worker.sim.scene import Scene
 from sim_worker.trial.demonstration import build_demonstration, post_demonstration
+from sim_worker.trial.identify import plan_to_goal
+from sim_worker.trial.spec import TrialSpec
 from tests.conftest import LiveServer
 
 pytestmark = pytest.mark.sim
@@ -143,3 +148,29 @@ def test_identify_then_manipulate_topples_a_look_alike_tin_and_grasps_it_lying(
     assert funnels and funnels[-1]["aspect"] == "pregrasp-toppled", result["steps"]
     assert funnels[-1]["converged"], result.get("reason")
     assert result["final_error_xy_cm"] <= 0.5
+
+
+def test_the_manipulation_plans_to_the_goals_variant_only_where_the_goal_is_out_of_reach(
+    live_server: LiveServer,
+) -> None:
+    """Through a real service: from the standing tin the plan goes to pregrasp itself; from the
+    toppled tin (no path to pregrasp) to its variant pregrasp-toppled; a model without a variant
+    gets the service's own refusal of the goal."""
+    spec = load_demonstration("tin-red")
+    model = demonstrated_model("tin-red", spec, {a: (0.0, 0.0, 0.0) for a in slide_actions(spec)})
+    trial = TrialSpec(
+        start="tool-in-view", goal="pregrasp", structure=Structure.FUNNEL_SLIDE_FUNNEL, steps=()
+    )
+    with ServiceClient(live_server.url) as client:
+        model_id = int(client.create_model(model_to_body(model))["id"])
+        goal, steps = plan_to_goal(client, model_id, model, trial, "tool-in-view")
+        assert goal == "pregrasp" and steps[-1].target == "pregrasp"
+        goal, steps = plan_to_goal(client, model_id, model, trial, "tool-toppled")
+        assert goal == "pregrasp-toppled"
+        assert [s.target for s in steps] == ["hand-beside-toppled"] * 2 + ["pregrasp-toppled"] * 2
+        plain = screwdriver_model()
+        plain_id = int(client.create_model(model_to_body(plain))["id"])
+        back = dataclasses.replace(trial, goal="tool-in-view")
+        with pytest.raises(ServiceRejected) as refused:
+            plan_to_goal(client, plain_id, plain, back, "pregrasp")
+        assert refused.value.status == 422 and "tool-in-view" in str(refused.value)
