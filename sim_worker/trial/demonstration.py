@@ -228,6 +228,16 @@ def _reach_aspect(
         _move_hand_to(scene, start_m + fraction * (goal - start_m), what, rotation)
 
 
+def demonstrable(spec: DemonstrationSpec, world: str) -> DemonstrationSpec:
+    """The part of `spec` a demonstration in `world` can show. Where nothing collides (the ideal
+    world) a manual action moves nothing, so the chains that follow it from where it leaves the
+    object are left out of the model: no pose relative to where a toppled object lies exists."""
+    if world != "ideal" or not any(m.then for m in spec.manual):
+        return spec
+    manual = [m.model_copy(update={"then": []}) for m in spec.manual]
+    return spec.model_copy(update={"manual": manual})
+
+
 def build_demonstration(
     scene: Scene,
     kind: str = "orb",
@@ -242,11 +252,14 @@ def build_demonstration(
 ) -> Demonstration:
     """Run the demonstration `spec` (default: the library's for the scene's object) in `scene`
     (of `profile`'s world) and build the model `name` (default: the object's name; no HTTP),
-    sensed by the robot of `build_robot(scene, profile, seed)`. A pose the arm cannot reach is
-    a SpecError naming `source` and the field, raised before anything moves. calibrate=False
+    sensed by the robot of `build_robot(scene, profile, seed)`, of the spec's part the world can
+    demonstrate (`demonstrable`). A pose the arm cannot reach is a SpecError naming `source` and
+    the field, raised before anything moves (a chain after a manual action: a
+    DemonstrationError when it is reached). calibrate=False
     leaves the funnel aspects uncalibrated (pictures, quick checks)."""
     if spec is None:
         spec = load_demonstration(scene.object_spec.name)
+    spec = demonstrable(spec, scene.world)
     robot = build_robot(scene, profile, seed)
     scene.reset(object_offset_m=object_offset_m, q_arm=PARK_Q)
     check_reachable(scene, spec, source)

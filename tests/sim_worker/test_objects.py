@@ -108,8 +108,7 @@ def test_each_library_object_renders_and_builds_its_model(
     obj = scene.object_spec
     spec = load_demonstration(obj.name)
     assert demo.model.name == obj.name
-    views = [v.name for v in spec.views]
-    views += [n for m in spec.manual for n in [m.name, *m.follow_names()]]
+    views = [v.name for v in spec.views] + [m.name for m in spec.manual]
     assert [a.name for a in demo.model.aspects] == [a.name for a in spec.aspects] + views
     n_chain = len(spec.edges)
     assert [e.action for e in demo.model.edges][:n_chain] == [e.action for e in spec.edges]

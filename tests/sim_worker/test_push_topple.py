@@ -20,7 +20,7 @@ from sim_worker.errors import SimError
 from sim_worker.sim.robot import Robot
 from sim_worker.sim.scene import PARK_Q, Scene
 from sim_worker.sim.sensor import draw_trial_errors
-from sim_worker.trial.demonstration import build_demonstration
+from sim_worker.trial.demonstration import build_demonstration, demonstrable
 from sim_worker.trial.execute import run_steps
 from sim_worker.trial.filters import LocalFilter
 from sim_worker.trial.result import FunnelRecord
@@ -151,3 +151,19 @@ def test_a_toppled_tins_plan_reaches_the_lying_tin_pregrasp_through_contacts() -
         assert record.final_error_xy_cm <= 0.5
         assert scene.tool_tilt_rad() > np.radians(80)
         assert _label_normal(scene, "tin-red")[2] > 0.95
+
+
+def test_where_nothing_collides_the_chain_after_the_topple_is_left_out() -> None:
+    """In the ideal world the topple moves nothing, so there is no lying tin to demonstrate the
+    chain relative to: the model leaves it out (and the standing tin's aspects are unchanged)."""
+    spec = load_demonstration("tin-red")
+    assert demonstrable(spec, "contact") is spec
+    ideal = demonstrable(spec, "ideal")
+    assert [m.then for m in ideal.manual] == [[], []]
+    assert [m.model_copy(update={"then": []}) for m in spec.manual] == list(ideal.manual)
+    assert ideal.aspects == spec.aspects and ideal.views == spec.views
+    with Scene(160, 120, world="ideal", object_spec=load_object("tin-red")) as scene:
+        model = build_demonstration(scene, calibrate=False).model
+    names = {a.name for a in model.aspects}
+    assert "tool-toppled" in names and not names & {f.name for m in spec.manual for f in m.then}
+    assert goal_aspects(model, "pregrasp") == ("pregrasp",)
