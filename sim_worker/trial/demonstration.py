@@ -252,11 +252,11 @@ def build_demonstration(
 ) -> Demonstration:
     """Run the demonstration `spec` (default: the library's for the scene's object) in `scene`
     (of `profile`'s world) and build the model `name` (default: the object's name; no HTTP),
-    sensed by the robot of `build_robot(scene, profile, seed)`, of the spec's part the world can
-    demonstrate (`demonstrable`). A pose the arm cannot reach is a SpecError naming `source` and
-    the field, raised before anything moves (a chain after a manual action: a
-    DemonstrationError when it is reached). calibrate=False
-    leaves the funnel aspects uncalibrated (pictures, quick checks)."""
+    sensed by the robot of `build_robot(scene, profile, seed)`, of the part of the spec the
+    world can demonstrate (`demonstrable`). A pose the arm cannot reach is a SpecError naming
+    `source` and the field, raised before anything moves (in a chain after a manual action, a
+    DemonstrationError when it is reached). calibrate=False leaves the funnel aspects
+    uncalibrated (pictures, quick checks)."""
     if spec is None:
         spec = load_demonstration(scene.object_spec.name)
     spec = demonstrable(spec, scene.world)
