@@ -172,13 +172,13 @@ def test_the_believed_camera_pose_follows_the_encoders_with_the_trial_error(scen
 
 
 def test_every_library_demonstration_has_its_head_views_a_zoom_and_a_way_back() -> None:
-    from planner.objects import demonstrated_model, library_names, load_object
+    from planner.objects import demonstrated_model, library_names, load_object, slide_actions
 
     labels: dict[str, dict[str, str]] = {}
     for name in library_names():
         spec = load_demonstration(name)
         assert len(spec.views) >= 4, name
-        model = demonstrated_model(name, spec, {e.action: (0.0, 0.0, 0.0) for e in spec.edges})
+        model = demonstrated_model(name, spec, {a: (0.0, 0.0, 0.0) for a in slide_actions(spec)})
         first = spec.aspects[0].name
         for v in spec.views:
             assert any(e.source == first and e.target == v.name for e in model.edges)
