@@ -68,6 +68,16 @@ FALSE_CONVERGENCE_BOUND_M = MappingProxyType({"hand-beside-tool": 0.01, "pregras
 DEFAULT_FALSE_CONVERGENCE_BOUND_M = 0.01
 
 
+#: How a trial's failure reason starts when its start state could not be set up physically
+#: (the set-up moved the tool or collided): not a case of the funnel, counted apart.
+START_UNREACHABLE = "start not reachable: "
+
+
+def is_start_unreachable(reason: str | None) -> bool:
+    """Whether a trial's failure reason says its start state could not be set up."""
+    return reason is not None and reason.startswith(START_UNREACHABLE)
+
+
 def false_convergence_bound_m(aspect: str) -> float:
     """The aspect's false-convergence bound, m (FALSE_CONVERGENCE_BOUND_M, else 0.01)."""
     return FALSE_CONVERGENCE_BOUND_M.get(aspect, DEFAULT_FALSE_CONVERGENCE_BOUND_M)

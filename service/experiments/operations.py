@@ -348,7 +348,18 @@ def trial_facts(trial: TrialRow) -> summ.TrialFacts:
         )
         for s in result.get("steps", [])
     )
-    return summ.TrialFacts(steps, result.get("tool_out_of_stand"))
+    return summ.TrialFacts(steps, result.get("tool_out_of_stand"), _start_unreachable(trial))
+
+
+def _start_unreachable(trial: TrialRow) -> bool:
+    """A finished trial whose start state could not be set up (the worker says so first in
+    its failure reason), which no funnel case is."""
+    result = trial.result or {}
+    return (
+        trial.status == TrialStatus.DONE
+        and not result.get("steps")
+        and paper.is_start_unreachable(result.get("reason"))
+    )
 
 
 def _case_funnel(funnels: list[dict[str, Any]], aspect: str | None) -> dict[str, Any] | None:
@@ -374,6 +385,7 @@ def roa_outcomes(
                 converged=bool(first and first["converged"]),
                 iterations=None if first is None else first["iterations"],
                 final_error_xy_cm=_final_error(trial),
+                excluded=(trial.result or {}).get("reason") if _start_unreachable(trial) else None,
             )
         )
     return out

@@ -12,7 +12,10 @@ corresponds to a non yellow tile connected to the origin"), made a number:
   centre, so the disc stops at the edge of the nearest blocking tile along the axes); radius 0
   when o did not converge;
 - when nothing blocks, the region reaches past the grid: radius = max|axis| + h / 2, the
-  half-width of the sampled square, and `saturated` is true (a lower bound only).
+  half-width of the sampled square, and `saturated` is true (a lower bound only);
+- an excluded cell (its start could not be set up: the set-up moved the tool or collided,
+  planner.paper.START_UNREACHABLE) is no state of the grid: it neither joins the region nor
+  blocks it, and the summary counts it apart with its reason.
 
 The uncertain world (every experiment, from the funnel steps' ground-truth fields):
 - a false convergence is a funnel step that converged with a 3-D error `error_cm` above
@@ -56,6 +59,7 @@ class RoaOutcome(NamedTuple):
     converged: bool
     iterations: int | None
     final_error_xy_cm: float | None
+    excluded: str | None = None  # why the cell's start could not be set up
 
 
 class ConvergenceOutcome(NamedTuple):
@@ -87,6 +91,7 @@ class TrialFacts(NamedTuple):
 
     steps: tuple[StepFacts, ...]
     tool_out_of_stand: bool | None
+    start_unreachable: bool = False
 
 
 def is_false_convergence(step: StepFacts) -> bool:
@@ -141,6 +146,7 @@ def noise_summary(
         "max_excursion_cm": _max([s.max_excursion_cm for s in funnels]),
         "max_tool_displacement_cm": _max([s.tool_displacement_cm for t in trials for s in t.steps]),
         "tool_out_of_stand_trials": sum(bool(t.tool_out_of_stand) for t in trials),
+        "start_unreachable_trials": sum(t.start_unreachable for t in trials),
     }
 
 
@@ -173,18 +179,28 @@ def connected_to_origin(converged: np.ndarray, axis_m: np.ndarray) -> np.ndarray
     return np.asarray(labels == labels[o])
 
 
-def roa_radius(converged: np.ndarray, axis_m: np.ndarray, spacing_m: float) -> RadiusEstimate:
-    """The region-of-attraction radius (module docstring). converged (n, n) bool, rows = y."""
+def roa_radius(
+    converged: np.ndarray,
+    axis_m: np.ndarray,
+    spacing_m: float,
+    excluded: np.ndarray | None = None,
+) -> RadiusEstimate:
+    """The region-of-attraction radius (module docstring). converged (n, n) bool, rows = y;
+    excluded (n, n) bool: cells that are no state of the grid (default none)."""
     converged = np.asarray(converged, dtype=bool)
     n = len(axis_m)
     if converged.shape != (n, n):
         raise ValueError(f"converged has shape {converged.shape}; expected ({n}, {n})")
+    skip = np.zeros((n, n), bool) if excluded is None else np.asarray(excluded, dtype=bool)
+    if skip.shape != (n, n):
+        raise ValueError(f"excluded has shape {skip.shape}; expected ({n}, {n})")
+    converged = converged & ~skip
     region = connected_to_origin(converged, axis_m)
     if not region.any():
         return RadiusEstimate(0.0, False, region)
     gy, gx = np.meshgrid(axis_m, axis_m, indexing="ij")
     distance_m = np.hypot(gx, gy)
-    blocking = ~region
+    blocking = ~region & ~skip
     if not blocking.any():
         return RadiusEstimate(float(np.max(np.abs(axis_m)) + spacing_m / 2.0), True, region)
     nearest_m = float(distance_m[blocking].min())
@@ -203,7 +219,7 @@ def roa_summary(
     tolerance_cm: float = 1.0,
 ) -> dict[str, Any]:
     """Iterations per cell, the converged mask and the radius. Missing or dead cells count as
-    not converged (they block the region).
+    not converged (they block the region); excluded cells (module docstring) are counted apart.
 
     `radius_m` is the paper's region (the funnel's own ε-test passed). `accurate_radius_m` is the
     same estimate over the cells that converged AND ended within tolerance_cm of the aspect's
@@ -213,17 +229,23 @@ def roa_summary(
     iterations = np.full((grid_size, grid_size), np.nan)
     converged = np.zeros((grid_size, grid_size), dtype=bool)
     errors = np.full((grid_size, grid_size), np.nan)
+    excluded = np.zeros((grid_size, grid_size), dtype=bool)
+    excluded_cells: list[dict[str, Any]] = []
     dead = 0
     for o in outcomes:
         dead += int(o.dead)
+        if o.excluded is not None and not o.dead:
+            excluded[o.row, o.col] = True
+            excluded_cells.append({"row": o.row, "col": o.col, "reason": o.excluded})
+            continue
         converged[o.row, o.col] = o.converged and not o.dead
         if o.iterations is not None:
             iterations[o.row, o.col] = o.iterations
         if o.final_error_xy_cm is not None:
             errors[o.row, o.col] = o.final_error_xy_cm
-    estimate = roa_radius(converged, axis_m, spacing_m)
+    estimate = roa_radius(converged, axis_m, spacing_m, excluded)
     accurate = converged & ~np.isnan(errors) & (np.nan_to_num(errors, nan=np.inf) <= tolerance_cm)
-    accurate_estimate = roa_radius(accurate, axis_m, spacing_m)
+    accurate_estimate = roa_radius(accurate, axis_m, spacing_m, excluded)
     conv_iters = iterations[converged & ~np.isnan(iterations)]
     return {
         "grid_size": grid_size,
@@ -237,6 +259,9 @@ def roa_summary(
         "connected_cases": int(estimate.region.sum()),
         "cases": len(outcomes),
         "dead_cases": dead,
+        "excluded": excluded.astype(int).tolist(),
+        "excluded_cases": int(excluded.sum()),
+        "excluded_cells": excluded_cells,
         "mean_iterations_converged": float(conv_iters.mean()) if conv_iters.size else None,
         "radius_m": estimate.radius_m,
         "radius_saturated": estimate.saturated,

@@ -33,6 +33,7 @@ import numpy as np
 import planner
 from planner import ActionKind, ObjectModel, ServoMode
 from planner.objects import ObjectSpec, library_names, load_object, object_from_wire
+from planner.paper import START_UNREACHABLE
 from sim_worker.errors import (
     InvalidArgument,
     LeaseLost,
@@ -62,7 +63,7 @@ from sim_worker.trial.result import (
     servo_rows,
 )
 from sim_worker.trial.self_filter import SelfFilter
-from sim_worker.trial.slides import SlideFailed, execute_slide
+from sim_worker.trial.slides import SlideFailed, execute_slide, slide_offset_m
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_body
 from sim_worker.vision.figures import figure3_image
 from sim_worker.vision.likelihood import observation_likelihoods
@@ -74,6 +75,12 @@ Log = Callable[[str], None]
 #: length (two slides) recovers from one mislanding per slide with one to spare, and a slide
 #: that keeps landing elsewhere (a systematic error) stops after a few tries, not a lease.
 MAX_REPLANS = 3
+#: A displaced start is set up by straight hand moves of at most this length, m.
+SETUP_STEP_M = 0.01
+#: A start set-up that moved the tool further than this (cm, twice the stand socket's 0.5 mm
+#: clearance) or pressed on anything harder than this (N) did not reach the grid's state.
+SETUP_TOOL_DISPLACEMENT_MAX_CM = 0.1
+SETUP_CONTACT_FORCE_MAX_N = 5.0
 
 
 class TrialAbandoned(SimError):
@@ -333,7 +340,7 @@ def _unphysical_start(scene: Scene, spec: TrialSpec) -> str | None:
             return None
         force_n = scene.last_move.max_contact_force_n
     return (
-        f"the start state puts the hand into the tool (object offset "
+        f"{START_UNREACHABLE}the start state puts the hand into the tool (object offset "
         f"{list(spec.object_offset_m)} m at {spec.start!r}): the reset knocked the tool out of "
         f"its stand ({force_n:.0f} N)"
     )
@@ -355,7 +362,10 @@ def run_steps(
     scene = robot.scene
     rng = np.random.default_rng(spec.seed)
     if any(spec.start_offset_m):
-        _displace_hand(robot, spec.start_offset_m)
+        unreachable = _set_up_displaced_start(robot, model, spec)
+        if unreachable is not None:
+            say(f"  {unreachable}")
+            return TrialRecord.failed(unreachable)
 
     records: list[StepRecord] = []
     failures: list[str] = []
@@ -472,18 +482,83 @@ def _opening_funnel(model: ObjectModel, aspect: str) -> PlannedStep:
     return PlannedStep(ActionKind.FUNNEL, funnels[0] if funnels else "servo", aspect, aspect)
 
 
-def _displace_hand(robot: Robot, offset_xy_m: Sequence[float]) -> None:
+def _back_out_m(model: ObjectModel, aspect: str) -> np.ndarray:
+    """How far (3,) m the hand backs out of `aspect` before moving over: the demonstrated
+    approach reversed (the offset of a hand-relative slide into it), zero when none enters it."""
+    for edge in model.edges:
+        action = model.action(edge.action)
+        if (
+            edge.target == aspect
+            and edge.source != aspect
+            and action.kind == ActionKind.SLIDE
+            and action.controller == "relative_to_hand"
+        ):
+            return -slide_offset_m(action)
+    return np.zeros(3)
+
+
+def _straight_legs(start_m: np.ndarray, waypoints_m: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """The hand targets (3,) m of straight lines start -> each waypoint in turn, every
+    SETUP_STEP_M at most."""
+    targets: list[np.ndarray] = []
+    here = start_m
+    for end in waypoints_m:
+        steps = max(1, int(np.ceil(float(np.linalg.norm(end - here)) / SETUP_STEP_M)))
+        targets.extend(here + (end - here) * (k / steps) for k in range(1, steps + 1))
+        here = end
+    return targets
+
+
+def _displace_hand(robot: Robot, offset_xy_m: Sequence[float], back_out_m: np.ndarray) -> None:
     """Move the hand by (dx, dy) m in the table plane from where the robot believes it is,
-    orientation kept."""
+    orientation kept, the way a robot gets there: back out along `back_out_m`, move over, and
+    come in along the same approach (one move when back_out_m is zero)."""
     dx, dy = (float(v) for v in offset_xy_m)
-    target = robot.hand_position_m() + np.array([dx, dy, 0.0])
-    ik = robot.solve_ik(target, robot.hand_rotation())
-    if ik.position_error_m > 1e-3:
-        raise SimError(
-            f"noise.start_offset_m: the hand cannot be displaced by {[dx, dy]} m "
-            f"(IK residual {ik.position_error_m * 1e3:.1f} mm)"
-        )
-    robot.move_joints(ik.q)
+    start_m = robot.hand_position_m()
+    rotation = robot.hand_rotation()
+    goal_m = start_m + np.array([dx, dy, 0.0])
+    if np.any(back_out_m):
+        targets = _straight_legs(start_m, [start_m + back_out_m, goal_m + back_out_m, goal_m])
+    else:
+        targets = [goal_m]
+    q = robot.joint_positions()
+    for target in targets:
+        ik = robot.solve_ik(target, rotation, q)
+        if ik.position_error_m > 1e-3:
+            raise SimError(
+                f"noise.start_offset_m: the hand cannot be displaced by {[dx, dy]} m "
+                f"(IK residual {ik.position_error_m * 1e3:.1f} mm at "
+                f"{np.round(target, 4).tolist()} m)"
+            )
+        q = ik.q
+        robot.move_joints(q)
+
+
+def _set_up_displaced_start(robot: Robot, model: ObjectModel, spec: TrialSpec) -> str | None:
+    """Displace the hand by the trial's start offset (`_displace_hand`); why that start is not
+    reachable, or None.
+
+    A set-up that moved the tool or pressed on something did not reach a state of the grid
+    (the hand relative to a tool at rest), nor did one the arm cannot reach by IK: the trial is
+    then not a case of the funnel (planner.paper.START_UNREACHABLE). Judging
+    the set-up is the experiment's business, not the robot's, so it reads the scene.
+    """
+    scene = robot.scene
+    monitor = StepMonitor(scene)
+    try:
+        with robot.watching(monitor):
+            _displace_hand(robot, spec.start_offset_m, _back_out_m(model, spec.start))
+    except SimError as exc:  # no arm configuration reaches it
+        return f"{START_UNREACHABLE}{exc}"
+    moved_cm = monitor.tool_displacement_cm()
+    force_n = monitor.max_contact_force_n
+    if moved_cm <= SETUP_TOOL_DISPLACEMENT_MAX_CM and force_n <= SETUP_CONTACT_FORCE_MAX_N:
+        return None
+    return (
+        f"{START_UNREACHABLE}setting up the start offset {list(spec.start_offset_m)} m at "
+        f"{spec.start!r} moved the tool {moved_cm:.2f} cm with a contact force of {force_n:.0f} N "
+        f"(allowed: {SETUP_TOOL_DISPLACEMENT_MAX_CM} cm, {SETUP_CONTACT_FORCE_MAX_N:.0f} N)"
+    )
 
 
 class TrialExecutor:

@@ -134,6 +134,42 @@ def test_roa_summary_counts_dead_and_missing_cells_as_not_converged() -> None:
     assert s["converged_cases"] == 7 and s["connected_cases"] == 7
 
 
+def test_excluded_cells_neither_block_nor_join_the_region() -> None:
+    converged = np.ones((5, 5), bool)
+    converged[2, 3] = False  # x = +1: would limit the radius to 0.5
+    excluded = np.zeros((5, 5), bool)
+    excluded[2, 3] = True
+    est = roa_radius(converged, AXIS_5, 1.0, excluded)
+    assert est.radius_m == pytest.approx(2.5) and est.saturated
+    assert not est.region[2, 3]
+    # converged cells reachable only through excluded ones are cut off, and block
+    excluded = np.zeros((5, 5), bool)
+    excluded[:, 3] = True  # the whole column x = +1
+    est = roa_radius(np.ones((5, 5), bool), AXIS_5, 1.0, excluded)
+    assert est.radius_m == pytest.approx(1.5) and not est.saturated  # column x = +2 at 2
+    assert not est.region[:, 4].any()
+
+
+def test_roa_summary_counts_excluded_cells_apart_with_their_reason() -> None:
+    outcomes = [
+        RoaOutcome(i, j, dead=False, converged=(i, j) != (1, 2), iterations=3,
+                   final_error_xy_cm=0.1)
+        for i in range(3)
+        for j in range(3)
+    ]  # fmt: skip
+    outcomes[5] = RoaOutcome(1, 2, False, False, None, None, excluded="start not reachable: x")
+    axis = np.array([-1.0, 0.0, 1.0])
+    s = roa_summary(outcomes, 3, axis, 1.0)
+    assert s["excluded_cases"] == 1 and s["converged_cases"] == 8
+    assert s["excluded_cells"] == [{"row": 1, "col": 2, "reason": "start not reachable: x"}]
+    assert s["excluded"][1][2] == 1 and s["converged"][1][2] == 0
+    assert s["radius_m"] == pytest.approx(1.5) and s["radius_saturated"]
+    assert s["accurate_radius_m"] == pytest.approx(1.5)
+    # the same cell failed, not excluded: it blocks
+    outcomes[5] = RoaOutcome(1, 2, False, False, None, None)
+    assert roa_summary(outcomes, 3, axis, 1.0)["radius_m"] == pytest.approx(0.5)
+
+
 def test_convergence_cases_are_the_papers_72_per_structure() -> None:
     cases = convergence_cases()
     assert len(cases) == 144
@@ -241,6 +277,8 @@ def test_the_noise_summary_counts_false_convergences_and_certificate_violations(
         ),
         # an old result without the ground-truth fields counts as converged only
         TrialFacts((_funnel("pregrasp", True, None, None),), tool_out_of_stand=None),
+        # a start that could not be set up: no funnel of it counts anywhere
+        TrialFacts((), tool_out_of_stand=None, start_unreachable=True),
     ]
     s = noise_summary(trials, RADII_M, "realistic")
     assert s == {
@@ -254,6 +292,7 @@ def test_the_noise_summary_counts_false_convergences_and_certificate_violations(
         "max_excursion_cm": 6.5,
         "max_tool_displacement_cm": 0.9,
         "tool_out_of_stand_trials": 1,
+        "start_unreachable_trials": 1,
     }
 
 
