@@ -86,7 +86,8 @@ def describe(e: Experiment) -> str:
         return (
             f"experiment {e['id']} {experiment_slug(e)}: region of attraction radius "
             f"{bound}{100 * s.get('radius_m', 0.0):.2f} cm ({s.get('converged_cases')} of "
-            f"{s.get('cases')} cells converged, {s.get('dead_cases')} dead; false convergences "
+            f"{s.get('cases')} cells converged, {s.get('dead_cases')} dead, "
+            f"{s.get('excluded_cases', 0)} start not reachable; false convergences "
             f"{false_convergences(s)}, certificate violations {violations(s)}); "
             f"{s.get('write_back', '')}"
         )

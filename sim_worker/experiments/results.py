@@ -84,6 +84,14 @@ def _out_of_stand(s: Mapping[str, Any]) -> str:
     return NA if n is None else (f"{n} of {total}" if total is not None else str(n))
 
 
+def _dead_and_excluded(s: Mapping[str, Any]) -> str:
+    """'2 dead' and, when the summary counts them, ', 5 start not reachable'."""
+    excluded = s.get("excluded_cases")
+    return f"{s['dead_cases']} dead" + (
+        "" if excluded is None else f", {excluded} start not reachable"
+    )
+
+
 def _verdict(met: bool | None) -> str:
     return "not measured" if met is None else ("met" if met else "MISSED")
 
@@ -342,7 +350,10 @@ def _roa_section(
         "offsets the slide into the aspect from its predecessor (a funnel-slide-funnel trial; "
         "the case is the last funnel), the state a plan produces. The radius written back to "
         "the aspect's roa_radius_m is the post-slide grid's accurate radius (else the relative "
-        "grid's).",
+        "grid's). A cell whose start could not be set up (the set-up, backing out along the "
+        "demonstrated approach, moving over and coming in, moved the tool or pressed on "
+        "something, or the arm cannot reach it) is no state of the grid: `start not reachable`, "
+        "neither in the region nor blocking it, and no funnel case.",
         "",
         "| aspect | noise | servo mode | profile | grid | half-range | iteration cap "
         "| converged cells | mean iterations (converged) | mean final error (converged) "
@@ -355,7 +366,7 @@ def _roa_section(
             f"| {p['aspect']} | {p['noise']} | {e['servo_mode']} | {experiment_profile(e)} | "
             f"{p['grid_size']}x{p['grid_size']} | {100 * p['half_range_m']:.1f} cm | "
             f"{p['max_iterations']} | "
-            f"{s['converged_cases']}/{s['cases']} ({s['dead_cases']} dead) | "
+            f"{s['converged_cases']}/{s['cases']} ({_dead_and_excluded(s)}) | "
             f"{_num(s.get('mean_iterations_converged'))} | "
             f"{_in_cm(s.get('mean_final_error_converged_cm'))} | "
             f"{_cm(s['radius_m'], s['radius_saturated'])} | "

@@ -88,7 +88,8 @@ def test_experiment_roa_submits_waits_and_writes_figures_csv_and_the_report(
     assert main(["experiment", "report", "--service", live_server.url, "--docs", str(docs)]) == 0
     text = (docs / "results.md").read_text()
     row = (
-        "| hand-beside-tool | relative | probe-gn | realistic | 3x3 | 1.0 cm | 1000 | 6/9 (0 dead) "
+        "| hand-beside-tool | relative | probe-gn | realistic | 3x3 | 1.0 cm | 1000 | 6/9 "
+        "(0 dead, 0 start not reachable) "
     )
     assert row in text
     assert "0.50 cm" in text  # the failed column x = +1 cm: 1 cm - half a cell
@@ -117,7 +118,10 @@ def test_experiment_roa_downloads_figures_and_a_csv_of_every_case(
         output = child.communicate(timeout=60)[0].decode()
     assert child.returncode == 0, output
     # x = +1 cm fails; the origin cell (nearest 0 on a 2x2 grid) is (-1, -1) cm: sqrt(2) - 1 cm.
-    assert "region of attraction radius 0.41 cm (2 of 4 cells converged, 0 dead;" in output
+    assert (
+        "region of attraction radius 0.41 cm (2 of 4 cells converged, 0 dead, 0 start not "
+        "reachable;"
+    ) in output
     with (
         tmp_path / "roa-hand-beside-tool-relative-probe-gn-realistic-2x2-1cm-cases.csv"
     ).open() as f:
