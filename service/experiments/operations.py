@@ -336,19 +336,20 @@ def _number(value: Any) -> float | None:
 def trial_facts(trial: TrialRow) -> summ.TrialFacts:
     """The summary's view of a finished trial's result (fields it did not report are None)."""
     result = trial.result or {}
-    steps = tuple(
-        summ.StepFacts(
-            kind=str(s.get("kind")),
-            aspect=str(s.get("aspect")),
-            converged=s.get("converged"),
-            error_cm=_number(s.get("error_cm")),
-            start_error_xy_cm=_number(s.get("start_error_xy_cm")),
-            max_excursion_cm=_number(s.get("max_excursion_cm")),
-            tool_displacement_cm=_number(s.get("tool_displacement_cm")),
-        )
-        for s in result.get("steps", [])
-    )
+    steps = tuple(_step_facts(s) for s in result.get("steps", []))
     return summ.TrialFacts(steps, result.get("tool_out_of_stand"), _start_unreachable(trial))
+
+
+def _step_facts(s: dict[str, Any]) -> summ.StepFacts:
+    return summ.StepFacts(
+        kind=str(s.get("kind")),
+        aspect=str(s.get("aspect")),
+        converged=s.get("converged"),
+        error_cm=_number(s.get("error_cm")),
+        start_error_xy_cm=_number(s.get("start_error_xy_cm")),
+        max_excursion_cm=_number(s.get("max_excursion_cm")),
+        tool_displacement_cm=_number(s.get("tool_displacement_cm")),
+    )
 
 
 def _start_unreachable(trial: TrialRow) -> bool:
@@ -377,6 +378,10 @@ def roa_outcomes(
     out = []
     for case, trial in pairs:
         first = _case_funnel(funnels_of(trial), last_into)
+        step = _case_funnel(
+            [s for s in (trial.result or {}).get("steps", []) if s.get("kind") == "funnel"],
+            last_into,
+        )
         out.append(
             summ.RoaOutcome(
                 row=int(case.params["row"]),
@@ -386,6 +391,7 @@ def roa_outcomes(
                 iterations=None if first is None else first["iterations"],
                 final_error_xy_cm=_final_error(trial),
                 excluded=(trial.result or {}).get("reason") if _start_unreachable(trial) else None,
+                false_convergence=step is not None and summ.is_false_convergence(_step_facts(step)),
             )
         )
     return out

@@ -60,6 +60,7 @@ class RoaOutcome(NamedTuple):
     iterations: int | None
     final_error_xy_cm: float | None
     excluded: str | None = None  # why the cell's start could not be set up
+    false_convergence: bool = False  # the case's funnel converged beyond its aspect's bound
 
 
 class ConvergenceOutcome(NamedTuple):
@@ -222,13 +223,15 @@ def roa_summary(
     not converged (they block the region); excluded cells (module docstring) are counted apart.
 
     `radius_m` is the paper's region (the funnel's own ε-test passed). `accurate_radius_m` is the
-    same estimate over the cells that converged AND ended within tolerance_cm of the aspect's
-    demonstrated pose (ground truth, for evaluation): a visually similar but wrong pose (the
-    paper's "false estimate of convergence") does not count there.
+    same estimate over the cells that converged AND ended within tolerance_cm (X-Y) of the
+    aspect's demonstrated pose AND did not converge falsely (3-D error within the aspect's
+    false-convergence bound; ground truth, for evaluation): a visually similar but wrong pose
+    (the paper's "false estimate of convergence") does not count there.
     """
     iterations = np.full((grid_size, grid_size), np.nan)
     converged = np.zeros((grid_size, grid_size), dtype=bool)
     errors = np.full((grid_size, grid_size), np.nan)
+    false = np.zeros((grid_size, grid_size), dtype=bool)
     excluded = np.zeros((grid_size, grid_size), dtype=bool)
     excluded_cells: list[dict[str, Any]] = []
     dead = 0
@@ -239,12 +242,14 @@ def roa_summary(
             excluded_cells.append({"row": o.row, "col": o.col, "reason": o.excluded})
             continue
         converged[o.row, o.col] = o.converged and not o.dead
+        false[o.row, o.col] = o.false_convergence and not o.dead
         if o.iterations is not None:
             iterations[o.row, o.col] = o.iterations
         if o.final_error_xy_cm is not None:
             errors[o.row, o.col] = o.final_error_xy_cm
     estimate = roa_radius(converged, axis_m, spacing_m, excluded)
-    accurate = converged & ~np.isnan(errors) & (np.nan_to_num(errors, nan=np.inf) <= tolerance_cm)
+    within = ~np.isnan(errors) & (np.nan_to_num(errors, nan=np.inf) <= tolerance_cm)
+    accurate = converged & ~false & within
     accurate_estimate = roa_radius(accurate, axis_m, spacing_m, excluded)
     conv_iters = iterations[converged & ~np.isnan(iterations)]
     return {
@@ -268,6 +273,7 @@ def roa_summary(
         "accuracy_tolerance_cm": tolerance_cm,
         "accurate": accurate.astype(int).tolist(),
         "accurate_cases": int(accurate.sum()),
+        "false_convergence_cells": int((converged & false).sum()),
         "accurate_radius_m": accurate_estimate.radius_m,
         "accurate_radius_saturated": accurate_estimate.saturated,
         "mean_final_error_converged_cm": (

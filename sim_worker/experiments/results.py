@@ -344,8 +344,9 @@ def _roa_section(
         "converge or is not connected (4-neighbours) to the origin's converged region, less half "
         "a cell (`service/experiments/summary.py`). `>=` means the whole grid converged.",
         "",
-        "`accurate` repeats the estimate over the cells that converged and ended within "
-        "the tolerance (X-Y, ground truth) of the demonstrated pose. Noise `relative` displaces "
+        "`accurate` repeats the estimate over the cells that converged, ended within "
+        "the tolerance (X-Y, ground truth) of the demonstrated pose and did not converge falsely "
+        "(3-D, the bound below). Noise `relative` displaces "
         "the hand at the aspect's demonstrated joints, `object` moves the tool, `post-slide` "
         "offsets the slide into the aspect from its predecessor (a funnel-slide-funnel trial; "
         "the case is the last funnel), the state a plan produces. The radius written back to "

@@ -170,6 +170,21 @@ def test_roa_summary_counts_excluded_cells_apart_with_their_reason() -> None:
     assert roa_summary(outcomes, 3, axis, 1.0)["radius_m"] == pytest.approx(0.5)
 
 
+def test_a_false_convergence_within_the_x_y_tolerance_is_not_accurate() -> None:
+    # the cell at x = +1 converged 0.6 cm off in X-Y (inside the 1 cm tolerance) but beyond its
+    # aspect's 3-D bound: it stays in the ε-test's region, and blocks the accurate one
+    outcomes = [
+        RoaOutcome(i, j, dead=False, converged=True, iterations=3, final_error_xy_cm=0.6,
+                   false_convergence=(i, j) == (1, 2))
+        for i in range(3)
+        for j in range(3)
+    ]  # fmt: skip
+    s = roa_summary(outcomes, 3, np.array([-1.0, 0.0, 1.0]), 1.0, tolerance_cm=1.0)
+    assert s["radius_m"] == pytest.approx(1.5) and s["radius_saturated"]
+    assert s["accurate_radius_m"] == pytest.approx(0.5) and s["accurate_cases"] == 8
+    assert s["false_convergence_cells"] == 1
+
+
 def test_convergence_cases_are_the_papers_72_per_structure() -> None:
     cases = convergence_cases()
     assert len(cases) == 144
