@@ -68,6 +68,11 @@ FALSE_CONVERGENCE_BOUND_M = MappingProxyType({"hand-beside-tool": 0.01, "pregras
 DEFAULT_FALSE_CONVERGENCE_BOUND_M = 0.01
 
 
+#: A start set-up that moved the tool further than this (cm, twice the stand socket's 0.5 mm
+#: clearance) or pressed on anything harder than this (N) did not reach a state of the grid
+#: (the hand relative to a tool at rest).
+START_SETUP_TOOL_DISPLACEMENT_MAX_CM = 0.1
+START_SETUP_CONTACT_FORCE_MAX_N = 5.0
 #: How a trial's failure reason starts when its start state could not be set up physically
 #: (the set-up moved the tool or collided): not a case of the funnel, counted apart.
 START_UNREACHABLE = "start not reachable: "

@@ -378,10 +378,9 @@ def roa_outcomes(
     out = []
     for case, trial in pairs:
         first = _case_funnel(funnels_of(trial), last_into)
-        step = _case_funnel(
-            [s for s in (trial.result or {}).get("steps", []) if s.get("kind") == "funnel"],
-            last_into,
-        )
+        steps = (trial.result or {}).get("steps", [])
+        step = _case_funnel([s for s in steps if s.get("kind") == "funnel"], last_into)
+        before = steps[: steps.index(step)] if step is not None else []
         out.append(
             summ.RoaOutcome(
                 row=int(case.params["row"]),
@@ -392,6 +391,11 @@ def roa_outcomes(
                 final_error_xy_cm=_final_error(trial),
                 excluded=(trial.result or {}).get("reason") if _start_unreachable(trial) else None,
                 false_convergence=step is not None and summ.is_false_convergence(_step_facts(step)),
+                tool_moved_before=any(
+                    (_number(s.get("tool_displacement_cm")) or 0.0)
+                    > paper.START_SETUP_TOOL_DISPLACEMENT_MAX_CM
+                    for s in before
+                ),
             )
         )
     return out

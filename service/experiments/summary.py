@@ -61,6 +61,8 @@ class RoaOutcome(NamedTuple):
     final_error_xy_cm: float | None
     excluded: str | None = None  # why the cell's start could not be set up
     false_convergence: bool = False  # the case's funnel converged beyond its aspect's bound
+    # the steps before the case's funnel moved the tool (post-slide: the slide pushed it)
+    tool_moved_before: bool = False
 
 
 class ConvergenceOutcome(NamedTuple):
@@ -274,6 +276,10 @@ def roa_summary(
         "accurate": accurate.astype(int).tolist(),
         "accurate_cases": int(accurate.sum()),
         "false_convergence_cells": int((converged & false).sum()),
+        # counted, not excluded: in a post-slide grid the plan's own slide moved the tool
+        "tool_moved_before_funnel_cases": sum(
+            o.tool_moved_before and not o.dead and o.excluded is None for o in outcomes
+        ),
         "accurate_radius_m": accurate_estimate.radius_m,
         "accurate_radius_saturated": accurate_estimate.saturated,
         "mean_final_error_converged_cm": (

@@ -33,7 +33,11 @@ import numpy as np
 import planner
 from planner import ActionKind, ObjectModel, ServoMode
 from planner.objects import ObjectSpec, library_names, load_object, object_from_wire
-from planner.paper import START_UNREACHABLE
+from planner.paper import (
+    START_SETUP_CONTACT_FORCE_MAX_N,
+    START_SETUP_TOOL_DISPLACEMENT_MAX_CM,
+    START_UNREACHABLE,
+)
 from sim_worker.errors import (
     InvalidArgument,
     LeaseLost,
@@ -77,10 +81,6 @@ Log = Callable[[str], None]
 MAX_REPLANS = 3
 #: A displaced start is set up by straight hand moves of at most this length, m.
 SETUP_STEP_M = 0.01
-#: A start set-up that moved the tool further than this (cm, twice the stand socket's 0.5 mm
-#: clearance) or pressed on anything harder than this (N) did not reach the grid's state.
-SETUP_TOOL_DISPLACEMENT_MAX_CM = 0.1
-SETUP_CONTACT_FORCE_MAX_N = 5.0
 
 
 class TrialAbandoned(SimError):
@@ -552,12 +552,16 @@ def _set_up_displaced_start(robot: Robot, model: ObjectModel, spec: TrialSpec) -
         return f"{START_UNREACHABLE}{exc}"
     moved_cm = monitor.tool_displacement_cm()
     force_n = monitor.max_contact_force_n
-    if moved_cm <= SETUP_TOOL_DISPLACEMENT_MAX_CM and force_n <= SETUP_CONTACT_FORCE_MAX_N:
+    if (
+        moved_cm <= START_SETUP_TOOL_DISPLACEMENT_MAX_CM
+        and force_n <= START_SETUP_CONTACT_FORCE_MAX_N
+    ):
         return None
     return (
         f"{START_UNREACHABLE}setting up the start offset {list(spec.start_offset_m)} m at "
         f"{spec.start!r} moved the tool {moved_cm:.2f} cm with a contact force of {force_n:.0f} N "
-        f"(allowed: {SETUP_TOOL_DISPLACEMENT_MAX_CM} cm, {SETUP_CONTACT_FORCE_MAX_N:.0f} N)"
+        f"(allowed: {START_SETUP_TOOL_DISPLACEMENT_MAX_CM} cm, "
+        f"{START_SETUP_CONTACT_FORCE_MAX_N:.0f} N)"
     )
 
 

@@ -183,6 +183,12 @@ def test_a_false_convergence_within_the_x_y_tolerance_is_not_accurate() -> None:
     assert s["radius_m"] == pytest.approx(1.5) and s["radius_saturated"]
     assert s["accurate_radius_m"] == pytest.approx(0.5) and s["accurate_cases"] == 8
     assert s["false_convergence_cells"] == 1
+    assert s["tool_moved_before_funnel_cases"] == 0
+    outcomes[0] = outcomes[0]._replace(tool_moved_before=True)
+    assert (
+        roa_summary(outcomes, 3, np.array([-1.0, 0.0, 1.0]), 1.0)["tool_moved_before_funnel_cases"]
+        == 1
+    )
 
 
 def test_convergence_cases_are_the_papers_72_per_structure() -> None:

@@ -13,15 +13,18 @@ import pytest
 import planner
 from planner import ServoMode, Structure
 from planner.noise_profile import REALISTIC
-from planner.paper import START_UNREACHABLE, is_start_unreachable
+from planner.paper import (
+    START_SETUP_CONTACT_FORCE_MAX_N,
+    START_SETUP_TOOL_DISPLACEMENT_MAX_CM,
+    START_UNREACHABLE,
+    is_start_unreachable,
+)
 from sim_worker.sim.robot import Robot
 from sim_worker.sim.scene import Scene
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.assets import ModelAssets
 from sim_worker.trial.demonstration import Demonstration
 from sim_worker.trial.execute import (
-    SETUP_CONTACT_FORCE_MAX_N,
-    SETUP_TOOL_DISPLACEMENT_MAX_CM,
     StepMonitor,
     _set_up_displaced_start,
     execute_plan,
@@ -84,9 +87,9 @@ def test_a_displaced_pregrasp_start_is_reached_without_touching_the_tool(
     with robot.watching(monitor), contact_scene.guarded():
         assert _set_up_displaced_start(robot, assets.model, _spec(assets, offset_m)) is None
     with contact_scene.evaluation():
-        assert contact_scene.tool_displacement_cm() <= SETUP_TOOL_DISPLACEMENT_MAX_CM
+        assert contact_scene.tool_displacement_cm() <= START_SETUP_TOOL_DISPLACEMENT_MAX_CM
         relative_m = contact_scene.hand_relative_to_tool_m() - assets.truth_m("pregrasp")
-    assert monitor.max_contact_force_n <= SETUP_CONTACT_FORCE_MAX_N
+    assert monitor.max_contact_force_n <= START_SETUP_CONTACT_FORCE_MAX_N
     # where the grid wanted the hand, relative to the tool, up to the encoders' error
     np.testing.assert_allclose(relative_m[:2], offset_m, atol=0.005)
 
@@ -103,7 +106,7 @@ def test_a_start_inside_the_handle_is_reported_not_reachable_not_as_a_funnel(
     assert reason.startswith(START_UNREACHABLE) and is_start_unreachable(reason)
     assert "moved the tool" in reason
     with contact_scene.evaluation():
-        assert contact_scene.tool_displacement_cm() > SETUP_TOOL_DISPLACEMENT_MAX_CM
+        assert contact_scene.tool_displacement_cm() > START_SETUP_TOOL_DISPLACEMENT_MAX_CM
 
 
 @pytest.mark.sim
