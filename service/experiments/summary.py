@@ -14,8 +14,9 @@ corresponds to a non yellow tile connected to the origin"), made a number:
 - when nothing blocks, the region reaches past the grid: radius = max|axis| + h / 2, the
   half-width of the sampled square, and `saturated` is true (a lower bound only);
 - an excluded cell (its start could not be set up: the set-up moved the tool or collided,
-  planner.paper.START_UNREACHABLE) is no state of the grid: it neither joins the region nor
-  blocks it, and the summary counts it apart with its reason.
+  planner.paper.START_UNREACHABLE) is no state of the grid: it is not in the region and does
+  not block it, and converged cells connect through it (it is no evidence of a failure between
+  them); the summary counts it apart with its reason.
 
 The uncertain world (every experiment, from the funnel steps' ground-truth fields):
 - a false convergence is a funnel step that converged with a 3-D error `error_cm` above
@@ -173,13 +174,17 @@ def origin_cell(axis_m: np.ndarray) -> tuple[int, int]:
     return k, k
 
 
-def connected_to_origin(converged: np.ndarray, axis_m: np.ndarray) -> np.ndarray:
-    """(n, n) bool: the 4-connected converged cells reachable from the origin cell."""
+def connected_to_origin(
+    converged: np.ndarray, axis_m: np.ndarray, passable: np.ndarray | None = None
+) -> np.ndarray:
+    """(n, n) bool: the 4-connected converged cells reachable from the origin cell, through
+    converged cells and `passable` ones (default none)."""
     o = origin_cell(axis_m)
     if not converged[o]:
         return np.zeros_like(converged, dtype=bool)
-    labels, _count = ndimage.label(converged, structure=ndimage.generate_binary_structure(2, 1))
-    return np.asarray(labels == labels[o])
+    open_cells = converged if passable is None else converged | passable
+    labels, _count = ndimage.label(open_cells, structure=ndimage.generate_binary_structure(2, 1))
+    return np.asarray((labels == labels[o]) & converged)
 
 
 def roa_radius(
@@ -198,7 +203,7 @@ def roa_radius(
     if skip.shape != (n, n):
         raise ValueError(f"excluded has shape {skip.shape}; expected ({n}, {n})")
     converged = converged & ~skip
-    region = connected_to_origin(converged, axis_m)
+    region = connected_to_origin(converged, axis_m, skip)
     if not region.any():
         return RadiusEstimate(0.0, False, region)
     gy, gx = np.meshgrid(axis_m, axis_m, indexing="ij")

@@ -134,7 +134,7 @@ def test_roa_summary_counts_dead_and_missing_cells_as_not_converged() -> None:
     assert s["converged_cases"] == 7 and s["connected_cases"] == 7
 
 
-def test_excluded_cells_neither_block_nor_join_the_region() -> None:
+def test_excluded_cells_neither_block_nor_join_the_region_and_connect_it() -> None:
     converged = np.ones((5, 5), bool)
     converged[2, 3] = False  # x = +1: would limit the radius to 0.5
     excluded = np.zeros((5, 5), bool)
@@ -142,12 +142,20 @@ def test_excluded_cells_neither_block_nor_join_the_region() -> None:
     est = roa_radius(converged, AXIS_5, 1.0, excluded)
     assert est.radius_m == pytest.approx(2.5) and est.saturated
     assert not est.region[2, 3]
-    # converged cells reachable only through excluded ones are cut off, and block
+    # converged cells reachable only through excluded ones join the region
     excluded = np.zeros((5, 5), bool)
     excluded[:, 3] = True  # the whole column x = +1
     est = roa_radius(np.ones((5, 5), bool), AXIS_5, 1.0, excluded)
-    assert est.radius_m == pytest.approx(1.5) and not est.saturated  # column x = +2 at 2
-    assert not est.region[:, 4].any()
+    assert est.radius_m == pytest.approx(2.5) and est.saturated
+    assert est.region[:, 4].all() and not est.region[:, 3].any()
+    # but not through a failed cell: column x = +2 is cut off by x = +1 failing, and blocks
+    converged = np.ones((5, 5), bool)
+    converged[:, 3] = False
+    converged[0, 0] = False
+    excluded = np.zeros((5, 5), bool)
+    excluded[0, 0] = True  # (-2, -2): 2.83 from the origin, excluded, so not the blocker
+    est = roa_radius(converged, AXIS_5, 1.0, excluded)
+    assert est.radius_m == pytest.approx(0.5) and not est.region[:, 4].any()
 
 
 def test_roa_summary_counts_excluded_cells_apart_with_their_reason() -> None:
