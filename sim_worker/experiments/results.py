@@ -24,6 +24,9 @@ from sim_worker.experiments.submit import NOISE_PROFILES, POST_SLIDE, ROA_ASPECT
 Figure = Callable[[Mapping[str, Any]], float | None]
 
 #: The uncertain world's targets (realistic profile, probe-gn), beside planner.paper.TARGETS.
+#: Radii are sums of grid coordinates (a radius of 1 cm comes out as 0.009999999999999997 m):
+#: a radius is compared with its target to this, m.
+RADIUS_RESOLUTION_M = 1e-9
 WORLD_TARGETS = MappingProxyType(
     {
         "false_convergence_rate_max": 0.02,
@@ -323,7 +326,8 @@ def _radius_line(experiments: Sequence[Experiment], aspect: str) -> str:
     also = ""
     if post is not None and rel is not None:
         also = f"; relative grid: {_cm(rel['summary'].get('accurate_radius_m'))}"
-    return f"{head}: {_cm(radius_m, saturated)} ({whence}{also}) ({_verdict(radius_m >= target_m)})"
+    met = radius_m >= target_m - RADIUS_RESOLUTION_M
+    return f"{head}: {_cm(radius_m, saturated)} ({whence}{also}) ({_verdict(met)})"
 
 
 def _roa_section(

@@ -358,6 +358,16 @@ def test_a_rate_with_nothing_to_count_prints_n_a_never_zero() -> None:
     assert "| false convergences | n/a (0 of 0) | n/a (0 of 0) | - |" in text
 
 
+def test_a_written_radius_of_one_grid_spacing_meets_its_target_despite_rounding() -> None:
+    # the pregrasp post-slide radius a 7x7 grid of ±6 cm wrote back (2 cm less half a cell)
+    radius_m = 0.009999999999999997
+    experiments = [e for e in _experiments() if e["id"] != 6]
+    experiments.append(_roa(6, "pregrasp", "post-slide", "realistic", radius_m, 0.0, 50, radius_m))
+    targets = _report(experiments).split("## Targets (realistic profile, probe-gn)")[1]
+    assert "pregrasp >= 1.0 cm" in targets
+    assert "1.00 cm (accurate radius of the post-slide grid) (met)" in targets
+
+
 def test_targets_without_a_realistic_run_are_not_measured_never_met() -> None:
     ideal_only = [e for e in _experiments() if e["params"]["noise_profile"] == "ideal"]
     text = _report(ideal_only)
