@@ -336,19 +336,31 @@ def _number(value: Any) -> float | None:
 def trial_facts(trial: TrialRow) -> summ.TrialFacts:
     """The summary's view of a finished trial's result (fields it did not report are None)."""
     result = trial.result or {}
-    steps = tuple(
-        summ.StepFacts(
-            kind=str(s.get("kind")),
-            aspect=str(s.get("aspect")),
-            converged=s.get("converged"),
-            error_cm=_number(s.get("error_cm")),
-            start_error_xy_cm=_number(s.get("start_error_xy_cm")),
-            max_excursion_cm=_number(s.get("max_excursion_cm")),
-            tool_displacement_cm=_number(s.get("tool_displacement_cm")),
-        )
-        for s in result.get("steps", [])
+    steps = tuple(_step_facts(s) for s in result.get("steps", []))
+    return summ.TrialFacts(steps, result.get("tool_out_of_stand"), _start_unreachable(trial))
+
+
+def _step_facts(s: dict[str, Any]) -> summ.StepFacts:
+    return summ.StepFacts(
+        kind=str(s.get("kind")),
+        aspect=str(s.get("aspect")),
+        converged=s.get("converged"),
+        error_cm=_number(s.get("error_cm")),
+        start_error_xy_cm=_number(s.get("start_error_xy_cm")),
+        max_excursion_cm=_number(s.get("max_excursion_cm")),
+        tool_displacement_cm=_number(s.get("tool_displacement_cm")),
     )
-    return summ.TrialFacts(steps, result.get("tool_out_of_stand"))
+
+
+def _start_unreachable(trial: TrialRow) -> bool:
+    """A finished trial whose start state could not be set up (the worker says so first in
+    its failure reason), which no funnel case is."""
+    result = trial.result or {}
+    return (
+        trial.status == TrialStatus.DONE
+        and not result.get("steps")
+        and paper.is_start_unreachable(result.get("reason"))
+    )
 
 
 def _case_funnel(funnels: list[dict[str, Any]], aspect: str | None) -> dict[str, Any] | None:
@@ -366,6 +378,9 @@ def roa_outcomes(
     out = []
     for case, trial in pairs:
         first = _case_funnel(funnels_of(trial), last_into)
+        steps = (trial.result or {}).get("steps", [])
+        step = _case_funnel([s for s in steps if s.get("kind") == "funnel"], last_into)
+        before = steps[: steps.index(step)] if step is not None else []
         out.append(
             summ.RoaOutcome(
                 row=int(case.params["row"]),
@@ -374,6 +389,13 @@ def roa_outcomes(
                 converged=bool(first and first["converged"]),
                 iterations=None if first is None else first["iterations"],
                 final_error_xy_cm=_final_error(trial),
+                excluded=(trial.result or {}).get("reason") if _start_unreachable(trial) else None,
+                false_convergence=step is not None and summ.is_false_convergence(_step_facts(step)),
+                tool_moved_before=any(
+                    (_number(s.get("tool_displacement_cm")) or 0.0)
+                    > paper.START_SETUP_TOOL_DISPLACEMENT_MAX_CM
+                    for s in before
+                ),
             )
         )
     return out

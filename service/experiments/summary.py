@@ -12,7 +12,11 @@ corresponds to a non yellow tile connected to the origin"), made a number:
   centre, so the disc stops at the edge of the nearest blocking tile along the axes); radius 0
   when o did not converge;
 - when nothing blocks, the region reaches past the grid: radius = max|axis| + h / 2, the
-  half-width of the sampled square, and `saturated` is true (a lower bound only).
+  half-width of the sampled square, and `saturated` is true (a lower bound only);
+- an excluded cell (its start could not be set up: the set-up moved the tool or collided,
+  planner.paper.START_UNREACHABLE) is no state of the grid: it is not in the region and does
+  not block it, and converged cells connect through it (it is no evidence of a failure between
+  them); the summary counts it apart with its reason.
 
 The uncertain world (every experiment, from the funnel steps' ground-truth fields):
 - a false convergence is a funnel step that converged with a 3-D error `error_cm` above
@@ -56,6 +60,10 @@ class RoaOutcome(NamedTuple):
     converged: bool
     iterations: int | None
     final_error_xy_cm: float | None
+    excluded: str | None = None  # why the cell's start could not be set up
+    false_convergence: bool = False  # the case's funnel converged beyond its aspect's bound
+    # the steps before the case's funnel moved the tool (post-slide: the slide pushed it)
+    tool_moved_before: bool = False
 
 
 class ConvergenceOutcome(NamedTuple):
@@ -87,6 +95,7 @@ class TrialFacts(NamedTuple):
 
     steps: tuple[StepFacts, ...]
     tool_out_of_stand: bool | None
+    start_unreachable: bool = False
 
 
 def is_false_convergence(step: StepFacts) -> bool:
@@ -141,6 +150,7 @@ def noise_summary(
         "max_excursion_cm": _max([s.max_excursion_cm for s in funnels]),
         "max_tool_displacement_cm": _max([s.tool_displacement_cm for t in trials for s in t.steps]),
         "tool_out_of_stand_trials": sum(bool(t.tool_out_of_stand) for t in trials),
+        "start_unreachable_trials": sum(t.start_unreachable for t in trials),
     }
 
 
@@ -164,27 +174,41 @@ def origin_cell(axis_m: np.ndarray) -> tuple[int, int]:
     return k, k
 
 
-def connected_to_origin(converged: np.ndarray, axis_m: np.ndarray) -> np.ndarray:
-    """(n, n) bool: the 4-connected converged cells reachable from the origin cell."""
+def connected_to_origin(
+    converged: np.ndarray, axis_m: np.ndarray, passable: np.ndarray | None = None
+) -> np.ndarray:
+    """(n, n) bool: the 4-connected converged cells reachable from the origin cell, through
+    converged cells and `passable` ones (default none)."""
     o = origin_cell(axis_m)
     if not converged[o]:
         return np.zeros_like(converged, dtype=bool)
-    labels, _count = ndimage.label(converged, structure=ndimage.generate_binary_structure(2, 1))
-    return np.asarray(labels == labels[o])
+    open_cells = converged if passable is None else converged | passable
+    labels, _count = ndimage.label(open_cells, structure=ndimage.generate_binary_structure(2, 1))
+    return np.asarray((labels == labels[o]) & converged)
 
 
-def roa_radius(converged: np.ndarray, axis_m: np.ndarray, spacing_m: float) -> RadiusEstimate:
-    """The region-of-attraction radius (module docstring). converged (n, n) bool, rows = y."""
+def roa_radius(
+    converged: np.ndarray,
+    axis_m: np.ndarray,
+    spacing_m: float,
+    excluded: np.ndarray | None = None,
+) -> RadiusEstimate:
+    """The region-of-attraction radius (module docstring). converged (n, n) bool, rows = y;
+    excluded (n, n) bool: cells that are no state of the grid (default none)."""
     converged = np.asarray(converged, dtype=bool)
     n = len(axis_m)
     if converged.shape != (n, n):
         raise ValueError(f"converged has shape {converged.shape}; expected ({n}, {n})")
-    region = connected_to_origin(converged, axis_m)
+    skip = np.zeros((n, n), bool) if excluded is None else np.asarray(excluded, dtype=bool)
+    if skip.shape != (n, n):
+        raise ValueError(f"excluded has shape {skip.shape}; expected ({n}, {n})")
+    converged = converged & ~skip
+    region = connected_to_origin(converged, axis_m, skip)
     if not region.any():
         return RadiusEstimate(0.0, False, region)
     gy, gx = np.meshgrid(axis_m, axis_m, indexing="ij")
     distance_m = np.hypot(gx, gy)
-    blocking = ~region
+    blocking = ~region & ~skip
     if not blocking.any():
         return RadiusEstimate(float(np.max(np.abs(axis_m)) + spacing_m / 2.0), True, region)
     nearest_m = float(distance_m[blocking].min())
@@ -203,27 +227,37 @@ def roa_summary(
     tolerance_cm: float = 1.0,
 ) -> dict[str, Any]:
     """Iterations per cell, the converged mask and the radius. Missing or dead cells count as
-    not converged (they block the region).
+    not converged (they block the region); excluded cells (module docstring) are counted apart.
 
     `radius_m` is the paper's region (the funnel's own ε-test passed). `accurate_radius_m` is the
-    same estimate over the cells that converged AND ended within tolerance_cm of the aspect's
-    demonstrated pose (ground truth, for evaluation): a visually similar but wrong pose (the
-    paper's "false estimate of convergence") does not count there.
+    same estimate over the cells that converged AND ended within tolerance_cm (X-Y) of the
+    aspect's demonstrated pose AND did not converge falsely (3-D error within the aspect's
+    false-convergence bound; ground truth, for evaluation): a visually similar but wrong pose
+    (the paper's "false estimate of convergence") does not count there.
     """
     iterations = np.full((grid_size, grid_size), np.nan)
     converged = np.zeros((grid_size, grid_size), dtype=bool)
     errors = np.full((grid_size, grid_size), np.nan)
+    false = np.zeros((grid_size, grid_size), dtype=bool)
+    excluded = np.zeros((grid_size, grid_size), dtype=bool)
+    excluded_cells: list[dict[str, Any]] = []
     dead = 0
     for o in outcomes:
         dead += int(o.dead)
+        if o.excluded is not None and not o.dead:
+            excluded[o.row, o.col] = True
+            excluded_cells.append({"row": o.row, "col": o.col, "reason": o.excluded})
+            continue
         converged[o.row, o.col] = o.converged and not o.dead
+        false[o.row, o.col] = o.false_convergence and not o.dead
         if o.iterations is not None:
             iterations[o.row, o.col] = o.iterations
         if o.final_error_xy_cm is not None:
             errors[o.row, o.col] = o.final_error_xy_cm
-    estimate = roa_radius(converged, axis_m, spacing_m)
-    accurate = converged & ~np.isnan(errors) & (np.nan_to_num(errors, nan=np.inf) <= tolerance_cm)
-    accurate_estimate = roa_radius(accurate, axis_m, spacing_m)
+    estimate = roa_radius(converged, axis_m, spacing_m, excluded)
+    within = ~np.isnan(errors) & (np.nan_to_num(errors, nan=np.inf) <= tolerance_cm)
+    accurate = converged & ~false & within
+    accurate_estimate = roa_radius(accurate, axis_m, spacing_m, excluded)
     conv_iters = iterations[converged & ~np.isnan(iterations)]
     return {
         "grid_size": grid_size,
@@ -237,12 +271,20 @@ def roa_summary(
         "connected_cases": int(estimate.region.sum()),
         "cases": len(outcomes),
         "dead_cases": dead,
+        "excluded": excluded.astype(int).tolist(),
+        "excluded_cases": int(excluded.sum()),
+        "excluded_cells": excluded_cells,
         "mean_iterations_converged": float(conv_iters.mean()) if conv_iters.size else None,
         "radius_m": estimate.radius_m,
         "radius_saturated": estimate.saturated,
         "accuracy_tolerance_cm": tolerance_cm,
         "accurate": accurate.astype(int).tolist(),
         "accurate_cases": int(accurate.sum()),
+        "false_convergence_cells": int((converged & false).sum()),
+        # counted, not excluded: in a post-slide grid the plan's own slide moved the tool
+        "tool_moved_before_funnel_cases": sum(
+            o.tool_moved_before and not o.dead and o.excluded is None for o in outcomes
+        ),
         "accurate_radius_m": accurate_estimate.radius_m,
         "accurate_radius_saturated": accurate_estimate.saturated,
         "mean_final_error_converged_cm": (

@@ -24,6 +24,9 @@ from sim_worker.experiments.submit import NOISE_PROFILES, POST_SLIDE, ROA_ASPECT
 Figure = Callable[[Mapping[str, Any]], float | None]
 
 #: The uncertain world's targets (realistic profile, probe-gn), beside planner.paper.TARGETS.
+#: Radii are sums of grid coordinates (a radius of 1 cm comes out as 0.009999999999999997 m):
+#: a radius is compared with its target to this, m.
+RADIUS_RESOLUTION_M = 1e-9
 WORLD_TARGETS = MappingProxyType(
     {
         "false_convergence_rate_max": 0.02,
@@ -82,6 +85,14 @@ def _out_of_stand(s: Mapping[str, Any]) -> str:
     n = s.get("tool_out_of_stand_trials")
     total = s.get("trials", s.get("cases"))
     return NA if n is None else (f"{n} of {total}" if total is not None else str(n))
+
+
+def _dead_and_excluded(s: Mapping[str, Any]) -> str:
+    """'2 dead' and, when the summary counts them, ', 5 start not reachable'."""
+    excluded = s.get("excluded_cases")
+    return f"{s['dead_cases']} dead" + (
+        "" if excluded is None else f", {excluded} start not reachable"
+    )
 
 
 def _verdict(met: bool | None) -> str:
@@ -315,7 +326,8 @@ def _radius_line(experiments: Sequence[Experiment], aspect: str) -> str:
     also = ""
     if post is not None and rel is not None:
         also = f"; relative grid: {_cm(rel['summary'].get('accurate_radius_m'))}"
-    return f"{head}: {_cm(radius_m, saturated)} ({whence}{also}) ({_verdict(radius_m >= target_m)})"
+    met = radius_m >= target_m - RADIUS_RESOLUTION_M
+    return f"{head}: {_cm(radius_m, saturated)} ({whence}{also}) ({_verdict(met)})"
 
 
 def _roa_section(
@@ -336,13 +348,17 @@ def _roa_section(
         "converge or is not connected (4-neighbours) to the origin's converged region, less half "
         "a cell (`service/experiments/summary.py`). `>=` means the whole grid converged.",
         "",
-        "`accurate` repeats the estimate over the cells that converged and ended within "
-        "the tolerance (X-Y, ground truth) of the demonstrated pose. Noise `relative` displaces "
+        "`accurate` repeats the estimate over the cells that converged, ended within "
+        "the tolerance (X-Y, ground truth) of the demonstrated pose and did not converge falsely "
+        "(3-D, the bound below). Noise `relative` displaces "
         "the hand at the aspect's demonstrated joints, `object` moves the tool, `post-slide` "
         "offsets the slide into the aspect from its predecessor (a funnel-slide-funnel trial; "
         "the case is the last funnel), the state a plan produces. The radius written back to "
         "the aspect's roa_radius_m is the post-slide grid's accurate radius (else the relative "
-        "grid's).",
+        "grid's). A cell whose start could not be set up (the set-up, backing out along the "
+        "demonstrated approach, moving over and coming in, moved the tool or pressed on "
+        "something, or the arm cannot reach it) is no state of the grid: `start not reachable`, "
+        "neither in the region nor blocking it, and no funnel case.",
         "",
         "| aspect | noise | servo mode | profile | grid | half-range | iteration cap "
         "| converged cells | mean iterations (converged) | mean final error (converged) "
@@ -355,7 +371,7 @@ def _roa_section(
             f"| {p['aspect']} | {p['noise']} | {e['servo_mode']} | {experiment_profile(e)} | "
             f"{p['grid_size']}x{p['grid_size']} | {100 * p['half_range_m']:.1f} cm | "
             f"{p['max_iterations']} | "
-            f"{s['converged_cases']}/{s['cases']} ({s['dead_cases']} dead) | "
+            f"{s['converged_cases']}/{s['cases']} ({_dead_and_excluded(s)}) | "
             f"{_num(s.get('mean_iterations_converged'))} | "
             f"{_in_cm(s.get('mean_final_error_converged_cm'))} | "
             f"{_cm(s['radius_m'], s['radius_saturated'])} | "

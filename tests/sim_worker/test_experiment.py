@@ -88,7 +88,8 @@ def test_experiment_roa_submits_waits_and_writes_figures_csv_and_the_report(
     assert main(["experiment", "report", "--service", live_server.url, "--docs", str(docs)]) == 0
     text = (docs / "results.md").read_text()
     row = (
-        "| hand-beside-tool | relative | probe-gn | realistic | 3x3 | 1.0 cm | 1000 | 6/9 (0 dead) "
+        "| hand-beside-tool | relative | probe-gn | realistic | 3x3 | 1.0 cm | 1000 | 6/9 "
+        "(0 dead, 0 start not reachable) "
     )
     assert row in text
     assert "0.50 cm" in text  # the failed column x = +1 cm: 1 cm - half a cell
@@ -117,7 +118,10 @@ def test_experiment_roa_downloads_figures_and_a_csv_of_every_case(
         output = child.communicate(timeout=60)[0].decode()
     assert child.returncode == 0, output
     # x = +1 cm fails; the origin cell (nearest 0 on a 2x2 grid) is (-1, -1) cm: sqrt(2) - 1 cm.
-    assert "region of attraction radius 0.41 cm (2 of 4 cells converged, 0 dead;" in output
+    assert (
+        "region of attraction radius 0.41 cm (2 of 4 cells converged, 0 dead, 0 start not "
+        "reachable;"
+    ) in output
     with (
         tmp_path / "roa-hand-beside-tool-relative-probe-gn-realistic-2x2-1cm-cases.csv"
     ).open() as f:
@@ -352,6 +356,16 @@ def test_a_rate_with_nothing_to_count_prints_n_a_never_zero() -> None:
     )
     assert "| n/a (0 of 0) |" in object_row and "| 0.0% (0 of 0) |" not in object_row
     assert "| false convergences | n/a (0 of 0) | n/a (0 of 0) | - |" in text
+
+
+def test_a_written_radius_of_one_grid_spacing_meets_its_target_despite_rounding() -> None:
+    # the pregrasp post-slide radius a 7x7 grid of ±6 cm wrote back (2 cm less half a cell)
+    radius_m = 0.009999999999999997
+    experiments = [e for e in _experiments() if e["id"] != 6]
+    experiments.append(_roa(6, "pregrasp", "post-slide", "realistic", radius_m, 0.0, 50, radius_m))
+    targets = _report(experiments).split("## Targets (realistic profile, probe-gn)")[1]
+    assert "pregrasp >= 1.0 cm" in targets
+    assert "1.00 cm (accurate radius of the post-slide grid) (met)" in targets
 
 
 def test_targets_without_a_realistic_run_are_not_measured_never_met() -> None:
