@@ -116,7 +116,6 @@ def test_identify_trials_tell_a_distinct_driver_apart_and_report_a_look_alike_ho
     assert alike_result["outcome"] == ("succeeded" if stopped else "failed")
 
 
-@pytest.mark.slow
 def test_identify_then_manipulate_topples_a_look_alike_tin_and_grasps_it_lying(
     live_server: LiveServer, tmp_path: Path
 ) -> None:
