@@ -74,13 +74,8 @@ DEFAULT_FALSE_CONVERGENCE_BOUND_M = 0.01
 START_SETUP_TOOL_DISPLACEMENT_MAX_CM = 0.1
 START_SETUP_CONTACT_FORCE_MAX_N = 5.0
 #: How a trial's failure reason starts when its start state could not be set up physically
-#: (the set-up moved the tool or collided): not a case of the funnel, counted apart.
+#: (the set-up moved the tool or collided); its result also says `start_unreachable: true`.
 START_UNREACHABLE = "start not reachable: "
-
-
-def is_start_unreachable(reason: str | None) -> bool:
-    """Whether a trial's failure reason says its start state could not be set up."""
-    return reason is not None and reason.startswith(START_UNREACHABLE)
 
 
 def false_convergence_bound_m(aspect: str) -> float:

@@ -353,13 +353,13 @@ def _step_facts(s: dict[str, Any]) -> summ.StepFacts:
 
 
 def _start_unreachable(trial: TrialRow) -> bool:
-    """A finished trial whose start state could not be set up (the worker says so first in
-    its failure reason), which no funnel case is."""
+    """A finished trial whose start state could not be set up (its result says so), which no
+    funnel case is."""
     result = trial.result or {}
     return (
         trial.status == TrialStatus.DONE
         and not result.get("steps")
-        and paper.is_start_unreachable(result.get("reason"))
+        and result.get("start_unreachable") is True
     )
 
 

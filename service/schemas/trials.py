@@ -232,6 +232,9 @@ class TrialResultIn(Strict):
     tool_out_of_stand: bool | None = None
     identification: IdentificationIn | None = None
     replans: ReplansIn | None = None
+    # The start state could not be set up (an experiment's judgement, with ground truth): the
+    # trial is no case of its funnel, and the experiment's summaries leave it out.
+    start_unreachable: bool | None = None
 
 
 class TrialResultOut(BaseModel):
@@ -251,6 +254,7 @@ class TrialResultOut(BaseModel):
     # "correct" (the two are the same library object).
     identification: dict[str, Any] | None = None
     replans: dict[str, Any] | None = None
+    start_unreachable: bool | None = None
 
 
 class TrialOut(BaseModel):

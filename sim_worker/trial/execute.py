@@ -321,7 +321,7 @@ def execute_plan(
     )
     refused = _unphysical_start(scene, spec)
     if refused is not None:
-        return TrialRecord.failed(refused)
+        return TrialRecord.unreachable_start(refused)
     robot = Robot(scene, profile, errors)
     with scene.guarded():
         return run_steps(robot, assets, spec, aspect_filter, replan, stop, log)
@@ -365,7 +365,7 @@ def run_steps(
         unreachable = _set_up_displaced_start(robot, model, spec)
         if unreachable is not None:
             say(f"  {unreachable}")
-            return TrialRecord.failed(unreachable)
+            return TrialRecord.unreachable_start(unreachable)
 
     records: list[StepRecord] = []
     failures: list[str] = []

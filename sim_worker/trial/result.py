@@ -4,6 +4,7 @@ posts (`POST /trials/{id}/result`, docs/contract.md), the failure case included.
 from __future__ import annotations
 
 import base64
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -127,7 +128,8 @@ class TrialRecord:
     name of the noise profile it ran under and whether the tool ended out of its stand (ground
     truth); the last two are None when the trial could not run. `edge_outcomes`: where each
     slide landed, in order; `max_replans`: the bound the executor held its replans to (None when
-    the trial could not run)."""
+    the trial could not run); `start_unreachable`: its start state could not be set up (an
+    experiment's judgement, planner.paper.START_UNREACHABLE), so it is no case of its funnel."""
 
     steps: tuple[StepRecord, ...]
     failures: tuple[str, ...]
@@ -137,11 +139,17 @@ class TrialRecord:
     tool_out_of_stand: bool | None = None
     edge_outcomes: tuple[EdgeOutcome, ...] = ()
     max_replans: int | None = None
+    start_unreachable: bool = False
 
     @classmethod
     def failed(cls, reason: str) -> TrialRecord:
         """A trial that could not run (bad input, an unknown aspect, a worker error)."""
         return cls(steps=(), failures=(reason,), reached_goal=False, final_error_xy_cm=None)
+
+    @classmethod
+    def unreachable_start(cls, reason: str) -> TrialRecord:
+        """A trial whose start state could not be set up: reason says why."""
+        return dataclasses.replace(cls.failed(reason), start_unreachable=True)
 
     @property
     def succeeded(self) -> bool:
@@ -188,6 +196,8 @@ def result_body(trial: TrialRecord) -> dict[str, Any]:
             for label, rgb in f.pictures
         },
     }
+    if trial.start_unreachable:
+        body["start_unreachable"] = True
     if trial.max_replans is not None:
         body["replans"] = {"count": trial.replans, "max": trial.max_replans}
     return body

@@ -476,3 +476,46 @@ _NOISE_KEYS = (
     "max_tool_displacement_cm",
     "tool_out_of_stand_trials",
 )
+
+
+def test_a_trial_whose_start_could_not_be_set_up_is_left_out_of_the_region(
+    client: TestClient,
+) -> None:
+    mid = _model(client)
+    e = client.post("/experiments", json=_roa(mid)).json()
+    # (+1 cm, 0) could not be set up: with it excluded (not failed) the region reaches the
+    # grid's edge, as if every cell had converged.
+    unreachable = {
+        "outcome": "failed",
+        "reason": "start not reachable: the set-up moved the tool 0.60 cm",
+        "steps": [],
+        "start_unreachable": True,
+    }
+    results = {
+        (x, y): unreachable if (x, y) == (0.01, 0.0) else _funnel_result(True, 10)
+        for x in (-0.01, 0.0, 0.01)
+        for y in (-0.01, 0.0, 0.01)
+    }
+    _run_all(client, results)
+    done = client.get(f"/experiments/{e['id']}").json()
+    s = done["summary"]
+    assert s["excluded_cases"] == 1
+    assert s["excluded_cells"] == [{"row": 1, "col": 2, "reason": unreachable["reason"]}]
+    assert s["radius_m"] == pytest.approx(0.015)
+    trials = client.get("/trials", params={"limit": 100}).json()["items"]
+    assert sum(1 for t in trials if (t["result"] or {}).get("start_unreachable")) == 1
+
+
+def test_a_failure_reason_alone_does_not_exclude_a_cell(client: TestClient) -> None:
+    mid = _model(client)
+    e = client.post("/experiments", json=_roa(mid)).json()
+    failed = {"outcome": "failed", "reason": "start not reachable: typed by hand", "steps": []}
+    results = {
+        (x, y): failed if (x, y) == (0.01, 0.0) else _funnel_result(True, 10)
+        for x in (-0.01, 0.0, 0.01)
+        for y in (-0.01, 0.0, 0.01)
+    }
+    _run_all(client, results)
+    s = client.get(f"/experiments/{e['id']}").json()["summary"]
+    assert s["excluded_cases"] == 0
+    assert s["radius_m"] == pytest.approx(0.005)

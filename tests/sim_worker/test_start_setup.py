@@ -17,7 +17,6 @@ from planner.paper import (
     START_SETUP_CONTACT_FORCE_MAX_N,
     START_SETUP_TOOL_DISPLACEMENT_MAX_CM,
     START_UNREACHABLE,
-    is_start_unreachable,
 )
 from sim_worker.sim.robot import Robot
 from sim_worker.sim.scene import Scene
@@ -30,6 +29,7 @@ from sim_worker.trial.execute import (
     execute_plan,
 )
 from sim_worker.trial.filters import LocalFilter
+from sim_worker.trial.result import result_body
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_plan
 
 FSF = Structure.FUNNEL_SLIDE_FUNNEL
@@ -103,7 +103,8 @@ def test_a_start_inside_the_handle_is_reported_not_reachable_not_as_a_funnel(
     trial = execute_plan(contact_scene, assets, spec, LocalFilter(assets.model), _no_replan)
     assert trial.steps == () and not trial.succeeded
     (reason,) = trial.failures
-    assert reason.startswith(START_UNREACHABLE) and is_start_unreachable(reason)
+    assert reason.startswith(START_UNREACHABLE) and trial.start_unreachable
+    assert result_body(trial)["start_unreachable"] is True
     assert "moved the tool" in reason
     with contact_scene.evaluation():
         assert contact_scene.tool_displacement_cm() > START_SETUP_TOOL_DISPLACEMENT_MAX_CM
@@ -116,4 +117,4 @@ def test_a_start_the_arm_cannot_reach_is_reported_not_reachable(
     spec = dataclasses.replace(_spec(assets, (0.0, 0.0)), start_offset_m=(0.0, -0.6))
     trial = execute_plan(contact_scene, assets, spec, LocalFilter(assets.model), _no_replan)
     (reason,) = trial.failures
-    assert is_start_unreachable(reason) and "cannot be displaced" in reason
+    assert trial.start_unreachable and "cannot be displaced" in reason
