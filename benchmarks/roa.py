@@ -9,7 +9,8 @@ demonstration (`atg-worker demo-build`), POSTs the experiment (servo mode probe-
 `atg-worker run --workers N --exit-when-idle` and times from the worker start until the
 experiment is done (the demonstration is not timed). Every trial runs under --noise-profile
 (default realistic, the world the target is set in). The last line printed is one JSON object:
-{"cases", "workers", "wall_s", "cases_per_s", "noise_profile", ...}. Target on the 2-core
+{"cases", "workers", "wall_s", "cases_per_s", "noise_profile", "funnel_cases", ...}
+(`funnel_cases`: the cases whose start could be set up, so a funnel ran). Target on the 2-core
 machine: <= 600 s.
 """
 
@@ -105,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{args.grid_size}x{args.grid_size} "
             f"±{100 * e['params']['half_range_m']:.1f} cm: radius "
             f"{100 * s['radius_m']:.2f} cm, {s['converged_cases']}/{s['cases']} converged, "
+            f"{s.get('excluded_cases', 0)} start not reachable, "
             f"load average {os.getloadavg()[0]:.1f}",
             file=sys.stderr,
         )
@@ -120,6 +122,10 @@ def main(argv: list[str] | None = None) -> int:
                     "noise_profile": args.noise_profile,
                     "max_iterations": args.max_iterations,
                     "converged_cases": s["converged_cases"],
+                    # cases whose start could not be set up end after the set-up, without a
+                    # funnel: the wall time covers funnel_cases funnels
+                    "start_unreachable_cases": s.get("excluded_cases", 0),
+                    "funnel_cases": int(e["progress"]["total"]) - s.get("excluded_cases", 0),
                     "radius_m": s["radius_m"],
                     "nproc": os.cpu_count(),
                 }
