@@ -56,6 +56,11 @@ class FunnelConfig:
     # funnel is asked to cover is 3 cm (hand-beside-tool); 1 cm more allows for overshoot and a
     # curved path. A runaway is meant to be stopped earlier, by the divergence test.
     max_excursion_m: float = 0.04
+    # A step is added to the last joint command (`command.JointCommand`); when the sensed joints
+    # lag that command by more than this the arm is not following (a contact blocks it), and the
+    # command restarts from the sensed joints. Ten times the tracking error measured under
+    # gravity in the contact world (about 1.7 mrad), one largest step.
+    max_command_lead_rad: float = 0.02
     # The ε-test's evidence (`target_error.HandError.seen_enough`): fractions of the target's hand
     # and static keypoints that must be matched.
     min_hand_fraction: float = 0.5

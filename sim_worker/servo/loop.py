@@ -6,7 +6,9 @@ divergence of the controller's error (`safety.DivergenceWatch`), a step that wou
 beyond `max_excursion_m` from where the funnel started (forward kinematics of the sensed joints,
 checked before the step is made), or the iteration cap. A funnel that fails thus stops near where
 it started instead of running away.
-Servo steps use `scene.move_joints` (kinematic when the scene was built with physics=False).
+Servo steps use `scene.move_joints` (kinematic when the scene was built with physics=False), each
+step added to the last command (`command.JointCommand`), so the arm's tracking error does not
+accumulate.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 
 from planner import ServoMode
 from sim_worker.errors import InvalidArgument
+from sim_worker.servo.command import JointCommand
 from sim_worker.servo.config import FunnelConfig
 from sim_worker.servo.controller import Controller, ControllerSetup
 from sim_worker.servo.jacobian_layout import check_jacobian
@@ -146,6 +149,8 @@ def run_funnel(
         q = np.asarray(scene.joint_positions(), np.float64).copy()
         frame = opening.observations[-1][0]
 
+    # the probe moves' commands are the controller's: the funnel's own start at the sensed joints
+    command = JointCommand(q, cfg.max_command_lead_rad)
     hand_start_m = scene.hand_position_from_joints_m(q_start)
     log.max_excursion_m = excursion_m(scene.hand_position_from_joints_m(q), hand_start_m)
     if servo_mode is ServoMode.PAPER:
@@ -202,7 +207,7 @@ def run_funnel(
             )
         previous, previous_q = frame, q
         if np.any(proposal.step_rad):
-            q = np.asarray(scene.move_joints(q_next), np.float64)
+            q = np.asarray(scene.move_joints(command.after(q, proposal.step_rad)), np.float64)
         # else hold: no command at all, since commanding the sensed joints again would let a
         # position-controlled arm sag by its tracking error at every held frame
         log.max_excursion_m = max(
