@@ -367,7 +367,7 @@ def _case_funnel(funnels: list[dict[str, Any]], aspect: str | None) -> dict[str,
     """The funnel a case is judged by: the first one, or with `aspect` the last one into it."""
     if aspect is None:
         return funnels[0] if funnels else None
-    into = [f for f in funnels if f["aspect"] == aspect]
+    into = [f for f in funnels if f.get("aspect") == aspect]
     return into[-1] if into else None
 
 
@@ -377,7 +377,6 @@ def roa_outcomes(
     """last_into: judge each case by its last funnel into this aspect (post-slide grids)."""
     out = []
     for case, trial in pairs:
-        first = _case_funnel(funnels_of(trial), last_into)
         steps = (trial.result or {}).get("steps", [])
         step = _case_funnel([s for s in steps if s.get("kind") == "funnel"], last_into)
         before = steps[: steps.index(step)] if step is not None else []
@@ -386,8 +385,8 @@ def roa_outcomes(
                 row=int(case.params["row"]),
                 col=int(case.params["col"]),
                 dead=trial.status == TrialStatus.DEAD,
-                converged=bool(first and first["converged"]),
-                iterations=None if first is None else first["iterations"],
+                converged=bool(step and step.get("converged")),
+                iterations=None if step is None else step.get("iterations"),
                 final_error_xy_cm=_final_error(trial),
                 excluded=(trial.result or {}).get("reason") if _start_unreachable(trial) else None,
                 false_convergence=step is not None and summ.is_false_convergence(_step_facts(step)),
