@@ -795,6 +795,13 @@ class Scene:
         self._truth("tool_displacement_cm")
         return float(100.0 * np.linalg.norm(self._handle_m() - self._handle_at_reset_m))
 
+    def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The object body's world position (3,) m and rotation (3, 3) as it lies now. Ground
+        truth: evaluation, and the demonstrator placing the hand relative to a moved object."""
+        self._truth("tool_pose")
+        body = self.body_id(self.object_spec.name)
+        return self.data.xpos[body].copy(), self.data.xmat[body].reshape(3, 3).copy()
+
     def tool_tilt_rad(self) -> float:
         """Angle (rad) between the tool's axis and the vertical. Ground truth: evaluation only."""
         self._truth("tool_tilt_rad")

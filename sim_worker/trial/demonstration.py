@@ -321,12 +321,6 @@ class _ManualMarks:
     calibrations: dict[str, Calibration]
 
 
-def _object_pose(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """Where the object lies now, (3,) m and (3, 3): the demonstrator's view (ground truth)."""
-    body = scene.body_id(scene.object_spec.name)
-    return scene.data.xpos[body].copy(), scene.data.xmat[body].reshape(3, 3).copy()
-
-
 def _observe_manual(
     scene: Scene,
     robot: Robot,
@@ -353,7 +347,7 @@ def _observe_manual(
             centre_m = robot.tool_cloud_centre_m(observation.rgb, observation.depth_m)
         source = _aspect(scene, robot, manual.name, observation, centre_m)
         marked.append(source)
-        origin_m, rotation = _object_pose(scene)
+        origin_m, rotation = scene.tool_pose()  # the demonstrator's view (ground truth)
         for follow in manual.then:
             target = origin_m + rotation @ np.asarray(follow.position_m, float)
             _move_hand_to(scene, target, f"the pose of {follow.name!r}")
