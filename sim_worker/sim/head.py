@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from sim_worker.errors import InvalidArgument
+from sim_worker.sim.camera import Intrinsics, intrinsics_from_fovy
 
 #: The neck pivot (world m): the centre of the head sphere in tool_stand.xml.
 HEAD_PIVOT_M = np.array([0.1, 0.0, 1.33])
@@ -56,6 +57,11 @@ def zoomed_fovy_deg(fovy_deg: float, zoom: float) -> float:
         return fovy_deg
     half = math.atan(math.tan(math.radians(fovy_deg) / 2.0) / zoom)
     return math.degrees(2.0 * half)
+
+
+def zoomed_intrinsics(fovy_deg: float, zoom: float, width_px: int, height_px: int) -> Intrinsics:
+    """The intrinsics at `zoom` of a lens whose fovy at zoom 1 is fovy_deg."""
+    return intrinsics_from_fovy(zoomed_fovy_deg(fovy_deg, zoom), width_px, height_px)
 
 
 def head_rotation(pan_rad: float, tilt_rad: float) -> np.ndarray:

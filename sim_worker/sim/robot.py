@@ -24,11 +24,10 @@ from sim_worker.errors import InvalidArgument, SceneError, UnknownChoice
 from sim_worker.sim.camera import (
     CameraPose,
     Intrinsics,
-    intrinsics_from_fovy,
     plane_depth_m,
     pose_from_mujoco,
 )
-from sim_worker.sim.head import camera_frame, zoomed_fovy_deg
+from sim_worker.sim.head import camera_frame, zoomed_intrinsics
 from sim_worker.sim.ik import IkResult
 from sim_worker.sim.scene import GRASP_ROTATION, Scene
 from sim_worker.sim.segmentation import segment_above_fitted_table
@@ -192,8 +191,9 @@ class Robot:
         1) at the zoom encoder's reading."""
         zoom = self.head_zoom()
         if zoom != self._intrinsics_at:
-            fovy_deg = zoomed_fovy_deg(self.scene.camera_rest_fovy_deg(), zoom)
-            self._intrinsics = intrinsics_from_fovy(fovy_deg, self.width_px, self.height_px)
+            self._intrinsics = zoomed_intrinsics(
+                self.scene.camera_rest_fovy_deg(), zoom, self.width_px, self.height_px
+            )
             self._intrinsics_at = zoom
         return self._intrinsics
 

@@ -49,7 +49,13 @@ from sim_worker.sim.contact_world import (
     contact_spec,
     peg_socket_m,
 )
-from sim_worker.sim.head import camera_frame, check_head, check_zoom, zoomed_fovy_deg
+from sim_worker.sim.head import (
+    camera_frame,
+    check_head,
+    check_zoom,
+    zoomed_fovy_deg,
+    zoomed_intrinsics,
+)
 from sim_worker.sim.ik import ArmIk, IkResult
 from sim_worker.sim.object_mjcf import TOOL_JOINT, TOOL_TIP_SITE, object_mjcf
 from sim_worker.sim.segmentation import segment_cloud
@@ -315,10 +321,9 @@ class Scene:
         self._camera_rest_fovy_deg = float(m.cam_fovy[self.camera_id])
         self._head_rad = (0.0, 0.0)
         self._zoom = 1.0
-        self._rest_intrinsics = intrinsics_from_fovy(
+        self.intrinsics: Intrinsics = intrinsics_from_fovy(
             self._camera_rest_fovy_deg, self.width_px, self.height_px
         )
-        self.intrinsics: Intrinsics = self._rest_intrinsics
         try:
             self.renderer = RgbdRenderer(m, self.height_px, self.width_px)
         except Exception as exc:  # mujoco raises plain Exceptions when no GL context exists
@@ -471,13 +476,11 @@ class Scene:
             mujoco.mju_mat2Quat(quat, rotation.reshape(-1))
             m.cam_pos[self.camera_id] = position
             m.cam_quat[self.camera_id] = quat
-        if zoom == 1.0:
-            m.cam_fovy[self.camera_id] = self._camera_rest_fovy_deg
-            self.intrinsics = self._rest_intrinsics
-        else:
-            fovy_deg = zoomed_fovy_deg(self._camera_rest_fovy_deg, zoom)
-            m.cam_fovy[self.camera_id] = fovy_deg
-            self.intrinsics = intrinsics_from_fovy(fovy_deg, self.width_px, self.height_px)
+        # zoom 1 gives the scene file's exact fovy back, so the default view renders as it did
+        m.cam_fovy[self.camera_id] = zoomed_fovy_deg(self._camera_rest_fovy_deg, zoom)
+        self.intrinsics = zoomed_intrinsics(
+            self._camera_rest_fovy_deg, zoom, self.width_px, self.height_px
+        )
         if (self._head_rad, self._zoom) != ((pan_rad, tilt_rad), zoom):
             self._table_depth = None
         self._head_rad = (pan_rad, tilt_rad)
