@@ -58,8 +58,8 @@ class FunnelConfig:
     max_excursion_m: float = 0.04
     # A step is added to the last joint command (`command.JointCommand`); when the sensed joints
     # lag that command by more than this the arm is not following (a contact blocks it), and the
-    # command restarts from the sensed joints. Ten times the tracking error measured under
-    # gravity in the contact world (about 1.7 mrad), one largest step.
+    # command restarts from the sensed joints. Well above the arm's steady tracking error under
+    # gravity and a largest step, so a free arm never restarts (docs/design.md 5.18).
     max_command_lead_rad: float = 0.02
     # The ε-test's evidence (`target_error.HandError.seen_enough`): fractions of the target's hand
     # and static keypoints that must be matched.

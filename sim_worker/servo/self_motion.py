@@ -91,7 +91,7 @@ class SelfMotionHold:
     def linearised(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N (n, n), N (q - q_start) (n,) rad) at the sensed joints q, N measured at q: the
         hand's Jacobian changes along the funnel's path, and a hand motion at q must cost
-        nothing. One Jacobian (analytic: tens of microseconds) and a pseudo-inverse per call."""
+        nothing. One Jacobian (analytic where the scene has one) and a pseudo-inverse per call."""
         q = np.asarray(q, np.float64)
         projector = null_space_projector(self._jacobian(q))
         return projector, projector @ (q - self._q0)

@@ -7,7 +7,7 @@ import numpy as np
 
 from sim_worker.servo.command import JointCommand
 
-# the steady tracking error measured in the contact world at hand-beside-tool (awl case 0), rad
+# a steady tracking error (rad) of the size the contact world's arm shows under gravity (design.md 5.18)
 SAG_RAD = np.array([1.38, 0.35, 0.09, 0.82, 0.01, -0.32, 0.0]) * 1e-3
 
 
