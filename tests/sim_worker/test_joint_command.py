@@ -7,7 +7,7 @@ import numpy as np
 
 from sim_worker.servo.command import JointCommand
 
-# a steady tracking error (rad) of the size the contact world's arm shows under gravity (design.md 5.18)
+# a steady tracking error (rad) as large as the contact world's arm shows under gravity (5.18)
 SAG_RAD = np.array([1.38, 0.35, 0.09, 0.82, 0.01, -0.32, 0.0]) * 1e-3
 
 
