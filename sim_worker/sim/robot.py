@@ -123,18 +123,19 @@ class Robot:
     def hand_pose_from_joints(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Hand grasp site position (3,) m and rotation (3, 3) by forward kinematics at
         encoder-frame joints q (7,): the robot's nominal kinematic model."""
-        arr = np.asarray(q, np.float64).reshape(-1)
-        if arr.shape != self._offsets.shape or not np.all(np.isfinite(arr)):
-            raise InvalidArgument("q", q, f"{self._offsets.size} finite joint positions (rad)")
-        return self.scene.ik.forward(arr)
+        return self.scene.ik.forward(self._encoder_q(q))
 
     def hand_jacobian_from_joints(self, q: np.ndarray) -> np.ndarray:
         """The hand grasp site's Jacobian (6, 7) at encoder-frame joints q (7,): position rows
         m/rad, then angular rad/rad (world axes), of the robot's nominal kinematic model."""
+        return self.scene.ik.jacobian(self._encoder_q(q))
+
+    def _encoder_q(self, q: np.ndarray) -> np.ndarray:
+        """q as (7,) float64, or InvalidArgument naming `q`."""
         arr = np.asarray(q, np.float64).reshape(-1)
         if arr.shape != self._offsets.shape or not np.all(np.isfinite(arr)):
             raise InvalidArgument("q", q, f"{self._offsets.size} finite joint positions (rad)")
-        return self.scene.ik.jacobian(arr)
+        return arr
 
     def hand_position_from_joints_m(self, q: np.ndarray) -> np.ndarray:
         """Hand position (3,) m by forward kinematics at encoder-frame joints q (7,)."""
