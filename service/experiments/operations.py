@@ -349,6 +349,7 @@ def _step_facts(s: dict[str, Any]) -> summ.StepFacts:
         start_error_xy_cm=_number(s.get("start_error_xy_cm")),
         max_excursion_cm=_number(s.get("max_excursion_cm")),
         tool_displacement_cm=_number(s.get("tool_displacement_cm")),
+        start_error_cm=_number(s.get("start_error_cm")),
     )
 
 

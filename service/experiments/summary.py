@@ -88,6 +88,7 @@ class StepFacts(NamedTuple):
     start_error_xy_cm: float | None
     max_excursion_cm: float | None
     tool_displacement_cm: float | None
+    start_error_cm: float | None = None  # 3-D, where the funnel started
 
 
 class TrialFacts(NamedTuple):
@@ -119,6 +120,14 @@ def started_inside_roa(step: StepFacts, radii_m: Mapping[str, float]) -> bool:
     )
 
 
+def end_beyond_start_cm(step: StepFacts) -> float | None:
+    """How much farther from its pose a funnel ended than it started (3-D, cm; negative when it
+    ended nearer), or None when either error was not reported."""
+    if step.kind != "funnel" or step.error_cm is None or step.start_error_cm is None:
+        return None
+    return step.error_cm - step.start_error_cm
+
+
 def _rate(numerator: int, denominator: int) -> float | None:
     return numerator / denominator if denominator else None
 
@@ -131,8 +140,9 @@ def _max(values: Sequence[float | None]) -> float | None:
 def noise_summary(
     trials: Sequence[TrialFacts], radii_m: Mapping[str, float], noise_profile: str
 ) -> dict[str, Any]:
-    """False convergences, certificate violations (module docstring), the largest excursion and
-    tool displacement, and how many trials knocked the tool off its stand. radii_m: aspect ->
+    """False convergences, certificate violations (module docstring), the largest excursion, how
+    much farther than its start any funnel ended (`end_beyond_start_cm`), the largest tool
+    displacement, and how many trials knocked the tool off its stand. radii_m: aspect ->
     roa_radius_m the trials ran with."""
     funnels = [s for t in trials for s in t.steps if s.kind == "funnel"]
     converged = [s for s in funnels if s.converged]
@@ -148,6 +158,7 @@ def noise_summary(
         "certificate_violations": len(violations),
         "certificate_violation_rate": _rate(len(violations), len(inside)),
         "max_excursion_cm": _max([s.max_excursion_cm for s in funnels]),
+        "max_end_beyond_start_cm": _max([end_beyond_start_cm(s) for s in funnels]),
         "max_tool_displacement_cm": _max([s.tool_displacement_cm for t in trials for s in t.steps]),
         "tool_out_of_stand_trials": sum(bool(t.tool_out_of_stand) for t in trials),
         "start_unreachable_trials": sum(t.start_unreachable for t in trials),

@@ -255,29 +255,43 @@ def _targets_section(experiments: Sequence[Experiment]) -> list[str]:
     )
     for aspect in ROA_ASPECTS:
         out.append(_radius_line(ours, aspect))
-    excursions = [
-        (float(e["summary"]["max_excursion_cm"]), experiment_slug(e))
-        for e in ours
-        if (e.get("summary") or {}).get("max_excursion_cm") is not None
-    ]
-    bound = WORLD_TARGETS["excursion_max_cm"]
-    if excursions:
-        worst, where = max(excursions)
-        verdict = "met" if worst <= bound else "NOT SHOWN by this bound"
-        out.append(
-            f"- no funnel ends more than {bound:g} cm beyond its start error (the max excursion "
-            f"from the start bounds it): max excursion {worst:.2f} cm, {where} ({verdict})"
-        )
-    else:
-        out.append(
-            f"- no funnel ends more than {bound:g} cm beyond its start error: {NA} (not measured)"
-        )
+    out.append(_end_beyond_start_line(ours))
     out += [
         "- `python -m benchmarks.servo` under realistic >= 60 iterations/s at 320x240 and "
         "`python -m benchmarks.roa` (289 cases, 2 workers) <= 600 s: not measured by this "
         "command (`make bench`)",
     ]
     return out
+
+
+def _end_beyond_start_line(experiments: Sequence[Experiment]) -> str:
+    """The excursion target, read from the funnels' own final-minus-start errors (ground truth);
+    experiments without that figure fall back on the max excursion, which bounds it."""
+    bound = WORLD_TARGETS["excursion_max_cm"]
+    label = f"- no funnel ends more than {bound:g} cm beyond its start error"
+
+    def worst(key: str) -> tuple[float, str] | None:
+        found = [
+            (float(e["summary"][key]), experiment_slug(e))
+            for e in experiments
+            if (e.get("summary") or {}).get(key) is not None
+        ]
+        return max(found) if found else None
+
+    beyond, excursion = worst("max_end_beyond_start_cm"), worst("max_excursion_cm")
+    if beyond is not None:
+        verdict = "met" if beyond[0] <= bound else "MISSED"
+        shown = f"the worst funnel ended {beyond[0]:.2f} cm beyond its start error, {beyond[1]}"
+        if excursion is not None:
+            shown += f"; max excursion {excursion[0]:.2f} cm, {excursion[1]}"
+        return f"{label}: {shown} ({verdict})"
+    if excursion is not None:
+        verdict = "met" if excursion[0] <= bound else "NOT SHOWN by this bound"
+        return (
+            f"{label} (the max excursion from the start bounds it): max excursion "
+            f"{excursion[0]:.2f} cm, {excursion[1]} ({verdict})"
+        )
+    return f"{label}: {NA} (not measured)"
 
 
 def _worst_rate_line(
@@ -391,8 +405,9 @@ def _roa_section(
         f"`{NA}` means there was nothing to count.",
         "",
         "| aspect | noise | servo mode | profile | false convergences | certificate violations "
-        "| radius at the time | max excursion | max tool displacement | tools out of stand |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| radius at the time | max excursion | max end beyond start | max tool displacement "
+        "| tools out of stand |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in roa:
         p, s = e["params"], e["summary"]
@@ -400,6 +415,7 @@ def _roa_section(
             f"| {p['aspect']} | {p['noise']} | {e['servo_mode']} | {experiment_profile(e)} | "
             f"{false_convergences(s)} | {violations(s)} | "
             f"{_cm(p.get('previous_roa_radius_m'))} | {_in_cm(s.get('max_excursion_cm'))} | "
+            f"{_in_cm(s.get('max_end_beyond_start_cm'))} | "
             f"{_in_cm(s.get('max_tool_displacement_cm'))} | {_out_of_stand(s)} |"
         )
     lines.append("")
@@ -513,6 +529,10 @@ def _convergence_table(by_profile: Mapping[str, Experiment], shown: Sequence[str
     row("false convergences", false_convergences)
     row("certificate violations", violations)
     row("max excursion", lambda s: _in_cm(s.get("max_excursion_cm")))
+    row(
+        "max end beyond start (final - start 3-D error)",
+        lambda s: _in_cm(s.get("max_end_beyond_start_cm")),
+    )
     row("max tool displacement", lambda s: _in_cm(s.get("max_tool_displacement_cm")))
     row("tools out of stand (trials)", _out_of_stand)
     row(

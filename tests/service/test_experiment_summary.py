@@ -18,6 +18,7 @@ from service.experiments.summary import (
     StepFacts,
     TrialFacts,
     convergence_summary,
+    end_beyond_start_cm,
     noise_summary,
     roa_radius,
     roa_summary,
@@ -268,8 +269,11 @@ def _funnel(
     start_xy_cm: float | None,
     excursion_cm: float | None = None,
     tool_cm: float | None = None,
+    start_cm: float | None = None,
 ) -> StepFacts:
-    return StepFacts("funnel", aspect, converged, error_cm, start_xy_cm, excursion_cm, tool_cm)
+    return StepFacts(
+        "funnel", aspect, converged, error_cm, start_xy_cm, excursion_cm, tool_cm, start_cm
+    )
 
 
 def _slide(aspect: str, tool_cm: float | None) -> StepFacts:
@@ -286,7 +290,7 @@ def test_the_noise_summary_counts_false_convergences_and_certificate_violations(
             (
                 _slide("hand-beside-tool", 0.2),
                 # converged within its bound, started inside: a kept certificate
-                _funnel("hand-beside-tool", True, 0.8, 1.0, 3.0, 0.1),
+                _funnel("hand-beside-tool", True, 0.8, 1.0, 3.0, 0.1, start_cm=1.1),
                 _slide("pregrasp", 0.9),
                 # converged 0.7 cm off (> 0.5 cm), started inside (0.5 <= 0.5): false + violation
                 _funnel("pregrasp", True, 0.7, 0.5, 1.0, 0.4),
@@ -295,8 +299,9 @@ def test_the_noise_summary_counts_false_convergences_and_certificate_violations(
         ),
         TrialFacts(
             (
-                # not converged, started inside: a violation, not a false convergence
-                _funnel("hand-beside-tool", False, 3.0, 1.4, 6.5),
+                # not converged, started inside: a violation, not a false convergence; it ended
+                # 3.0 cm off from a 1.6 cm start: 1.4 cm beyond its start error
+                _funnel("hand-beside-tool", False, 3.0, 1.4, 6.5, start_cm=1.6),
                 _slide("pregrasp", None),
                 # converged 1.2 cm off (> 0.5 cm) but started outside the 0.5 cm radius:
                 # a false convergence, not a violation
@@ -319,6 +324,7 @@ def test_the_noise_summary_counts_false_convergences_and_certificate_violations(
         "certificate_violations": 2,
         "certificate_violation_rate": 2 / 3,
         "max_excursion_cm": 6.5,
+        "max_end_beyond_start_cm": 1.4,
         "max_tool_displacement_cm": 0.9,
         "tool_out_of_stand_trials": 1,
         "start_unreachable_trials": 1,
@@ -337,6 +343,18 @@ def test_the_noise_summary_of_nothing_has_no_rates() -> None:
     assert s["funnels_converged"] == s["funnels_started_inside_roa"] == 0
     assert s["false_convergence_rate"] is None and s["certificate_violation_rate"] is None
     assert s["max_excursion_cm"] is None and s["max_tool_displacement_cm"] is None
+    assert s["max_end_beyond_start_cm"] is None
+
+
+def test_end_beyond_start_is_signed_and_needs_both_errors() -> None:
+    nearer = _funnel("pregrasp", True, 0.2, 0.3, start_cm=1.0)
+    farther = _funnel("pregrasp", False, 2.5, 0.3, start_cm=1.0)
+    assert end_beyond_start_cm(nearer) == pytest.approx(-0.8)
+    assert end_beyond_start_cm(farther) == pytest.approx(1.5)
+    assert end_beyond_start_cm(_funnel("pregrasp", True, 0.2, 0.3)) is None
+    assert end_beyond_start_cm(_slide("pregrasp", None)) is None
+    s = noise_summary([TrialFacts((nearer,), None)], RADII_M, "ideal")
+    assert s["max_end_beyond_start_cm"] == pytest.approx(-0.8)
     assert s["tool_out_of_stand_trials"] == 0
 
 

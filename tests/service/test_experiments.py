@@ -445,7 +445,11 @@ def test_every_summary_counts_false_convergences_and_certificate_violations(
     e = client.post("/experiments", json=_roa(mid, grid_size=1, noise_profile="realistic")).json()
     result = _funnel_result(True, 11, 1.4)
     result["steps"][0].update(
-        error_cm=1.5, start_error_xy_cm=1.2, max_excursion_cm=2.5, tool_displacement_cm=0.3
+        error_cm=1.5,
+        start_error_cm=1.3,
+        start_error_xy_cm=1.2,
+        max_excursion_cm=2.5,
+        tool_displacement_cm=0.3,
     )
     result.update(noise_profile="realistic", tool_out_of_stand=True)
     _finish_every_trial(client, result)
@@ -459,6 +463,7 @@ def test_every_summary_counts_false_convergences_and_certificate_violations(
         "certificate_violations": 1,
         "certificate_violation_rate": 1.0,
         "max_excursion_cm": 2.5,
+        "max_end_beyond_start_cm": pytest.approx(0.2),
         "max_tool_displacement_cm": 0.3,
         "tool_out_of_stand_trials": 1,
     }
@@ -473,6 +478,7 @@ _NOISE_KEYS = (
     "certificate_violations",
     "certificate_violation_rate",
     "max_excursion_cm",
+    "max_end_beyond_start_cm",
     "max_tool_displacement_cm",
     "tool_out_of_stand_trials",
 )
