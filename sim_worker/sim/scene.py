@@ -564,25 +564,21 @@ class Scene:
         return self.joint_positions()
 
     def _contact_move(self, q: np.ndarray) -> MoveReport:
-        """Contact world: ramp the command to q, through LIFT_Q when the straight joint path
-        would collide and the two legs through LIFT_Q do not, else through LIFT_Q and the hand
-        APPROACH_RISE_M above the target when those three legs are free (a planner of one or
-        two waypoints); otherwise straight."""
+        """Contact world: ramp the command to q along the first collision-free route of: the
+        straight joint path; through LIFT_Q; through LIFT_Q and the hand APPROACH_RISE_M above
+        the target (a planner of one or two waypoints). When none is free (the target itself
+        touches the object), the route that gets nearest the target before its first contact:
+        a slide whose error puts the hand into the object meets it there, not on the way."""
         start = self.data.ctrl[self._actuator_index].copy()
-        legs = [q]
-        if not self._path_is_free(start, q) and self._path_is_free(start, LIFT_Q):
-            if self._path_is_free(LIFT_Q, q):
-                legs = [LIFT_Q.copy(), q]
-            else:
-                # A low target (an object on the table) whose leg from LIFT_Q sweeps the hand
-                # through the table: come down onto it from above.
-                above = self._above(q)
-                if (
-                    above is not None
-                    and self._path_is_free(LIFT_Q, above)
-                    and self._path_is_free(above, q)
-                ):
-                    legs = [LIFT_Q.copy(), above, q]
+        best: tuple[float, list[np.ndarray]] | None = None
+        for route in self._routes(q):
+            left = self._route_left_at_contact(start, route)
+            if best is None or left < best[0]:
+                best = (left, route)
+            if left == 0.0:
+                break
+        assert best is not None
+        legs = best[1]
         t0, max_force, settled = self.data.time, 0.0, True
         for leg_end in legs:
             leg_start = self.data.ctrl[self._actuator_index].copy()
@@ -602,9 +598,34 @@ class Scene:
         raised = self.ik.solve(hand_m + np.array([0.0, 0.0, APPROACH_RISE_M]), rotation, q)
         return np.clip(raised.q, self._lower, self._upper) if raised.converged else None
 
-    def _path_is_free(self, q0: np.ndarray, q1: np.ndarray) -> bool:
-        """Whether no robot geom penetrates a world geom along the straight joint path q0 -> q1
-        (kinematic check at the current tool pose, every PATH_CHECK_STEP_RAD)."""
+    def _routes(self, q: np.ndarray) -> Iterator[list[np.ndarray]]:
+        """The candidate routes to q, in order of preference (waypoints, then q)."""
+        yield [q]
+        yield [LIFT_Q.copy(), q]
+        # A low target (an object on the table) whose leg from LIFT_Q sweeps the hand through
+        # the table: come down onto it from above.
+        above = self._above(q)
+        if above is not None:
+            yield [LIFT_Q.copy(), above, q]
+
+    def _route_left_at_contact(self, start: np.ndarray, route: Sequence[np.ndarray]) -> float:
+        """How much of the joint route start -> route[0] -> ... is left (rad, the sum of each
+        leg's largest joint change) at its first robot-world penetration; 0 when it is free."""
+        ends = [start, *route]
+        for k in range(len(route)):
+            hit = self._first_contact(ends[k], ends[k + 1])
+            if hit is not None:
+                rest = sum(
+                    float(np.max(np.abs(b - a)))
+                    for a, b in zip(ends[k + 1 : -1], ends[k + 2 :], strict=True)
+                )
+                return (1.0 - hit) * float(np.max(np.abs(ends[k + 1] - ends[k]))) + rest
+        return 0.0
+
+    def _first_contact(self, q0: np.ndarray, q1: np.ndarray) -> float | None:
+        """The fraction (0..1) of the straight joint path q0 -> q1 at which a robot geom first
+        penetrates a world geom, or None when none does (kinematic check at the current tool
+        pose, every PATH_CHECK_STEP_RAD)."""
         m, d = self.model, self._check_data
         d.qpos[:] = self.data.qpos
         d.mocap_pos[:] = self.data.mocap_pos
@@ -616,8 +637,8 @@ class Scene:
             geoms = d.contact.geom[: d.ncon]
             robot = self._is_robot_geom[geoms]
             if np.any((robot[:, 0] | robot[:, 1]) & (d.contact.dist[: d.ncon] < 0.0)):
-                return False
-        return True
+                return float(s)
+        return None
 
     def _settle(
         self, q: np.ndarray, ramp_steps: int, start: np.ndarray | None = None
