@@ -184,9 +184,10 @@ class ProbeGnController:
         self._self_motion = self_motion_hold(self._setup.scene, q)
         if self._memorised and not cfg.probe_when_memorised:
             return Opening([])
-        if q.shape[0] + 1 > max_iterations:
+        if q.shape[0] + 2 > max_iterations:
             return Opening([], "iteration cap too small for the probe moves")
-        # the servo starts from the last probe: n observations, not n + 1
+        # the command the arm reads q at is not known here: the probes settle the arm at q first
+        # (one observation), then the servo starts from the last probe (n observations, not n + 1)
         moves = probe_jacobian(
             self._setup.scene,
             self._setup.observer,
@@ -198,9 +199,8 @@ class ProbeGnController:
         )
         self.jacobian = moves.jacobian
         if self.static is None and not self._memorised:
-            probes = [f for f, _ in moves.observations]
             self.static = static_keypoints(
-                frame, probes, self.jacobian, cfg.controllable_px_per_rad
+                moves.base, moves.probes, self.jacobian, cfg.controllable_px_per_rad
             )
         return Opening(moves.observations)
 
