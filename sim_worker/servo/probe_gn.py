@@ -1,8 +1,9 @@
 """probe-gn: beyond the paper, measured against it.
 
 J_v (4 T, n) adds each keypoint's depth (pixel-equivalent units) against the line-of-sight
-ambiguity. It is measured by n orthogonal probe moves from the start (one joint at a time,
-Broyden with mu = 1) unless a memorised J_v is given, and the step is a Levenberg-Marquardt step
+ambiguity. It is measured by n orthogonal probe moves from the start (one joint at a time, each
+added to the command the arm settled at, Broyden with mu = 1) unless a memorised J_v is given,
+and the step is a Levenberg-Marquardt step
 on the hand keypoints' residuals relative to the static (object) keypoints, with the hand's
 orientation and the arm's self-motion held at the start's by proprioception
 (`orientation.OrientationHold`, `self_motion.SelfMotionHold`). The ε-test is
