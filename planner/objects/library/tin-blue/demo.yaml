@@ -1,15 +1,15 @@
 # The tin's pregrasp: the tin alone in view, the hand 7 cm to the robot's right of the tin and
-# 4 cm below its middle (5 cm above the table), then straight in, thumb and fingers either side
-# of the tin. Low on the tin, the hand leaves the tin's upper part in the head camera's view, a
-# larger object reference for the relative residual of the pregrasp's funnel. The aspect names
-# are the library's shared ones (every model a candidate of one trial, one start and goal);
-# the appearance labels are the tin's own.
+# 3 cm below its middle (6 cm above the table, the palm 1.8 cm clear of it), then straight in,
+# thumb and fingers either side of the tin. Low on the tin, the hand leaves the tin's upper part in
+# the head camera's view, a larger object reference for the relative residual of the pregrasp's
+# funnel. The aspect names are the library's shared ones (every model a candidate of one trial,
+# one start and goal); the appearance labels are the tin's own.
 aspects:
   - {name: tool-in-view, appearance: tin-in-view, hand: park, epsilon_radius_m: 0.002,
      roa_radius_m: 0.0}
-  - {name: hand-beside-tool, appearance: hand-beside-tin, hand: {position_m: [0.0, -0.07, -0.04]},
+  - {name: hand-beside-tool, appearance: hand-beside-tin, hand: {position_m: [0.0, -0.07, -0.03]},
      epsilon_radius_m: 0.002, roa_radius_m: 0.015}
-  - {name: pregrasp, hand: {position_m: [0.0, 0.0, -0.04]}, approach: straight, waypoints: 10,
+  - {name: pregrasp, hand: {position_m: [0.0, 0.0, -0.03]}, approach: straight, waypoints: 10,
      epsilon_radius_m: 0.002, roa_radius_m: 0.005}
 edges:
   - {action: slide-to-beside, controller: relative-to-cloud-centre, error_bound_m: 0.015}
