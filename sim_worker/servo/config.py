@@ -76,6 +76,15 @@ class FunnelConfig:
     # (`target_error.hand_shift_m`) below this: between the aspects' 2 mm ε radius and the
     # tightest false-convergence bound, 5 mm (its readings at both: design.md 5.11).
     epsilon_shift_m: float = 0.003
+    # ... and with the static keypoints moving together (`target_error.reference_refusal`): more
+    # than `reference_outliers_max` of them beyond `reference_outlier_px` from the others' median
+    # image displacement and the reference is not one object at rest. Measured at rest (the
+    # trial's reset, realistic per-trial errors, 40 draws x 3 frames per aspect, design note of
+    # branch "pushed"): the largest deviation is often a gross mismatch (up to 96 px), the second
+    # largest at most 3.22 px (pregrasp) and 4.52 px (hand-beside-tool); the bound is the larger,
+    # rounded up to the next pixel, and one outlier is allowed.
+    reference_outlier_px: float = 5.0
+    reference_outliers_max: int = 1
     # Weight of the orientation hold in the Gauss-Newton step (`orientation.OrientationHold`): a
     # turn of 1 rad from the start costs as much as this many px at every used keypoint (573: one
     # degree as ten pixels, a nearly hard hold). 0 leaves the orientation to the image alone.

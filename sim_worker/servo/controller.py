@@ -48,6 +48,9 @@ class Proposal(NamedTuple):
     converged: bool  # the controller's own ε-test passed
     error: float  # what the divergence test watches, in the units `Controller.error_name` says
     residual_px: float = float("nan")  # relative residual RMS px (Gauss-Newton modes), recorded
+    # why the ε-test cannot pass here although its error is within ε; the loop stops the funnel
+    # unconverged with it (Gauss-Newton modes: `EpsilonStreak` after `epsilon_frames` frames)
+    refusal: str | None = None
 
 
 def hold(n_joints: int, potential: float) -> Proposal:

@@ -186,6 +186,9 @@ def run_funnel(
         if proposal.converged:
             log.add(frame, phi, proposal.residual_px, 0.0, probe=False)
             return log.result(None, start, frame)
+        if proposal.refusal is not None:
+            log.add(frame, phi, proposal.residual_px, 0.0, probe=False)
+            return log.result(proposal.refusal, start, frame)
         growth = watch.update(proposal.error) if k >= cfg.min_matched else None
         if growth is not None:
             log.add(frame, phi, proposal.residual_px, 0.0, probe=False)

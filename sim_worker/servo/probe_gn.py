@@ -30,6 +30,7 @@ from sim_worker.servo.target_error import (
     hand_error,
     hand_keypoints,
     hand_shift_m,
+    reference_refusal,
     relative_residual,
 )
 
@@ -52,7 +53,9 @@ def gauss_newton_proposal(
     the target's hand and object matched (`HandError.seen_enough`) and, given `hold` and the
     sensed joints q, the hand turned by at most `epsilon_max_rotation_rad` from the start and, given
     the camera's pinhole model camera_px, the hand's 3-D displacement from the target relative to
-    the object (`hand_shift_m`) below `epsilon_shift_m`. The
+    the object (`hand_shift_m`) below `epsilon_shift_m`. A frame that passes all that while the
+    static keypoints do not move together (`reference_refusal`) is refused instead: its
+    Proposal holds still and carries the reason. The
     step uses every controllable keypoint, trimmed: the forearm helps to steer, gross mismatches
     do not; with `hold` it also holds the start orientation (`gn_rotation_px_per_rad`), and with
     `self_motion` the arm's self-motion (`gn_self_motion_px_per_rad`)."""
@@ -73,6 +76,11 @@ def gauss_newton_proposal(
         deviation, jac_rot = hold.linearised(q)
         converged = converged and float(np.linalg.norm(deviation)) <= (
             config.epsilon_max_rotation_rad
+        )
+    refusal = reference_refusal(frame, target_v, static, config) if converged else None
+    if refusal is not None:
+        return Proposal(
+            np.zeros(jacobian.shape[1]), False, error.median_px, error.median_px, refusal
         )
     residual, rows, weights = relative_residual(frame, target_v, jacobian, config, static)
     step = np.zeros(jacobian.shape[1])
@@ -133,13 +141,23 @@ def orientation_hold(scene: SceneLike, q: np.ndarray) -> OrientationHold | None:
 
 class EpsilonStreak:
     """`epsilon_frames` consecutive frames passing the single-frame ε-test, the arm held still
-    after each pass: a pass then means the hand stayed in the ε-region over fresh frames."""
+    after each pass: a pass then means the hand stayed in the ε-region over fresh frames. A
+    refusal (within ε, but the reference inconsistent) holds the arm still likewise and stands
+    only after as many consecutive refusing frames: one frame's mismatches do not stop a funnel."""
 
     def __init__(self, frames: int) -> None:
         self._frames = max(1, int(frames))
         self._count = 0
+        self._refused = 0
 
     def judge(self, proposal: Proposal, n_joints: int) -> Proposal:
+        if proposal.refusal is not None:
+            self._count = 0
+            self._refused += 1
+            if self._refused >= self._frames:
+                return proposal
+            return proposal._replace(step_rad=np.zeros(n_joints), refusal=None)
+        self._refused = 0
         if not proposal.converged:
             self._count = 0
             return proposal

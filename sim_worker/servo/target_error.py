@@ -117,6 +117,40 @@ def hand_error(
     )
 
 
+def static_outliers(frame: Frame, target_v: np.ndarray, static: np.ndarray, bound_px: float) -> int:
+    """How many matched static keypoints (static (T,) bool) moved in the image (x, y px) by more
+    than bound_px from where the static keypoints' median displacement puts them. The parts of
+    an object at rest on its support move together in the image (by the camera's error) to
+    within the image noise; a part that moved on its own (a tool tilted in, or knocked out of,
+    a stand that stayed) does not, and the relative residual's reference is then no longer one
+    object: the hand may sit at its pose relative to the stand and off the tool."""
+    index = frame.target_index
+    fixed = np.asarray(static, bool)[index]
+    if np.count_nonzero(fixed) < 3:
+        return 0
+    e = np.asarray(frame.v[fixed, :2] - target_v[index][fixed, :2], np.float64)
+    deviation_px = np.linalg.norm(e - np.median(e, axis=0), axis=1)
+    return int(np.count_nonzero(deviation_px > bound_px))
+
+
+def reference_refusal(
+    frame: Frame, target_v: np.ndarray, static: np.ndarray | None, config: FunnelConfig
+) -> str | None:
+    """Why the relative residual's reference does not speak for one object at rest, or None:
+    more than `reference_outliers_max` matched static keypoints moved by more than
+    `reference_outlier_px` from the others (`static_outliers`)."""
+    if static is None:
+        return None
+    outliers = static_outliers(frame, target_v, static, config.reference_outlier_px)
+    if outliers <= config.reference_outliers_max:
+        return None
+    return (
+        f"object reference inconsistent: {outliers} static keypoints moved more than "
+        f"{config.reference_outlier_px:.1f} px from the others (a part of the object moved on "
+        "its own: the hand's pose relative to it is unknown)"
+    )
+
+
 def interquartile_mean(values: np.ndarray) -> np.ndarray:
     """Per column (N, c) -> (c,): the mean of the values between the column's quartiles (a robust
     mean: continuous below the keypoints' pixel quantisation, unmoved by a quarter of outliers)."""
