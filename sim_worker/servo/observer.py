@@ -30,12 +30,14 @@ class SceneLike(Protocol):
 @dataclass(frozen=True, slots=True)
 class Frame:
     """One processed observation: v (K, 4) = x_px, y_px, angle_rad, depth_px of the matched
-    current keypoints (sorted by target index), target_index (K,), rgb, response (K,)."""
+    current keypoints (sorted by target index), target_index (K,), rgb, response (K,), and the
+    sensed depth image (H, W) m it was taken with (None when not kept)."""
 
     v: np.ndarray
     target_index: np.ndarray
     rgb: np.ndarray
     response: np.ndarray
+    depth_m: np.ndarray | None = None
 
     @property
     def matched(self) -> int:
@@ -126,4 +128,4 @@ class Observer:
         self.render_s += t1 - t0
         self.features_s += t2 - t1
         self.count += 1
-        return Frame(v=v, target_index=tgt, rgb=rgb, response=response)
+        return Frame(v=v, target_index=tgt, rgb=rgb, response=response, depth_m=depth)

@@ -77,7 +77,7 @@ def gauss_newton_proposal(
         converged = converged and float(np.linalg.norm(deviation)) <= (
             config.epsilon_max_rotation_rad
         )
-    refusal = reference_refusal(frame, target_v, static, config) if converged else None
+    refusal = reference_refusal(frame, target_v, static, config, camera_px) if converged else None
     if refusal is not None:
         return Proposal(
             np.zeros(jacobian.shape[1]), False, error.median_px, error.median_px, refusal

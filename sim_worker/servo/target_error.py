@@ -133,22 +133,73 @@ def static_outliers(frame: Frame, target_v: np.ndarray, static: np.ndarray, boun
     return int(np.count_nonzero(deviation_px > bound_px))
 
 
+def static_depth_outliers(
+    frame: Frame,
+    target_v: np.ndarray,
+    static: np.ndarray,
+    camera_px: tuple[float, float, float, float],
+    depth_ref_m: float,
+    bound_m: float,
+) -> int:
+    """How many of the target's static keypoints (static (T,) bool), matched or not, see a depth
+    more than bound_m from their target depth where the matched static keypoints' median image
+    displacement puts them (the median of the valid sensed depths in the 3 x 3 pixels there). A
+    part of the reference that left its place (a tool knocked out of its stand) leaves no
+    keypoint to match and no residual, but the scene behind it where it was. 0 without a depth
+    image or with fewer than 3 matched static keypoints."""
+    depth = frame.depth_m
+    index = frame.target_index
+    fixed = np.asarray(static, bool)
+    on_reference = fixed[index]
+    if depth is None or np.count_nonzero(on_reference) < 3:
+        return 0
+    shift_px = np.median(frame.v[on_reference, :2] - target_v[index][on_reference, :2], axis=0)
+    where = target_v[fixed, :2] + shift_px
+    expected_m = target_v[fixed, 3] * depth_ref_m / camera_px[0]
+    height, width = depth.shape
+    count = 0
+    for (x, y), want_m in zip(np.rint(where).astype(int), expected_m, strict=True):
+        if not (0 <= x < width and 0 <= y < height) or not np.isfinite(want_m):
+            continue
+        patch = depth[max(0, y - 1) : y + 2, max(0, x - 1) : x + 2]
+        valid = patch[np.isfinite(patch) & (patch > 0.0)]
+        if valid.size and abs(float(np.median(valid)) - float(want_m)) > bound_m:
+            count += 1
+    return count
+
+
 def reference_refusal(
-    frame: Frame, target_v: np.ndarray, static: np.ndarray | None, config: FunnelConfig
+    frame: Frame,
+    target_v: np.ndarray,
+    static: np.ndarray | None,
+    config: FunnelConfig,
+    camera_px: tuple[float, float, float, float] | None = None,
 ) -> str | None:
     """Why the relative residual's reference does not speak for one object at rest, or None:
     more than `reference_outliers_max` matched static keypoints moved by more than
-    `reference_outlier_px` from the others (`static_outliers`)."""
+    `reference_outlier_px` from the others (`static_outliers`), or, given the camera's pinhole
+    model, more than that many static keypoints see another depth than the target's by more
+    than `reference_depth_outlier_m` where they should be (`static_depth_outliers`)."""
     if static is None:
         return None
     outliers = static_outliers(frame, target_v, static, config.reference_outlier_px)
-    if outliers <= config.reference_outliers_max:
+    if outliers > config.reference_outliers_max:
+        return (
+            f"object reference inconsistent: {outliers} static keypoints moved more than "
+            f"{config.reference_outlier_px:.1f} px from the others (a part of the object moved "
+            "on its own: the hand's pose relative to it is unknown)"
+        )
+    if camera_px is None:
         return None
-    return (
-        f"object reference inconsistent: {outliers} static keypoints moved more than "
-        f"{config.reference_outlier_px:.1f} px from the others (a part of the object moved on "
-        "its own: the hand's pose relative to it is unknown)"
-    )
+    bound_m = config.reference_depth_outlier_m
+    gone = static_depth_outliers(frame, target_v, static, camera_px, config.depth_ref_m, bound_m)
+    if gone > config.reference_outliers_max:
+        return (
+            f"object reference inconsistent: {gone} static keypoints see a depth more than "
+            f"{100.0 * bound_m:.1f} cm from the target's where they should be (a part of the "
+            "object left its place: the hand's pose relative to it is unknown)"
+        )
+    return None
 
 
 def interquartile_mean(values: np.ndarray) -> np.ndarray:

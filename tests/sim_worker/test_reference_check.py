@@ -36,7 +36,8 @@ def _scene(tool_shift_px: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray,
 
 def test_a_tool_that_moved_on_its_stand_makes_the_reference_inconsistent() -> None:
     config = FunnelConfig()
-    target, current, static = _scene(tool_shift_px=8.0)
+    target, current, static = _scene(tool_shift_px=9.0)
+    assert config.reference_outlier_px < 9.0
     assert static_outliers(_frame_of(current), target, static, config.reference_outlier_px) == (
         1 + N_TOOL
     )
@@ -63,7 +64,7 @@ def _hand_jacobian(k: int) -> np.ndarray:
 
 def test_the_epsilon_test_refuses_a_hand_at_its_pose_relative_to_the_stand_only() -> None:
     config = FunnelConfig()
-    for shift_px, refused in ((0.0, False), (8.0, True)):
+    for shift_px, refused in ((0.0, False), (9.0, True)):
         target, current, static = _scene(tool_shift_px=shift_px)
         proposal = gauss_newton_proposal(
             _frame_of(current), target, _hand_jacobian(len(target)), static, config
@@ -92,3 +93,49 @@ def test_a_refusal_stands_after_as_many_frames_as_a_pass() -> None:
     assert not streak.judge(passing, 7).converged
     assert not streak.judge(passing, 7).converged
     assert streak.judge(passing, 7).converged
+
+
+CAMERA_PX = (300.0, 300.0, 160.0, 120.0)
+DEPTH_REF_M = 0.6
+
+
+def _depth_scene(tool_gone: bool) -> tuple[Frame, np.ndarray, np.ndarray]:
+    """Static keypoints at 0.7 m on a 320 x 240 depth image with 2 mm noise; the tool's
+    keypoints are not matched, and where the tool stood the camera sees the wall at 1.0 m when
+    it is gone."""
+    rng = np.random.default_rng(1)
+    k = N_STAND + N_TOOL
+    xy = rng.uniform(10, 230, (k, 2))
+    depth_px = CAMERA_PX[0] * 0.7 / DEPTH_REF_M
+    target = np.column_stack([xy, np.zeros(k), np.full(k, depth_px)])
+    depth = 0.7 + rng.normal(0.0, 0.002, (240, 320))
+    if tool_gone:
+        for x, y in np.rint(xy[N_STAND:]).astype(int):
+            depth[y - 4 : y + 5, x - 4 : x + 5] = 1.0
+    depth[0, :] = 0.0  # invalid pixels are skipped
+    current = target[:N_STAND].copy()
+    current[:, :2] += 1.5  # the camera's error
+    frame = Frame(
+        v=current,
+        target_index=np.arange(N_STAND),
+        rgb=np.zeros((1, 1, 3)),
+        response=np.ones(N_STAND),
+        depth_m=depth,
+    )
+    return frame, target, np.ones(k, bool)
+
+
+def test_a_tool_gone_from_its_place_makes_the_reference_inconsistent_by_depth() -> None:
+    from sim_worker.servo.target_error import static_depth_outliers
+
+    config = FunnelConfig()
+    bound_m = config.reference_depth_outlier_m
+    frame, target, static = _depth_scene(tool_gone=True)
+    assert static_depth_outliers(frame, target, static, CAMERA_PX, DEPTH_REF_M, bound_m) == (N_TOOL)
+    reason = reference_refusal(frame, target, static, config, CAMERA_PX)
+    assert reason is not None and "depth" in reason
+    # without the camera model the depth cannot be compared: only the image test speaks
+    assert reference_refusal(frame, target, static, config) is None
+    frame, target, static = _depth_scene(tool_gone=False)
+    assert static_depth_outliers(frame, target, static, CAMERA_PX, DEPTH_REF_M, bound_m) == 0
+    assert reference_refusal(frame, target, static, config, CAMERA_PX) is None
