@@ -78,13 +78,15 @@ class FunnelConfig:
     epsilon_shift_m: float = 0.003
     # ... and with the static keypoints moving together (`target_error.reference_refusal`): more
     # than `reference_outliers_max` of them beyond `reference_outlier_px` from the others' median
-    # image displacement, or seeing a depth more than `reference_depth_outlier_m` from the
-    # target's where they should be, and the reference is not one object at rest. Measured at
-    # rest (the trial's reset, realistic per-trial errors, per aspect 40 draws x 3 frames and 45
-    # draws x 2 frames; design note of branch "pushed"): the largest image deviation is often a
-    # gross mismatch (up to 118 px), the second largest at most 5.87 px (pregrasp) and 4.52 px
-    # (hand-beside-tool); the second largest depth difference at most 0.72 cm. Each bound is the
-    # larger of those, rounded up to the next pixel or centimetre; one outlier is allowed.
+    # image displacement and within it of each other, or seeing a depth more than
+    # `reference_depth_outlier_m` from the target's where they should be, and the reference is
+    # not one object at rest. Measured at rest (the trial's reset, realistic per-trial errors,
+    # per aspect 40 draws x 3 frames and 45 draws x 2 frames; design note of branch "pushed"):
+    # the largest image deviation is often a gross mismatch (up to 118 px), the second largest
+    # at most 5.87 px (pregrasp) and 4.52 px (hand-beside-tool); the second largest depth
+    # difference at most 0.72 cm. Each bound is the larger of those, rounded up to the next pixel
+    # or centimetre; one outlier is allowed. Gross mismatches persist over held frames (two, 28
+    # and 88 px off, refused a converged funnel), so only outliers that moved together count.
     reference_outlier_px: float = 6.0
     reference_depth_outlier_m: float = 0.01
     reference_outliers_max: int = 1

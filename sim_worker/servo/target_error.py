@@ -118,19 +118,25 @@ def hand_error(
 
 
 def static_outliers(frame: Frame, target_v: np.ndarray, static: np.ndarray, bound_px: float) -> int:
-    """How many matched static keypoints (static (T,) bool) moved in the image (x, y px) by more
-    than bound_px from where the static keypoints' median displacement puts them. The parts of
-    an object at rest on its support move together in the image (by the camera's error) to
-    within the image noise; a part that moved on its own (a tool tilted in, or knocked out of,
-    a stand that stayed) does not, and the relative residual's reference is then no longer one
-    object: the hand may sit at its pose relative to the stand and off the tool."""
+    """The largest group of matched static keypoints (static (T,) bool) that moved in the image
+    (x, y px) by more than bound_px from where the static keypoints' median displacement puts
+    them, and together: each within bound_px of the group's first. The parts of an object at
+    rest on its support move together in the image (by the camera's error) to within the image
+    noise; a part that moved on its own (a tool tilted in a stand that stayed) moves its
+    keypoints away from the others' and with each other, and the relative residual's reference
+    is then no longer one object: the hand may sit at its pose relative to the stand and off the
+    tool. Mismatches move apart, each its own way, and do not make a group."""
     index = frame.target_index
     fixed = np.asarray(static, bool)[index]
     if np.count_nonzero(fixed) < 3:
         return 0
     e = np.asarray(frame.v[fixed, :2] - target_v[index][fixed, :2], np.float64)
-    deviation_px = np.linalg.norm(e - np.median(e, axis=0), axis=1)
-    return int(np.count_nonzero(deviation_px > bound_px))
+    offset = e - np.median(e, axis=0)
+    moved = offset[np.linalg.norm(offset, axis=1) > bound_px]
+    if moved.shape[0] == 0:
+        return 0
+    together = np.linalg.norm(moved[:, None, :] - moved[None, :, :], axis=2) <= bound_px
+    return int(np.max(np.count_nonzero(together, axis=1)))
 
 
 def static_depth_outliers(
@@ -176,7 +182,7 @@ def reference_refusal(
     camera_px: tuple[float, float, float, float] | None = None,
 ) -> str | None:
     """Why the relative residual's reference does not speak for one object at rest, or None:
-    more than `reference_outliers_max` matched static keypoints moved by more than
+    more than `reference_outliers_max` matched static keypoints moved together by more than
     `reference_outlier_px` from the others (`static_outliers`), or, given the camera's pinhole
     model, more than that many static keypoints see another depth than the target's by more
     than `reference_depth_outlier_m` where they should be (`static_depth_outliers`)."""
@@ -185,9 +191,9 @@ def reference_refusal(
     outliers = static_outliers(frame, target_v, static, config.reference_outlier_px)
     if outliers > config.reference_outliers_max:
         return (
-            f"object reference inconsistent: {outliers} static keypoints moved more than "
-            f"{config.reference_outlier_px:.1f} px from the others (a part of the object moved "
-            "on its own: the hand's pose relative to it is unknown)"
+            f"object reference inconsistent: {outliers} static keypoints moved together more "
+            f"than {config.reference_outlier_px:.1f} px from the others (a part of the object "
+            "moved on its own: the hand's pose relative to it is unknown)"
         )
     if camera_px is None:
         return None

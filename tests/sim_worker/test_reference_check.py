@@ -39,7 +39,7 @@ def test_a_tool_that_moved_on_its_stand_makes_the_reference_inconsistent() -> No
     target, current, static = _scene(tool_shift_px=9.0)
     assert config.reference_outlier_px < 9.0
     assert static_outliers(_frame_of(current), target, static, config.reference_outlier_px) == (
-        1 + N_TOOL
+        N_TOOL
     )
     reason = reference_refusal(_frame_of(current), target, static, config)
     assert reason is not None and "object reference inconsistent" in reason
@@ -53,6 +53,17 @@ def test_an_object_at_rest_with_one_mismatch_is_a_consistent_reference() -> None
         assert static_outliers(frame, target, static, config.reference_outlier_px) == 1
         assert reference_refusal(frame, target, static, config) is None
     assert reference_refusal(_frame_of(current), target, None, config) is None
+
+
+def test_mismatches_that_move_apart_are_not_a_moved_part() -> None:
+    """Two gross mismatches, 60 px one way and 30 px another (as persisted over a held arm's
+    frames beside the tool and the tin), are two outliers but no group."""
+    config = FunnelConfig()
+    target, current, static = _scene(tool_shift_px=0.0)
+    current[N_HAND + 1, :2] += (0.0, 30.0)
+    frame = _frame_of(current)
+    assert static_outliers(frame, target, static, config.reference_outlier_px) == 1
+    assert reference_refusal(frame, target, static, config) is None
 
 
 def _hand_jacobian(k: int) -> np.ndarray:
