@@ -48,12 +48,10 @@ def calibrate_epsilon(
         raise InvalidArgument("joint_configs", [], "at least the aspect's own configuration")
     cfg = config if config is not None else FunnelConfig()
     observer = Observer(scene, target, cfg, detect_kwargs or {}, cfg.gn_max_matched)
-    command0 = np.asarray(joint_configs[0], np.float64)
-    q0 = np.asarray(scene.move_joints(command0), np.float64)
+    q0 = np.asarray(scene.move_joints(np.asarray(joint_configs[0], np.float64)), np.float64)
     fixed: np.ndarray | None
     if jacobian is None:
-        # the probes command from joint_configs[0], not from q0 (the arm settles short of it)
-        measured = measure_at(scene, observer, q0, cfg.probe_rad, command=command0)
+        measured = measure_at(scene, observer, q0, cfg.probe_rad)
         jac = measured.jacobian
         fixed = measured.static if static is None else np.asarray(static, bool)
     else:
@@ -69,7 +67,7 @@ def calibrate_epsilon(
         frame = observer.observe()
         potentials.append(full_potential(frame, observer.target_v))
         residuals.append(hand_error(frame, observer.target_v, jac, cfg, fixed).median_px)
-    scene.move_joints(command0)
+    scene.move_joints(q0)
     # the median over the ring, not the max: one bad match among 150 can add 50 to phi
     ring_p = potentials[1:] or potentials
     ring_r = residuals[1:] or residuals

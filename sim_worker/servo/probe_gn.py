@@ -1,9 +1,8 @@
 """probe-gn: beyond the paper, measured against it.
 
 J_v (4 T, n) adds each keypoint's depth (pixel-equivalent units) against the line-of-sight
-ambiguity. It is measured by n orthogonal probe moves from the start (one joint at a time, each
-added to the command the arm settled at, Broyden with mu = 1) unless a memorised J_v is given,
-and the step is a Levenberg-Marquardt step
+ambiguity. It is measured by n orthogonal probe moves from the start (one joint at a time,
+Broyden with mu = 1) unless a memorised J_v is given, and the step is a Levenberg-Marquardt step
 on the hand keypoints' residuals relative to the static (object) keypoints, with the hand's
 orientation and the arm's self-motion held at the start's by proprioception
 (`orientation.OrientationHold`, `self_motion.SelfMotionHold`). The ε-test is
@@ -203,10 +202,9 @@ class ProbeGnController:
         self._self_motion = self_motion_hold(self._setup.scene, q)
         if self._memorised and not cfg.probe_when_memorised:
             return Opening([])
-        if q.shape[0] + 2 > max_iterations:
+        if q.shape[0] + 1 > max_iterations:
             return Opening([], "iteration cap too small for the probe moves")
-        # the command the arm reads q at is not known here: the probes settle the arm at q first
-        # (one observation), then the servo starts from the last probe (n observations, not n + 1)
+        # the servo starts from the last probe: n observations, not n + 1
         moves = probe_jacobian(
             self._setup.scene,
             self._setup.observer,
@@ -218,8 +216,9 @@ class ProbeGnController:
         )
         self.jacobian = moves.jacobian
         if self.static is None and not self._memorised:
+            probes = [f for f, _ in moves.observations]
             self.static = static_keypoints(
-                moves.base, moves.probes, self.jacobian, cfg.controllable_px_per_rad
+                frame, probes, self.jacobian, cfg.controllable_px_per_rad
             )
         return Opening(moves.observations)
 

@@ -15,12 +15,8 @@ class ProbeMoves(NamedTuple):
     """J_v after a round of probe moves and what each move observed."""
 
     jacobian: np.ndarray  # (4 T, n)
-    # (frame, norm rad of the joint move that led to it) of every move made: the settling move
-    # if one was made, the n probes, then the return to the base if made
+    # (frame, norm rad of the joint move that led to it): n probes, then the return to q if made
     observations: list[tuple[Frame, float]]
-    base: Frame  # the observation the probes were compared with
-    probes: list[Frame]  # the n probes' observations
-    command: np.ndarray  # (n,) the last joint command sent
 
 
 def probe_jacobian(
@@ -31,50 +27,30 @@ def probe_jacobian(
     base: Frame,
     jacobian: np.ndarray,
     return_to_start: bool = True,
-    base_command: np.ndarray | None = None,
 ) -> ProbeMoves:
-    """J_v by orthogonal probe moves of delta along each joint j, each observation compared with
-    the base by Broyden's rule with mu = 1 (for a linear map this is exactly the finite
-    difference of the rows matched in both), then back to the base (unless return_to_start is
-    False: the servo then starts from the last probe, one observation less).
-
-    A position-controlled arm settles short of its command by a steady tracking error, so the
-    probes command base_command + delta e_j (the command the arm reads q at, `base` observed
-    there): each then moves the sensed joints by delta e_j, where q + delta e_j would move them
-    by delta e_j minus the error. When base_command is None (not known), the probes first
-    command q and observe the new base where the arm settles. J_v divides by the sensed moves.
+    """J_v by orthogonal probe moves: q + delta e_j for each joint j, each observation compared
+    with `base` (the observation at q) by Broyden's rule with mu = 1 (for a linear map this is
+    exactly the finite difference of the rows matched in both), then back to q (unless
+    return_to_start is False: the servo then starts from the last probe, one observation less).
 
     Rows of keypoints never matched in a probe keep their value in `jacobian`.
     """
     n = q.shape[0]
     jac = np.array(jacobian, np.float64, copy=True)
     frames: list[tuple[Frame, float]] = []
-    q_base = np.asarray(q, np.float64)
-    if base_command is None:
-        command = q_base.copy()
-        q_settled = np.asarray(scene.move_joints(command), np.float64)
-        base = observer.observe()
-        frames.append((base, float(np.linalg.norm(q_settled - q_base))))
-        q_base = q_settled
-    else:
-        command = np.array(base_command, np.float64, copy=True)
-    base_command_rad = command.copy()
-    probes: list[Frame] = []
-    q_prev = q_base
+    q_prev = q
     for joint in range(n):
-        command = base_command_rad.copy()
-        command[joint] += delta_rad
-        q_moved = np.asarray(scene.move_joints(command), np.float64)
+        step = np.zeros(n)
+        step[joint] = delta_rad
+        q_moved = np.asarray(scene.move_joints(q + step), np.float64)
         moved = observer.observe()
-        jac = broyden_between(jac, base, moved, q_moved - q_base, maths.GN_ROWS_PER_KEYPOINT, 1.0)
+        jac = broyden_between(jac, base, moved, q_moved - q, maths.GN_ROWS_PER_KEYPOINT, 1.0)
         frames.append((moved, float(np.linalg.norm(q_moved - q_prev))))
-        probes.append(moved)
         q_prev = q_moved
     if return_to_start:
-        command = base_command_rad.copy()
-        q_back = np.asarray(scene.move_joints(command), np.float64)
+        q_back = np.asarray(scene.move_joints(q), np.float64)
         frames.append((observer.observe(), float(np.linalg.norm(q_back - q_prev))))
-    return ProbeMoves(jac, frames, base, probes, command)
+    return ProbeMoves(jac, frames)
 
 
 class Measurement(NamedTuple):
@@ -112,36 +88,20 @@ def static_keypoints(
 
 
 def measure_at(
-    scene: SceneLike,
-    observer: Observer,
-    q: np.ndarray,
-    delta_rad: float,
-    base: Frame | None = None,
-    command: np.ndarray | None = None,
+    scene: SceneLike, observer: Observer, q: np.ndarray, delta_rad: float, base: Frame | None = None
 ) -> Measurement:
-    """Finite-difference J_v (4 T, n) at q from zero by `probe_jacobian` (the scene is left at
-    the base), and the static keypoints it shows.
+    """Finite-difference J_v (4 T, n) at q from zero by `probe_jacobian` (the scene is left at q),
+    and the static keypoints it shows.
 
-    command: the joint command the arm reads q at, so the probes move the sensed joints by
-    delta e_j; None probes from q itself (the probes then carry the arm's tracking error: the
-    oracle, whose commands are the funnel's). Rows of keypoints not matched in both observations
-    stay zero. Used by oracle-gn (before every step) and by calibrate_epsilon.
+    Rows of keypoints not matched in both observations stay zero. Used by oracle-gn (before every
+    step) and by calibrate_epsilon.
     """
     n = q.shape[0]
     zero = np.zeros((maths.GN_ROWS_PER_KEYPOINT * observer.target.size, n))
     base = base if base is not None else observer.observe()
-    moves = probe_jacobian(
-        scene,
-        observer,
-        q,
-        delta_rad,
-        base,
-        zero,
-        base_command=command if command is not None else q,
-    )
+    moves = probe_jacobian(scene, observer, q, delta_rad, base, zero)
+    probes = [f for f, _ in moves.observations[:n]]
     return Measurement(
         moves.jacobian,
-        static_keypoints(
-            base, moves.probes, moves.jacobian, observer.config.controllable_px_per_rad
-        ),
+        static_keypoints(base, probes, moves.jacobian, observer.config.controllable_px_per_rad),
     )

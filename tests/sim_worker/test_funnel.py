@@ -61,13 +61,12 @@ def test_probe_gn_converges_from_5_mm_beside_the_tool_and_ends_closer(
     assert final_error_m < 0.003
     assert result.jacobian.shape == (4 * beside.size, 7)
     assert result.start is not None and result.final is not None
-    # the settling move and the 7 probe moves come first and count as iterations; the last
-    # record passed the ε-test
+    # the 7 probe moves come first and count as iterations; the last record passed the ε-test
     records = result.records
     assert len(records) == result.iterations
     assert [r.iteration for r in records] == list(range(result.iterations))
-    assert [r.probe for r in records] == [True] * 8 + [False] * (result.iterations - 8)
-    assert all(np.isnan(r.residual_px) for r in records[:8])
+    assert [r.probe for r in records] == [True] * 7 + [False] * (result.iterations - 7)
+    assert all(np.isnan(r.residual_px) for r in records[:7])
     assert records[-1].residual_px < FunnelConfig().epsilon.residual_px
     assert records[-1].step_norm_rad == 0.0
     assert np.all(np.diff([r.elapsed_s for r in records]) >= 0.0)
