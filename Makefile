@@ -55,8 +55,8 @@ BENCHMARKS := planner identify scene sensor cloud_centre servo false_convergence
 bench: $(STAMP)
 	@set -e; for b in $(BENCHMARKS); do echo "== benchmarks.$$b"; $(BIN)/python -m benchmarks.$$b; done
 
-# The paper's section 5 regenerated under both noise profiles, side by side (estimated 40-50
-# minutes on 2 cores): regions of attraction (relative, object, post-slide) and the 72-case
+# The paper's section 5 regenerated under both noise profiles, side by side (36 min measured
+# in all on 2 cores, with a test run beside it): regions of attraction (relative, object, post-slide) and the 72-case
 # convergence test in both servo modes; rewrites docs/results.md and docs/images/. Then the
 # object library's pictures (docs/objects.md) and per-object targets (issue 13), and the
 # identification experiments (issue 14: identify, and identify-then-manipulate) on their own
