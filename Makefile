@@ -55,12 +55,12 @@ BENCHMARKS := planner identify scene sensor cloud_centre servo false_convergence
 bench: $(STAMP)
 	@set -e; for b in $(BENCHMARKS); do echo "== benchmarks.$$b"; $(BIN)/python -m benchmarks.$$b; done
 
-# The paper's section 5 regenerated under both noise profiles, side by side (36 min measured
-# in all on 2 cores, with a test run beside it): regions of attraction (relative, object, post-slide) and the 72-case
-# convergence test in both servo modes; rewrites docs/results.md and docs/images/. Then the
-# object library's pictures (docs/objects.md) and per-object targets (issue 13), and the
-# identification experiments (issue 14: identify, and identify-then-manipulate) on their own
-# service: each its own section of results.md.
+# The paper's section 5 regenerated under both noise profiles, side by side: regions of
+# attraction (relative, object, post-slide) and the 72-case convergence test in both servo
+# modes; rewrites docs/results.md and docs/images/. Then the object library's pictures
+# (docs/objects.md) and per-object targets (issue 13), and the identification experiments
+# (issue 14: identify, and identify-then-manipulate) on their own service: each its own
+# section of results.md. About 36 minutes in all on 2 cores (measured with a test run beside it).
 experiments: $(STAMP)
 	$(BIN)/atg-worker experiment all --out atg-output/experiments --docs docs --workers 2 \
 	  --profiles ideal,realistic --modes probe-gn,paper --grid-size 17 \
