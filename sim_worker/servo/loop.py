@@ -183,10 +183,7 @@ def run_funnel(
             return log.result("potential is not finite", start, frame)
         proposal = controller.propose(frame, q, phi)
         log.timed(t0, observing)
-        if proposal.converged:
-            log.add(frame, phi, proposal.residual_px, 0.0, probe=False)
-            return log.result(None, start, frame)
-        if proposal.refusal is not None:
+        if proposal.converged or proposal.refusal is not None:  # a refusal never converged
             log.add(frame, phi, proposal.residual_px, 0.0, probe=False)
             return log.result(proposal.refusal, start, frame)
         growth = watch.update(proposal.error) if k >= cfg.min_matched else None

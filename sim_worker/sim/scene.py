@@ -570,15 +570,13 @@ class Scene:
         touches the object), the route that gets nearest the target before its first contact:
         a slide whose error puts the hand into the object meets it there, not on the way."""
         start = self.data.ctrl[self._actuator_index].copy()
-        best: tuple[float, list[np.ndarray]] | None = None
+        legs, least_left = [q], math.inf
         for route in self._routes(q):
             left = self._route_left_at_contact(start, route)
-            if best is None or left < best[0]:
-                best = (left, route)
+            if left < least_left:
+                legs, least_left = route, left
             if left == 0.0:
                 break
-        assert best is not None
-        legs = best[1]
         t0, max_force, settled = self.data.time, 0.0, True
         for leg_end in legs:
             leg_start = self.data.ctrl[self._actuator_index].copy()
