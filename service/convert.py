@@ -394,6 +394,7 @@ def trial_out(t: TrialRow) -> s.TrialOut:
         servo_mode=ServoMode(t.servo_mode),
         noise=t.noise,
         max_iterations=t.max_iterations,
+        replan=t.replan,
         seed=t.seed,
         status=TrialStatus(t.status),
         attempts=t.attempts,

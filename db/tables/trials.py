@@ -8,6 +8,7 @@ from typing import Any
 
 from sqlalchemy import (
     JSON,
+    Boolean,
     DateTime,
     Float,
     ForeignKey,
@@ -17,6 +18,7 @@ from sqlalchemy import (
     String,
     Text,
     UniqueConstraint,
+    true,
 )
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
@@ -51,6 +53,9 @@ class TrialRow(Base):
         Integer, default=DEFAULT_MAX_ITERATIONS, server_default=str(DEFAULT_MAX_ITERATIONS)
     )
     seed: Mapped[int] = mapped_column(Integer)
+    # Whether a slide the filter believes landed off plan is replanned (false: the plan runs as
+    # planned, as a post-slide region-of-attraction cell does).
+    replan: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())
     # "manipulate" | "identify" | "identify-then-manipulate" (service.schemas.trials.TrialKind).
     kind: Mapped[str] = mapped_column(String(32), default=DEFAULT_KIND, server_default=DEFAULT_KIND)
     # The trial's one belief, predicted and updated by every step the worker posts.

@@ -100,6 +100,7 @@ def _trial_row(
     seed: int,
     plan_json: dict[str, Any],
     now: datetime,
+    replan: bool = True,
 ) -> TrialRow:
     assert body.model_id is not None  # create_experiment checked it
     return TrialRow(
@@ -110,6 +111,7 @@ def _trial_row(
         servo_mode=str(body.servo_mode),
         noise=noise,
         max_iterations=max_iterations,
+        replan=replan,
         seed=seed,
         status=TrialStatus.QUEUED,
         attempts=0,
@@ -212,6 +214,9 @@ def _roa_fan_out(
             body.seed + i,
             plan_json,
             now,
+            # A post-slide cell measures the funnel from wherever the slide put the hand, as the
+            # relative grid does from its displaced start: no replan on the filter's belief.
+            replan=slide is None,
         )
         out.append((case, trial))
     return {

@@ -197,6 +197,7 @@ def create_trial(session: Session, cache: ModelCache, body: s.TrialIn, now: date
         servo_mode=body.servo_mode,
         noise={**noise, "profile": profile.name},
         max_iterations=body.max_iterations,
+        replan=body.replan,
         seed=body.seed,
         status=TrialStatus.QUEUED,
         attempts=0,

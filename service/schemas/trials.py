@@ -66,7 +66,9 @@ class TrialIn(Strict):
     take the candidate set `models` (two or more; `model_id`, if given, is one of them, else
     the first) and the settings `policy`, `max_actions`, `stop_entropy_bits` and `horizon`,
     which a manipulate trial may not carry. `scene_object` is the library object placed in the
-    scene instead of the model's own (what is really there: evaluation only)."""
+    scene instead of the model's own (what is really there: evaluation only). `replan` false
+    runs a funnel-slide-funnel plan as planned when the filter believes a slide landed in
+    another aspect (a region-of-attraction measurement); true (default) replans from there."""
 
     kind: TrialKind = "manipulate"
     model_id: Id | None = None
@@ -83,6 +85,7 @@ class TrialIn(Strict):
     noise: Noise = Noise()
     # The funnel iteration cap of every funnel of the trial.
     max_iterations: MaxIterations = DEFAULT_MAX_ITERATIONS
+    replan: bool = True
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
     max_attempts: Annotated[int, Field(ge=1, le=100)] = 3
 
@@ -278,6 +281,7 @@ class TrialOut(BaseModel):
     servo_mode: ServoMode
     noise: dict[str, Any]
     max_iterations: int
+    replan: bool = True
     seed: int
     status: TrialStatus
     attempts: int

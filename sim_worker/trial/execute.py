@@ -5,7 +5,9 @@ and let the Bayesian filter (the trial's one belief, predicted with a slip so an
 can be seen) pick the most likely post-slide aspect from likelihoods of the observation under
 every aspect. That aspect is where the slide landed, reported as its edge outcome whatever the
 next steps do. When it is not the planned aspect (closed-loop structures only), the executor
-first funnels into it when it has a funnel, then plans from there, at most MAX_REPLANS times.
+first funnels into it when it has a funnel, then plans from there, at most MAX_REPLANS times;
+a trial with `replan` false runs its plan as planned instead (a post-slide region-of-attraction
+cell, which measures the next funnel from wherever the slide left the hand).
 For every funnel: servo into the aspect's ε-region with the aspect's visuomotor Jacobian (paper
 mode: the memorised one, learned further; probe-gn: the one measured at the aspect when the
 model was built) and post it back when the funnel converged. A cloud-centre slide measures the
@@ -407,7 +409,7 @@ def run_steps(
             )
             current = slide.most_likely_aspect
             pending = PendingSlide(step, current, hand_after_m)
-            if spec.closed_loop and not slide.landed_as_planned:
+            if spec.closed_loop and spec.replan and not slide.landed_as_planned:
                 if replans >= MAX_REPLANS:
                     records.append(slide)
                     failures.append(f"gave up after {MAX_REPLANS} replans (at {current})")

@@ -83,6 +83,9 @@ class TrialSpec:
     noise_profile: NoiseProfile = IDEAL
     #: The library object placed in the scene instead of the model's own (None: the model's).
     scene_object: str | None = None
+    #: Whether a slide the filter believes landed off plan is replanned (closed loop only);
+    #: False runs the plan as planned, so its next funnel starts from where the slide left it.
+    replan: bool = True
 
     @property
     def closed_loop(self) -> bool:
@@ -116,6 +119,7 @@ class TrialSpec:
             max_iterations=_count(trial.get("max_iterations"), "max_iterations"),
             noise_profile=profile,
             scene_object=_library_name(trial.get("scene_object"), "scene_object"),
+            replan=_flag(trial.get("replan", True), "replan"),
         )
 
 
@@ -140,6 +144,12 @@ def _library_name(value: object, name: str) -> str | None:
     known = library_names()
     if not isinstance(value, str) or value not in known:
         raise InvalidArgument(name, value, "a library object: " + ", ".join(known))
+    return value
+
+
+def _flag(value: object, name: str) -> bool:
+    if not isinstance(value, bool):
+        raise InvalidArgument(name, value, "true or false")
     return value
 
 

@@ -387,6 +387,15 @@ def test_a_post_slide_grid_pushes_the_slide_from_the_aspects_predecessor(
     for t in trials:
         assert t["noise"]["profile"] == "realistic"
         assert t["noise"]["start_offset_m"] == t["noise"]["object_offset_m"] == [0.0, 0.0]
+        # Each cell runs its funnel after the slide, whatever the filter believes.
+        assert t["replan"] is False
+
+
+def test_a_relative_grid_keeps_the_default_replanning(client: TestClient) -> None:
+    mid = _model(client)
+    r = client.post("/experiments", json=_roa(mid, aspect="pregrasp", grid_size=2))
+    assert r.status_code == 201, r.text
+    assert {t["replan"] for t in client.get("/trials").json()["items"]} == {True}
 
 
 def _two_funnel_result(first_converged: bool, last_converged: bool) -> dict[str, Any]:

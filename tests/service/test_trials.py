@@ -57,6 +57,29 @@ def test_max_iterations_is_stored_and_handed_to_the_worker_beside_noise(
     assert "max_iterations" not in claimed["noise"]
 
 
+def test_replan_defaults_to_true_and_false_is_stored_and_handed_to_the_worker(
+    client: TestClient,
+) -> None:
+    mid = _model(client)
+    assert client.post("/trials", json=trial(mid)).json()["replan"] is True
+    t = client.post("/trials", json=trial(mid, replan=False)).json()
+    assert t["replan"] is False
+    assert client.get(f"/trials/{t['id']}").json()["replan"] is False
+    claimed = [_claim(client)["trial"], _claim(client)["trial"]]
+    assert [c["replan"] for c in claimed] == [True, False]
+
+
+@pytest.mark.parametrize("value", ["no", 0, None, [False]])
+def test_a_replan_that_is_not_a_boolean_is_422_and_nothing_is_stored(
+    client: TestClient, value: object
+) -> None:
+    mid = _model(client)
+    r = client.post("/trials", json=trial(mid, replan=value))
+    assert r.status_code == 422
+    assert "body.replan" in r.text
+    assert client.get("/trials").json()["total"] == 0
+
+
 def test_max_iterations_out_of_bounds_or_inside_noise_is_422_naming_the_field(
     client: TestClient, db_url: str
 ) -> None:

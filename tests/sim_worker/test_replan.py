@@ -42,7 +42,11 @@ def assets(demo: Demonstration) -> ModelAssets:
     return demo.assets()
 
 
-def _spec(model: planner.ObjectModel, slide_offsets_m: dict[str, tuple[float, float]]) -> TrialSpec:
+def _spec(
+    model: planner.ObjectModel,
+    slide_offsets_m: dict[str, tuple[float, float]],
+    replan: bool = True,
+) -> TrialSpec:
     return TrialSpec(
         start="tool-in-view",
         goal="pregrasp",
@@ -51,21 +55,25 @@ def _spec(model: planner.ObjectModel, slide_offsets_m: dict[str, tuple[float, fl
         servo_mode=ServoMode.PROBE_GN,
         seed=0,
         slide_offsets_m=slide_offsets_m,
+        replan=replan,
     )
 
 
 def _run(
-    scene: Scene, assets: ModelAssets, slide_offsets_m: dict[str, tuple[float, float]]
+    scene: Scene,
+    assets: ModelAssets,
+    slide_offsets_m: dict[str, tuple[float, float]],
+    replan: bool = True,
 ) -> tuple[TrialRecord, list[str]]:
     model = assets.model
     replanned_from: list[str] = []
 
-    def replan(start: str) -> tuple[PlannedStep, ...]:
+    def plan_from(start: str) -> tuple[PlannedStep, ...]:
         replanned_from.append(start)
         return steps_from_plan(planner.plan(model, "pregrasp", FSF, start=start))
 
-    spec = _spec(model, slide_offsets_m)
-    return execute_plan(scene, assets, spec, LocalFilter(model), replan), replanned_from
+    spec = _spec(model, slide_offsets_m, replan)
+    return execute_plan(scene, assets, spec, LocalFilter(model), plan_from), replanned_from
 
 
 def _kinds(trial: TrialRecord) -> list[tuple[str, str, str]]:
@@ -149,6 +157,34 @@ def test_a_short_slide_funnels_back_and_its_retry_is_measured_from_where_the_han
     assert body["edge_outcomes"][-1]["error_m"] is None
     for o in body["edge_outcomes"][1:-1]:
         assert o["error_m"] == pytest.approx(0.02, abs=1e-3)  # the funnel's correction, FK
+
+
+def test_without_replanning_the_plans_funnel_runs_from_where_the_slide_left_the_hand(
+    sim_scene: Scene, assets: ModelAssets
+) -> None:
+    # The short slide again: the filter believes the hand stayed in hand-beside-tool, but the
+    # trial runs its plan's funnel into pregrasp from 5 cm short (a post-slide grid's cell).
+    trial, replanned_from = _run(
+        sim_scene, assets, {"slide-to-pregrasp": LANDS_2_CM_ON}, replan=False
+    )
+
+    assert replanned_from == [] and trial.replans == 0
+    assert _kinds(trial) == [
+        ("slide", "slide-to-beside", "hand-beside-tool"),
+        ("funnel", "servo", "hand-beside-tool"),
+        ("slide", "slide-to-pregrasp", "hand-beside-tool"),
+        ("funnel", "servo", "pregrasp"),
+    ]
+    slide, funnel = trial.steps[2:]
+    assert isinstance(slide, SlideRecord) and isinstance(funnel, FunnelRecord)
+    assert not slide.replanned and slide.planned_aspect == "pregrasp"
+    assert funnel.start_error_xy_cm == pytest.approx(5.0, abs=0.2)
+    body = result_body(trial)
+    _validate(body)
+    # The slide is booked where the filter put it; the funnel into another aspect measures none.
+    outcome = body["edge_outcomes"][-1]
+    assert (outcome["action"], outcome["landed_in"]) == ("slide-to-pregrasp", "hand-beside-tool")
+    assert outcome["error_m"] is None
 
 
 @pytest.fixture(scope="module")

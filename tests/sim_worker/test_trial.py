@@ -121,6 +121,11 @@ def test_a_bad_noise_key_names_the_field(
         TrialSpec.from_trial(trial)
 
 
+def test_the_spec_replans_unless_the_trial_says_not_to() -> None:
+    assert TrialSpec.from_trial(_claimed()).replan is True
+    assert TrialSpec.from_trial(_claimed(replan=False)).replan is False
+
+
 def test_the_spec_names_the_scene_object_of_the_trial() -> None:
     assert TrialSpec.from_trial(_claimed()).scene_object is None
     assert TrialSpec.from_trial(_claimed(scene_object="awl")).scene_object == "awl"
@@ -133,6 +138,7 @@ def test_the_spec_names_the_scene_object_of_the_trial() -> None:
         ("servo_mode", "fast", "paper, probe-gn, oracle-gn"),
         ("max_iterations", 0, "a whole number >= 1"),
         ("scene_object", "anvil", "a library object: awl, chisel, hex-driver, screwdriver"),
+        ("replan", "no", "true or false"),
     ],
 )
 def test_a_trial_body_the_worker_cannot_run_names_the_field_and_the_choices(
