@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session
 import planner
 from db import repo
 from db.errors import LeaseLost, NotFound
+from db.repo import experiments as xrepo
 from db.repo.beliefs import history as belief_steps
 from db.repo.trials import LEASE_LOST
 from db.tables import BeliefRow, ModelRow, TrialRow, TrialStatus
@@ -261,10 +262,12 @@ def _book_edge_outcomes(
     outcomes: Sequence[tuple[int, s.EdgeOutcome]],
     landings: Landings,
     now: datetime,
+    book: bool = True,
 ) -> None:
     """Book each slide where it landed (record_landing): the outcome's `landed_in`, else where
     the trial's belief put the k-th prediction of its action (matched in order). With neither,
-    only a converged funnel books a success: a failed funnel says nothing of the slide."""
+    only a converged funnel books a success: a failed funnel says nothing of the slide.
+    `book` false checks the outcomes the same way and stores nothing."""
     model = convert.row_to_domain(row)
     names = {a.id: a.name for a in row.aspects}
     action_names = {a.id: a.name for a in row.actions}
@@ -291,7 +294,7 @@ def _book_edge_outcomes(
             model = record_landing(model, key, eo.landed_in, eo.error_m)
         elif eo.landed_in_roa and eo.error_m is not None:
             model = planner.record_outcome(model, key, True, eo.error_m)
-    if not outcomes:
+    if not outcomes or not book:
         return
     aspects = {a.name: a for a in row.aspects}
     actions = {a.name: a for a in row.actions}
@@ -414,9 +417,12 @@ def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: dateti
     row = repo.get_model(session, trial.model_id)
     names = {a.id: a.name for a in row.aspects}
     landings = _belief_landings(session, trial)
+    # An experiment measures the model as it was created: booking its cases' landings (under
+    # injected offsets) would make each case's prior depend on the cases run before it.
+    book = xrepo.experiment_of_trial(session, trial.id) is None
     for model_id, outcomes in _outcomes_by_model(trial, result.edge_outcomes).items():
         booked = row if model_id == row.id else repo.get_model(session, model_id)
-        _book_edge_outcomes(session, booked, outcomes, landings, now)
+        _book_edge_outcomes(session, booked, outcomes, landings, now, book)
     for aspect_name, j in result.jacobians.items():
         aspect = repo.find_aspect(row, aspect_name)
         if aspect is None:

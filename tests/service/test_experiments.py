@@ -445,6 +445,62 @@ def test_a_post_slide_case_is_judged_by_its_last_funnel_and_its_radius_is_writte
     assert radii["pregrasp"] == pytest.approx(0.01)
 
 
+def _edge_stats(client: TestClient, mid: int) -> dict[str, tuple[int, int]]:
+    edges = client.get(f"/models/{mid}").json()["edges"]
+    return {
+        f"{e['source']}->{e['target']}:{e['action']}": (e["successes"], e["failures"])
+        for e in edges
+    }
+
+
+def test_an_experiments_landings_are_checked_but_not_booked_on_the_model(
+    client: TestClient,
+) -> None:
+    mid = _model(client)
+    before = _edge_stats(client, mid)
+    stay = {
+        "source": "hand-beside-tool",
+        "target": "pregrasp",
+        "action": "slide-to-pregrasp",
+        "landed_in": "hand-beside-tool",
+        "landed_in_roa": False,
+        "error_m": None,
+    }
+    body = _roa(mid, aspect="pregrasp", noise="post-slide", grid_size=1)
+    e = client.post("/experiments", json=body).json()
+    c = client.post("/workers/claim", json={"worker_id": "w", "lease_s": 30}).json()
+    result = {**_two_funnel_result(True, False), "edge_outcomes": [stay]}
+    # An unknown landing is refused as for any trial ...
+    bad = {**result, "edge_outcomes": [{**stay, "landed_in": "nowhere"}]}
+    body = {"lease_token": c["lease_token"], "result": bad}
+    r = client.post(f"/trials/{c['trial']['id']}/result", json=body)
+    assert r.status_code == 422 and "landed_in" in r.text
+    # ... and a good one is stored with the trial but leaves the model's edges as they were.
+    body = {"lease_token": c["lease_token"], "result": result}
+    assert client.post(f"/trials/{c['trial']['id']}/result", json=body).status_code == 200
+    stored = client.get(f"/trials/{c['trial']['id']}").json()["result"]["edge_outcomes"]
+    assert [o["landed_in"] for o in stored] == ["hand-beside-tool"]
+    assert _edge_stats(client, mid) == before
+    assert client.get(f"/experiments/{e['id']}").json()["progress"]["done"] == 1
+
+    # The same landing of a trial outside any experiment is booked (a stay: one failure).
+    t = client.post(
+        "/trials",
+        json={
+            "model_id": mid,
+            "start": "hand-beside-tool",
+            "goal": "pregrasp",
+            "structure": "funnel-slide-funnel",
+        },
+    ).json()
+    c = client.post("/workers/claim", json={"worker_id": "w", "lease_s": 30}).json()
+    assert c["trial"]["id"] == t["id"]
+    body = {"lease_token": c["lease_token"], "result": result}
+    assert client.post(f"/trials/{t['id']}/result", json=body).status_code == 200
+    key = "hand-beside-tool->pregrasp:slide-to-pregrasp"
+    assert _edge_stats(client, mid)[key] == (before[key][0], before[key][1] + 1)
+
+
 def test_every_summary_counts_false_convergences_and_certificate_violations(
     client: TestClient,
 ) -> None:
