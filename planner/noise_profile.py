@@ -47,6 +47,7 @@ class NoiseProfile:
     axis and camera_rotation_sigma_rad about each axis; joint-encoder offsets of
     joint_encoder_offset_sigma_rad per joint; the tool on its stand shifted by
     tool_position_jitter_m per table axis and turned by tool_yaw_jitter_rad.
+    Per reading: the forearm load cell's force off the true one by wrist_force_sigma_n per axis.
     """
 
     name: str
@@ -65,6 +66,7 @@ class NoiseProfile:
     joint_encoder_offset_sigma_rad: float
     tool_position_jitter_m: float
     tool_yaw_jitter_rad: float
+    wrist_force_sigma_n: float
 
     def __post_init__(self) -> None:
         for key in PARAMETERS:
@@ -115,6 +117,7 @@ SOURCE_MAGNITUDES: tuple[str, ...] = (
     "joint_encoder_offset_sigma_rad",
     "tool_position_jitter_m",
     "tool_yaw_jitter_rad",
+    "wrist_force_sigma_n",
 )
 
 # Nguyen, Izadi, Lovell 2012: the axial model's shape, kept in `ideal` too so that one
@@ -141,6 +144,9 @@ REALISTIC = NoiseProfile(
     joint_encoder_offset_sigma_rad=0.002,
     tool_position_jitter_m=0.002,
     tool_yaw_jitter_rad=math.radians(1.0),
+    # ATI Mini45 six-axis load cell (SI-580-20 calibration): force resolution 1/4 N per axis
+    # (docs/noise.md).
+    wrist_force_sigma_n=0.25,
 )
 
 IDEAL = replace(REALISTIC, name="ideal", **dict.fromkeys(SOURCE_MAGNITUDES, 0))

@@ -75,6 +75,13 @@ ARM_SERVOS: dict[str, JointServo] = {
 
 ARM_BODIES = ("shoulder", "forearm", "wrist", "hand", "thumb", "index", "middle")
 
+# The forearm's six-axis load cell (Robonaut 2 has one in each forearm): a MuJoCo force sensor
+# at the wrist body's origin, which reads the force the forearm exerts on the wrist and
+# everything beyond it (the hand and its fingers), in the wrist's frame.
+WRIST_BODY = "wrist"
+WRIST_LOAD_CELL_SITE = "wrist_load_cell"
+WRIST_FORCE_SENSOR = "wrist_force"
+
 
 def _geom(spec: mujoco.MjSpec, name: str) -> mujoco.MjsGeom:
     geom = spec.geom(name)
@@ -180,6 +187,19 @@ def _physical_arm(spec: mujoco.MjSpec) -> None:
         actuator.forcerange = [-servo.max_torque_nm, servo.max_torque_nm]
 
 
+def _wrist_load_cell(spec: mujoco.MjSpec) -> None:
+    wrist = spec.body(WRIST_BODY)
+    if wrist is None:
+        raise SceneError(f"the scene has no arm body {WRIST_BODY!r}")
+    wrist.add_site(name=WRIST_LOAD_CELL_SITE, pos=[0.0, 0.0, 0.0], group=HIDDEN_GROUP)
+    spec.add_sensor(
+        name=WRIST_FORCE_SENSOR,
+        type=mujoco.mjtSensor.mjSENS_FORCE,
+        objtype=mujoco.mjtObj.mjOBJ_SITE,
+        objname=WRIST_LOAD_CELL_SITE,
+    )
+
+
 def contact_spec(spec: mujoco.MjSpec, socket_m: tuple[float, float, float] | None) -> mujoco.MjSpec:
     """Edit the scene spec in place into the contact world; returns it. socket_m: the socket
     (see peg_socket_m) of the object on the stand, None when it rests on the table (the scene
@@ -196,4 +216,5 @@ def contact_spec(spec: mujoco.MjSpec, socket_m: tuple[float, float, float] | Non
             raise SceneError(f"the scene has no body {STAND_BODY!r}")
         _add_socket(stand, *socket_m)
     _physical_arm(spec)
+    _wrist_load_cell(spec)
     return spec

@@ -35,9 +35,20 @@ from sim_worker.sim.sensor import (
     TrialErrors,
     believed_camera_pose,
     draw_trial_errors,
+    force_generator,
     frame_generator,
+    noisy_force_n,
     noisy_frame,
 )
+
+#: A guarded move stops when the forearm load cell's reading, tared at the start of the move,
+#: has changed by more than this (N). In free motion at the guarded speed
+#: (scene.GUARDED_JOINT_SPEED_RAD_S) the arm's own load at the wrist (its hand's inertia as a
+#: move starts and stops) peaks at 0.77 N; the threshold sits about five sigma of the load
+#: cell's noise (docs/noise.md) above that, so the arm alone does not trip it.
+GUARD_FORCE_THRESHOLD_N = 2.0
+#: Readings averaged to tare the load cell before a guarded move (the arm at rest).
+GUARD_TARE_SAMPLES = 20
 
 #: The scene world each named profile runs in: `ideal` is today's world, every other profile
 #: the world with contacts and an arm under gravity.
@@ -79,6 +90,7 @@ class Robot:
             )
         self._offsets = offsets
         self._frames = frames if frames is not None else frame_generator(self.errors.seed)
+        self._forces = force_generator(self.errors.seed)
         self._frame_noise = not profile.is_ideal()
         self._intrinsics_at: float | None = None
         self._intrinsics = scene.intrinsics
@@ -107,6 +119,35 @@ class Robot:
         for listener in tuple(self._listeners):
             listener()
         return reached + self._offsets
+
+    def move_joints_guarded(
+        self, q_target: np.ndarray, threshold_n: float = GUARD_FORCE_THRESHOLD_N
+    ) -> tuple[np.ndarray, bool]:
+        """A guarded move: `move_joints`, stopped where the arm is as soon as the forearm load
+        cell's reading (with the profile's noise) has changed by more than threshold_n since the
+        move began (tared over GUARD_TARE_SAMPLES readings at rest). Returns the encoder reading
+        after the move and whether the guard stopped it."""
+        if not (np.isfinite(threshold_n) and threshold_n > 0.0):
+            raise InvalidArgument("threshold_n", threshold_n, "a finite force > 0 (N)")
+        sigma_n = self.profile.wrist_force_sigma_n
+        at_rest = self.scene.wrist_force_n()
+        tare = np.mean(
+            [noisy_force_n(at_rest, sigma_n, self._forces) for _ in range(GUARD_TARE_SAMPLES)],
+            axis=0,
+        )
+        tripped = False
+
+        def guard(force_n: np.ndarray) -> bool:
+            nonlocal tripped
+            reading = noisy_force_n(force_n, sigma_n, self._forces)
+            tripped = tripped or float(np.linalg.norm(reading - tare)) > threshold_n
+            return tripped
+
+        q = np.asarray(q_target, np.float64)
+        reached = self.scene.move_joints(q - self._offsets, guard=guard)
+        for listener in tuple(self._listeners):
+            listener()
+        return reached + self._offsets, tripped
 
     @contextmanager
     def watching(self, listener: MoveListener) -> Iterator[None]:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from importlib import resources
 from typing import NamedTuple
@@ -46,6 +46,7 @@ from sim_worker.sim.camera import (
 from sim_worker.sim.contact_world import (
     POST_TOP_Z_M,
     ROBOT_COLLISION_GEOMS,
+    WRIST_FORCE_SENSOR,
     contact_spec,
     peg_socket_m,
 )
@@ -111,6 +112,9 @@ APPROACH_RISE_M = 0.05
 # than SETTLE_VEL_RAD_S for SETTLE_STILL_STEPS steps (gravity and contacts leave a tracking
 # error, so no position tolerance), or for at most CONTACT_SETTLE_MAX_S.
 MAX_JOINT_SPEED_RAD_S = 1.0
+# A guarded move ramps at this speed instead: a contact stops it before the hand's momentum has
+# pushed what it touched (a real arm's guarded approach is slow for the same reason).
+GUARDED_JOINT_SPEED_RAD_S = 0.2
 SETTLE_STILL_STEPS = 10
 CONTACT_SETTLE_MAX_S = 2.0
 # Time the tool is left to settle in its socket once, when a contact scene is built; every
@@ -124,6 +128,8 @@ TIPPED_OVER_RAD = 0.35
 DEFAULT_OBJECT = "screwdriver"
 #: An extra object's place on the table: world (x, y) m and yaw rad.
 Placement = tuple[float, float, float]
+#: A guarded move's stop test: the wrist load cell's noise-free reading (3,) N -> stop now.
+MoveGuard = Callable[[np.ndarray], bool]
 
 for _constant in (PARK_Q, READY_Q, LIFT_Q, GRASP_ROTATION):
     _constant.setflags(write=False)  # shared module constants: copy before changing
@@ -146,13 +152,14 @@ class MoveReport(NamedTuple):
     q: reached arm joints (7,) rad. max_contact_force_n: the largest normal force of any contact
     between the robot and the tool, stand, table or floor during the move (0 in the ideal world,
     where nothing collides; ground truth, evaluation only). sim_time_s: simulated duration.
-    settled: False when the step or time cap ended the move.
+    settled: False when the step or time cap ended the move. stopped: a guard stopped it.
     """
 
     q: np.ndarray
     max_contact_force_n: float
     sim_time_s: float
     settled: bool
+    stopped: bool = False
 
 
 class RgbdRenderer(mujoco.Renderer):
@@ -339,6 +346,7 @@ class Scene:
         self.tool_nominal_quat = m.body_quat[tool_body].copy()
         self._handle_at_reset_m = np.zeros(3)
         self._tool_qpos_index: np.ndarray | None = None
+        self._wrist_force_adr: int | None = None
         if world == "contact":
             self._init_contact_world()
         self.reset()
@@ -356,6 +364,8 @@ class Scene:
         self._is_robot_geom = robot
         self._force6 = np.zeros(6)
         self._check_data = mujoco.MjData(m)  # scratch state for path collision checks
+        sensor = _id(m, mujoco.mjtObj.mjOBJ_SENSOR, WRIST_FORCE_SENSOR)
+        self._wrist_force_adr = int(m.sensor_adr[sensor])
         # The rest pose of the tool relative to its stand: the model's nominal pose after the
         # tool has sunk into its contacts, with the arm parked.
         mujoco.mj_resetData(m, self.data)
@@ -525,7 +535,7 @@ class Scene:
         """(lower (7,), upper (7,)) rad."""
         return self._lower.copy(), self._upper.copy()
 
-    def move_joints(self, q_target: np.ndarray) -> np.ndarray:
+    def move_joints(self, q_target: np.ndarray, guard: MoveGuard | None = None) -> np.ndarray:
         """Move the arm to q_target (7,) rad, clipped to the limits; returns the reached q (7,).
 
         physics=True, ideal world: position actuators, physics stepped until settled (every
@@ -535,12 +545,16 @@ class Scene:
         arm is still (see SETTLE_STILL_STEPS) or CONTACT_SETTLE_MAX_S; gravity and contacts
         leave the reached q short of the target.
         physics=False: joint positions set directly.
-        What the move did (max contact force, time, settled) is in `last_move`.
+        guard (contact world only; nothing touches anything in the ideal world): called with the
+        wrist load cell's reading (`wrist_force_n`) after every physics step of the move; when
+        it returns True the arm stops where it is (the command is its joints plus the tracking
+        error it had at rest) and the move ends once it is still.
+        What the move did (max contact force, time, settled, stopped) is in `last_move`.
         """
         q = np.clip(self._check_q("q_target", q_target), self._lower, self._upper)
         m, d = self.model, self.data
         if self._tool_qpos_index is not None:
-            self._last_move = self._contact_move(q)
+            self._last_move = self._contact_move(q, guard)
             return self._last_move.q
         t0 = d.time
         d.ctrl[self._actuator_index] = q
@@ -563,7 +577,7 @@ class Scene:
         self._last_move = MoveReport(self.joint_positions(), 0.0, float(d.time - t0), settled)
         return self.joint_positions()
 
-    def _contact_move(self, q: np.ndarray) -> MoveReport:
+    def _contact_move(self, q: np.ndarray, guard: MoveGuard | None = None) -> MoveReport:
         """Contact world: ramp the command to q along the first collision-free route of: the
         straight joint path; through LIFT_Q; through LIFT_Q and the hand APPROACH_RISE_M above
         the target (a planner of one or two waypoints). When none is free (the target itself
@@ -577,17 +591,23 @@ class Scene:
                 legs, least_left = route, left
             if left == 0.0:
                 break
-        t0, max_force, settled = self.data.time, 0.0, True
+        t0, max_force, settled, stopped = self.data.time, 0.0, True, False
+        # The servos' tracking error at rest (gravity), which a stop keeps in its command.
+        lag = self.data.ctrl[self._actuator_index] - self.data.qpos[self._qpos_index]
         for leg_end in legs:
             leg_start = self.data.ctrl[self._actuator_index].copy()
+            speed = MAX_JOINT_SPEED_RAD_S if guard is None else GUARDED_JOINT_SPEED_RAD_S
             ramp_steps = math.ceil(
-                float(np.max(np.abs(leg_end - leg_start)))
-                / (MAX_JOINT_SPEED_RAD_S * self.model.opt.timestep)
+                float(np.max(np.abs(leg_end - leg_start))) / (speed * self.model.opt.timestep)
             )
-            report = self._settle(leg_end, ramp_steps, leg_start)
+            report = self._settle(leg_end, ramp_steps, leg_start, guard, lag)
             max_force = max(max_force, report.max_contact_force_n)
-            settled = report.settled
-        return MoveReport(self.joint_positions(), max_force, float(self.data.time - t0), settled)
+            settled, stopped = report.settled, report.stopped
+            if stopped:
+                break
+        return MoveReport(
+            self.joint_positions(), max_force, float(self.data.time - t0), settled, stopped
+        )
 
     def _above(self, q: np.ndarray) -> np.ndarray | None:
         """Joints (7,) with the hand APPROACH_RISE_M above where q puts it, at q's hand
@@ -639,29 +659,63 @@ class Scene:
         return None
 
     def _settle(
-        self, q: np.ndarray, ramp_steps: int, start: np.ndarray | None = None
+        self,
+        q: np.ndarray,
+        ramp_steps: int,
+        start: np.ndarray | None = None,
+        guard: MoveGuard | None = None,
+        lag: np.ndarray | None = None,
     ) -> MoveReport:
         """Contact world: ramp the command from start to q over ramp_steps steps, then hold q
-        until the arm is still or CONTACT_SETTLE_MAX_S has passed."""
+        until the arm is still or CONTACT_SETTLE_MAX_S has passed. When guard (see move_joints)
+        trips, hold the joints where they are plus `lag` (default none) instead."""
         m, d = self.model, self.data
         t0 = d.time
         max_force = self._contact_force_n()
+        stopped = False
+
+        def tripped() -> bool:
+            nonlocal stopped
+            if guard is None or stopped or not guard(self._wrist_force_n()):
+                return False
+            stopped = True
+            hold = d.qpos[self._qpos_index] + (0.0 if lag is None else lag)
+            d.ctrl[self._actuator_index] = np.clip(hold, self._lower, self._upper)
+            return True
+
         if start is not None:
             for k in range(1, ramp_steps + 1):
                 d.ctrl[self._actuator_index] = start + (q - start) * (k / ramp_steps)
                 mujoco.mj_step(m, d)
                 max_force = max(max_force, self._contact_force_n())
-        d.ctrl[self._actuator_index] = q
+                if tripped():
+                    break
+        if not stopped:
+            d.ctrl[self._actuator_index] = q
         still, settled = 0, False
         for _ in range(round(CONTACT_SETTLE_MAX_S / m.opt.timestep)):
             mujoco.mj_step(m, d)
             max_force = max(max_force, self._contact_force_n())
+            tripped()
             still = still + 1 if np.max(np.abs(d.qvel[self._dof_index])) < SETTLE_VEL_RAD_S else 0
             if still >= SETTLE_STILL_STEPS:
                 settled = True
                 break
         mujoco.mj_forward(m, d)
-        return MoveReport(self.joint_positions(), max_force, float(d.time - t0), settled)
+        return MoveReport(self.joint_positions(), max_force, float(d.time - t0), settled, stopped)
+
+    def wrist_force_n(self) -> np.ndarray:
+        """The forearm load cell's reading (3,) N, noise-free, in the wrist's frame: the force
+        the forearm exerts on the wrist and hand (their weight, inertia and contacts). Zeros in
+        the ideal world, which has no load cell (nothing there touches anything). The robot reads
+        it with its sensor noise (`Robot.move_joints_guarded`)."""
+        return self._wrist_force_n()
+
+    def _wrist_force_n(self) -> np.ndarray:
+        if self._wrist_force_adr is None:
+            return np.zeros(3)
+        adr = self._wrist_force_adr
+        return self.data.sensordata[adr : adr + 3].copy()
 
     def robot_contact_force_n(self) -> float:
         """The largest normal force (N) of the current contacts between the robot and the tool,

@@ -35,6 +35,7 @@ DEFAULT_JOINT_COUNT = 7
 # Second entropy word of each stream, so a trial's seed used elsewhere draws other numbers.
 _TRIAL_STREAM = 0x6E6F6973
 _FRAME_STREAM = 0x6672616D
+_FORCE_STREAM = 0x666F7263
 _QUANTILE_BINS = 1 << 16
 _FLOAT32_EXACT_INT = 1 << 24  # float32 holds every integer up to this exactly
 
@@ -113,6 +114,21 @@ def _check_seed(seed: int) -> int:
 def frame_generator(seed: int) -> np.random.Generator:
     """The per-frame noise stream of a trial: independent of its per-trial draws."""
     return np.random.default_rng([_check_seed(seed), _FRAME_STREAM])
+
+
+def force_generator(seed: int) -> np.random.Generator:
+    """The forearm load cell's per-reading noise stream of a trial: independent of its frames
+    and its per-trial draws."""
+    return np.random.default_rng([_check_seed(seed), _FORCE_STREAM])
+
+
+def noisy_force_n(force_n: np.ndarray, sigma_n: float, rng: np.random.Generator) -> np.ndarray:
+    """One load-cell reading (3,) N: the true force plus N(0, sigma_n²) per axis (the true
+    force itself, drawing nothing, when sigma_n is 0)."""
+    force = np.asarray(force_n, np.float64).reshape(3)
+    if sigma_n <= 0.0:
+        return force.copy()
+    return force + sigma_n * rng.standard_normal(3)
 
 
 def draw_trial_errors(

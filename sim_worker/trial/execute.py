@@ -177,7 +177,11 @@ def slide_step(
     monitor = StepMonitor(robot.scene)
     with robot.watching(monitor):
         execute_slide(
-            robot, assets.model.action(step.action), noise_xy_m=noise, self_filter=self_filter
+            robot,
+            assets.model.action(step.action),
+            noise_xy_m=noise,
+            self_filter=self_filter,
+            guarded=True,
         )
     hand_after_m = robot.hand_position_m()
     obs = observe(robot, with_truth=False)

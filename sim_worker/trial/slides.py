@@ -11,12 +11,18 @@ Kinematic noise (the paper's first kind) is an (dx, dy) in metres added to the t
 table's X-Y plane. Joint targets come from IK; the robot's `move_joints` executes them.
 Everything is read from the robot (sim_worker.sim.robot.Robot): its noisy point cloud, placed
 by the camera pose it believes, and the forward kinematics of its encoders.
+
+A guarded slide (a hand-relative one, on a robot with a forearm load cell) is a guarded move: it
+stops where the load cell first feels a contact and backs off along its approach by
+GUARD_BACK_OFF_M, so a slide whose error puts the hand into the object does not push it; the
+funnel takes over from there. Only hand-relative slides are guarded: they translate the hand
+at a kept orientation, so the tared load cell reads contacts and not the hand's weight turning.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -26,6 +32,10 @@ from sim_worker.sim.scene import GRASP_ROTATION
 from sim_worker.trial.self_filter import SelfFilter
 
 PARAMETER_NAMES = ("dx_m", "dy_m", "dz_m")
+#: A guarded slide that stopped on a contact backs off along its approach by this much (m):
+#: clear of the contact, so the object settles back, and well inside the funnel's reach.
+GUARD_BACK_OFF_M = 0.005
+GUARDED_CONTROLLERS = frozenset({"relative_to_hand"})
 
 
 class SlideAction(Protocol):
@@ -67,6 +77,13 @@ class SlideRobot(Protocol):
     def move_joints(self, q_target: np.ndarray) -> np.ndarray: ...
 
 
+@runtime_checkable
+class GuardedRobot(Protocol):
+    """A robot that can make a guarded move (sim_worker.sim.robot.Robot)."""
+
+    def move_joints_guarded(self, q_target: np.ndarray) -> tuple[np.ndarray, bool]: ...
+
+
 class SlideResult(NamedTuple):
     """One executed slide. Positions are world metres (3,); joints rad (7,).
 
@@ -75,6 +92,7 @@ class SlideResult(NamedTuple):
     reached_hand_m: where the robot believes the hand ended (forward kinematics of its
         encoders after the move settled).
     ik_error_m: IK residual at q_target; reach_error_m: |reached - target|.
+    guard_stopped: the guarded move stopped on a contact (then backed off).
     """
 
     action: str
@@ -88,6 +106,7 @@ class SlideResult(NamedTuple):
     ik_error_m: float
     ik_converged: bool
     reach_error_m: float
+    guard_stopped: bool = False
 
 
 class SlideFailed(SimError):
@@ -164,12 +183,15 @@ def execute_slide(
     noise_xy_m: Sequence[float] = (0.0, 0.0),
     rgb_depth: tuple[np.ndarray, np.ndarray] | None = None,
     self_filter: SelfFilter | None = None,
+    guarded: bool = False,
 ) -> SlideResult:
     """Run one slide open loop: target from the observation, IK, move_joints.
 
     rgb_depth: the current observation's (rgb (H, W, 3), depth (H, W)); rendered when None
     (used by relative_to_cloud_centre only). self_filter: drops the arm's own points from that
     cloud (None: the whole segmented cloud, as the demonstration measured it with the arm parked).
+    guarded: a slide of GUARDED_CONTROLLERS is a guarded move (the module docstring); scene
+    must then be a GuardedRobot.
     """
     reference_fn = CONTROLLERS.get(action.controller)
     if reference_fn is None:
@@ -186,7 +208,15 @@ def execute_slide(
             f"slide {action.name!r}: no joint configuration reaches the hand target "
             f"{np.round(target, 4).tolist()} m (IK residual {ik.position_error_m * 1e3:.1f} mm)"
         )
-    q_reached = scene.move_joints(ik.q)
+    stopped = False
+    if guarded and action.controller in GUARDED_CONTROLLERS:
+        if not isinstance(scene, GuardedRobot):
+            raise InvalidArgument("scene", type(scene).__name__, "a robot with a load cell")
+        q_reached, stopped = scene.move_joints_guarded(ik.q)
+        if stopped:
+            q_reached = _back_off(scene, target - reference, rotation)
+    else:
+        q_reached = scene.move_joints(ik.q)
     reached = scene.hand_position_m()
     return SlideResult(
         action=action.name,
@@ -200,7 +230,19 @@ def execute_slide(
         ik_error_m=ik.position_error_m,
         ik_converged=ik.converged,
         reach_error_m=float(np.linalg.norm(reached - target)),
+        guard_stopped=stopped,
     )
+
+
+def _back_off(scene: SlideRobot, approach_m: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """Move the hand GUARD_BACK_OFF_M back along the approach from where it stopped; returns
+    the reached joints."""
+    length = float(np.linalg.norm(approach_m))
+    if length == 0.0:
+        return scene.joint_positions()
+    back = scene.hand_position_m() - approach_m * (GUARD_BACK_OFF_M / length)
+    ik = scene.solve_ik(back, rotation)
+    return scene.move_joints(ik.q) if ik.position_error_m <= 1e-3 else scene.joint_positions()
 
 
 def slide_result_dict(result: SlideResult) -> dict[str, Any]:
