@@ -46,6 +46,17 @@ def test_camera_error_is_millimetres_and_tenths_of_a_degree() -> None:
     assert math.radians(0.05) <= REALISTIC.camera_rotation_sigma_rad <= math.radians(0.5)
 
 
+def test_load_cell_noise_is_a_fraction_of_a_newton() -> None:
+    # ATI Mini45 (SI-580-20): 1/4 N force resolution per axis (docs/noise.md)
+    assert REALISTIC.wrist_force_sigma_n == 0.25
+    assert IDEAL.wrist_force_sigma_n == 0.0
+
+
+def test_a_negative_load_cell_sigma_is_refused_naming_the_field() -> None:
+    with pytest.raises(InvalidValue, match=r"^noise\.wrist_force_sigma_n"):
+        profile_from_body({"profile": "realistic", "wrist_force_sigma_n": -0.1})
+
+
 @pytest.mark.parametrize("profile", [IDEAL, REALISTIC])
 def test_to_body_reads_back_to_an_equal_profile(profile: NoiseProfile) -> None:
     body = profile.to_body()

@@ -116,6 +116,7 @@ BAD_NOISE = {
     "not a number": ({"rgb_sigma_levels": "2"}, "noise.rgb_sigma_levels", None),
     "fractional whole number": ({"depth_edge_width_px": 1.5}, "noise.depth_edge_width_px", None),
     "unknown key": ({"wind_m_s": 3.0}, "noise.wind_m_s", None),
+    "negative load-cell sigma": ({"wrist_force_sigma_n": -0.5}, "noise.wrist_force_sigma_n", None),
     "an integer too large for a float": (
         {"rgb_sigma_levels": 10**400},
         "noise.rgb_sigma_levels",
