@@ -4,6 +4,8 @@ nothing goes where an unguarded one goes; the ideal world has no load cell and n
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import pytest
 
@@ -41,7 +43,7 @@ def _slide(
 
 
 @pytest.fixture(scope="module")
-def contact_scene() -> Scene:
+def contact_scene() -> Iterator[Scene]:
     with Scene(world="contact") as scene:
         yield scene
 
