@@ -582,10 +582,14 @@ class Scene:
         straight joint path; through LIFT_Q; through LIFT_Q and the hand APPROACH_RISE_M above
         the target (a planner of one or two waypoints). When none is free (the target itself
         touches the object), the route that gets nearest the target before its first contact:
-        a slide whose error puts the hand into the object meets it there, not on the way."""
+        a slide whose error puts the hand into the object meets it there, not on the way. A
+        guarded move (guard given) takes the straight joint path."""
         start = self.data.ctrl[self._actuator_index].copy()
         legs, least_left = [q], math.inf
-        for route in self._routes(q):
+        # A guarded move is a straight approach that the first contact stops: no detour (the
+        # hand turning on the way to LIFT_Q changes the load cell's reading of its weight).
+        routes = iter(()) if guard is not None else self._routes(q)
+        for route in routes:
             left = self._route_left_at_contact(start, route)
             if left < least_left:
                 legs, least_left = route, left
