@@ -33,8 +33,10 @@ from sim_worker.trial.self_filter import SelfFilter
 
 PARAMETER_NAMES = ("dx_m", "dy_m", "dz_m")
 #: A guarded slide that stopped on a contact backs off along its approach by this much (m):
-#: clear of the contact, so the object settles back, and well inside the funnel's reach.
-GUARD_BACK_OFF_M = 0.005
+#: more than the contact's penetration and the tool's play in its socket (sub-millimetre
+#: each), so the tool settles back; every millimetre more is one the funnel must make up
+#: within its excursion bound.
+GUARD_BACK_OFF_M = 0.002
 GUARDED_CONTROLLERS = frozenset({"relative_to_hand"})
 
 
