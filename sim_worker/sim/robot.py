@@ -121,30 +121,38 @@ class Robot:
         return reached + self._offsets
 
     def move_joints_guarded(
-        self, q_target: np.ndarray, threshold_n: float = GUARD_FORCE_THRESHOLD_N
+        self,
+        q_target: np.ndarray,
+        detours: bool = False,
+        threshold_n: float = GUARD_FORCE_THRESHOLD_N,
     ) -> tuple[np.ndarray, bool]:
         """A guarded move: `move_joints`, stopped where the arm is as soon as the forearm load
-        cell's reading (with the profile's noise) has changed by more than threshold_n since the
-        move began (tared over GUARD_TARE_SAMPLES readings at rest). Returns the encoder reading
-        after the move and whether the guard stopped it."""
+        cell's reading (with the profile's noise, less the hand's weight at the encoders' joints
+        by the arm's model) has changed by more than threshold_n since the move began (tared over
+        GUARD_TARE_SAMPLES readings at rest). detours: the move may take the scene's detours
+        (a straight joint path otherwise). Returns the encoder reading after the move and
+        whether the guard stopped it."""
         if not (np.isfinite(threshold_n) and threshold_n > 0.0):
             raise InvalidArgument("threshold_n", threshold_n, "a finite force > 0 (N)")
         sigma_n = self.profile.wrist_force_sigma_n
-        at_rest = self.scene.wrist_force_n()
-        tare = np.mean(
-            [noisy_force_n(at_rest, sigma_n, self._forces) for _ in range(GUARD_TARE_SAMPLES)],
-            axis=0,
-        )
+        scene = self.scene
+
+        def compensated(force_n: np.ndarray) -> np.ndarray:
+            reading = noisy_force_n(force_n, sigma_n, self._forces)
+            return reading - scene.load_cell_weight_n(self.joint_positions())
+
+        at_rest = scene.wrist_force_n()
+        tare = np.mean([compensated(at_rest) for _ in range(GUARD_TARE_SAMPLES)], axis=0)
         tripped = False
 
         def guard(force_n: np.ndarray) -> bool:
             nonlocal tripped
-            reading = noisy_force_n(force_n, sigma_n, self._forces)
-            tripped = tripped or float(np.linalg.norm(reading - tare)) > threshold_n
+            change_n = float(np.linalg.norm(compensated(force_n) - tare))
+            tripped = tripped or change_n > threshold_n
             return tripped
 
         q = np.asarray(q_target, np.float64)
-        reached = self.scene.move_joints(q - self._offsets, guard=guard)
+        reached = scene.move_joints(q - self._offsets, guard=guard, detours=detours)
         for listener in tuple(self._listeners):
             listener()
         return reached + self._offsets, tripped

@@ -46,6 +46,7 @@ from sim_worker.sim.camera import (
 from sim_worker.sim.contact_world import (
     POST_TOP_Z_M,
     ROBOT_COLLISION_GEOMS,
+    WRIST_BODY,
     WRIST_FORCE_SENSOR,
     contact_spec,
     peg_socket_m,
@@ -347,6 +348,8 @@ class Scene:
         self._handle_at_reset_m = np.zeros(3)
         self._tool_qpos_index: np.ndarray | None = None
         self._wrist_force_adr: int | None = None
+        self._wrist_body_id = _id(m, mujoco.mjtObj.mjOBJ_BODY, WRIST_BODY)
+        self._wrist_mass_kg = float(m.body_subtreemass[self._wrist_body_id])
         if world == "contact":
             self._init_contact_world()
         self.reset()
@@ -535,7 +538,9 @@ class Scene:
         """(lower (7,), upper (7,)) rad."""
         return self._lower.copy(), self._upper.copy()
 
-    def move_joints(self, q_target: np.ndarray, guard: MoveGuard | None = None) -> np.ndarray:
+    def move_joints(
+        self, q_target: np.ndarray, guard: MoveGuard | None = None, detours: bool = True
+    ) -> np.ndarray:
         """Move the arm to q_target (7,) rad, clipped to the limits; returns the reached q (7,).
 
         physics=True, ideal world: position actuators, physics stepped until settled (every
@@ -548,13 +553,14 @@ class Scene:
         guard (contact world only; nothing touches anything in the ideal world): called with the
         wrist load cell's reading (`wrist_force_n`) after every physics step of the move; when
         it returns True the arm stops where it is (the command is its joints plus the tracking
-        error it had at rest) and the move ends once it is still.
+        error it had at rest) and the move ends once it is still. A guarded move ramps at
+        GUARDED_JOINT_SPEED_RAD_S; with detours False it takes the straight joint path only.
         What the move did (max contact force, time, settled, stopped) is in `last_move`.
         """
         q = np.clip(self._check_q("q_target", q_target), self._lower, self._upper)
         m, d = self.model, self.data
         if self._tool_qpos_index is not None:
-            self._last_move = self._contact_move(q, guard)
+            self._last_move = self._contact_move(q, guard, detours)
             return self._last_move.q
         t0 = d.time
         d.ctrl[self._actuator_index] = q
@@ -577,19 +583,18 @@ class Scene:
         self._last_move = MoveReport(self.joint_positions(), 0.0, float(d.time - t0), settled)
         return self.joint_positions()
 
-    def _contact_move(self, q: np.ndarray, guard: MoveGuard | None = None) -> MoveReport:
+    def _contact_move(
+        self, q: np.ndarray, guard: MoveGuard | None = None, detours: bool = True
+    ) -> MoveReport:
         """Contact world: ramp the command to q along the first collision-free route of: the
         straight joint path; through LIFT_Q; through LIFT_Q and the hand APPROACH_RISE_M above
         the target (a planner of one or two waypoints). When none is free (the target itself
         touches the object), the route that gets nearest the target before its first contact:
-        a slide whose error puts the hand into the object meets it there, not on the way. A
-        guarded move (guard given) takes the straight joint path."""
+        a slide whose error puts the hand into the object meets it there, not on the way. With
+        detours False, the straight joint path only."""
         start = self.data.ctrl[self._actuator_index].copy()
         legs, least_left = [q], math.inf
-        # A guarded move is a straight approach that the first contact stops: no detour (the
-        # hand turning on the way to LIFT_Q changes the load cell's reading of its weight).
-        routes = iter(()) if guard is not None else self._routes(q)
-        for route in routes:
+        for route in self._routes(q) if detours else ():
             left = self._route_left_at_contact(start, route)
             if left < least_left:
                 legs, least_left = route, left
@@ -714,6 +719,17 @@ class Scene:
         the ideal world, which has no load cell (nothing there touches anything). The robot reads
         it with its sensor noise (`Robot.move_joints_guarded`)."""
         return self._wrist_force_n()
+
+    def load_cell_weight_n(self, q: np.ndarray) -> np.ndarray:
+        """What the forearm load cell reads (3,) N at rest at joints q (7,) rad by the arm's
+        nominal model: the weight of the wrist and hand in the wrist's frame (kinematics on the
+        IK's scratch state; the simulated arm is not touched). Given the sensed joints it is the
+        robot's own gravity compensation of its load cell."""
+        m, d = self.ik.model, self.ik.data
+        d.qpos[self.ik.qpos_index] = self._check_q("q", q)
+        mujoco.mj_kinematics(m, d)
+        rotation = d.xmat[self._wrist_body_id].reshape(3, 3)
+        return rotation.T @ np.array([0.0, 0.0, -float(m.opt.gravity[2]) * self._wrist_mass_kg])
 
     def _wrist_force_n(self) -> np.ndarray:
         if self._wrist_force_adr is None:

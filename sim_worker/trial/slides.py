@@ -12,11 +12,12 @@ table's X-Y plane. Joint targets come from IK; the robot's `move_joints` execute
 Everything is read from the robot (sim_worker.sim.robot.Robot): its noisy point cloud, placed
 by the camera pose it believes, and the forward kinematics of its encoders.
 
-A guarded slide (a hand-relative one, on a robot with a forearm load cell) is a guarded move: it
-stops where the load cell first feels a contact and backs off along its approach by
-GUARD_BACK_OFF_M, so a slide whose error puts the hand into the object does not push it; the
-funnel takes over from there. Only hand-relative slides are guarded: they translate the hand
-at a kept orientation, so the tared load cell reads contacts and not the hand's weight turning.
+A guarded slide (on a robot with a forearm load cell) is a guarded move: it stops where the
+load cell first feels a contact and backs off by GUARD_BACK_OFF_M, so a slide whose error puts
+the hand into the object does not push it; the funnel takes over from there. A hand-relative
+slide is a straight approach (the straight joint path, backed off along it); a cloud-centre
+slide from afar takes the scene's detours, whose last leg comes down onto the target, and backs
+off upwards.
 """
 
 from __future__ import annotations
@@ -37,7 +38,9 @@ PARAMETER_NAMES = ("dx_m", "dy_m", "dz_m")
 #: each), so the tool settles back; every millimetre more is one the funnel must make up
 #: within its excursion bound.
 GUARD_BACK_OFF_M = 0.002
-GUARDED_CONTROLLERS = frozenset({"relative_to_hand"})
+#: The guarded controllers, and whether their moves may take the scene's detours.
+GUARDED_CONTROLLERS: dict[str, bool] = {"relative_to_hand": False, "relative_to_cloud_centre": True}
+UP = np.array([0.0, 0.0, 1.0])
 
 
 class SlideAction(Protocol):
@@ -83,7 +86,9 @@ class SlideRobot(Protocol):
 class GuardedRobot(Protocol):
     """A robot that can make a guarded move (sim_worker.sim.robot.Robot)."""
 
-    def move_joints_guarded(self, q_target: np.ndarray) -> tuple[np.ndarray, bool]: ...
+    def move_joints_guarded(
+        self, q_target: np.ndarray, detours: bool = ...
+    ) -> tuple[np.ndarray, bool]: ...
 
 
 class SlideResult(NamedTuple):
@@ -214,9 +219,10 @@ def execute_slide(
     if guarded and action.controller in GUARDED_CONTROLLERS:
         if not isinstance(scene, GuardedRobot):
             raise InvalidArgument("scene", type(scene).__name__, "a robot with a load cell")
-        q_reached, stopped = scene.move_joints_guarded(ik.q)
+        detours = GUARDED_CONTROLLERS[action.controller]
+        q_reached, stopped = scene.move_joints_guarded(ik.q, detours=detours)
         if stopped:
-            q_reached = _back_off(scene, target - reference, rotation)
+            q_reached = _back_off(scene, -UP if detours else target - reference, rotation)
     else:
         q_reached = scene.move_joints(ik.q)
     reached = scene.hand_position_m()
