@@ -13,7 +13,7 @@ from planner import ActionKind
 from planner.model import Action
 from planner.noise_profile import IDEAL, REALISTIC
 from sim_worker.sim.robot import Robot
-from sim_worker.sim.scene import READY_Q, Scene
+from sim_worker.sim.scene import LIFT_Q, PARK_Q, READY_Q, Scene
 from sim_worker.sim.sensor import draw_trial_errors, force_generator, noisy_force_n
 from sim_worker.trial.slides import GUARD_BACK_OFF_M, SlideResult, execute_slide
 
@@ -69,6 +69,29 @@ def test_a_guarded_slide_that_touches_nothing_goes_where_an_unguarded_one_goes(
     assert not guarded.guard_stopped
     assert moved_cm < 1e-6
     assert np.linalg.norm(hand_m - plain_hand_m) < 0.001
+
+
+@pytest.mark.parametrize("q", [PARK_Q, READY_Q, LIFT_Q])
+def test_the_arm_s_model_of_the_hand_s_weight_is_what_the_load_cell_reads_at_rest(
+    contact_scene: Scene, q: np.ndarray
+) -> None:
+    contact_scene.reset(q_arm=q)
+    weight_n = contact_scene.load_cell_weight_n(contact_scene.joint_positions())
+    assert np.linalg.norm(contact_scene.wrist_force_n() - weight_n) < 0.02
+    assert np.linalg.norm(weight_n) > 1.0  # the hand weighs something, in a pose-dependent frame
+
+
+def test_a_guarded_move_through_the_lift_detour_does_not_trip_on_the_hand_s_weight(
+    contact_scene: Scene,
+) -> None:
+    # park -> READY_Q goes through LIFT_Q: the wrist turns and its weight's reading changes
+    # by more than the threshold.
+    contact_scene.reset()
+    robot = Robot(contact_scene, REALISTIC, draw_trial_errors(REALISTIC, SEED))
+    target = READY_Q + robot.joint_positions() - contact_scene.joint_positions()
+    reached, stopped = robot.move_joints_guarded(target, detours=True)
+    assert not stopped
+    assert np.max(np.abs(reached - target)) < 0.05
 
 
 def test_the_ideal_world_has_no_load_cell_and_a_guarded_move_is_a_plain_move() -> None:
