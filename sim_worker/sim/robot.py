@@ -35,9 +35,20 @@ from sim_worker.sim.sensor import (
     TrialErrors,
     believed_camera_pose,
     draw_trial_errors,
+    force_generator,
     frame_generator,
+    noisy_force_n,
     noisy_frame,
 )
+
+#: A guarded move stops when the forearm load cell's reading, tared at the start of the move,
+#: has changed by more than this (N). In free motion at the guarded speed
+#: (scene.GUARDED_JOINT_SPEED_RAD_S) the arm's own load at the wrist (its hand's inertia as a
+#: move starts and stops) peaks at 0.77 N; the threshold sits about five sigma of the load
+#: cell's noise (docs/noise.md) above that, so the arm alone does not trip it.
+GUARD_FORCE_THRESHOLD_N = 2.0
+#: Readings averaged to tare the load cell before a guarded move (the arm at rest).
+GUARD_TARE_SAMPLES = 20
 
 #: The scene world each named profile runs in: `ideal` is today's world, every other profile
 #: the world with contacts and an arm under gravity.
@@ -79,6 +90,7 @@ class Robot:
             )
         self._offsets = offsets
         self._frames = frames if frames is not None else frame_generator(self.errors.seed)
+        self._forces = force_generator(self.errors.seed)
         self._frame_noise = not profile.is_ideal()
         self._intrinsics_at: float | None = None
         self._intrinsics = scene.intrinsics
@@ -107,6 +119,43 @@ class Robot:
         for listener in tuple(self._listeners):
             listener()
         return reached + self._offsets
+
+    def move_joints_guarded(
+        self,
+        q_target: np.ndarray,
+        detours: bool = False,
+        threshold_n: float = GUARD_FORCE_THRESHOLD_N,
+    ) -> tuple[np.ndarray, bool]:
+        """A guarded move: `move_joints`, stopped where the arm is as soon as the forearm load
+        cell's reading (with the profile's noise, less the hand's weight at the encoders' joints
+        by the arm's model) has changed by more than threshold_n since the move began (tared over
+        GUARD_TARE_SAMPLES readings at rest). detours: the move may take the scene's detours
+        (a straight joint path otherwise). Returns the encoder reading after the move and
+        whether the guard stopped it."""
+        if not (np.isfinite(threshold_n) and threshold_n > 0.0):
+            raise InvalidArgument("threshold_n", threshold_n, "a finite force > 0 (N)")
+        sigma_n = self.profile.wrist_force_sigma_n
+        scene = self.scene
+
+        def compensated(force_n: np.ndarray) -> np.ndarray:
+            reading = noisy_force_n(force_n, sigma_n, self._forces)
+            return reading - scene.load_cell_weight_n(self.joint_positions())
+
+        at_rest = scene.wrist_force_n()
+        tare = np.mean([compensated(at_rest) for _ in range(GUARD_TARE_SAMPLES)], axis=0)
+        tripped = False
+
+        def guard(force_n: np.ndarray) -> bool:
+            nonlocal tripped
+            change_n = float(np.linalg.norm(compensated(force_n) - tare))
+            tripped = tripped or change_n > threshold_n
+            return tripped
+
+        q = np.asarray(q_target, np.float64)
+        reached = scene.move_joints(q - self._offsets, guard=guard, detours=detours)
+        for listener in tuple(self._listeners):
+            listener()
+        return reached + self._offsets, tripped
 
     @contextmanager
     def watching(self, listener: MoveListener) -> Iterator[None]:
