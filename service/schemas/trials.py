@@ -140,7 +140,8 @@ class StepResult(Strict):
     """One step of a trial. The ground-truth fields (for evaluation, never for control):
     contact force and tool displacement over the step, the 3-D hand error after it; funnels also
     the errors when they started, the largest excursion from where they started and whether
-    they stopped by their divergence or excursion test."""
+    they stopped by their divergence or excursion test. Slides say whether their guarded move
+    stopped on a contact the forearm load cell sensed (`guard_stopped`: the robot's reading)."""
 
     index: Annotated[int, Field(ge=0, le=10_000)]
     kind: Literal["slide", "funnel"]
@@ -158,6 +159,7 @@ class StepResult(Strict):
     start_error_xy_cm: OptionalCm = None
     max_excursion_cm: OptionalCm = None
     diverged: bool | None = None
+    guard_stopped: bool | None = None
 
 
 class EdgeOutcome(Strict):

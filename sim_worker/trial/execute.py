@@ -178,7 +178,7 @@ def slide_step(
     noise = spec.slide_noise_m(step.action)
     monitor = StepMonitor(robot.scene)
     with robot.watching(monitor):
-        execute_slide(
+        moved = execute_slide(
             robot,
             assets.model.action(step.action),
             noise_xy_m=noise,
@@ -200,6 +200,7 @@ def slide_step(
         error_cm=error_cm,
         max_contact_force_n=monitor.max_contact_force_n,
         tool_displacement_cm=monitor.tool_displacement_cm(),
+        guard_stopped=moved.guard_stopped,
     )
     return record, hand_after_m
 

@@ -45,6 +45,8 @@ class SlideRecord:
     max_contact_force_n: the largest robot-vs-world normal contact force during the step;
     tool_displacement_cm: the handle's distance from where the trial's reset put it, after the
         step (both ground truth; None when not measured).
+    guard_stopped: the guarded move stopped on a contact its load cell sensed (then backed
+        off), short of the slide's target; None when not reported.
     """
 
     index: int
@@ -57,6 +59,7 @@ class SlideRecord:
     error_cm: float | None = None
     max_contact_force_n: float | None = None
     tool_displacement_cm: float | None = None
+    guard_stopped: bool | None = None
 
     @property
     def landed_as_planned(self) -> bool:
@@ -222,6 +225,7 @@ def _step_body(step: StepRecord) -> dict[str, Any]:
             "error_cm": step.error_cm,
             "max_contact_force_n": step.max_contact_force_n,
             "tool_displacement_cm": step.tool_displacement_cm,
+            "guard_stopped": step.guard_stopped,
         }
     return {
         "index": step.index,
