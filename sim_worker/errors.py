@@ -47,6 +47,11 @@ class SceneError(SimError):
     """The MuJoCo scene could not be loaded, rendered or driven as asked."""
 
 
+class PhysicsUnstable(SceneError):
+    """The simulation reached a state no physical world can be in (MuJoCo's instability warnings,
+    a non-finite or absurd state): the trial's figures would be meaningless."""
+
+
 class DemonstrationError(SimError):
     """A scripted demonstration did not reach a marked moment."""
 

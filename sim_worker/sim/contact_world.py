@@ -5,6 +5,8 @@ world's file stays the one source of the geometry. The object itself arrives alr
 its collision parts (sim_worker/sim/object_mjcf.py). The edits:
 - the robot's arm and hand collide with the tool, the stand, the table and the floor (never with
   themselves or the torso); the tool collides with the stand, the table and the floor;
+- the floor collides as an unbounded plane at the drawn floor's top (the drawn box ends 3 m out:
+  a tool that rolled off its edge would fall for the rest of the trial);
 - an object on the stand rests its hidden peg in a socket of the stand's post, sized from the
   peg (collision-only geoms in group 3, which the renderer does not draw);
 - the arm loses its gravity compensation and gets finite position gains and torque limits, so
@@ -30,7 +32,9 @@ TOOL_CONTYPE, TOOL_CONAFFINITY = 2, 3
 HIDDEN_GROUP = 3  # mjvOption draws groups 0-2 by default
 
 ROBOT_COLLISION_GEOMS = ("upper_arm", "forearm", "wrist_ball", "palm", "thumb", "index", "middle")
-ENV_COLLISION_GEOMS = ("floor", "table_top")
+FLOOR_GEOM = "floor"  # drawn only; its collision is FLOOR_PLANE_GEOM
+FLOOR_PLANE_GEOM = "floor_plane"
+ENV_COLLISION_GEOMS = ("table_top",)
 STAND_COLLISION_GEOMS = ("stand_base",)  # the post's collision is the socket's boxes
 
 # The socket: this much clearance per side around the object's peg.
@@ -50,7 +54,11 @@ FRICTION_TABLE = 0.5
 CONTACT_SOLREF = (0.004, 1.0)
 CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 CONTACT_CONDIM = 3
-TOOL_CONDIM = 4  # torsional friction too, so a tool lying on the table does not spin freely
+# Torsional and rolling friction too, so a tool lying on the table neither spins nor rolls
+# forever (with sliding friction only, a round handle knocked onto the table rolls off it).
+TOOL_CONDIM = 6
+TOOL_TORSIONAL_FRICTION_M = 0.005
+TOOL_ROLLING_FRICTION_M = 0.0001
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,6 +98,21 @@ def _collide(geom: mujoco.MjsGeom, contype: int, conaffinity: int, friction: flo
     geom.condim = CONTACT_CONDIM
     geom.solref = list(CONTACT_SOLREF)
     geom.solimp = list(CONTACT_SOLIMP)
+
+
+def _collision_floor(spec: mujoco.MjSpec) -> None:
+    """Draw the floor box but collide with an unbounded plane at its top face."""
+    floor = _geom(spec, FLOOR_GEOM)
+    floor.contype = floor.conaffinity = 0
+    plane = spec.worldbody.add_geom(
+        name=FLOOR_PLANE_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        pos=[floor.pos[0], floor.pos[1], floor.pos[2] + floor.size[2]],
+        size=[0.0, 0.0, 1.0],
+        group=HIDDEN_GROUP,
+        rgba=[0.0, 0.0, 0.0, 0.0],
+    )
+    _collide(plane, WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_TABLE)
 
 
 def _hidden_box(
@@ -188,6 +211,7 @@ def contact_spec(spec: mujoco.MjSpec, socket_m: tuple[float, float, float] | Non
         _collide(_geom(spec, name), ROBOT_CONTYPE, ROBOT_CONAFFINITY, FRICTION_ROBOT)
     for name in ENV_COLLISION_GEOMS:
         _collide(_geom(spec, name), WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_TABLE)
+    _collision_floor(spec)
     if socket_m is not None:
         for name in STAND_COLLISION_GEOMS:
             _collide(_geom(spec, name), WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_STAND)

@@ -35,7 +35,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # after MUJOCO_GL is set
 
 from planner.objects import ObjectSpec, load_object
-from sim_worker.errors import InvalidArgument, SceneError, SimError, UnknownChoice
+from sim_worker.errors import (
+    InvalidArgument,
+    PhysicsUnstable,
+    SceneError,
+    SimError,
+    UnknownChoice,
+)
 from sim_worker.sim.camera import (
     CameraPose,
     Intrinsics,
@@ -44,6 +50,7 @@ from sim_worker.sim.camera import (
     pose_from_mujoco,
 )
 from sim_worker.sim.contact_world import (
+    FLOOR_PLANE_GEOM,
     POST_TOP_Z_M,
     ROBOT_COLLISION_GEOMS,
     contact_spec,
@@ -121,6 +128,18 @@ TOOL_REST_SETTLE_S = 1.0
 OUT_OF_STAND_MARGIN_M = 0.002
 # An object resting on the table is out of place when it has tipped further than this.
 TIPPED_OVER_RAD = 0.35
+# The physics has gone wrong when the tool moves faster than this (a fall from the table ends
+# at under 4 m/s; the arm's joints ramp at MAX_JOINT_SPEED_RAD_S) or is this far below the floor.
+MAX_TOOL_SPEED_M_S = 10.0
+BELOW_FLOOR_M = 0.05
+# MuJoCo's warnings of a step it could not take faithfully (a non-finite qacc also resets mjData).
+INSTABILITY_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_CONTACTFULL,
+    mujoco.mjtWarning.mjWARN_CNSTRFULL,
+)
 DEFAULT_OBJECT = "screwdriver"
 #: An extra object's place on the table: world (x, y) m and yaw rad.
 Placement = tuple[float, float, float]
@@ -350,6 +369,7 @@ class Scene:
         self._tool_qpos_index = np.arange(adr, adr + 7)
         self._tool_dof_index = np.arange(dof, dof + 6)
         self.tool_tip_site_id = _id(m, mujoco.mjtObj.mjOBJ_SITE, TOOL_TIP_SITE)
+        self._floor_z_m = float(m.geom_pos[_id(m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_PLANE_GEOM)][2])
         robot = np.zeros(m.ngeom, bool)
         for name in ROBOT_COLLISION_GEOMS:
             robot[_id(m, mujoco.mjtObj.mjOBJ_GEOM, name)] = True
@@ -560,6 +580,7 @@ class Scene:
                 settled = True
                 break
         mujoco.mj_forward(m, d)
+        self._check_stable()
         self._last_move = MoveReport(self.joint_positions(), 0.0, float(d.time - t0), settled)
         return self.joint_positions()
 
@@ -661,7 +682,34 @@ class Scene:
                 settled = True
                 break
         mujoco.mj_forward(m, d)
+        self._check_stable()
         return MoveReport(self.joint_positions(), max_force, float(d.time - t0), settled)
+
+    def _check_stable(self) -> None:
+        """Raise PhysicsUnstable when the simulation has left what a physical world can do."""
+        m, d = self.model, self.data
+        warned = [
+            f"{w.name} x{d.warning[int(w)].number}"
+            for w in INSTABILITY_WARNINGS
+            if d.warning[int(w)].number > 0
+        ]
+        problems = [f"MuJoCo warned {', '.join(warned)}"] if warned else []
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            problems.append("the state is not finite")
+        if self._tool_qpos_index is not None:
+            speed_m_s = float(np.linalg.norm(d.qvel[self._tool_dof_index[:3]]))
+            z_m = float(d.qpos[self._tool_qpos_index[2]])
+            if not speed_m_s <= MAX_TOOL_SPEED_M_S:
+                problems.append(
+                    f"the tool moves at {speed_m_s:.1f} m/s (at most {MAX_TOOL_SPEED_M_S} m/s)"
+                )
+            if not z_m >= self._floor_z_m - BELOW_FLOOR_M:
+                problems.append(f"the tool is {self._floor_z_m - z_m:.2f} m below the floor")
+        if problems:
+            raise PhysicsUnstable(
+                f"physics instability at t={d.time:.3f} s (timestep {m.opt.timestep} s): "
+                + "; ".join(problems)
+            )
 
     def robot_contact_force_n(self) -> float:
         """The largest normal force (N) of the current contacts between the robot and the tool,
