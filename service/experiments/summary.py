@@ -39,6 +39,7 @@ from planner.paper import (
     PAPER_CONVERGENCE,
     PAPER_REDUCTION_PCT,
     PAPER_TABLE1_CM,
+    START_SETUP_TOOL_DISPLACEMENT_MAX_CM,
     false_convergence_bound_m,
 )
 
@@ -128,6 +129,30 @@ def end_beyond_start_cm(step: StepFacts) -> float | None:
     return step.error_cm - step.start_error_cm
 
 
+def funnels_with_tool_motion(
+    trial: TrialFacts,
+) -> list[tuple[StepFacts, float | None]]:
+    """Each funnel of the trial with how much (cm) the tool moved during it: its
+    `tool_displacement_cm` (the tool's distance from where the reset left it, after the step)
+    less the last earlier step's that reported one (0 before any), or None when the funnel
+    reported none."""
+    out: list[tuple[StepFacts, float | None]] = []
+    before_cm = 0.0
+    for step in trial.steps:
+        after_cm = step.tool_displacement_cm
+        if step.kind == "funnel":
+            out.append((step, None if after_cm is None else after_cm - before_cm))
+        if after_cm is not None:
+            before_cm = after_cm
+    return out
+
+
+def moved_tool(moved_cm: float | None) -> bool:
+    """A funnel moved the tool: by more than planner.paper.START_SETUP_TOOL_DISPLACEMENT_MAX_CM
+    (a funnel that reported no displacement moved nothing known)."""
+    return moved_cm is not None and moved_cm > START_SETUP_TOOL_DISPLACEMENT_MAX_CM
+
+
 def _rate(numerator: int, denominator: int) -> float | None:
     return numerator / denominator if denominator else None
 
@@ -141,10 +166,13 @@ def noise_summary(
     trials: Sequence[TrialFacts], radii_m: Mapping[str, float], noise_profile: str
 ) -> dict[str, Any]:
     """False convergences, certificate violations (module docstring), the largest excursion, how
-    much farther than its start any funnel ended (`end_beyond_start_cm`), the largest tool
+    much farther than its start any funnel ended (`end_beyond_start_cm`; also over the funnels
+    that left the tool still, and how many moved it: `moved_tool`), the largest tool
     displacement, and how many trials knocked the tool off its stand. radii_m: aspect ->
     roa_radius_m the trials ran with."""
     funnels = [s for t in trials for s in t.steps if s.kind == "funnel"]
+    motion = [m for t in trials for m in funnels_with_tool_motion(t)]
+    still = [s for s, moved_cm in motion if not moved_tool(moved_cm)]
     converged = [s for s in funnels if s.converged]
     false = [s for s in converged if is_false_convergence(s)]
     inside = [s for s in funnels if started_inside_roa(s, radii_m)]
@@ -159,6 +187,8 @@ def noise_summary(
         "certificate_violation_rate": _rate(len(violations), len(inside)),
         "max_excursion_cm": _max([s.max_excursion_cm for s in funnels]),
         "max_end_beyond_start_cm": _max([end_beyond_start_cm(s) for s in funnels]),
+        "max_end_beyond_start_tool_still_cm": _max([end_beyond_start_cm(s) for s in still]),
+        "funnels_moved_tool": len(motion) - len(still),
         "max_tool_displacement_cm": _max([s.tool_displacement_cm for t in trials for s in t.steps]),
         "tool_out_of_stand_trials": sum(bool(t.tool_out_of_stand) for t in trials),
         "start_unreachable_trials": sum(t.start_unreachable for t in trials),

@@ -15,6 +15,7 @@ from planner.paper import (
     FALSE_CONVERGENCE_BOUND_M,
     PAPER_ROA_RADIUS_M,
     PAPER_TABLE1_CM,
+    START_SETUP_TOOL_DISPLACEMENT_MAX_CM,
     TARGETS,
 )
 from sim_worker.experiments.naming import Experiment, experiment_profile, experiment_slug
@@ -50,6 +51,10 @@ def _cm(v: float | None, bound: bool = False) -> str:
 def _in_cm(v: float | None) -> str:
     """A length already in cm."""
     return NA if v is None else f"{v:.2f} cm"
+
+
+def _count(v: int | None) -> str:
+    return NA if v is None else str(int(v))
 
 
 def _num(v: float | None, unit: str = "", digits: int = 0) -> str:
@@ -282,6 +287,18 @@ def _end_beyond_start_line(experiments: Sequence[Experiment]) -> str:
     if beyond is not None:
         verdict = "met" if beyond[0] <= bound else "MISSED"
         shown = f"the worst funnel ended {beyond[0]:.2f} cm beyond its start error, {beyond[1]}"
+        still = worst("max_end_beyond_start_tool_still_cm")
+        moved = [
+            int(e["summary"]["funnels_moved_tool"])
+            for e in experiments
+            if (e.get("summary") or {}).get("funnels_moved_tool") is not None
+        ]
+        if still is not None or moved:
+            still_shown = NA if still is None else f"{still[0]:.2f} cm, {still[1]}"
+            shown += (
+                f"; with the tool still (it moved at most {START_SETUP_TOOL_DISPLACEMENT_MAX_CM:g} "
+                f"cm during the funnel) {still_shown}; {sum(moved)} funnels moved the tool more"
+            )
         if excursion is not None:
             shown += f"; max excursion {excursion[0]:.2f} cm, {excursion[1]}"
         return f"{label}: {shown} ({verdict})"
@@ -402,12 +419,16 @@ def _roa_section(
         "from the demonstrated pose relative to the tool; a certificate violation, a funnel that "
         "started inside the aspect's radius at the time (shown) and did not end within that "
         "bound. Rates are over the funnels that converged and over those that started inside; "
-        f"`{NA}` means there was nothing to count.",
+        f"`{NA}` means there was nothing to count. A funnel moved the tool when the tool's "
+        "distance from where the reset left it grew by more than "
+        f'{START_SETUP_TOOL_DISPLACEMENT_MAX_CM:g} cm during it; "tool still" is over the '
+        "other funnels.",
         "",
         "| aspect | noise | servo mode | profile | false convergences | certificate violations "
-        "| radius at the time | max excursion | max end beyond start | max tool displacement "
+        "| radius at the time | max excursion | max end beyond start "
+        "| max end beyond start, tool still | funnels that moved the tool | max tool displacement "
         "| tools out of stand |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in roa:
         p, s = e["params"], e["summary"]
@@ -416,6 +437,8 @@ def _roa_section(
             f"{false_convergences(s)} | {violations(s)} | "
             f"{_cm(p.get('previous_roa_radius_m'))} | {_in_cm(s.get('max_excursion_cm'))} | "
             f"{_in_cm(s.get('max_end_beyond_start_cm'))} | "
+            f"{_in_cm(s.get('max_end_beyond_start_tool_still_cm'))} | "
+            f"{_count(s.get('funnels_moved_tool'))} | "
             f"{_in_cm(s.get('max_tool_displacement_cm'))} | {_out_of_stand(s)} |"
         )
     lines.append("")
@@ -532,6 +555,15 @@ def _convergence_table(by_profile: Mapping[str, Experiment], shown: Sequence[str
     row(
         "max end beyond start (final - start 3-D error)",
         lambda s: _in_cm(s.get("max_end_beyond_start_cm")),
+    )
+    still_cm = f"{START_SETUP_TOOL_DISPLACEMENT_MAX_CM:g} cm"
+    row(
+        f"max end beyond start, funnels that moved the tool at most {still_cm}",
+        lambda s: _in_cm(s.get("max_end_beyond_start_tool_still_cm")),
+    )
+    row(
+        f"funnels that moved the tool more than {still_cm}",
+        lambda s: _count(s.get("funnels_moved_tool")),
     )
     row("max tool displacement", lambda s: _in_cm(s.get("max_tool_displacement_cm")))
     row("tools out of stand (trials)", _out_of_stand)

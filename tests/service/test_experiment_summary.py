@@ -19,6 +19,7 @@ from service.experiments.summary import (
     TrialFacts,
     convergence_summary,
     end_beyond_start_cm,
+    funnels_with_tool_motion,
     noise_summary,
     roa_radius,
     roa_summary,
@@ -325,6 +326,9 @@ def test_the_noise_summary_counts_false_convergences_and_certificate_violations(
         "certificate_violation_rate": 2 / 3,
         "max_excursion_cm": 6.5,
         "max_end_beyond_start_cm": 1.4,
+        # no funnel moved the tool further from its reset place than the step before had
+        "max_end_beyond_start_tool_still_cm": 1.4,
+        "funnels_moved_tool": 0,
         "max_tool_displacement_cm": 0.9,
         "tool_out_of_stand_trials": 1,
         "start_unreachable_trials": 1,
@@ -344,6 +348,45 @@ def test_the_noise_summary_of_nothing_has_no_rates() -> None:
     assert s["false_convergence_rate"] is None and s["certificate_violation_rate"] is None
     assert s["max_excursion_cm"] is None and s["max_tool_displacement_cm"] is None
     assert s["max_end_beyond_start_cm"] is None
+    assert s["max_end_beyond_start_tool_still_cm"] is None and s["funnels_moved_tool"] == 0
+
+
+def test_end_beyond_start_over_the_funnels_that_left_the_tool_still() -> None:
+    """A funnel moved the tool when its tool displacement exceeds the last earlier step's by
+    more than START_SETUP_TOOL_DISPLACEMENT_MAX_CM (0.1 cm)."""
+    knocked = TrialFacts(
+        (
+            _slide("hand-beside-tool", 0.05),
+            # 0.05 cm more than the slide left: still; 1.0 cm beyond its start
+            _funnel("hand-beside-tool", False, 2.0, 1.0, tool_cm=0.1, start_cm=1.0),
+            # knocked the tool 4.9 cm: moved; 8.0 cm beyond
+            _funnel("pregrasp", False, 9.0, 1.0, tool_cm=5.0, start_cm=1.0),
+            _slide("pregrasp", 5.0),
+            # 0.05 cm more than the slide that followed: still
+            _funnel("pregrasp", True, 1.5, 1.0, tool_cm=5.05, start_cm=1.0),
+        ),
+        tool_out_of_stand=True,
+    )
+    first = TrialFacts(
+        # the first step is measured from the reset: 0.3 cm is a move; 3.0 cm beyond
+        (_funnel("pregrasp", False, 4.0, 1.0, tool_cm=0.3, start_cm=1.0),),
+        tool_out_of_stand=False,
+    )
+    edge = TrialFacts(
+        # exactly the allowed 0.1 cm is still; 0.7 cm beyond
+        (_funnel("pregrasp", False, 1.7, 1.0, tool_cm=0.1, start_cm=1.0),),
+        tool_out_of_stand=False,
+    )
+    s = noise_summary([knocked, first, edge], RADII_M, "realistic")
+    assert s["max_end_beyond_start_cm"] == pytest.approx(8.0)
+    assert s["max_end_beyond_start_tool_still_cm"] == pytest.approx(1.0)
+    assert s["funnels_moved_tool"] == 2
+    assert [
+        round(m, 6) if m is not None else None for _, m in funnels_with_tool_motion(knocked)
+    ] == [0.05, 4.9, 0.05]
+    moved_only = noise_summary([first], RADII_M, "realistic")
+    assert moved_only["max_end_beyond_start_tool_still_cm"] is None
+    assert moved_only["funnels_moved_tool"] == 1
 
 
 def test_end_beyond_start_is_signed_and_needs_both_errors() -> None:

@@ -464,6 +464,9 @@ def test_every_summary_counts_false_convergences_and_certificate_violations(
         "certificate_violation_rate": 1.0,
         "max_excursion_cm": 2.5,
         "max_end_beyond_start_cm": pytest.approx(0.2),
+        # its one funnel moved the tool 0.3 cm from where the reset left it
+        "max_end_beyond_start_tool_still_cm": None,
+        "funnels_moved_tool": 1,
         "max_tool_displacement_cm": 0.3,
         "tool_out_of_stand_trials": 1,
     }
@@ -479,6 +482,8 @@ _NOISE_KEYS = (
     "certificate_violation_rate",
     "max_excursion_cm",
     "max_end_beyond_start_cm",
+    "max_end_beyond_start_tool_still_cm",
+    "funnels_moved_tool",
     "max_tool_displacement_cm",
     "tool_out_of_stand_trials",
 )

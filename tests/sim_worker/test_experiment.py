@@ -239,7 +239,8 @@ def _roa(
         "funnels_converged": converged, "false_convergence_rate": false_rate,
         "certificate_violations": 0, "funnels_started_inside_roa": 9,
         "certificate_violation_rate": 0.0, "max_excursion_cm": 1.4,
-        "max_end_beyond_start_cm": 0.3, "max_tool_displacement_cm": 0.25,
+        "max_end_beyond_start_cm": 0.3, "max_end_beyond_start_tool_still_cm": 0.2,
+        "funnels_moved_tool": 2, "max_tool_displacement_cm": 0.25,
         "tool_out_of_stand_trials": 0, "noise_profile": profile,
     }  # fmt: skip
     params = {
@@ -268,7 +269,8 @@ def _convergence(
         "false_convergences": 0, "funnels_converged": 0, "false_convergence_rate": None,
         "certificate_violations": 1, "funnels_started_inside_roa": 140,
         "certificate_violation_rate": 1 / 140, "max_excursion_cm": 2.6,
-        "max_end_beyond_start_cm": -0.1, "max_tool_displacement_cm": 0.8,
+        "max_end_beyond_start_cm": -0.1, "max_end_beyond_start_tool_still_cm": -0.2,
+        "funnels_moved_tool": 3, "max_tool_displacement_cm": 0.8,
         "tool_out_of_stand_trials": 1,
         "slide_slide_error_cm": 1.37, "injected_noise_cm": 1.2, "noise_profile": profile,
     }  # fmt: skip
@@ -321,9 +323,14 @@ def test_the_report_shows_both_profiles_side_by_side_with_the_uncertain_world_fi
     ]
     assert (
         "| hand-beside-tool | relative | probe-gn | realistic | 1.0% (1 of 100) | 0.0% (0 of 9) "
-        "| 1.50 cm | 1.40 cm | 0.30 cm | 0.25 cm | 0 of 121 |"
+        "| 1.50 cm | 1.40 cm | 0.30 cm | 0.20 cm | 2 | 0.25 cm | 0 of 121 |"
     ) in text
     assert "| max end beyond start (final - start 3-D error) | -0.10 cm | -0.10 cm | - |" in text
+    assert (
+        "| max end beyond start, funnels that moved the tool at most 0.1 cm | -0.20 cm | -0.20 cm "
+        "| - |"
+    ) in text
+    assert "| funnels that moved the tool more than 0.1 cm | 3 | 3 | - |" in text
 
 
 def _excursion_target(experiments: list[dict[str, Any]]) -> str:
@@ -338,14 +345,30 @@ def test_the_excursion_target_is_read_from_the_funnels_end_beyond_their_start() 
     line = _excursion_target(experiments)
     assert "the worst funnel ended 0.30 cm beyond its start error" in line
     assert "max excursion 2.60 cm" in line and line.endswith("(met)")
+    # over the realistic probe-gn experiments: four roa ones (2 each) and one convergence one (3)
+    assert "with the tool still (it moved at most 0.1 cm during the funnel) 0.20 cm" in line
+    assert "; 11 funnels moved the tool more;" in line
+    # One that knocked the tool far: the verdict stays over every funnel, the tool-still figure
+    # shows what the funnels that did not move it did.
+    from sim_worker.experiments.naming import experiment_slug
+
+    experiments[3]["summary"]["max_end_beyond_start_cm"] = 84638.0
+    experiments[4]["summary"]["max_end_beyond_start_tool_still_cm"] = 1.88
+    line = _excursion_target(experiments)
+    assert "the worst funnel ended 84638.00 cm beyond its start error" in line
+    assert f"during the funnel) 1.88 cm, {experiment_slug(experiments[4])};" in line
+    assert line.endswith("(MISSED)")
     experiments[3]["summary"]["max_end_beyond_start_cm"] = 3.2
     assert _excursion_target(experiments).endswith("(MISSED)")
+    # results from before the split say nothing of it
+    for e in experiments:
+        e["summary"].pop("max_end_beyond_start_tool_still_cm")
+        e["summary"].pop("funnels_moved_tool")
+    assert "tool still" not in _excursion_target(experiments)
     # results without the figure: the max excursion bounds it, and above 3 cm shows nothing
     for e in experiments:
         e["summary"].pop("max_end_beyond_start_cm")
     experiments[3]["summary"]["max_excursion_cm"] = 4.0
-    from sim_worker.experiments.naming import experiment_slug
-
     worst = f"max excursion 4.00 cm, {experiment_slug(experiments[3])} (NOT SHOWN by this bound)"
     assert _excursion_target(experiments).endswith(worst)
 
