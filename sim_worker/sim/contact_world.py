@@ -54,11 +54,14 @@ FRICTION_TABLE = 0.5
 CONTACT_SOLREF = (0.004, 1.0)
 CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 CONTACT_CONDIM = 3
-# Torsional and rolling friction too, so a tool lying on the table neither spins nor rolls
-# forever (with sliding friction only, a round handle knocked onto the table rolls off it).
-TOOL_CONDIM = 6
+TOOL_CONDIM = 4  # torsional friction too, so a tool lying on the table does not spin freely
 TOOL_TORSIONAL_FRICTION_M = 0.005
 TOOL_ROLLING_FRICTION_M = 0.0001
+# The table and the floor add rolling friction (MuJoCo uses the larger condim of the two geoms):
+# a round handle knocked onto them comes to rest instead of rolling off at a constant speed. The
+# tool's contacts with its socket and the hand keep condim 4: rolling friction there holds a
+# pushed tool tilted in its socket (it creeps back upright while the camera watches).
+SURFACE_CONDIM = 6
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,11 +94,17 @@ def _geom(spec: mujoco.MjSpec, name: str) -> mujoco.MjsGeom:
     return geom
 
 
-def _collide(geom: mujoco.MjsGeom, contype: int, conaffinity: int, friction: float) -> None:
+def _collide(
+    geom: mujoco.MjsGeom,
+    contype: int,
+    conaffinity: int,
+    friction: float,
+    condim: int = CONTACT_CONDIM,
+) -> None:
     geom.contype = contype
     geom.conaffinity = conaffinity
-    geom.friction = [friction, 0.005, 0.0001]
-    geom.condim = CONTACT_CONDIM
+    geom.friction = [friction, TOOL_TORSIONAL_FRICTION_M, TOOL_ROLLING_FRICTION_M]
+    geom.condim = condim
     geom.solref = list(CONTACT_SOLREF)
     geom.solimp = list(CONTACT_SOLIMP)
 
@@ -112,7 +121,7 @@ def _collision_floor(spec: mujoco.MjSpec) -> None:
         group=HIDDEN_GROUP,
         rgba=[0.0, 0.0, 0.0, 0.0],
     )
-    _collide(plane, WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_TABLE)
+    _collide(plane, WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_TABLE, SURFACE_CONDIM)
 
 
 def _hidden_box(
@@ -210,7 +219,9 @@ def contact_spec(spec: mujoco.MjSpec, socket_m: tuple[float, float, float] | Non
     for name in ROBOT_COLLISION_GEOMS:
         _collide(_geom(spec, name), ROBOT_CONTYPE, ROBOT_CONAFFINITY, FRICTION_ROBOT)
     for name in ENV_COLLISION_GEOMS:
-        _collide(_geom(spec, name), WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_TABLE)
+        _collide(
+            _geom(spec, name), WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_TABLE, SURFACE_CONDIM
+        )
     _collision_floor(spec)
     if socket_m is not None:
         for name in STAND_COLLISION_GEOMS:

@@ -51,19 +51,17 @@ RECORDED = {
             "pregrasp": "100745aa102c667c6c470a6f7189a14d4729e75b75e3f5aa8e21b46e78adbb0b",
         },
     ),
-    # Re-recorded when the contact world gave the tool rolling friction and an unbounded floor
-    # (the tool's rest in its socket moved; slide 1 by 28 nm).
     "realistic": (
-        {"dx_m": 0.013769660391546812, "dy_m": -0.06736538490852978, "dz_m": 0.08611095499238275},
+        {"dx_m": 0.013769660481009471, "dy_m": -0.06736538493990012, "dz_m": 0.08611092713406099},
         {
-            "dx_m": 0.00011359704498403733,
-            "dy_m": 0.06994881889659786,
-            "dz_m": -9.587264237298498e-05,
+            "dx_m": 0.0001135970483017168,
+            "dy_m": 0.06994881890376806,
+            "dz_m": -9.587264858035294e-05,
         },
         {
-            "tool-in-view": "58c08f960a6c3cd6dae69ba4f2aac1525646133cfc070a110aa002f928f85f80",
-            "hand-beside-tool": "84791a0bf92373603c6c2cb211e9b4e823d46be82d4a8c4bd7cb228b4d7ce719",
-            "pregrasp": "5f6d0b64ee94b4169d81277fa0807aae3fa120f772901f3a66257b7801828bb8",
+            "tool-in-view": "6a904853408dfc17f3fce78ba012c0690af13237dd5dbe18dc1cfc7ab3b9c269",
+            "hand-beside-tool": "41bc985ce2d3d156822e4951d4d22744dafa607892dfb01ec86aa1ea1a6534a0",
+            "pregrasp": "10323a62d2ebb3d836fb532cf471aada82b051cdeffea5392354cc1891b4b1e0",
         },
     ),
 }
