@@ -473,6 +473,9 @@ class Scene:
             mujoco.mj_forward(self.model, self.data)
             self._handle_at_reset_m = self._handle_m()
             self._last_move = self._settle(self.data.ctrl[self._actuator_index].copy(), 0)
+            # A start that puts the hand into the tool throws it (13.7 m/s at 28.6 kN measured):
+            # the trial reports that start as unreachable, so the reset does not judge the speed.
+            self._check_stable(tool_speed=False)
             return
         mujoco.mj_forward(self.model, self.data)
         self._handle_at_reset_m = self._handle_m()
@@ -606,6 +609,7 @@ class Scene:
                 / (MAX_JOINT_SPEED_RAD_S * self.model.opt.timestep)
             )
             report = self._settle(leg_end, ramp_steps, leg_start)
+            self._check_stable()
             max_force = max(max_force, report.max_contact_force_n)
             settled = report.settled
         return MoveReport(self.joint_positions(), max_force, float(self.data.time - t0), settled)
@@ -682,11 +686,11 @@ class Scene:
                 settled = True
                 break
         mujoco.mj_forward(m, d)
-        self._check_stable()
         return MoveReport(self.joint_positions(), max_force, float(d.time - t0), settled)
 
-    def _check_stable(self) -> None:
-        """Raise PhysicsUnstable when the simulation has left what a physical world can do."""
+    def _check_stable(self, tool_speed: bool = True) -> None:
+        """Raise PhysicsUnstable when the simulation has left what a physical world can do (the
+        tool's speed is judged unless tool_speed is False)."""
         m, d = self.model, self.data
         warned = [
             f"{w.name} x{d.warning[int(w)].number}"
@@ -699,7 +703,7 @@ class Scene:
         if self._tool_qpos_index is not None:
             speed_m_s = float(np.linalg.norm(d.qvel[self._tool_dof_index[:3]]))
             z_m = float(d.qpos[self._tool_qpos_index[2]])
-            if not speed_m_s <= MAX_TOOL_SPEED_M_S:
+            if tool_speed and not speed_m_s <= MAX_TOOL_SPEED_M_S:
                 problems.append(
                     f"the tool moves at {speed_m_s:.1f} m/s (at most {MAX_TOOL_SPEED_M_S} m/s)"
                 )

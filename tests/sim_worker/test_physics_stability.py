@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from sim_worker.errors import PhysicsUnstable, SimError
+from sim_worker.sim import scene as scene_module
 from sim_worker.sim.scene import PARK_Q, Scene
+from sim_worker.trial.demonstration import Demonstration
 
 pytestmark = pytest.mark.sim
 
@@ -93,3 +95,18 @@ def test_an_absurd_tool_speed_fails_the_move(contact_scene: Scene) -> None:
     contact_scene.data.qvel[contact_scene._tool_dof_index[2]] = 40.0
     with pytest.raises(PhysicsUnstable, match=r"the tool moves at \d+\.\d m/s"):
         contact_scene.move_joints(PARK_Q)
+
+
+def test_a_reset_that_throws_the_tool_is_left_to_the_trial_to_report(
+    contact_scene: Scene, demo: Demonstration, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The stand moved 5 cm onto the hand parked at pregrasp: the reset's contacts throw the tool
+    # (8.4 m/s measured; 13.7 m/s in a 7x7 object grid). The trial reports such a start as
+    # unreachable (execute._unphysical_start), so the reset does not judge the tool's speed.
+    monkeypatch.setattr(scene_module, "MAX_TOOL_SPEED_M_S", 0.5)
+    q = demo.assets().observations["pregrasp"].joint_positions
+    contact_scene.reset(object_offset_m=(0.04, -0.03), q_arm=q)
+    with contact_scene.evaluation():
+        assert contact_scene.tool_out_of_stand()
+    _, speed_m_s = _tool(contact_scene)
+    assert speed_m_s > 0.5
