@@ -6,7 +6,7 @@ its collision parts (sim_worker/sim/object_mjcf.py). The edits:
 - the robot's arm and hand collide with the tool, the stand, the table and the floor (never with
   themselves or the torso); the tool collides with the stand, the table and the floor;
 - the floor collides as an unbounded plane at the drawn floor's top (the drawn box ends 3 m out:
-  a tool that rolled off its edge would fall for the rest of the trial);
+  a tool that rolled off its edge would fall for the rest of the trial), with rolling friction;
 - an object on the stand rests its hidden peg in a socket of the stand's post, sized from the
   peg (collision-only geoms in group 3, which the renderer does not draw);
 - the arm loses its gravity compensation and gets finite position gains and torque limits, so
@@ -57,11 +57,11 @@ CONTACT_CONDIM = 3
 TOOL_CONDIM = 4  # torsional friction too, so a tool lying on the table does not spin freely
 TOOL_TORSIONAL_FRICTION_M = 0.005
 TOOL_ROLLING_FRICTION_M = 0.0001
-# The table and the floor add rolling friction (MuJoCo uses the larger condim of the two geoms):
-# a round handle knocked onto them comes to rest instead of rolling off at a constant speed. The
-# tool's contacts with its socket and the hand keep condim 4: rolling friction there holds a
-# pushed tool tilted in its socket (it creeps back upright while the camera watches).
-SURFACE_CONDIM = 6
+# The floor adds rolling friction (MuJoCo uses the larger condim of the two geoms): a round
+# handle knocked off the table comes to rest on it instead of rolling on at a constant speed.
+# Nowhere else: on the tool, it holds a pushed tool tilted in its socket (it creeps back upright
+# while the camera watches); on the table, it changes how a toppled tin comes to rest.
+FLOOR_CONDIM = 6
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,7 +121,7 @@ def _collision_floor(spec: mujoco.MjSpec) -> None:
         group=HIDDEN_GROUP,
         rgba=[0.0, 0.0, 0.0, 0.0],
     )
-    _collide(plane, WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_TABLE, SURFACE_CONDIM)
+    _collide(plane, WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_TABLE, FLOOR_CONDIM)
 
 
 def _hidden_box(
@@ -219,9 +219,7 @@ def contact_spec(spec: mujoco.MjSpec, socket_m: tuple[float, float, float] | Non
     for name in ROBOT_COLLISION_GEOMS:
         _collide(_geom(spec, name), ROBOT_CONTYPE, ROBOT_CONAFFINITY, FRICTION_ROBOT)
     for name in ENV_COLLISION_GEOMS:
-        _collide(
-            _geom(spec, name), WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_TABLE, SURFACE_CONDIM
-        )
+        _collide(_geom(spec, name), WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_TABLE)
     _collision_floor(spec)
     if socket_m is not None:
         for name in STAND_COLLISION_GEOMS:

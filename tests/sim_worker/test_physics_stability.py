@@ -1,6 +1,6 @@
-"""The contact world keeps a knocked-out tool in a physical world (it stops rolling, the floor
-holds it wherever it lands), and a state no physical world can reach fails loudly, naming the
-physics instability, instead of becoming a trial's figure."""
+"""The contact world keeps a knocked-out tool in a physical world (the floor holds it wherever it
+lands, and it stops rolling there), and a state no physical world can reach fails loudly,
+naming the physics instability, instead of becoming a trial's figure."""
 
 from __future__ import annotations
 
@@ -50,18 +50,18 @@ def _tool(scene: Scene) -> tuple[np.ndarray, float]:
     return scene.data.qpos[scene._tool_qpos_index[:3]].copy(), speed
 
 
-def test_a_tool_pushed_along_the_table_comes_to_rest(contact_scene: Scene) -> None:
-    # Table top at z = 0.70 m, x 0.30..1.00 m; the stand near x = 0.64 m, y = 0.
-    _lay_tool(contact_scene, (0.55, -0.40, 0.73), velocity_m_s=0.1)
+def test_a_tool_pushed_along_the_floor_comes_to_rest(contact_scene: Scene) -> None:
+    # Beyond the table's far edge (x = 1.00 m), where a tool knocked out of its stand lands.
+    _lay_tool(contact_scene, (1.30, -0.40, 0.03), velocity_m_s=0.1)
     _run(contact_scene, 0.3)  # it lands and turns its slide into a roll
     start_m, rolling_m_s = _tool(contact_scene)
     assert rolling_m_s > 0.02
     _run(contact_scene, 4.0)
     end_m, speed_m_s = _tool(contact_scene)
-    # Before: sliding friction only, it rolled on at a constant 6-7 cm/s (off the table and,
-    # in a trial, off the floor's edge, 846 m away).
+    # Before: sliding and torsional friction only, it rolled on at a constant 6-7 cm/s (in a
+    # trial, off the floor's edge and 846 m down).
     assert speed_m_s < 0.005, speed_m_s
-    assert 0.69 < end_m[2] < 0.75 and abs(end_m[0] - start_m[0]) < 0.15, end_m
+    assert 0.0 < end_m[2] < 0.05 and abs(end_m[0] - start_m[0]) < 0.15, end_m
 
 
 def test_the_floor_holds_a_tool_beyond_the_drawn_floor(contact_scene: Scene) -> None:
