@@ -55,8 +55,8 @@ CONTACT_SOLREF = (0.004, 1.0)
 CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 CONTACT_CONDIM = 3
 TOOL_CONDIM = 4  # torsional friction too, so a tool lying on the table does not spin freely
-TOOL_TORSIONAL_FRICTION_M = 0.005
-TOOL_ROLLING_FRICTION_M = 0.0001
+TORSIONAL_FRICTION_M = 0.005
+ROLLING_FRICTION_M = 0.0001
 # The floor adds rolling friction (MuJoCo uses the larger condim of the two geoms): a round
 # handle knocked off the table comes to rest on it instead of rolling on at a constant speed.
 # Nowhere else: on the tool, it holds a pushed tool tilted in its socket (it creeps back upright
@@ -103,7 +103,7 @@ def _collide(
 ) -> None:
     geom.contype = contype
     geom.conaffinity = conaffinity
-    geom.friction = [friction, TOOL_TORSIONAL_FRICTION_M, TOOL_ROLLING_FRICTION_M]
+    geom.friction = [friction, TORSIONAL_FRICTION_M, ROLLING_FRICTION_M]
     geom.condim = condim
     geom.solref = list(CONTACT_SOLREF)
     geom.solimp = list(CONTACT_SOLIMP)

@@ -24,11 +24,11 @@ from sim_worker.sim.contact_world import (
     CONTACT_SOLIMP,
     CONTACT_SOLREF,
     HIDDEN_GROUP,
+    ROLLING_FRICTION_M,
     TOOL_CONAFFINITY,
     TOOL_CONDIM,
     TOOL_CONTYPE,
-    TOOL_ROLLING_FRICTION_M,
-    TOOL_TORSIONAL_FRICTION_M,
+    TORSIONAL_FRICTION_M,
     WORLD_CONAFFINITY,
     WORLD_CONTYPE,
 )
@@ -143,8 +143,8 @@ def _geom(
             friction = part.friction if part.friction is not None else obj.friction
             attrs.append(
                 f'contype="{bits[0]}" conaffinity="{bits[1]}" condim="{TOOL_CONDIM}" '
-                f'friction="{_num(friction)} {_num(TOOL_TORSIONAL_FRICTION_M)} '
-                f'{_num(TOOL_ROLLING_FRICTION_M)}" solref="{_nums(CONTACT_SOLREF)}" '
+                f'friction="{_num(friction)} {_num(TORSIONAL_FRICTION_M)} '
+                f'{_num(ROLLING_FRICTION_M)}" solref="{_nums(CONTACT_SOLREF)}" '
                 f'solimp="{_nums(CONTACT_SOLIMP)}"'
             )
             own = part.density_kg_m3 if part.density_kg_m3 is not None else density
