@@ -379,17 +379,19 @@ def _roa_section(
         "converge or is not connected (4-neighbours) to the origin's converged region, less half "
         "a cell (`service/experiments/summary.py`). `>=` means the whole grid converged.",
         "",
-        "`accurate` repeats the estimate over the cells that converged, ended within "
-        "the tolerance (X-Y, ground truth) of the demonstrated pose and did not converge falsely "
-        "(3-D, the bound below). Noise `relative` displaces "
-        "the hand at the aspect's demonstrated joints, `object` moves the tool, `post-slide` "
-        "offsets the slide into the aspect from its predecessor (a funnel-slide-funnel trial; "
-        "the case is the last funnel), the state a plan produces. The radius written back to "
-        "the aspect's roa_radius_m is the post-slide grid's accurate radius (else the relative "
-        "grid's). A cell whose start could not be set up (the set-up, backing out along the "
-        "demonstrated approach, moving over and coming in, moved the tool or pressed on "
-        "something, or the arm cannot reach it) is no state of the grid: `start not reachable`, "
-        "neither in the region nor blocking it, and no funnel case.",
+        "`accurate` repeats the estimate over the cells that converged, ended within the "
+        "tolerance (X-Y, ground truth) of the demonstrated pose and did not converge falsely "
+        "(3-D, the bound below). Noise `relative` displaces the hand at the aspect's demonstrated"
+        " joints, `object` moves the tool, `post-slide` offsets the slide into the aspect from "
+        "its predecessor (a funnel-slide-funnel trial run as planned, whatever the filter "
+        "believes after the slide; the case is the last funnel), the state a plan produces. An "
+        "experiment's landings are not booked on the model's edges, so no case's prior depends on"
+        " the cases before it. The radius written back to the aspect's roa_radius_m is the "
+        "post-slide grid's accurate radius (else the relative grid's). A cell whose start could "
+        "not be set up (the set-up, backing out along the demonstrated approach, moving over and "
+        "coming in, moved the tool or pressed on something, or the arm cannot reach it) is no "
+        "state of the grid: `start not reachable`, neither in the region nor blocking it, and no "
+        "funnel case.",
         "",
         "| aspect | noise | servo mode | profile | grid | half-range | iteration cap "
         "| converged cells | mean iterations (converged) | mean final error (converged) "
