@@ -60,7 +60,7 @@ bench: $(STAMP)
 # modes; rewrites docs/results.md and docs/images/. Then the object library's pictures
 # (docs/objects.md) and per-object targets (issue 13), and the identification experiments
 # (issue 14: identify, and identify-then-manipulate) on their own service: each its own
-# section of results.md. About 36 minutes in all on 2 cores (measured with a test run beside it).
+# section of results.md. About 38 minutes in all on 2 cores (measured with a test run beside it).
 experiments: $(STAMP)
 	$(BIN)/atg-worker experiment all --out atg-output/experiments --docs docs --workers 2 \
 	  --profiles ideal,realistic --modes probe-gn,paper --grid-size 17 \
