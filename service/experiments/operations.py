@@ -525,13 +525,6 @@ def complete_if_finished(session: Session, row: ExperimentRow, now: datetime) ->
     return True
 
 
-def on_trial_finished(session: Session, trial: TrialRow, now: datetime) -> None:
-    """Hook for accept_result: complete the trial's experiment if this was its last case."""
-    row = xrepo.experiment_of_trial(session, trial.id)
-    if row is not None:
-        complete_if_finished(session, row, now)
-
-
 # --- output -----------------------------------------------------------------------------------
 
 

@@ -419,7 +419,8 @@ def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: dateti
     landings = _belief_landings(session, trial)
     # An experiment measures the model as it was created: booking its cases' landings (under
     # injected offsets) would make each case's prior depend on the cases run before it.
-    book = xrepo.experiment_of_trial(session, trial.id) is None
+    experiment = xrepo.experiment_of_trial(session, trial.id)
+    book = experiment is None
     for model_id, outcomes in _outcomes_by_model(trial, result.edge_outcomes).items():
         booked = row if model_id == row.id else repo.get_model(session, model_id)
         _book_edge_outcomes(session, booked, outcomes, landings, now, book)
@@ -440,7 +441,8 @@ def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: dateti
     stored = convert.stored_result(result)
     stored["identification"] = identification
     finished = repo.finish(session, trial, stored, digest, images, now)
-    xops.on_trial_finished(session, finished, now)  # completes its experiment, if last
+    if experiment is not None:
+        xops.complete_if_finished(session, experiment, now)  # if this was its last case
     return finished
 
 

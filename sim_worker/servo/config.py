@@ -80,13 +80,10 @@ class FunnelConfig:
     # than `reference_outliers_max` of them beyond `reference_outlier_px` from the others' median
     # image displacement and within it of each other, or seeing a depth more than
     # `reference_depth_outlier_m` from the target's where they should be, and the reference is
-    # not one object at rest. Measured at rest (the trial's reset, realistic per-trial errors,
-    # per aspect 40 draws x 3 frames and 45 draws x 2 frames; design note of branch "pushed"):
-    # the largest image deviation is often a gross mismatch (up to 118 px), the second largest
-    # at most 5.87 px (pregrasp) and 4.52 px (hand-beside-tool); the second largest depth
-    # difference at most 0.72 cm. Each bound is the larger of those, rounded up to the next pixel
-    # or centimetre; one outlier is allowed. Gross mismatches persist over held frames (two, 28
-    # and 88 px off, refused a converged funnel), so only outliers that moved together count.
+    # not one object at rest. Each bound is the second-largest deviation measured with the tool
+    # at rest, rounded up (design.md 5.22): the largest is often a gross mismatch, hence one
+    # outlier is allowed. Gross mismatches persist over held frames, so only outliers that moved
+    # together count.
     reference_outlier_px: float = 6.0
     reference_depth_outlier_m: float = 0.01
     reference_outliers_max: int = 1

@@ -486,8 +486,8 @@ class Scene:
             mujoco.mj_forward(self.model, self.data)
             self._handle_at_reset_m = self._handle_m()
             self._last_move = self._settle(self.data.ctrl[self._actuator_index].copy(), 0)
-            # A start that puts the hand into the tool throws it (13.7 m/s at 28.6 kN measured):
-            # the trial reports that start as unreachable, so the reset does not judge the speed.
+            # A start that puts the hand into the tool throws it (design.md 5.26): the trial
+            # reports that start as unreachable, so the reset does not judge the tool's speed.
             self._check_stable(tool_speed=False)
             return
         mujoco.mj_forward(self.model, self.data)
@@ -710,7 +710,7 @@ class Scene:
 
         def tripped() -> bool:
             nonlocal stopped
-            if guard is None or stopped or not guard(self._wrist_force_n()):
+            if guard is None or stopped or not guard(self.wrist_force_n()):
                 return False
             stopped = True
             hold = d.qpos[self._qpos_index] + (0.0 if lag is None else lag)
@@ -743,7 +743,10 @@ class Scene:
         the forearm exerts on the wrist and hand (their weight, inertia and contacts). Zeros in
         the ideal world, which has no load cell (nothing there touches anything). The robot reads
         it with its sensor noise (`Robot.move_joints_guarded`)."""
-        return self._wrist_force_n()
+        if self._wrist_force_adr is None:
+            return np.zeros(3)
+        adr = self._wrist_force_adr
+        return self.data.sensordata[adr : adr + 3].copy()
 
     def load_cell_weight_n(self, q: np.ndarray) -> np.ndarray:
         """What the forearm load cell reads (3,) N at rest at joints q (7,) rad by the arm's
@@ -755,12 +758,6 @@ class Scene:
         mujoco.mj_kinematics(m, d)
         rotation = d.xmat[self._wrist_body_id].reshape(3, 3)
         return rotation.T @ np.array([0.0, 0.0, -float(m.opt.gravity[2]) * self._wrist_mass_kg])
-
-    def _wrist_force_n(self) -> np.ndarray:
-        if self._wrist_force_adr is None:
-            return np.zeros(3)
-        adr = self._wrist_force_adr
-        return self.data.sensordata[adr : adr + 3].copy()
 
     def _check_stable(self, tool_speed: bool = True) -> None:
         """Raise PhysicsUnstable when the simulation has left what a physical world can do (the
