@@ -56,6 +56,10 @@ class FunnelConfig:
     # funnel is asked to cover is 3 cm (hand-beside-tool); 1 cm more allows for overshoot and a
     # curved path. A runaway is meant to be stopped earlier, by the divergence test.
     max_excursion_m: float = 0.04
+    # On a robot with a forearm load cell (`loop.LoadCellScene`) each step is a guarded move at the
+    # robot's threshold; a trip undoes the step and stops the funnel. False: plain moves (the
+    # comparison of tests and benches).
+    contact_guard: bool = True
     # A step is added to the last joint command (`command.JointCommand`); when the sensed joints
     # lag that command by more than this the arm is not following (a contact blocks it), and the
     # command restarts from the sensed joints. Well above the arm's steady tracking error under

@@ -4,18 +4,20 @@ The loop observes, asks the mode's controller for a joint step and moves the arm
 controller's ε-test passes or a stop test fires: keypoints lost for `lost_patience` observations,
 divergence of the controller's error (`safety.DivergenceWatch`), a step that would take the hand
 beyond `max_excursion_m` from where the funnel started (forward kinematics of the sensed joints,
-checked before the step is made), or the iteration cap. A funnel that fails thus stops near where
-it started instead of running away.
+checked before the step is made), a contact (below), or the iteration cap. A funnel that fails
+thus stops near where it started instead of running away.
 Servo steps use `scene.move_joints` (kinematic when the scene was built with physics=False), each
 step added to the last command (`command.JointCommand`), so the arm's tracking error does not
-accumulate.
+accumulate. On a robot with a forearm load cell (`LoadCellScene`) every step is a guarded move, as
+a real arm's contact monitor would make it: when the cell trips, the step is undone (the last
+command again) and the funnel stops with a "contact: ..." reason instead of pushing on.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -42,6 +44,21 @@ CONTROLLERS: Mapping[ServoMode, Callable[[ControllerSetup], Controller]] = {
 }
 
 
+@runtime_checkable
+class LoadCellScene(Protocol):
+    """A scene that can make a guarded move (sim_worker.sim.robot.Robot)."""
+
+    @property
+    def has_load_cell(self) -> bool: ...
+
+    def move_joints_guarded(self, q_target: np.ndarray) -> tuple[np.ndarray, bool]: ...
+
+
+def _guards_steps(scene: SceneLike, cfg: FunnelConfig) -> bool:
+    """Whether the funnel's steps are guarded moves: on a robot whose arm has the load cell."""
+    return cfg.contact_guard and isinstance(scene, LoadCellScene) and scene.has_load_cell
+
+
 class _RunLog:
     """A run's records and control time, and the FunnelResult made from them."""
 
@@ -53,6 +70,7 @@ class _RunLog:
         self.t0_s = time.perf_counter()
         self.max_excursion_m = 0.0
         self.diverged = False
+        self.contact_stopped = False
 
     def add(
         self, frame: Frame, potential: float, residual_px: float, step_rad: float, probe: bool
@@ -92,6 +110,7 @@ class _RunLog:
             static=self.controller.static,
             diverged=self.diverged,
             max_excursion_m=self.max_excursion_m,
+            contact_stopped=self.contact_stopped,
         )
 
 
@@ -162,6 +181,7 @@ def run_funnel(
         watch = DivergenceWatch(
             cfg.divergence_window, cfg.divergence_factor, cfg.epsilon.residual_px
         )
+    guarded = _guards_steps(scene, cfg)
     previous: Frame | None = None
     previous_q = q
     lost = 0
@@ -206,8 +226,18 @@ def run_funnel(
                 frame,
             )
         previous, previous_q = frame, q
+        stopped = False
         if np.any(proposal.step_rad):
-            q = np.asarray(scene.move_joints(command.after(q, proposal.step_rad)), np.float64)
+            q_command = command.after(q, proposal.step_rad)
+            if guarded:
+                assert isinstance(scene, LoadCellScene)
+                q, stopped = scene.move_joints_guarded(q_command)
+                if stopped:
+                    # back off: the command before the step, the way the hand came (free)
+                    q = scene.move_joints(q_command - proposal.step_rad)
+            else:
+                q = scene.move_joints(q_command)
+            q = np.asarray(q, np.float64)
         # else hold: no command at all, since commanding the sensed joints again would let a
         # position-controlled arm sag by its tracking error at every held frame
         log.max_excursion_m = max(
@@ -215,4 +245,13 @@ def run_funnel(
             excursion_m(scene.hand_position_from_joints_m(q), hand_start_m),
         )
         log.add(frame, phi, proposal.residual_px, float(np.linalg.norm(q - previous_q)), False)
+        if stopped:
+            log.contact_stopped = True
+            away_m = excursion_m(scene.hand_position_from_joints_m(q), hand_start_m)
+            return log.result(
+                f"contact: the load cell stopped step {len(log.records)}, which was undone "
+                f"(the hand {100.0 * away_m:.2f} cm from where the funnel started)",
+                start,
+                observer.observe(),
+            )
         frame = observer.observe()

@@ -33,7 +33,8 @@ class FunnelResult:
     static-keypoint set the relative residual used; None in paper mode), diverged (stopped by
     the divergence or the excursion test; `reason` says which), max_excursion_m (the largest
     distance of the hand from where the funnel started, by forward kinematics of the sensed
-    joints)."""
+    joints), contact_stopped (the robot's load cell stopped a step, which was undone; `reason`
+    starts "contact:")."""
 
     converged: bool
     iterations: int
@@ -47,6 +48,7 @@ class FunnelResult:
     static: np.ndarray | None
     diverged: bool = False
     max_excursion_m: float = 0.0
+    contact_stopped: bool = False
 
     def record_rows(self) -> np.ndarray:
         """(iterations, 3) = potential, matched, step_norm_rad: the trial result's "records"."""

@@ -119,6 +119,11 @@ class Robot:
             listener()
         return reached + self._offsets
 
+    @property
+    def has_load_cell(self) -> bool:
+        """Whether the arm has the forearm load cell a guarded move reads."""
+        return self.scene.has_load_cell
+
     def move_joints_guarded(
         self,
         q_target: np.ndarray,

@@ -738,6 +738,11 @@ class Scene:
         mujoco.mj_forward(m, d)
         return MoveReport(self.joint_positions(), max_force, float(d.time - t0), settled, stopped)
 
+    @property
+    def has_load_cell(self) -> bool:
+        """Whether the world has the forearm load cell (the contact world; not the ideal one)."""
+        return self._wrist_force_adr is not None
+
     def wrist_force_n(self) -> np.ndarray:
         """The forearm load cell's reading (3,) N, noise-free, in the wrist's frame: the force
         the forearm exerts on the wrist and hand (their weight, inertia and contacts). Zeros in

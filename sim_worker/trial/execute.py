@@ -281,6 +281,7 @@ def funnel_step(
         max_excursion_cm=100.0 * monitor.max_excursion_m,
         # set by the servo's divergence and excursion stops
         diverged=bool(result.diverged),
+        guard_stopped=bool(result.contact_stopped),
     )
 
 

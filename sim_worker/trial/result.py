@@ -97,6 +97,7 @@ class FunnelRecord:
         when the funnel started; max_excursion_cm: the largest distance of the hand from where
         the funnel started, over the funnel (all ground truth).
     diverged: the funnel stopped by its divergence or excursion test (`reason` says which).
+    guard_stopped: the robot's load cell stopped one of its steps (undone; `reason` "contact:").
     most_likely_aspect: where the trial's belief put the hand after the funnel (its
         observation), None when not filtered.
     """
@@ -119,6 +120,7 @@ class FunnelRecord:
     max_excursion_cm: float | None = None
     diverged: bool = False
     most_likely_aspect: str | None = None
+    guard_stopped: bool = False
 
 
 StepRecord = SlideRecord | FunnelRecord
@@ -244,4 +246,5 @@ def _step_body(step: StepRecord) -> dict[str, Any]:
         "start_error_xy_cm": step.start_error_xy_cm,
         "max_excursion_cm": step.max_excursion_cm,
         "diverged": step.diverged,
+        "guard_stopped": step.guard_stopped,
     }
