@@ -9,8 +9,9 @@ thus stops near where it started instead of running away.
 Servo steps use `scene.move_joints` (kinematic when the scene was built with physics=False), each
 step added to the last command (`command.JointCommand`), so the arm's tracking error does not
 accumulate. On a robot with a forearm load cell (`LoadCellScene`) every step is a guarded move, as
-a real arm's contact monitor would make it: when the cell trips, the step is undone (the last
-command again) and the funnel stops with a "contact: ..." reason instead of pushing on.
+a real arm's contact monitor would make it, against one tare taken before the funnel moves: when
+the cell trips, the step is undone (the last command again) and the funnel stops with a
+"contact: ..." reason instead of pushing on.
 """
 
 from __future__ import annotations
@@ -51,7 +52,11 @@ class LoadCellScene(Protocol):
     @property
     def has_load_cell(self) -> bool: ...
 
-    def move_joints_guarded(self, q_target: np.ndarray) -> tuple[np.ndarray, bool]: ...
+    def tare_load_cell(self) -> np.ndarray: ...
+
+    def move_joints_guarded(
+        self, q_target: np.ndarray, *, tare_n: np.ndarray | None = ...
+    ) -> tuple[np.ndarray, bool]: ...
 
 
 def _guards_steps(scene: SceneLike, cfg: FunnelConfig) -> bool:
@@ -154,6 +159,10 @@ def run_funnel(
     )
     log = _RunLog(controller, observer)
     q_start = q.copy()
+    # One tare for the whole funnel, the arm at rest before it moves: a contact that grows over
+    # several steps is not tared away at each one.
+    guarded = _guards_steps(scene, cfg)
+    tare_n = scene.tare_load_cell() if isinstance(scene, LoadCellScene) and guarded else None
 
     frame = observer.observe()
     start = frame
@@ -181,7 +190,6 @@ def run_funnel(
         watch = DivergenceWatch(
             cfg.divergence_window, cfg.divergence_factor, cfg.epsilon.residual_px
         )
-    guarded = _guards_steps(scene, cfg)
     previous: Frame | None = None
     previous_q = q
     lost = 0
@@ -231,7 +239,7 @@ def run_funnel(
             q_command = command.after(q, proposal.step_rad)
             if guarded:
                 assert isinstance(scene, LoadCellScene)
-                q, stopped = scene.move_joints_guarded(q_command)
+                q, stopped = scene.move_joints_guarded(q_command, tare_n=tare_n)
                 if stopped:
                     # back off: the command before the step, the way the hand came (free)
                     q = scene.move_joints(q_command - proposal.step_rad)

@@ -124,39 +124,42 @@ class Robot:
         """Whether the arm has the forearm load cell a guarded move reads."""
         return self.scene.has_load_cell
 
+    def tare_load_cell(self) -> np.ndarray:
+        """The forearm load cell's tare (3,) N: the mean of GUARD_TARE_SAMPLES noisy readings at
+        rest, less the hand's weight at the encoders' joints by the arm's model."""
+        at_rest = self.scene.wrist_force_n()
+        return np.mean([self._compensated_n(at_rest) for _ in range(GUARD_TARE_SAMPLES)], axis=0)
+
+    def _compensated_n(self, force_n: np.ndarray) -> np.ndarray:
+        reading = noisy_force_n(force_n, self.profile.wrist_force_sigma_n, self._forces)
+        return reading - self.scene.load_cell_weight_n(self.joint_positions())
+
     def move_joints_guarded(
         self,
         q_target: np.ndarray,
         detours: bool = False,
         threshold_n: float = GUARD_FORCE_THRESHOLD_N,
+        tare_n: np.ndarray | None = None,
     ) -> tuple[np.ndarray, bool]:
         """A guarded move: `move_joints`, stopped where the arm is as soon as the forearm load
         cell's reading (with the profile's noise, less the hand's weight at the encoders' joints
-        by the arm's model) has changed by more than threshold_n since the move began (tared over
-        GUARD_TARE_SAMPLES readings at rest). detours: the move may take the scene's detours
-        (a straight joint path otherwise). Returns the encoder reading after the move and
-        whether the guard stopped it."""
+        by the arm's model) differs by more than threshold_n from tare_n (default: a tare taken
+        now, `tare_load_cell`). detours: the move may take the scene's detours (a straight joint
+        path otherwise). Returns the encoder reading after the move and whether the guard
+        stopped it."""
         if not (np.isfinite(threshold_n) and threshold_n > 0.0):
             raise InvalidArgument("threshold_n", threshold_n, "a finite force > 0 (N)")
-        sigma_n = self.profile.wrist_force_sigma_n
-        scene = self.scene
-
-        def compensated(force_n: np.ndarray) -> np.ndarray:
-            reading = noisy_force_n(force_n, sigma_n, self._forces)
-            return reading - scene.load_cell_weight_n(self.joint_positions())
-
-        at_rest = scene.wrist_force_n()
-        tare = np.mean([compensated(at_rest) for _ in range(GUARD_TARE_SAMPLES)], axis=0)
+        tare = self.tare_load_cell() if tare_n is None else np.asarray(tare_n, np.float64)
         tripped = False
 
         def guard(force_n: np.ndarray) -> bool:
             nonlocal tripped
-            change_n = float(np.linalg.norm(compensated(force_n) - tare))
+            change_n = float(np.linalg.norm(self._compensated_n(force_n) - tare))
             tripped = tripped or change_n > threshold_n
             return tripped
 
         q = np.asarray(q_target, np.float64)
-        reached = scene.move_joints(q - self._offsets, guard=guard, detours=detours)
+        reached = self.scene.move_joints(q - self._offsets, guard=guard, detours=detours)
         for listener in tuple(self._listeners):
             listener()
         return reached + self._offsets, tripped
