@@ -230,8 +230,8 @@ def test_a_realistic_trial_runs_in_its_drawn_world_and_reports_its_contacts(
         assert funnel["start_error_cm"] >= funnel["start_error_xy_cm"] > 0.0
         assert funnel["max_excursion_cm"] > 0.0
         assert isinstance(funnel["diverged"], bool)
-    # Slides say whether their guarded move stopped on a contact (these touch nothing).
-    assert [s.get("guard_stopped") for s in steps] == [False, None, False, None]
+    # Slides and funnels say whether a guarded move stopped on a contact (these touch nothing).
+    assert [s.get("guard_stopped") for s in steps] == [False, False, False, False]
     # The first funnel starts where the first slide left the hand.
     assert steps[1]["start_error_xy_cm"] == pytest.approx(steps[0]["error_xy_cm"], abs=1e-9)
     _validate(body)
