@@ -55,7 +55,7 @@ class LoadCellScene(Protocol):
     def tare_load_cell(self) -> np.ndarray: ...
 
     def move_joints_guarded(
-        self, q_target: np.ndarray, *, tare_n: np.ndarray | None = ..., growth_only: bool = ...
+        self, q_target: np.ndarray, *, tare_n: np.ndarray | None = ...
     ) -> tuple[np.ndarray, bool]: ...
 
 
@@ -160,8 +160,7 @@ def run_funnel(
     log = _RunLog(controller, observer)
     q_start = q.copy()
     # One tare for the whole funnel, the arm at rest before it moves: a contact that grows over
-    # several steps is not tared away at each one. Only a growing force stops a step: a funnel
-    # that starts against something (a slide stopped there) may move off it.
+    # several steps is not tared away at each one.
     guarded = _guards_steps(scene, cfg)
     tare_n = scene.tare_load_cell() if isinstance(scene, LoadCellScene) and guarded else None
 
@@ -240,7 +239,7 @@ def run_funnel(
             q_command = command.after(q, proposal.step_rad)
             if guarded:
                 assert isinstance(scene, LoadCellScene)
-                q, stopped = scene.move_joints_guarded(q_command, tare_n=tare_n, growth_only=True)
+                q, stopped = scene.move_joints_guarded(q_command, tare_n=tare_n)
                 if stopped:
                     # back off: the command before the step, the way the hand came (free)
                     q = scene.move_joints(q_command - proposal.step_rad)

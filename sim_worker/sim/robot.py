@@ -140,16 +140,13 @@ class Robot:
         detours: bool = False,
         threshold_n: float = GUARD_FORCE_THRESHOLD_N,
         tare_n: np.ndarray | None = None,
-        growth_only: bool = False,
     ) -> tuple[np.ndarray, bool]:
         """A guarded move: `move_joints`, stopped where the arm is as soon as the forearm load
         cell's reading (with the profile's noise, less the hand's weight at the encoders' joints
         by the arm's model) differs by more than threshold_n from tare_n (default: a tare taken
-        now, `tare_load_cell`). growth_only: stop only when the reading's magnitude exceeds the
-        tare's by threshold_n, so a move out of a contact present at the tare is not stopped by
-        its release. detours: the move may take the scene's detours (a straight joint path
-        otherwise). Returns the encoder reading after the move and whether the guard stopped
-        it."""
+        now, `tare_load_cell`). detours: the move may take the scene's detours (a straight joint
+        path otherwise). Returns the encoder reading after the move and whether the guard
+        stopped it."""
         if not (np.isfinite(threshold_n) and threshold_n > 0.0):
             raise InvalidArgument("threshold_n", threshold_n, "a finite force > 0 (N)")
         tare = self.tare_load_cell() if tare_n is None else np.asarray(tare_n, np.float64)
@@ -157,11 +154,7 @@ class Robot:
 
         def guard(force_n: np.ndarray) -> bool:
             nonlocal tripped
-            reading = self._compensated_n(force_n)
-            if growth_only:
-                change_n = float(np.linalg.norm(reading) - np.linalg.norm(tare))
-            else:
-                change_n = float(np.linalg.norm(reading - tare))
+            change_n = float(np.linalg.norm(self._compensated_n(force_n) - tare))
             tripped = tripped or change_n > threshold_n
             return tripped
 
