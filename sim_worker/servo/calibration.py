@@ -66,7 +66,8 @@ def calibrate_epsilon(
         scene.move_joints(np.asarray(q, np.float64))
         frame = observer.observe()
         potentials.append(full_potential(frame, observer.target_v))
-        residuals.append(hand_error(frame, observer.target_v, jac, cfg, fixed).median_px)
+        error = hand_error(frame, observer.target_v, jac, cfg, fixed, observer.camera_px)
+        residuals.append(error.median_px)
     scene.move_joints(q0)
     # the median over the ring, not the max: one bad match among 150 can add 50 to phi
     ring_p = potentials[1:] or potentials

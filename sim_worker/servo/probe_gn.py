@@ -59,7 +59,7 @@ def gauss_newton_proposal(
     step uses every controllable keypoint, trimmed: the forearm helps to steer, gross mismatches
     do not; with `hold` it also holds the start orientation (`gn_rotation_px_per_rad`), and with
     `self_motion` the arm's self-motion (`gn_self_motion_px_per_rad`)."""
-    error = hand_error(frame, target_v, jacobian, config, static)
+    error = hand_error(frame, target_v, jacobian, config, static, camera_px)
     converged = error.median_px < config.epsilon.residual_px and error.seen_enough(config)
     if converged and camera_px is not None and static is not None:
         shift_m = hand_shift_m(
@@ -82,7 +82,9 @@ def gauss_newton_proposal(
         return Proposal(
             np.zeros(jacobian.shape[1]), False, error.median_px, error.median_px, refusal
         )
-    residual, rows, weights = relative_residual(frame, target_v, jacobian, config, static)
+    residual, rows, weights = relative_residual(
+        frame, target_v, jacobian, config, static, camera_px
+    )
     step = np.zeros(jacobian.shape[1])
     if not converged and residual.shape[0] > 0:
         orientation = None if deviation is None or jac_rot is None else (jac_rot, deviation)

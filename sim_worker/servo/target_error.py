@@ -30,19 +30,23 @@ def relative_residual(
     jacobian: np.ndarray,
     config: FunnelConfig,
     static: np.ndarray | None = None,
+    camera_px: tuple[float, float, float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """probe-gn residual (C, 4) of the controllable keypoints, their J_v rows (4 C, n) and
     keypoint weights (C,): 1 for keypoints the wrist joints move (the hand), and
     `gn_proximal_weight` for the others (the forearm: it outnumbers the hand's keypoints and,
     when the object moved, cannot be where the demonstration saw it). static (T,) bool: the
     target keypoints measured not to move with the arm (`Measurement.static`), the reference of
-    the relative residual; None: every keypoint J_v does not show to be controllable."""
+    the relative residual; None: every keypoint J_v does not show to be controllable. Given the
+    camera's pinhole model camera_px, the target is first moved with the object in 3-D
+    (`moved_target_v`)."""
     rows_per = maths.GN_ROWS_PER_KEYPOINT
     controllable = maths.controllable_keypoints(
         jacobian, frame.target_index, rows_per, config.controllable_px_per_rad
     )
     fixed = None if static is None else np.asarray(static, bool)[frame.target_index]
-    residual = maths.relative_residuals(frame.v, target_v[frame.target_index], controllable, fixed)
+    goal = moved_target_v(frame, target_v, static, camera_px, config.depth_ref_m)
+    residual = maths.relative_residuals(frame.v, goal, controllable, fixed)
     index = frame.target_index[controllable]
     distal = maths.distal_keypoints(
         jacobian, index, rows_per, config.gn_distal_joints, config.controllable_px_per_rad
@@ -94,6 +98,7 @@ def hand_error(
     jacobian: np.ndarray,
     config: FunnelConfig,
     static: np.ndarray | None,
+    camera_px: tuple[float, float, float, float] | None = None,
 ) -> HandError:
     """The Gauss-Newton modes' ε-test quantity: the hand keypoints' residual relative to the
     static keypoints (`relative_residual`), restricted to the hand (the keypoints the wrist
@@ -103,8 +108,9 @@ def hand_error(
     fixed = np.zeros(target_v.shape[0], bool) if static is None else np.asarray(static, bool)
     index = frame.target_index
     matched_hand = hand[index]
+    goal = moved_target_v(frame, target_v, static, camera_px, config.depth_ref_m)
     residual = maths.relative_residuals(
-        frame.v, target_v[index], matched_hand, fixed[index] if static is not None else None
+        frame.v, goal, matched_hand, fixed[index] if static is not None else None
     )
     w = np.asarray(config.gn_channel_weights)
     norms = np.sqrt(np.sum(w * residual**2, axis=1))
@@ -148,23 +154,27 @@ def static_depth_outliers(
     bound_m: float,
 ) -> int:
     """How many of the target's static keypoints (static (T,) bool), matched or not, see a depth
-    more than bound_m from their target depth where the matched static keypoints' median image
-    displacement puts them (the median of the valid sensed depths in the 3 x 3 pixels there). A
-    part of the reference that left its place (a tool knocked out of its stand) leaves no
-    keypoint to match and no residual, but the scene behind it where it was. 0 without a depth
-    image or with fewer than 3 matched static keypoints."""
+    more than bound_m from their target depth moved with the object (`object_shift_m` of the
+    matched static keypoints), at the pixel the moved point projects to (the median of the valid
+    sensed depths in the 3 x 3 pixels there). A part of the reference that left its place (a
+    tool knocked out of its stand) leaves no keypoint to match and no residual, but the scene
+    behind it where it was; an object moved whole moves every point the same way. 0 without a
+    depth image or with fewer than 3 matched static keypoints."""
     depth = frame.depth_m
-    index = frame.target_index
     fixed = np.asarray(static, bool)
-    on_reference = fixed[index]
-    if depth is None or np.count_nonzero(on_reference) < 3:
+    shift_m = object_shift_m(frame, target_v, fixed, camera_px, depth_ref_m)
+    if depth is None or shift_m is None:
         return 0
-    shift_px = np.median(frame.v[on_reference, :2] - target_v[index][on_reference, :2], axis=0)
-    where = target_v[fixed, :2] + shift_px
-    expected_m = target_v[fixed, 3] * depth_ref_m / camera_px[0]
+    moved = project_keypoints(
+        keypoints_3d_m(target_v[fixed], camera_px, depth_ref_m) + shift_m,
+        target_v[fixed, 2],
+        camera_px,
+        depth_ref_m,
+    )
+    expected_m = moved[:, 3] * depth_ref_m / camera_px[0]
     height, width = depth.shape
     count = 0
-    for (x, y), want_m in zip(np.rint(where).astype(int), expected_m, strict=True):
+    for (x, y), want_m in zip(np.rint(moved[:, :2]).astype(int), expected_m, strict=True):
         if not (0 <= x < width and 0 <= y < height) or not np.isfinite(want_m):
             continue
         patch = depth[max(0, y - 1) : y + 2, max(0, x - 1) : x + 2]
@@ -224,6 +234,70 @@ def keypoints_3d_m(
     fx, fy, cx, cy = camera_px
     z = v[:, 3] * depth_ref_m / fx
     return np.column_stack([(v[:, 0] - cx) / fx * z, (v[:, 1] - cy) / fy * z, z])
+
+
+def project_keypoints(
+    points_m: np.ndarray,
+    angle_rad: np.ndarray,
+    camera_px: tuple[float, float, float, float],
+    depth_ref_m: float,
+) -> np.ndarray:
+    """Camera-frame points (K, 3) m and keypoint angles (K,) rad -> keypoints (K, 4) (x_px,
+    y_px, angle, depth_px) by the pinhole model: the inverse of `keypoints_3d_m`."""
+    fx, fy, cx, cy = camera_px
+    z = points_m[:, 2]
+    return np.column_stack(
+        [
+            fx * points_m[:, 0] / z + cx,
+            fy * points_m[:, 1] / z + cy,
+            angle_rad,
+            fx * z / depth_ref_m,
+        ]
+    )
+
+
+def object_shift_m(
+    frame: Frame,
+    target_v: np.ndarray,
+    static: np.ndarray | None,
+    camera_px: tuple[float, float, float, float] | None,
+    depth_ref_m: float,
+) -> np.ndarray | None:
+    """The object's 3-D displacement (3,) m (camera frame) since the target was recorded: the
+    robust mean (`interquartile_mean`) of the matched static keypoints' back-projected
+    displacements, as `hand_shift_m` measures it. None without a pinhole model or with fewer
+    than 3 matched static keypoints."""
+    if camera_px is None or static is None:
+        return None
+    index = frame.target_index
+    fixed = np.asarray(static, bool)[index]
+    if np.count_nonzero(fixed) < 3:
+        return None
+    d = keypoints_3d_m(frame.v[fixed], camera_px, depth_ref_m) - keypoints_3d_m(
+        target_v[index][fixed], camera_px, depth_ref_m
+    )
+    return interquartile_mean(d)
+
+
+def moved_target_v(
+    frame: Frame,
+    target_v: np.ndarray,
+    static: np.ndarray | None,
+    camera_px: tuple[float, float, float, float] | None,
+    depth_ref_m: float,
+) -> np.ndarray:
+    """The frame's matched target keypoints (K, 4) moved with the object: back-projected, shifted
+    by `object_shift_m` and projected again. A moved object changes the view by perspective (a
+    nearer object looks larger, so the hand's keypoints beside it move farther in the image than
+    the object's median), and a residual relative to the object's image shift alone has its
+    minimum millimetres from the pose relative to the object; moved in 3-D, the target is that
+    pose. The matched target keypoints unchanged when the shift is unknown (`object_shift_m`)."""
+    goal = target_v[frame.target_index]
+    shift_m = object_shift_m(frame, target_v, static, camera_px, depth_ref_m)
+    if shift_m is None or camera_px is None:
+        return goal
+    points_m = keypoints_3d_m(goal, camera_px, depth_ref_m) + shift_m
+    return project_keypoints(points_m, goal[:, 2], camera_px, depth_ref_m)
 
 
 def hand_shift_m(
