@@ -20,21 +20,25 @@ from sim_worker.servo.target_error import (
 
 CAMERA_PX = (300.0, 300.0, 160.0, 120.0)
 DEPTH_REF_M = FunnelConfig().depth_ref_m
-N_HAND, N_OBJECT = 30, 60
+N_HAND, N_OBJECT, N_TOOL = 30, 60, 6
 # the object moved 1.2 cm sideways and 1.2 cm nearer the camera (an object-noise grid's step)
 OBJECT_SHIFT_M = np.array([0.012, 0.0, -0.012])
 
 
 def _points(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Camera-frame points (m): the object on a 12 cm patch 0.75 m away, the hand beside it,
-    nearer the camera (as the hand beside the tool is)."""
+    """Camera-frame points (m): the object on a 12 cm patch 0.75 m away and 6 mm deep, the hand
+    beside it, nearer the camera (as the hand beside the tool is)."""
     rng = np.random.default_rng(seed)
     obj = np.column_stack(
         [
             rng.uniform(-0.06, 0.06, N_OBJECT),
             rng.uniform(-0.04, 0.06, N_OBJECT),
-            rng.uniform(0.73, 0.77, N_OBJECT),
+            rng.uniform(0.747, 0.753, N_OBJECT),
         ]
+    )
+    # the last N_TOOL points: a part apart from the rest (a tool in its stand)
+    obj[-N_TOOL:, :2] = np.column_stack(
+        [rng.uniform(0.08, 0.10, N_TOOL), rng.uniform(-0.02, 0.02, N_TOOL)]
     )
     hand = np.column_stack(
         [
@@ -108,11 +112,12 @@ def test_without_a_camera_model_or_an_object_the_goal_is_the_target() -> None:
 
 
 def _depth_image(points_m: np.ndarray, background_m: float = 1.2) -> np.ndarray:
-    """A sensed depth image (240, 320) m: each point a 9 x 9 px patch at its depth, the wall
-    behind, depth noise of 2 mm."""
+    """A sensed depth image (240, 320) m: each point a 9 x 9 px patch at its depth, nearer
+    patches over farther ones, the wall behind, depth noise of 2 mm."""
     depth = np.full((240, 320), background_m) + np.random.default_rng(1).normal(
         0, 0.002, (240, 320)
     )
+    points_m = points_m[np.argsort(-points_m[:, 2])]
     v = project_keypoints(points_m, np.zeros(len(points_m)), CAMERA_PX, DEPTH_REF_M)
     for (x, y), z in zip(np.rint(v[:, :2]).astype(int), points_m[:, 2], strict=True):
         depth[max(0, y - 4) : y + 5, max(0, x - 4) : x + 5] = z
@@ -138,10 +143,10 @@ def test_a_part_gone_from_a_moved_object_is_still_refused_by_depth() -> None:
     target_v = _frame(obj).v
     static = np.ones(N_OBJECT, bool)
     moved = obj + OBJECT_SHIFT_M
-    gone = 6  # the last six points (a tool) left: not matched, the wall behind where they were
-    frame = _frame(moved[:-gone], _depth_image(moved[:-gone]))
+    # the tool left: its points are not matched, and the wall is behind where they were
+    frame = _frame(moved[:-N_TOOL], _depth_image(moved[:-N_TOOL]))
     bound = config.reference_depth_outlier_m
     outliers = static_depth_outliers(frame, target_v, static, CAMERA_PX, DEPTH_REF_M, bound)
-    assert outliers >= gone - 1  # a patch may land on a neighbour's
+    assert outliers == N_TOOL
     reason = reference_refusal(frame, target_v, static, config, CAMERA_PX)
     assert reason is not None and "depth" in reason
