@@ -337,19 +337,32 @@ def execute_plan(
 def _unphysical_start(scene: Scene, spec: TrialSpec) -> str | None:
     """Why the trial's start state cannot be set up in this world, or None.
 
-    A start that puts the hand deep into the tool (a stand moved onto the hand parked at its
-    aspect) is not a state a robot can be in: the contact world's reset throws the tool out of its
-    stand. A lighter overlap only pushes the tool, and the trial goes on and reports it. Judging
-    the set-up is the experiment's business, not the robot's, so it reads the scene.
+    A start that puts the hand into the tool (a stand moved onto the hand parked at its aspect)
+    is not a state a robot can be in: the contact world's reset pushes the tool, tilts it in its
+    stand or throws it out. By the rule of the displaced starts (`_set_up_displaced_start`), a
+    reset that moved the tool or pressed on something did not reach a state of the grid (the
+    hand relative to a tool at rest). Judging the set-up is the experiment's business, not the
+    robot's, so it reads the scene.
     """
     with scene.evaluation():
-        if not scene.tool_out_of_stand():
-            return None
+        out = scene.tool_out_of_stand()
+        moved_cm = scene.tool_displacement_cm()
         force_n = scene.last_move.max_contact_force_n
+    where = f"(object offset {list(spec.object_offset_m)} m at {spec.start!r})"
+    if out:
+        return (
+            f"{START_UNREACHABLE}the start state puts the hand into the tool {where}: the reset "
+            f"knocked the tool out of its stand ({force_n:.0f} N)"
+        )
+    if (
+        moved_cm <= START_SETUP_TOOL_DISPLACEMENT_MAX_CM
+        and force_n <= START_SETUP_CONTACT_FORCE_MAX_N
+    ):
+        return None
     return (
-        f"{START_UNREACHABLE}the start state puts the hand into the tool (object offset "
-        f"{list(spec.object_offset_m)} m at {spec.start!r}): the reset knocked the tool out of "
-        f"its stand ({force_n:.0f} N)"
+        f"{START_UNREACHABLE}the start state puts the hand into the tool {where}: the reset moved "
+        f"the tool {moved_cm:.2f} cm with a contact force of {force_n:.0f} N (allowed: "
+        f"{START_SETUP_TOOL_DISPLACEMENT_MAX_CM} cm, {START_SETUP_CONTACT_FORCE_MAX_N:.0f} N)"
     )
 
 

@@ -20,12 +20,13 @@ from planner.noise_profile import (
     UnknownNoiseParameter,
     UnknownNoiseProfile,
 )
+from planner.paper import START_SETUP_TOOL_DISPLACEMENT_MAX_CM, START_UNREACHABLE
 from sim_worker.errors import InvalidArgument
 from sim_worker.sim.scene import Scene
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.assets import ModelAssets
 from sim_worker.trial.demonstration import Demonstration
-from sim_worker.trial.execute import execute_plan
+from sim_worker.trial.execute import _unphysical_start, execute_plan
 from sim_worker.trial.filters import LocalFilter
 from sim_worker.trial.result import (
     failed_body,
@@ -257,3 +258,28 @@ def test_a_start_that_knocks_the_tool_out_fails_the_trial_with_the_reason(
     assert "knocked the tool out of its stand" in reason
     body = result_body(trial)
     assert body["outcome"] == "failed" and body["reason"] == reason
+
+
+@pytest.mark.sim
+def test_a_start_that_pushes_the_tool_is_unreachable_and_a_clear_one_is_not(
+    contact_scene: Scene, assets: ModelAssets
+) -> None:
+    # The stand moved 2.4 cm towards the hand parked at pregrasp: the reset tilts the tool in its
+    # stand (0.65 cm, 55 N in the object grid) without throwing it out. That is no state of the
+    # grid either (the rule of the displaced starts), while a stand moved 1.2 cm away is.
+    spec = dataclasses.replace(_fsf_spec(assets, REALISTIC, 41), start="pregrasp")
+    q_pregrasp = assets.observations["pregrasp"].joint_positions
+    for offset_m, reachable in (((0.0, -0.024), False), ((0.0, 0.012), True)):
+        contact_scene.reset(object_offset_m=offset_m, q_arm=q_pregrasp)
+        reason = _unphysical_start(
+            contact_scene, dataclasses.replace(spec, object_offset_m=offset_m)
+        )
+        with contact_scene.evaluation():
+            moved_cm = contact_scene.tool_displacement_cm()
+            out = contact_scene.tool_out_of_stand()
+        if reachable:
+            assert reason is None and moved_cm <= START_SETUP_TOOL_DISPLACEMENT_MAX_CM
+        else:
+            assert not out and moved_cm > START_SETUP_TOOL_DISPLACEMENT_MAX_CM
+            assert reason is not None and reason.startswith(START_UNREACHABLE)
+            assert "the reset moved the tool" in reason
