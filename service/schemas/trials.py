@@ -140,8 +140,9 @@ class StepResult(Strict):
     """One step of a trial. The ground-truth fields (for evaluation, never for control):
     contact force and tool displacement over the step, the 3-D hand error after it; funnels also
     the errors when they started, the largest excursion from where they started and whether
-    they stopped by their divergence or excursion test. Slides say whether their guarded move
-    stopped on a contact the forearm load cell sensed (`guard_stopped`: the robot's reading)."""
+    they stopped by their divergence or excursion test. Slides and funnels say whether a guarded
+    move stopped on a contact the forearm load cell sensed (`guard_stopped`: the robot's
+    reading)."""
 
     index: Annotated[int, Field(ge=0, le=10_000)]
     kind: Literal["slide", "funnel"]
