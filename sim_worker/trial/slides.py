@@ -17,7 +17,12 @@ load cell first feels a contact and backs off by GUARD_BACK_OFF_M, so a slide wh
 the hand into the object does not push it; the funnel takes over from there. A hand-relative
 slide is a straight approach (the straight joint path, backed off along it); a cloud-centre
 slide from afar takes the scene's detours, whose last leg comes down onto the target, and backs
-off upwards.
+off upwards. A cloud-centre slide stopped more than RETRY_BEYOND_M short of its target then
+tries again by another route (GUARD_RETRIES times): to a standoff RETRY_STANDOFF_M out from the
+target on the horizontal line from the cloud's centre through it, then a guarded straight
+approach in to the target, as a guarded approach to an object's side is made. The standoff
+comes from what the robot senses (its cloud's centre and the target it set from it), never from
+the object's true pose.
 """
 
 from __future__ import annotations
@@ -41,6 +46,18 @@ GUARD_BACK_OFF_M = 0.002
 #: The guarded controllers, and whether their moves may take the scene's detours.
 GUARDED_CONTROLLERS: dict[str, bool] = {"relative_to_hand": False, "relative_to_cloud_centre": True}
 UP = np.array([0.0, 0.0, 1.0])
+#: Retries of a stopped cloud-centre slide. One: a second try by the same route meets the same
+#: contact, and when the target itself is in the object the retry stops at its surface.
+GUARD_RETRIES = 1
+#: The retry's approach starts this far (m) beyond the target, away from the cloud's centre: more
+#: than the fingertips' 2.75 cm reach ahead of the grasp site, so the hand there is clear of a
+#: surface the target's fingers touched.
+RETRY_STANDOFF_M = 0.05
+#: A slide stopped within this (m) of its target does not retry: the contact is at the target,
+#: which is then at or in the object, and another route meets the same surface.
+RETRY_BEYOND_M = 0.01
+#: A target nearer the cloud's centre than this (m, horizontally) has no outward direction.
+MIN_OUTWARD_M = 0.005
 
 
 class SlideAction(Protocol):
@@ -99,7 +116,9 @@ class SlideResult(NamedTuple):
     reached_hand_m: where the robot believes the hand ended (forward kinematics of its
         encoders after the move settled).
     ik_error_m: IK residual at q_target; reach_error_m: |reached - target|.
-    guard_stopped: the guarded move stopped on a contact (then backed off).
+    guard_stopped: the guarded move stopped on a contact (then backed off); after a retry,
+        whether the retry stopped too.
+    guard_retries: how many times a stopped slide tried again by another route.
     """
 
     action: str
@@ -114,6 +133,7 @@ class SlideResult(NamedTuple):
     ik_converged: bool
     reach_error_m: float
     guard_stopped: bool = False
+    guard_retries: int = 0
 
 
 class SlideFailed(SimError):
@@ -215,7 +235,7 @@ def execute_slide(
             f"slide {action.name!r}: no joint configuration reaches the hand target "
             f"{np.round(target, 4).tolist()} m (IK residual {ik.position_error_m * 1e3:.1f} mm)"
         )
-    stopped = False
+    stopped, retries = False, 0
     if guarded and action.controller in GUARDED_CONTROLLERS:
         if not isinstance(scene, GuardedRobot):
             raise InvalidArgument("scene", type(scene).__name__, "a robot with a load cell")
@@ -223,6 +243,14 @@ def execute_slide(
         q_reached, stopped = scene.move_joints_guarded(ik.q, detours=detours)
         if stopped:
             q_reached = _back_off(scene, -UP if detours else target - reference, rotation)
+        while stopped and detours and retries < GUARD_RETRIES:
+            if np.linalg.norm(scene.hand_position_m() - target) <= RETRY_BEYOND_M:
+                break
+            retried = _retry(scene, target, reference, ik.q, rotation)
+            if retried is None:
+                break
+            retries += 1
+            q_reached, stopped = retried
     else:
         q_reached = scene.move_joints(ik.q)
     reached = scene.hand_position_m()
@@ -239,7 +267,47 @@ def execute_slide(
         ik_converged=ik.converged,
         reach_error_m=float(np.linalg.norm(reached - target)),
         guard_stopped=stopped,
+        guard_retries=retries,
     )
+
+
+def _standoff_m(target_m: np.ndarray, centre_m: np.ndarray) -> np.ndarray | None:
+    """Where a retry's approach starts (3,) m: RETRY_STANDOFF_M beyond the target, horizontally
+    away from the cloud's centre at the target's height; None when the target is over the
+    centre (no side to approach from)."""
+    outward = (target_m - centre_m) * np.array([1.0, 1.0, 0.0])
+    length = float(np.linalg.norm(outward))
+    if length < MIN_OUTWARD_M:
+        return None
+    return target_m + outward * (RETRY_STANDOFF_M / length)
+
+
+class _GuardedSlideRobot(SlideRobot, GuardedRobot, Protocol):
+    """A slide robot with a load cell."""
+
+
+def _retry(
+    scene: _GuardedSlideRobot,
+    target_m: np.ndarray,
+    centre_m: np.ndarray,
+    q_target: np.ndarray,
+    rotation: np.ndarray,
+) -> tuple[np.ndarray, bool] | None:
+    """One retry: guarded straight moves to the standoff, then in to q_target; a stop on either
+    backs off along that move and ends the retry. Returns the reached joints and whether it
+    stopped; None when there is no standoff to start from (over the centre, or out of reach)."""
+    standoff_m = _standoff_m(target_m, centre_m)
+    if standoff_m is None:
+        return None
+    ik = scene.solve_ik(standoff_m, rotation)
+    if ik.position_error_m > 1e-3:
+        return None
+    from_m = scene.hand_position_m()
+    for leg_q, leg_m in ((ik.q, standoff_m - from_m), (q_target, target_m - standoff_m)):
+        q_reached, stopped = scene.move_joints_guarded(leg_q, detours=False)
+        if stopped:
+            return _back_off(scene, leg_m, rotation), True
+    return q_reached, False
 
 
 def _back_off(scene: SlideRobot, approach_m: np.ndarray, rotation: np.ndarray) -> np.ndarray:
