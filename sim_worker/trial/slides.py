@@ -271,7 +271,7 @@ def execute_slide(
     )
 
 
-def _standoff_m(target_m: np.ndarray, offset_m: np.ndarray) -> np.ndarray | None:
+def retry_standoff_m(target_m: np.ndarray, offset_m: np.ndarray) -> np.ndarray | None:
     """Where a retry's approach starts (3,) m: RETRY_STANDOFF_M beyond the target along the
     horizontal part of the slide's offset, at the target's height; None when the offset is
     (nearly) vertical, with no side to approach from."""
@@ -296,7 +296,7 @@ def _retry(
     """One retry: guarded straight moves to the standoff, then in to q_target; a stop on either
     backs off along that move and ends the retry. Returns the reached joints and whether it
     stopped; None when there is no standoff to start from (no side, or out of reach)."""
-    standoff_m = _standoff_m(target_m, offset_m)
+    standoff_m = retry_standoff_m(target_m, offset_m)
     if standoff_m is None:
         return None
     ik = scene.solve_ik(standoff_m, rotation)
