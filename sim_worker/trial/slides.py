@@ -18,11 +18,11 @@ the hand into the object does not push it; the funnel takes over from there. A h
 slide is a straight approach (the straight joint path, backed off along it); a cloud-centre
 slide from afar takes the scene's detours, whose last leg comes down onto the target, and backs
 off upwards. A cloud-centre slide stopped more than RETRY_BEYOND_M short of its target then
-tries again by another route (GUARD_RETRIES times): to a standoff RETRY_STANDOFF_M beyond the
-target along the horizontal part of its memorised offset σ̃ (the side of the object the
-demonstration put the hand on), then a guarded straight approach in to the target. The standoff
-comes from what the robot knows (σ̃ and the target it set from its cloud), never from the
-object's true pose.
+tries again by another route (GUARD_RETRIES times): to a standoff RETRY_STANDOFF_M out from the
+target on the horizontal line from the cloud's centre through it, then a guarded straight
+approach in to the target, as a guarded approach to an object's side is made. The standoff
+comes from what the robot senses (its cloud's centre and the target it set from it), never from
+the object's true pose.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ RETRY_STANDOFF_M = 0.05
 #: A slide stopped within this (m) of its target does not retry: the contact is at the target,
 #: which is then at or in the object, and another route meets the same surface.
 RETRY_BEYOND_M = 0.01
-#: An offset shorter than this (m, horizontally) has no side to approach from.
+#: A target nearer the cloud's centre than this (m, horizontally) has no side to approach from.
 MIN_OUTWARD_M = 0.005
 
 
@@ -246,7 +246,7 @@ def execute_slide(
         while stopped and detours and retries < GUARD_RETRIES:
             if np.linalg.norm(scene.hand_position_m() - target) <= RETRY_BEYOND_M:
                 break
-            retried = _retry(scene, target, offset, ik.q, rotation)
+            retried = _retry(scene, target, reference, ik.q, rotation)
             if retried is None:
                 break
             retries += 1
@@ -271,11 +271,11 @@ def execute_slide(
     )
 
 
-def retry_standoff_m(target_m: np.ndarray, offset_m: np.ndarray) -> np.ndarray | None:
-    """Where a retry's approach starts (3,) m: RETRY_STANDOFF_M beyond the target along the
-    horizontal part of the slide's offset, at the target's height; None when the offset is
-    (nearly) vertical, with no side to approach from."""
-    outward = offset_m * np.array([1.0, 1.0, 0.0])
+def retry_standoff_m(target_m: np.ndarray, centre_m: np.ndarray) -> np.ndarray | None:
+    """Where a retry's approach starts (3,) m: RETRY_STANDOFF_M beyond the target, horizontally
+    away from the cloud's centre at the target's height; None when the target is over the
+    centre (no side to approach from)."""
+    outward = (target_m - centre_m) * np.array([1.0, 1.0, 0.0])
     length = float(np.linalg.norm(outward))
     if length < MIN_OUTWARD_M:
         return None
@@ -289,14 +289,14 @@ class _GuardedSlideRobot(SlideRobot, GuardedRobot, Protocol):
 def _retry(
     scene: _GuardedSlideRobot,
     target_m: np.ndarray,
-    offset_m: np.ndarray,
+    centre_m: np.ndarray,
     q_target: np.ndarray,
     rotation: np.ndarray,
 ) -> tuple[np.ndarray, bool] | None:
     """One retry: guarded straight moves to the standoff, then in to q_target; a stop on either
     backs off along that move and ends the retry. Returns the reached joints and whether it
     stopped; None when there is no standoff to start from (no side, or out of reach)."""
-    standoff_m = retry_standoff_m(target_m, offset_m)
+    standoff_m = retry_standoff_m(target_m, centre_m)
     if standoff_m is None:
         return None
     ik = scene.solve_ik(standoff_m, rotation)

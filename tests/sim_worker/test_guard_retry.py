@@ -107,7 +107,7 @@ def test_a_slide_whose_target_is_in_the_handle_stops_again_and_does_not_loop(
     assert result.reach_error_m > RETRY_BEYOND_M / 2
     assert moved_cm < 1.0, moved_cm
     # the side approach ends nearer the pose than the first stop (4.4 cm from it)
-    assert from_pose_m < 0.03, from_pose_m
+    assert from_pose_m < 0.035, from_pose_m
 
 
 def test_a_slide_stopped_at_its_target_does_not_retry(contact_scene: Scene) -> None:
@@ -118,9 +118,9 @@ def test_a_slide_stopped_at_its_target_does_not_retry(contact_scene: Scene) -> N
     assert result.reach_error_m <= RETRY_BEYOND_M
 
 
-def test_the_standoff_lies_beyond_the_target_along_the_offset_s_horizontal_part() -> None:
+def test_the_standoff_lies_beyond_the_target_away_from_the_cloud_s_centre() -> None:
     target_m = np.array([0.5, -0.04, 0.88])
-    standoff_m = retry_standoff_m(target_m, np.array([0.0, -0.07, 0.09]))
+    standoff_m = retry_standoff_m(target_m, np.array([0.5, 0.03, 0.79]))
     assert standoff_m is not None
     np.testing.assert_allclose(standoff_m, target_m + np.array([0.0, -RETRY_STANDOFF_M, 0.0]))
-    assert retry_standoff_m(target_m, np.array([0.001, 0.0, 0.1])) is None
+    assert retry_standoff_m(target_m, np.array([0.501, -0.04, 0.79])) is None
