@@ -142,7 +142,8 @@ class StepResult(Strict):
     the errors when they started, the largest excursion from where they started and whether
     they stopped by their divergence or excursion test. Slides and funnels say whether a guarded
     move stopped on a contact the forearm load cell sensed (`guard_stopped`: the robot's
-    reading)."""
+    reading), and slides how often a stopped slide tried again by another route
+    (`guard_retries`)."""
 
     index: Annotated[int, Field(ge=0, le=10_000)]
     kind: Literal["slide", "funnel"]
@@ -161,6 +162,7 @@ class StepResult(Strict):
     max_excursion_cm: OptionalCm = None
     diverged: bool | None = None
     guard_stopped: bool | None = None
+    guard_retries: Annotated[int, Field(ge=0, le=10)] | None = None
 
 
 class EdgeOutcome(Strict):

@@ -201,6 +201,7 @@ def slide_step(
         max_contact_force_n=monitor.max_contact_force_n,
         tool_displacement_cm=monitor.tool_displacement_cm(),
         guard_stopped=moved.guard_stopped,
+        guard_retries=moved.guard_retries,
     )
     return record, hand_after_m
 

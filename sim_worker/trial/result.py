@@ -46,7 +46,9 @@ class SlideRecord:
     tool_displacement_cm: the handle's distance from where the trial's reset put it, after the
         step (both ground truth; None when not measured).
     guard_stopped: the guarded move stopped on a contact its load cell sensed (then backed
-        off), short of the slide's target; None when not reported.
+        off), short of the slide's target; None when not reported. guard_retries: how often a
+        stopped slide tried again by another route (`slides.execute_slide`); None when not
+        reported.
     """
 
     index: int
@@ -60,6 +62,7 @@ class SlideRecord:
     max_contact_force_n: float | None = None
     tool_displacement_cm: float | None = None
     guard_stopped: bool | None = None
+    guard_retries: int | None = None
 
     @property
     def landed_as_planned(self) -> bool:
@@ -228,6 +231,7 @@ def _step_body(step: StepRecord) -> dict[str, Any]:
             "max_contact_force_n": step.max_contact_force_n,
             "tool_displacement_cm": step.tool_displacement_cm,
             "guard_stopped": step.guard_stopped,
+            "guard_retries": step.guard_retries,
         }
     return {
         "index": step.index,

@@ -347,7 +347,13 @@ def test_unknown_trial_ids_are_404(client: TestClient) -> None:
 def _uncertain_result() -> dict[str, Any]:
     body = result()
     slide, funnel = body["steps"]
-    slide.update(max_contact_force_n=0.0, tool_displacement_cm=0.05, error_cm=0.45)
+    slide.update(
+        max_contact_force_n=0.0,
+        tool_displacement_cm=0.05,
+        error_cm=0.45,
+        guard_stopped=True,
+        guard_retries=1,
+    )
     funnel.update(
         max_contact_force_n=3.5,
         tool_displacement_cm=0.1,
@@ -373,6 +379,7 @@ def test_a_result_with_the_ground_truth_fields_is_stored_with_them(client: TestC
     assert stored["steps"][1]["max_excursion_cm"] == 0.7
     assert stored["steps"][1]["diverged"] is False
     assert stored["steps"][0]["error_cm"] == 0.45
+    assert (stored["steps"][0]["guard_stopped"], stored["steps"][0]["guard_retries"]) == (True, 1)
     assert stored["steps"][0]["start_error_cm"] is None  # a slide has no funnel start
 
 
@@ -396,6 +403,8 @@ BAD_RESULT_FIELDS = {
     "negative excursion": (1, "max_excursion_cm", -1.0),
     "negative 3-D error": (0, "error_cm", -0.01),
     "diverged as a string": (1, "diverged", "no"),
+    "negative retries": (0, "guard_retries", -1),
+    "retries as a fraction": (0, "guard_retries", 0.5),
 }
 
 

@@ -233,6 +233,7 @@ def test_a_realistic_trial_runs_in_its_drawn_world_and_reports_its_contacts(
         assert isinstance(funnel["diverged"], bool)
     # Slides and funnels say whether a guarded move stopped on a contact (these touch nothing).
     assert [s.get("guard_stopped") for s in steps] == [False, False, False, False]
+    assert [s.get("guard_retries") for s in steps] == [0, None, 0, None]
     # The first funnel starts where the first slide left the hand.
     assert steps[1]["start_error_xy_cm"] == pytest.approx(steps[0]["error_xy_cm"], abs=1e-9)
     _validate(body)
