@@ -156,7 +156,9 @@ def static_depth_outliers(
     """How many of the target's static keypoints (static (T,) bool), matched or not, see a depth
     more than bound_m from their target depth moved with the object (`object_shift_m` of the
     matched static keypoints), at the pixel the moved point projects to (the median of the valid
-    sensed depths in the 3 x 3 pixels there). A part of the reference that left its place (a
+    sensed depths in the 3 x 3 pixels there; skipped when those span more than bound_m, a depth
+    edge, where a sub-pixel shift flips the reading between the two sides, as a real sensor's
+    invalid pixels at discontinuities do). A part of the reference that left its place (a
     tool knocked out of its stand) leaves no keypoint to match and no residual, but the scene
     behind it where it was; an object moved whole moves every point the same way. 0 without a
     depth image or with fewer than 3 matched static keypoints."""
@@ -179,7 +181,9 @@ def static_depth_outliers(
             continue
         patch = depth[max(0, y - 1) : y + 2, max(0, x - 1) : x + 2]
         valid = patch[np.isfinite(patch) & (patch > 0.0)]
-        if valid.size and abs(float(np.median(valid)) - float(want_m)) > bound_m:
+        if not valid.size or float(np.ptp(valid)) > bound_m:
+            continue  # no reading, or the pixels span a depth edge: no depth there to compare
+        if abs(float(np.median(valid)) - float(want_m)) > bound_m:
             count += 1
     return count
 
