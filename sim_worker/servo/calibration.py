@@ -11,7 +11,7 @@ from sim_worker.servo import maths
 from sim_worker.servo.config import Epsilon, FunnelConfig
 from sim_worker.servo.observer import Observer, SceneLike
 from sim_worker.servo.probing import measure_at
-from sim_worker.servo.target_error import full_potential, hand_error
+from sim_worker.servo.target_error import full_potential, hand_error, moved_target_v
 from sim_worker.vision.target import ServoTarget
 
 
@@ -66,8 +66,8 @@ def calibrate_epsilon(
         scene.move_joints(np.asarray(q, np.float64))
         frame = observer.observe()
         potentials.append(full_potential(frame, observer.target_v))
-        error = hand_error(frame, observer.target_v, jac, cfg, fixed, observer.camera_px)
-        residuals.append(error.median_px)
+        goal = moved_target_v(frame, observer.target_v, fixed, observer.camera_px, cfg.depth_ref_m)
+        residuals.append(hand_error(frame, observer.target_v, jac, cfg, fixed, goal).median_px)
     scene.move_joints(q0)
     # the median over the ring, not the max: one bad match among 150 can add 50 to phi
     ring_p = potentials[1:] or potentials

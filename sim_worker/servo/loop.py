@@ -59,9 +59,12 @@ class LoadCellScene(Protocol):
     ) -> tuple[np.ndarray, bool]: ...
 
 
-def _guards_steps(scene: SceneLike, cfg: FunnelConfig) -> bool:
-    """Whether the funnel's steps are guarded moves: on a robot whose arm has the load cell."""
-    return cfg.contact_guard and isinstance(scene, LoadCellScene) and scene.has_load_cell
+def _load_cell(scene: SceneLike, cfg: FunnelConfig) -> LoadCellScene | None:
+    """The scene when the funnel's steps are guarded moves (a robot whose arm has the load
+    cell), else None."""
+    if cfg.contact_guard and isinstance(scene, LoadCellScene) and scene.has_load_cell:
+        return scene
+    return None
 
 
 class _RunLog:
@@ -161,8 +164,8 @@ def run_funnel(
     q_start = q.copy()
     # One tare for the whole funnel, the arm at rest before it moves: a contact that grows over
     # several steps is not tared away at each one.
-    guarded = _guards_steps(scene, cfg)
-    tare_n = scene.tare_load_cell() if isinstance(scene, LoadCellScene) and guarded else None
+    load_cell = _load_cell(scene, cfg)
+    tare_n = load_cell.tare_load_cell() if load_cell is not None else None
 
     frame = observer.observe()
     start = frame
@@ -237,9 +240,8 @@ def run_funnel(
         stopped = False
         if np.any(proposal.step_rad):
             q_command = command.after(q, proposal.step_rad)
-            if guarded:
-                assert isinstance(scene, LoadCellScene)
-                q, stopped = scene.move_joints_guarded(q_command, tare_n=tare_n)
+            if load_cell is not None:
+                q, stopped = load_cell.move_joints_guarded(q_command, tare_n=tare_n)
                 if stopped:
                     # back off: the command before the step, the way the hand came (free)
                     q = scene.move_joints(q_command - proposal.step_rad)

@@ -30,6 +30,7 @@ from sim_worker.servo.target_error import (
     hand_error,
     hand_keypoints,
     hand_shift_m,
+    moved_target_v,
     reference_refusal,
     relative_residual,
 )
@@ -59,7 +60,8 @@ def gauss_newton_proposal(
     step uses every controllable keypoint, trimmed: the forearm helps to steer, gross mismatches
     do not; with `hold` it also holds the start orientation (`gn_rotation_px_per_rad`), and with
     `self_motion` the arm's self-motion (`gn_self_motion_px_per_rad`)."""
-    error = hand_error(frame, target_v, jacobian, config, static, camera_px)
+    goal = moved_target_v(frame, target_v, static, camera_px, config.depth_ref_m)
+    error = hand_error(frame, target_v, jacobian, config, static, goal)
     converged = error.median_px < config.epsilon.residual_px and error.seen_enough(config)
     if converged and camera_px is not None and static is not None:
         shift_m = hand_shift_m(
@@ -82,9 +84,7 @@ def gauss_newton_proposal(
         return Proposal(
             np.zeros(jacobian.shape[1]), False, error.median_px, error.median_px, refusal
         )
-    residual, rows, weights = relative_residual(
-        frame, target_v, jacobian, config, static, camera_px
-    )
+    residual, rows, weights = relative_residual(frame, target_v, jacobian, config, static, goal)
     step = np.zeros(jacobian.shape[1])
     if not converged and residual.shape[0] > 0:
         orientation = None if deviation is None or jac_rot is None else (jac_rot, deviation)

@@ -30,22 +30,23 @@ def relative_residual(
     jacobian: np.ndarray,
     config: FunnelConfig,
     static: np.ndarray | None = None,
-    camera_px: tuple[float, float, float, float] | None = None,
+    goal: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """probe-gn residual (C, 4) of the controllable keypoints, their J_v rows (4 C, n) and
     keypoint weights (C,): 1 for keypoints the wrist joints move (the hand), and
     `gn_proximal_weight` for the others (the forearm: it outnumbers the hand's keypoints and,
     when the object moved, cannot be where the demonstration saw it). static (T,) bool: the
     target keypoints measured not to move with the arm (`Measurement.static`), the reference of
-    the relative residual; None: every keypoint J_v does not show to be controllable. Given the
-    camera's pinhole model camera_px, the target is first moved with the object in 3-D
-    (`moved_target_v`)."""
+    the relative residual; None: every keypoint J_v does not show to be controllable. goal: the
+    frame's matched target keypoints moved with the object (`moved_target_v`); None: as
+    recorded."""
     rows_per = maths.GN_ROWS_PER_KEYPOINT
     controllable = maths.controllable_keypoints(
         jacobian, frame.target_index, rows_per, config.controllable_px_per_rad
     )
     fixed = None if static is None else np.asarray(static, bool)[frame.target_index]
-    goal = moved_target_v(frame, target_v, static, camera_px, config.depth_ref_m)
+    if goal is None:
+        goal = target_v[frame.target_index]
     residual = maths.relative_residuals(frame.v, goal, controllable, fixed)
     index = frame.target_index[controllable]
     distal = maths.distal_keypoints(
@@ -98,7 +99,7 @@ def hand_error(
     jacobian: np.ndarray,
     config: FunnelConfig,
     static: np.ndarray | None,
-    camera_px: tuple[float, float, float, float] | None = None,
+    goal: np.ndarray | None = None,
 ) -> HandError:
     """The Gauss-Newton modes' ε-test quantity: the hand keypoints' residual relative to the
     static keypoints (`relative_residual`), restricted to the hand (the keypoints the wrist
@@ -108,7 +109,8 @@ def hand_error(
     fixed = np.zeros(target_v.shape[0], bool) if static is None else np.asarray(static, bool)
     index = frame.target_index
     matched_hand = hand[index]
-    goal = moved_target_v(frame, target_v, static, camera_px, config.depth_ref_m)
+    if goal is None:
+        goal = target_v[index]
     residual = maths.relative_residuals(
         frame.v, goal, matched_hand, fixed[index] if static is not None else None
     )
@@ -321,11 +323,11 @@ def hand_shift_m(
     perspective change that biases image residuals. hand, static: (T,) bool. inf when fewer than
     3 of either are matched."""
     index = frame.target_index
-    on_hand, fixed = hand[index], static[index]
-    if np.count_nonzero(on_hand) < 3 or np.count_nonzero(fixed) < 3:
+    on_hand = hand[index]
+    object_m = object_shift_m(frame, target_v, static, camera_px, depth_ref_m)
+    if np.count_nonzero(on_hand) < 3 or object_m is None:
         return float("inf")
-    d = keypoints_3d_m(frame.v, camera_px, depth_ref_m) - keypoints_3d_m(
-        target_v[index], camera_px, depth_ref_m
+    d = keypoints_3d_m(frame.v[on_hand], camera_px, depth_ref_m) - keypoints_3d_m(
+        target_v[index][on_hand], camera_px, depth_ref_m
     )
-    shift = interquartile_mean(d[on_hand]) - interquartile_mean(d[fixed])
-    return float(np.linalg.norm(shift))
+    return float(np.linalg.norm(interquartile_mean(d) - object_m))

@@ -356,15 +356,28 @@ def _unphysical_start(scene: Scene, spec: TrialSpec) -> str | None:
             f"{START_UNREACHABLE}the start state puts the hand into the tool {where}: the reset "
             f"knocked the tool out of its stand ({force_n:.0f} N)"
         )
+    disturbed = _set_up_disturbance(moved_cm, force_n)
+    if disturbed is None:
+        return None
+    return (
+        f"{START_UNREACHABLE}the start state puts the hand into the tool {where}: the reset "
+        f"{disturbed}"
+    )
+
+
+def _set_up_disturbance(moved_cm: float, force_n: float) -> str | None:
+    """How a start's set-up disturbed the tool beyond what a state of the grid allows (it moved
+    the tool more than START_SETUP_TOOL_DISPLACEMENT_MAX_CM or pressed with more than
+    START_SETUP_CONTACT_FORCE_MAX_N), or None."""
     if (
         moved_cm <= START_SETUP_TOOL_DISPLACEMENT_MAX_CM
         and force_n <= START_SETUP_CONTACT_FORCE_MAX_N
     ):
         return None
     return (
-        f"{START_UNREACHABLE}the start state puts the hand into the tool {where}: the reset moved "
-        f"the tool {moved_cm:.2f} cm with a contact force of {force_n:.0f} N (allowed: "
-        f"{START_SETUP_TOOL_DISPLACEMENT_MAX_CM} cm, {START_SETUP_CONTACT_FORCE_MAX_N:.0f} N)"
+        f"moved the tool {moved_cm:.2f} cm with a contact force of {force_n:.0f} N "
+        f"(allowed: {START_SETUP_TOOL_DISPLACEMENT_MAX_CM} cm, "
+        f"{START_SETUP_CONTACT_FORCE_MAX_N:.0f} N)"
     )
 
 
@@ -572,18 +585,12 @@ def _set_up_displaced_start(robot: Robot, model: ObjectModel, spec: TrialSpec) -
             _displace_hand(robot, spec.start_offset_m, _back_out_m(model, spec.start))
     except SimError as exc:  # no arm configuration reaches it
         return f"{START_UNREACHABLE}{exc}"
-    moved_cm = monitor.tool_displacement_cm()
-    force_n = monitor.max_contact_force_n
-    if (
-        moved_cm <= START_SETUP_TOOL_DISPLACEMENT_MAX_CM
-        and force_n <= START_SETUP_CONTACT_FORCE_MAX_N
-    ):
+    disturbed = _set_up_disturbance(monitor.tool_displacement_cm(), monitor.max_contact_force_n)
+    if disturbed is None:
         return None
     return (
         f"{START_UNREACHABLE}setting up the start offset {list(spec.start_offset_m)} m at "
-        f"{spec.start!r} moved the tool {moved_cm:.2f} cm with a contact force of {force_n:.0f} N "
-        f"(allowed: {START_SETUP_TOOL_DISPLACEMENT_MAX_CM} cm, "
-        f"{START_SETUP_CONTACT_FORCE_MAX_N:.0f} N)"
+        f"{spec.start!r} {disturbed}"
     )
 
 
