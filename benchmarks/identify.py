@@ -52,6 +52,7 @@ from planner import (
     update_appearance,
 )
 from planner.belief import joint
+from planner.enums import Policy
 from planner.examples import random_model
 from planner.identification import DEFAULT_HORIZON
 from planner.objects import demonstrated_model, library_names, load_demonstration, slide_actions
@@ -155,17 +156,19 @@ def run(
 def choosers(models: list[ObjectModel], pouct_sims: int) -> dict[str, Chooser]:
     budget = PouctBudget(num_sims=pouct_sims)
     return {
-        "entropy": lambda b, h, rng: choose_action(b, models, "entropy", delta=DELTA, history=h),
+        "entropy": lambda b, h, rng: choose_action(
+            b, models, Policy.ENTROPY, delta=DELTA, history=h
+        ),
         "entropy_h1": lambda b, h, rng: choose_action(
-            b, models, "entropy", horizon=1, delta=DELTA, history=h
+            b, models, Policy.ENTROPY, horizon=1, delta=DELTA, history=h
         ),
         "entropy_per_look": lambda b, h, rng: choose_action(
-            b, models, "entropy", delta=DELTA, sensor="per-look"
+            b, models, Policy.ENTROPY, delta=DELTA, sensor="per-look"
         ),
         "pouct": lambda b, h, rng: choose_action(
-            b, models, "pouct", delta=DELTA, seed=rng, pouct=budget
+            b, models, Policy.POUCT, delta=DELTA, seed=rng, pouct=budget
         ),
-        "random": lambda b, h, rng: choose_action(b, models, "random", seed=rng),
+        "random": lambda b, h, rng: choose_action(b, models, Policy.RANDOM, seed=rng),
     }
 
 
@@ -197,11 +200,11 @@ def library_timing(decisions: int, pouct_sims: int) -> dict[str, object]:
             # A belief object built afresh per decision, as the service does per request.
             hyps = tuple((m, a) for m, a in belief.hypotheses)
             fresh = Belief(hyps, belief.probabilities.copy())
-            d = choose_action(fresh, models, "entropy", delta=DELTA, history=history)
+            d = choose_action(fresh, models, Policy.ENTROPY, delta=DELTA, history=history)
             times["entropy"].append(d.decision_ms)
-            look = choose_action(fresh, models, "entropy", delta=DELTA, sensor="per-look")
+            look = choose_action(fresh, models, Policy.ENTROPY, delta=DELTA, sensor="per-look")
             times["entropy_per_look"].append(look.decision_ms)
-            pouct = choose_action(fresh, models, "pouct", delta=DELTA, seed=rng, pouct=budget)
+            pouct = choose_action(fresh, models, Policy.POUCT, delta=DELTA, seed=rng, pouct=budget)
             times["pouct"].append(pouct.decision_ms)
             aspect, label = step_truth(model, aspect, d.action, rng, sensor)
             history.append(belief)

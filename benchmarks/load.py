@@ -45,7 +45,7 @@ from urllib.parse import urlsplit
 import httpx
 import numpy as np
 
-from service.schemas import SCREWDRIVER_EXAMPLE
+from planner.contract import SCREWDRIVER_EXAMPLE
 
 MIX = (("plan", 0.4), ("belief_update", 0.3), ("model_read", 0.3))
 ASPECTS = ("tool-in-view", "hand-beside-tool", "pregrasp")

@@ -31,8 +31,8 @@ from fastapi.testclient import TestClient
 from PIL import Image
 
 from benchmarks.scene import median_ms
+from planner.contract import SCREWDRIVER_EXAMPLE
 from service.app import create_app
-from service.schemas import SCREWDRIVER_EXAMPLE
 from service.settings import Settings
 
 TARGET_MS = 300.0

@@ -4,16 +4,13 @@ from db import tables as tables  # registers every row on the shared Base
 from db.engine import Sessions, make_engine
 from db.errors import Conflict, DbError, LeaseLost, NotFound
 from db.migrate import upgrade
-from db.tables import ExperimentStatus, TrialStatus
 
 __all__ = [
     "Conflict",
     "DbError",
-    "ExperimentStatus",
     "LeaseLost",
     "NotFound",
     "Sessions",
-    "TrialStatus",
     "make_engine",
     "upgrade",
 ]

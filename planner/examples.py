@@ -6,6 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from planner.enums import Controller
 from planner.errors import InvalidValue
 from planner.model import Action, ActionEdge, ActionKind, Aspect, ObjectModel, OutcomeStats
 
@@ -35,21 +36,21 @@ def screwdriver_model() -> ObjectModel:
             Action(
                 "slide-to-beside",
                 ActionKind.SLIDE,
-                controller="relative_to_cloud_centre",
+                controller=Controller.RELATIVE_TO_CLOUD_CENTRE,
                 parameters={"dx_m": 0.0, "dy_m": -0.07, "dz_m": 0.0},
                 motor_resources=("right_arm",),
             ),
             Action(
                 "slide-to-pregrasp",
                 ActionKind.SLIDE,
-                controller="relative_to_hand",
+                controller=Controller.RELATIVE_TO_HAND,
                 parameters={"dx_m": 0.0, "dy_m": 0.07, "dz_m": 0.0},
                 motor_resources=("right_arm",),
             ),
             Action(
                 "servo",
                 ActionKind.FUNNEL,
-                controller="visual_servo",
+                controller=Controller.VISUAL_SERVO,
                 motor_resources=("right_arm",),
             ),
         ),

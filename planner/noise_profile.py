@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from types import MappingProxyType
 from typing import Any
 
+from planner.enums import ProfileName
 from planner.errors import InvalidValue, UnknownNoiseParameter, UnknownNoiseProfile
 
 __all__ = [
@@ -128,7 +129,7 @@ _NGUYEN_Z0_M = 0.4
 _EDGE_JUMP_M = 0.02
 
 REALISTIC = NoiseProfile(
-    name="realistic",
+    name=ProfileName.REALISTIC,
     depth_sigma_scale=1.0,
     depth_axial_a_m=_NGUYEN_A_M,
     depth_axial_b_per_m=_NGUYEN_B_PER_M,
@@ -149,11 +150,15 @@ REALISTIC = NoiseProfile(
     wrist_force_sigma_n=0.25,
 )
 
-IDEAL = replace(REALISTIC, name="ideal", **dict.fromkeys(SOURCE_MAGNITUDES, 0))
+IDEAL = replace(REALISTIC, name=ProfileName.IDEAL, **dict.fromkeys(SOURCE_MAGNITUDES, 0))
 
-PROFILES: Mapping[str, NoiseProfile] = MappingProxyType({"ideal": IDEAL, "realistic": REALISTIC})
+PROFILES: Mapping[str, NoiseProfile] = MappingProxyType(
+    {ProfileName.IDEAL: IDEAL, ProfileName.REALISTIC: REALISTIC}
+)
 #: The profile of a body that names none: the world without error.
-DEFAULT_PROFILE = "ideal"
+DEFAULT_PROFILE = ProfileName.IDEAL
+#: The profile of the CLIs and the experiments when none is given: the uncertain world.
+TOOLS_PROFILE = ProfileName.REALISTIC
 
 
 def profile_from_body(
@@ -186,6 +191,6 @@ def profile_from_body(
             value = int(value)
         overrides[key] = value
     try:
-        return replace(PROFILES[name], **overrides)
+        return replace(PROFILES[ProfileName(name)], **overrides)
     except InvalidValue as exc:
         raise InvalidValue(f"{field_prefix}.{exc.field}", exc.value, exc.expected) from None

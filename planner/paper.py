@@ -21,7 +21,11 @@ from types import MappingProxyType
 
 import numpy as np
 
+from planner.enums import RoaNoise
 from planner.model import Structure
+
+#: A funnel's iteration cap, as in the paper's experiments (a trial may set its own).
+DEFAULT_MAX_ITERATIONS = 1000
 
 #: Kinematic noise of the convergence test: offset lengths added to each slide's target, m.
 PAPER_SLIDE1_MAGNITUDES_M = (0.005, 0.010, 0.015)
@@ -32,7 +36,7 @@ CONVERGENCE_STRUCTURES = (Structure.FUNNEL_SLIDE_FUNNEL, Structure.SLIDE_SLIDE)
 
 #: Region-of-attraction grid: cells per side, and where the offset goes.
 PAPER_GRID_SIZE = 17
-ROA_NOISE_KINDS = ("relative", "object", "post-slide")
+ROA_NOISE_KINDS: tuple[RoaNoise, ...] = tuple(RoaNoise)
 #: Grid half-ranges that show the edge of each aspect's region in our scene, m.
 DEFAULT_HALF_RANGE_M = MappingProxyType({"hand-beside-tool": 0.06, "pregrasp": 0.06})
 

@@ -23,10 +23,10 @@ from db.tables import (
     ModelRow,
     ObservationRow,
     TrialRow,
-    TrialStatus,
 )
+from planner import contract as s
+from planner.enums import TrialStatus
 from planner.model import ServoMode, Structure
-from service import schemas as s
 
 # --- times ------------------------------------------------------------------------------------
 

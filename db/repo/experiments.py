@@ -9,7 +9,8 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from db.errors import NotFound
-from db.tables import ExperimentCaseRow, ExperimentRow, ExperimentStatus, TrialRow, TrialStatus
+from db.tables import ExperimentCaseRow, ExperimentRow, TrialRow
+from planner.enums import ExperimentStatus, TrialStatus
 
 
 def add_experiment(

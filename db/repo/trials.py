@@ -19,8 +19,8 @@ from db.errors import Conflict, LeaseLost, NotFound
 from db.tables import (
     TrialImageRow,
     TrialRow,
-    TrialStatus,
 )
+from planner.enums import TrialStatus
 
 # Messages as constants: tests assert on them.
 LEASE_LOST = "lease lost: trial {trial_id} is {status} and the token is not its current lease"

@@ -6,7 +6,7 @@ Times are naive UTC datetimes (the server clock).
 
 from db.tables.base import NAME_LEN, NAMING, Base
 from db.tables.beliefs import BeliefRow
-from db.tables.experiments import ExperimentCaseRow, ExperimentRow, ExperimentStatus
+from db.tables.experiments import ExperimentCaseRow, ExperimentRow
 from db.tables.models import (
     ActionRow,
     AspectRow,
@@ -16,7 +16,7 @@ from db.tables.models import (
     ModelRow,
     ObservationRow,
 )
-from db.tables.trials import TrialImageRow, TrialRow, TrialStatus
+from db.tables.trials import TrialImageRow, TrialRow
 
 __all__ = [
     "NAME_LEN",
@@ -29,11 +29,9 @@ __all__ = [
     "EdgeRow",
     "ExperimentCaseRow",
     "ExperimentRow",
-    "ExperimentStatus",
     "JacobianRow",
     "ModelRow",
     "ObservationRow",
     "TrialImageRow",
     "TrialRow",
-    "TrialStatus",
 ]

@@ -6,7 +6,6 @@
 from __future__ import annotations
 
 from datetime import datetime
-from enum import StrEnum
 from typing import Any
 
 from sqlalchemy import (
@@ -21,13 +20,7 @@ from sqlalchemy import (
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from db.tables.base import Base
-
-
-class ExperimentStatus(StrEnum):
-    """`done` once every case's trial is done or dead and the summary is stored."""
-
-    RUNNING = "running"
-    DONE = "done"
+from planner.enums import ExperimentStatus
 
 
 class ExperimentRow(Base):

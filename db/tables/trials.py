@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from datetime import datetime
-from enum import StrEnum
 from typing import Any
 
 from sqlalchemy import (
@@ -23,18 +22,10 @@ from sqlalchemy import (
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from db.tables.base import NAME_LEN, Base
+from planner.enums import TrialKind, TrialStatus
+from planner.paper import DEFAULT_MAX_ITERATIONS
 
-DEFAULT_MAX_ITERATIONS = 1000
-DEFAULT_KIND = "manipulate"
-
-
-class TrialStatus(StrEnum):
-    """Where a trial is in the lease queue; `done` and `dead` are final."""
-
-    QUEUED = "queued"
-    LEASED = "leased"
-    DONE = "done"
-    DEAD = "dead"
+DEFAULT_KIND = TrialKind.MANIPULATE
 
 
 class TrialRow(Base):
@@ -56,7 +47,7 @@ class TrialRow(Base):
     # Whether a slide the filter believes landed off plan is replanned (false: the plan runs as
     # planned, as a post-slide region-of-attraction cell does).
     replan: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())
-    # "manipulate" | "identify" | "identify-then-manipulate" (service.schemas.trials.TrialKind).
+    # "manipulate" | "identify" | "identify-then-manipulate" (planner.contract.trials.TrialKind).
     kind: Mapped[str] = mapped_column(String(32), default=DEFAULT_KIND, server_default=DEFAULT_KIND)
     # The trial's one belief, predicted and updated by every step the worker posts.
     belief_id: Mapped[int | None] = mapped_column(

@@ -15,27 +15,26 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Literal
 
 import numpy as np
 
 from planner.active import DEFAULT_SENSOR, Sensor, next_action
 from planner.belief import Belief, Models, joint, model_entropy_bits
+from planner.enums import Policy
 from planner.errors import InvalidValue
 from planner.identification.budget import PouctBudget
 from planner.model import check_probability
 
-Policy = Literal["entropy", "random", "pouct"]
-POLICIES: tuple[Policy, ...] = ("entropy", "random", "pouct")
+POLICIES: tuple[Policy, ...] = tuple(Policy)
 DEFAULT_HORIZON = 2
 STOP_ENTROPY_BITS = 0.2
 
 # What a candidate's score means under each policy.
 SCORES: Mapping[Policy, str] = MappingProxyType(
     {
-        "entropy": "expected_model_entropy_bits",  # lower is better
-        "random": "probability",  # each action's chance of being drawn
-        "pouct": "q_value",  # POUCT's root value estimate, higher is better
+        Policy.ENTROPY: "expected_model_entropy_bits",  # lower is better
+        Policy.RANDOM: "probability",  # each action's chance of being drawn
+        Policy.POUCT: "q_value",  # POUCT's root value estimate, higher is better
     }
 )
 
@@ -79,13 +78,13 @@ def should_stop(belief: Belief, stop_entropy_bits: float = STOP_ENTROPY_BITS) ->
 def check_policy(policy: object) -> Policy:
     if policy not in POLICIES:
         raise InvalidValue("policy", policy, "one of " + ", ".join(POLICIES))
-    return policy
+    return Policy(str(policy))
 
 
 def choose_action(
     belief: Belief,
     models: Models,
-    policy: Policy = "entropy",
+    policy: Policy = Policy.ENTROPY,
     *,
     horizon: int = DEFAULT_HORIZON,
     delta: float = 0.1,

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+from planner.enums import Controller
 from planner.errors import InvalidValue
 from planner.model import Action, ActionEdge, ActionKind, Aspect, ObjectModel
-from planner.objects.spec import CONTROLLER_NAMES, DemonstrationSpec, HeadView
+from planner.objects.spec import DemonstrationSpec, HeadView
 
 #: The controller of the look actions: turn the head to the action's (pan_rad, tilt_rad) with
 #: the lens at its zoom (σ̃ "zoom", 1 when absent).
-HEAD_VIEWPOINT = "head_viewpoint"
+HEAD_VIEWPOINT = Controller.HEAD_VIEWPOINT
 
 
 def slide_actions(demo: DemonstrationSpec) -> list[str]:
@@ -84,7 +85,7 @@ def demonstrated_model(
         )
         first, second = demo.aspects[0].name, demo.aspects[1].name
         edges.append(ActionEdge(first, m.name, m.action, error_bound_m=m.error_bound_m))
-        if m.controller == "push":
+        if m.controller == Controller.PUSH:
             edges.append(
                 ActionEdge(
                     m.name, second, demo.edges[0].action, error_bound_m=demo.edges[0].error_bound_m
@@ -134,7 +135,7 @@ def _slide(
     return Action(
         action,
         ActionKind.SLIDE,
-        controller=CONTROLLER_NAMES[controller],
+        controller=controller,
         parameters={"dx_m": d[0], "dy_m": d[1], "dz_m": d[2]},
         motor_resources=resources,
     )

@@ -20,6 +20,7 @@ import math
 from typing import Annotated, Any, Literal
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -29,6 +30,7 @@ from pydantic import (
     model_validator,
 )
 
+from planner.enums import MANUAL_CONTROLLERS, SLIDE_CONTROLLERS, Controller
 from planner.errors import PlannerError
 
 #: The largest inlined file (decoded), bytes: a mesh or texture of an object, not a scan.
@@ -37,12 +39,6 @@ MESH_FORMATS = ("stl", "obj")
 IMAGE_FORMATS = ("png",)
 PART_TYPES = ("box", "sphere", "cylinder", "capsule", "ellipsoid", "mesh")
 REST_SURFACES = ("stand", "table")
-SLIDE_CONTROLLERS = ("relative-to-cloud-centre", "relative-to-hand")
-#: The planner's controller names (planner.model.Action.controller) of the spec's.
-CONTROLLER_NAMES = {
-    "relative-to-cloud-centre": "relative_to_cloud_centre",
-    "relative-to-hand": "relative_to_hand",
-}
 #: Declared and part-density masses may differ by this fraction (rounding of a declared mass).
 MASS_TOLERANCE = 0.02
 #: A topple's push must move the hand at least this far across the table, m.
@@ -54,6 +50,20 @@ Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0.0)]
 NonNegative = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0)]
 Vec3 = Annotated[list[Number], Field(min_length=3, max_length=3)]
+
+
+def _one_of(allowed: tuple[Controller, ...]) -> AfterValidator:
+    def check(controller: Controller) -> Controller:
+        if controller not in allowed:
+            raise ValueError("one of " + ", ".join(allowed))
+        return controller
+
+    return AfterValidator(check)
+
+
+# Controllers parse from their YAML strings; each field takes its own subset.
+SlideControllerField = Annotated[Controller, Field(strict=False), _one_of(SLIDE_CONTROLLERS)]
+ManualControllerField = Annotated[Controller, Field(strict=False), _one_of(MANUAL_CONTROLLERS)]
 
 
 class SpecError(PlannerError):
@@ -339,7 +349,7 @@ class HeadView(_Strict):
 
 class AspectSpec(_Strict):
     """One demonstrated aspect. hand "park": the arm parked, out of view (the first aspect,
-    whose cloud centre a relative-to-cloud-centre slide starts from). approach: how the
+    whose cloud centre a relative_to_cloud_centre slide starts from). approach: how the
     demonstrator reaches the pose from the previous aspect's ("direct": one reach;
     "straight": a straight line of `waypoints` reaches)."""
 
@@ -357,7 +367,7 @@ class EdgeSpec(_Strict):
     """The slide from one aspect to the next: its action name, controller and ε_u (m)."""
 
     action: Name
-    controller: Literal["relative-to-cloud-centre", "relative-to-hand"]
+    controller: SlideControllerField
     error_bound_m: Positive
 
 
@@ -379,8 +389,8 @@ class FollowSpec(_Strict):
     """An aspect after a manual action: the hand's grasp site at `position_m` in the object's
     own frame as the action left it (it turns with the object; the demonstrator reads that
     pose), at the grasp orientation, reached by `action`. The first follows the manual aspect
-    by a relative-to-cloud-centre slide (the arm parked, the moved object alone in view), each
-    later one the previous by a relative-to-hand slide. A funnel aspect named `<goal>-<suffix>`
+    by a relative_to_cloud_centre slide (the arm parked, the moved object alone in view), each
+    later one the previous by a relative_to_hand slide. A funnel aspect named `<goal>-<suffix>`
     (e.g. pregrasp-toppled) serves the trial goal `<goal>` where the goal itself is out of reach
     (planner.objects.goals)."""
 
@@ -388,7 +398,7 @@ class FollowSpec(_Strict):
     appearance: Name | None = None
     position_m: Vec3
     action: Name
-    controller: Literal["relative-to-cloud-centre", "relative-to-hand"]
+    controller: SlideControllerField
     epsilon_radius_m: Positive = 0.002
     roa_radius_m: NonNegative = 0.0
     error_bound_m: Positive = 0.015
@@ -409,7 +419,7 @@ class ManualSpec(_Strict):
     name: Name
     appearance: Name | None = None
     action: Name
-    controller: Literal["push", "topple"] = "push"
+    controller: ManualControllerField = Controller.PUSH
     approach_m: Vec3
     start_m: Vec3
     push_m: Vec3
@@ -421,7 +431,7 @@ class ManualSpec(_Strict):
     @field_validator("start_m")
     @classmethod
     def _topple_start(cls, start_m: list[float], info: ValidationInfo) -> list[float]:
-        if info.data.get("controller") == "topple" and start_m[2] > 0.0:
+        if info.data.get("controller") == Controller.TOPPLE and start_m[2] > 0.0:
             raise ValueError("a topple pushes at or below the object's top (dz <= 0)")
         return start_m
 
@@ -429,7 +439,7 @@ class ManualSpec(_Strict):
     @classmethod
     def _topple_push(cls, push_m: list[float], info: ValidationInfo) -> list[float]:
         if (
-            info.data.get("controller") == "topple"
+            info.data.get("controller") == Controller.TOPPLE
             and math.hypot(push_m[0], push_m[1]) < TOPPLE_MIN_PUSH_M
         ):
             raise ValueError(
@@ -440,17 +450,17 @@ class ManualSpec(_Strict):
     @field_validator("then")
     @classmethod
     def _chain(cls, then: list[FollowSpec], info: ValidationInfo) -> list[FollowSpec]:
-        if then and info.data.get("controller") != "topple":
+        if then and info.data.get("controller") != Controller.TOPPLE:
             raise ValueError(
                 "only a topple leads on by its own chain (a pushed object still stands and "
                 "leads on by the demonstration's first edge)"
             )
         for i, follow in enumerate(then):
-            wanted = "relative-to-cloud-centre" if i == 0 else "relative-to-hand"
+            wanted = Controller.RELATIVE_TO_CLOUD_CENTRE if i == 0 else Controller.RELATIVE_TO_HAND
             if follow.controller != wanted:
                 where = "from the manual aspect" if i == 0 else f"from then.{i - 1}"
                 raise ValueError(
-                    f"then.{i}.controller is {follow.controller!r}; {wanted!r} {where}"
+                    f"then.{i}.controller is {str(follow.controller)!r}; {str(wanted)!r} {where}"
                 )
         if then and then[-1].roa_radius_m <= 0.0:
             raise ValueError(
@@ -470,7 +480,7 @@ class FunnelSpec(_Strict):
     """The funnel action every aspect with a region of attraction converges with."""
 
     action: Name = "servo"
-    controller: Literal["visual_servo"] = "visual_servo"
+    controller: Literal[Controller.VISUAL_SERVO] = Controller.VISUAL_SERVO
 
 
 class DemonstrationSpec(_Strict):
@@ -527,12 +537,12 @@ class DemonstrationSpec(_Strict):
                 raise ValueError(
                     "manual: actions must be unique and differ from every other action"
                 )
-            pushes = any(m.controller == "push" for m in self.manual)
+            pushes = any(m.controller == Controller.PUSH for m in self.manual)
             if pushes and (
-                not self.edges or self.edges[0].controller != "relative-to-cloud-centre"
+                not self.edges or self.edges[0].controller != Controller.RELATIVE_TO_CLOUD_CENTRE
             ):
                 raise ValueError(
-                    "manual: the first edge must be a relative-to-cloud-centre slide (it leads on "
+                    "manual: the first edge must be a relative_to_cloud_centre slide (it leads on "
                     "from the pushed object)"
                 )
         if self.aspects[0].hand != "park":
@@ -541,9 +551,12 @@ class DemonstrationSpec(_Strict):
             if aspect.hand == "park":
                 raise ValueError(f"aspects.{i}.hand: only the first aspect parks the arm")
         for i, edge in enumerate(self.edges):
-            if edge.controller == "relative-to-cloud-centre" and self.aspects[i].hand != "park":
+            if (
+                edge.controller == Controller.RELATIVE_TO_CLOUD_CENTRE
+                and self.aspects[i].hand != "park"
+            ):
                 raise ValueError(
-                    f"edges.{i}.controller: relative-to-cloud-centre starts from the parked "
+                    f"edges.{i}.controller: relative_to_cloud_centre starts from the parked "
                     "aspect, whose cloud is the object alone"
                 )
         return self

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.enums import ProfileName, RoaNoise
 from planner.paper import (
     CONVERGENCE_STRUCTURES,
     PAPER_DIRECTIONS,
@@ -38,19 +39,24 @@ def roa_cases(half_range_m: float, grid_size: int) -> list[dict[str, Any]]:
 
 
 def roa_trial_noise(
-    case: dict[str, Any], noise: str, profile: str = "ideal", slide: str | None = None
+    case: dict[str, Any],
+    noise: RoaNoise,
+    profile: ProfileName = ProfileName.IDEAL,
+    slide: str | None = None,
 ) -> dict[str, Any]:
     """The trial noise of one region-of-attraction case (docs/contract.md's Noise) in the noise
     profile `profile`; `slide` is the slide into the aspect (noise "post-slide" only)."""
     xy = [case["dx_m"], case["dy_m"]]
     zero = [0.0, 0.0]
-    if noise == "post-slide" and slide is None:
+    if noise == RoaNoise.POST_SLIDE and slide is None:
         raise ValueError("post-slide noise needs the slide into the aspect")
     return {
         "profile": profile,
-        "slide_offsets_m": {slide: xy} if noise == "post-slide" and slide is not None else {},
-        "object_offset_m": xy if noise == "object" else zero,
-        "start_offset_m": xy if noise == "relative" else zero,
+        "slide_offsets_m": {slide: xy}
+        if noise == RoaNoise.POST_SLIDE and slide is not None
+        else {},
+        "object_offset_m": xy if noise == RoaNoise.OBJECT else zero,
+        "start_offset_m": xy if noise == RoaNoise.RELATIVE else zero,
     }
 
 
@@ -88,7 +94,7 @@ def convergence_cases(
 
 
 def convergence_trial_noise(
-    case: dict[str, Any], slide_actions: Sequence[str], profile: str = "ideal"
+    case: dict[str, Any], slide_actions: Sequence[str], profile: ProfileName = ProfileName.IDEAL
 ) -> dict[str, Any]:
     """The trial noise of one convergence case in the noise profile `profile`: slide_actions
     are the plan's two slides."""

@@ -12,15 +12,16 @@ from sqlalchemy.orm import Session
 
 from db import repo
 from db.repo.beliefs import history as belief_steps
-from db.tables import TrialRow, TrialStatus
+from db.tables import TrialRow
+from planner import contract as s
+from planner.contract.experiments import ExperimentIn, IdentificationParams
+from planner.enums import TrialStatus
 from planner.objects import library_names
 from planner.objects.goals import names_goal
-from service import schemas as s
 from service.cache import ModelCache
 from service.errors import InvalidInput
 from service.experiments.identification_summary import IdentifyFacts
 from service.experiments.scene_objects import declared_object, object_of
-from service.experiments.schemas import ExperimentIn, IdentificationParams
 
 FEWER_THAN_TWO = "an identification experiment needs two or more candidate models; found {found}"
 NO_LIBRARY_MODELS = (

@@ -19,6 +19,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from planner.enums import IdentifyStop, Policy
+
 ACCURACY_MIN = 0.95
 RANDOM_ACTIONS_RATIO_MAX = 0.7
 POUCT_SPEEDUP_MIN = 10.0
@@ -83,7 +85,7 @@ def policy_summary(
         "median_actions": _median(actions),
         "max_actions_seen": max(actions) if actions else None,
         "actions_distribution": distribution,
-        "stopped_by_entropy": sum(1 for c in finished if c.stop_reason == "entropy"),
+        "stopped_by_entropy": sum(1 for c in finished if c.stop_reason == IdentifyStop.ENTROPY),
         "decisions": len(decisions),
         "median_decision_ms": _median(decisions),
         "mean_decision_ms": _mean(decisions),
@@ -130,9 +132,9 @@ def _target(text: str, value: float | None, met: bool | None, unit: str) -> dict
 def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list[dict[str, Any]]:
     """The issue's targets, each with its figure and met (None: a policy it needs did not run
     or nothing was measured)."""
-    ent = policies.get("entropy")
-    rnd = policies.get("random")
-    pou = policies.get("pouct")
+    ent = policies.get(Policy.ENTROPY)
+    rnd = policies.get(Policy.RANDOM)
+    pou = policies.get(Policy.POUCT)
     out = []
     acc = None if ent is None else ent["accuracy"]
     out.append(
@@ -143,7 +145,10 @@ def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list
             "fraction",
         )
     )
-    for other, name, bound in ((rnd, "random", RANDOM_ACTIONS_RATIO_MAX), (pou, "pouct", 1.0)):
+    for other, name, bound in (
+        (rnd, Policy.RANDOM, RANDOM_ACTIONS_RATIO_MAX),
+        (pou, Policy.POUCT, 1.0),
+    ):
         ratio = (
             None
             if ent is None or other is None
@@ -191,9 +196,9 @@ def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list
 
 def ratios(policies: Mapping[str, Mapping[str, Any]]) -> dict[str, float | None]:
     """entropy / other of mean actions, and other / entropy of median decision time."""
-    ent = policies.get("entropy")
+    ent = policies.get(Policy.ENTROPY)
     out: dict[str, float | None] = {}
-    for other in ("random", "pouct"):
+    for other in (Policy.RANDOM, Policy.POUCT):
         o = policies.get(other)
         if ent is None or o is None:
             continue

@@ -21,17 +21,9 @@ from sqlalchemy.orm import Session
 import planner
 from db import repo
 from db.repo import experiments as xrepo
-from db.tables import ExperimentRow, ExperimentStatus, TrialRow, TrialStatus
+from db.tables import ExperimentRow, TrialRow
 from planner import paper
-from planner.model import Structure
-from service import convert
-from service.cache import ModelCache
-from service.errors import UNKNOWN_ASPECT, InvalidInput, ServiceError, known_names
-from service.experiments import cases, identification
-from service.experiments import summary as summ
-from service.experiments.identification_summary import identification_summary
-from service.experiments.plots import PLOTS
-from service.experiments.schemas import (
+from planner.contract.experiments import (
     CaseOut,
     ConvergenceParams,
     ExperimentIn,
@@ -40,6 +32,22 @@ from service.experiments.schemas import (
     Progress,
     RoaParams,
 )
+from planner.enums import (
+    ExperimentKind,
+    ExperimentStatus,
+    ProfileName,
+    RoaNoise,
+    TrialKind,
+    TrialStatus,
+)
+from planner.model import Structure
+from service import convert
+from service.cache import ModelCache
+from service.errors import UNKNOWN_ASPECT, InvalidInput, ServiceError, known_names
+from service.experiments import cases, identification
+from service.experiments import summary as summ
+from service.experiments.identification_summary import identification_summary
+from service.experiments.plots import PLOTS
 
 NO_FUNNEL = "aspect {name!r} has no funnel (roa_radius_m is 0); aspects with a funnel: {known}"
 NO_OBSERVATION = "aspect {name!r} has no stored observation to servo to; observed: {known}"
@@ -59,7 +67,6 @@ NO_PREDECESSOR = (
     "aspect {name!r} has no slide edge into it, so post-slide noise has no slide to push; "
     "aspects with one: {known}"
 )
-POST_SLIDE = "post-slide"
 MODEL_ID_REQUIRED = "a {kind} experiment needs model_id"
 
 
@@ -73,9 +80,9 @@ class UnknownPlot(ServiceError):
 
 Params = RoaParams | ConvergenceParams | IdentificationParams
 SCHEMAS: dict[str, type[Params]] = {
-    "roa": RoaParams,
-    "convergence": ConvergenceParams,
-    "identification": IdentificationParams,
+    ExperimentKind.ROA: RoaParams,
+    ExperimentKind.CONVERGENCE: ConvergenceParams,
+    ExperimentKind.IDENTIFICATION: IdentificationParams,
 }
 
 
@@ -193,7 +200,7 @@ def _roa_fan_out(
         aspect.name, aspect.roa_radius_m
     )
     start, slide = aspect.name, None
-    if params.noise == POST_SLIDE:
+    if params.noise == RoaNoise.POST_SLIDE:
         start, slide = _predecessor(model, aspect.name)
     plan_json = _plan_json(model, start, aspect.name, Structure.FUNNEL_SLIDE_FUNNEL)
     extra: dict[str, Any] = {}
@@ -441,17 +448,19 @@ def summarise(
     session: Session, row: ExperimentRow, pairs: Sequence[tuple[Any, TrialRow]]
 ) -> dict[str, Any]:
     p = row.params
-    if row.kind == "identification":
+    if row.kind == ExperimentKind.IDENTIFICATION:
         facts = [identification.identify_facts(session, p, c.params, t) for c, t in pairs]
         objects = list(dict.fromkeys(p["candidate_objects"].values()))
-        manipulate = p.get("trial_kind") == "identify-then-manipulate"
+        manipulate = p.get("trial_kind") == TrialKind.IDENTIFY_THEN_MANIPULATE
         return identification_summary(facts, p["policies"], objects, manipulate)
     finished = [trial_facts(t) for _c, t in pairs if t.status != TrialStatus.DEAD]
     # Experiments from before noise profiles ran in today's world, the ideal one.
-    noise = summ.noise_summary(finished, _radii_of(p), str(p.get("noise_profile", "ideal")))
-    if row.kind == "roa":
+    noise = summ.noise_summary(
+        finished, _radii_of(p), str(p.get("noise_profile", ProfileName.IDEAL))
+    )
+    if row.kind == ExperimentKind.ROA:
         axis = paper.grid_axis_m(float(p["half_range_m"]), int(p["grid_size"]))
-        last_into = str(p["aspect"]) if p.get("noise") == POST_SLIDE else None
+        last_into = str(p["aspect"]) if p.get("noise") == RoaNoise.POST_SLIDE else None
         result = summ.roa_summary(
             roa_outcomes(pairs, last_into),
             int(p["grid_size"]),
@@ -487,13 +496,13 @@ def progress(session: Session, row: ExperimentRow) -> Progress:
 def _write_back(session: Session, row: ExperimentRow, radius_m: float, now: datetime) -> str:
     """Set the aspect's roa_radius_m to the measured radius; returns what was done."""
     noise = row.params.get("noise")
-    if noise not in ("relative", POST_SLIDE):
+    if noise not in (RoaNoise.RELATIVE, RoaNoise.POST_SLIDE):
         return WRITE_BACK_OBJECT
     if radius_m <= 0.0:
         return WRITE_BACK_ZERO
-    if noise == "relative":
+    if noise == RoaNoise.RELATIVE:
         post_slide = xrepo.done_roa_experiment(
-            session, row.model_id, str(row.params["aspect"]), POST_SLIDE
+            session, row.model_id, str(row.params["aspect"]), RoaNoise.POST_SLIDE
         )
         if post_slide is not None:
             return WRITE_BACK_SUPERSEDED.format(id=post_slide.id)
@@ -514,7 +523,7 @@ def complete_if_finished(session: Session, row: ExperimentRow, now: datetime) ->
     if progress(session, row).finished < row.cases_total:
         return False
     summary = summarise(session, row, xrepo.cases_with_trials(session, row.id))
-    if row.kind == "roa":
+    if row.kind == ExperimentKind.ROA:
         # The certified radius must be a pose region: the accurate one (<= the visual one).
         summary["write_back"] = _write_back(session, row, float(summary["accurate_radius_m"]), now)
     row.summary = summary

@@ -9,8 +9,8 @@ from sqlalchemy.orm import Session
 import planner
 from db import repo
 from db.tables import ModelRow, ObservationRow
+from planner import contract as s
 from service import convert
-from service import schemas as s
 from service.errors import (
     JACOBIAN_SHAPE,
     STATIC_DUPLICATE,

@@ -17,9 +17,10 @@ import planner
 from db import Conflict, repo
 from db.repo import beliefs as belief_repo
 from db.tables import BeliefRow
+from planner import contract as s
+from planner.contract.beliefs import BeliefHistoryOut, BeliefStepOut
 from planner.identification import SCORES
 from service import convert
-from service import schemas as s
 from service.cache import ModelCache
 from service.errors import (
     MODEL_NOT_IN_BELIEF,
@@ -28,7 +29,6 @@ from service.errors import (
     known_names,
 )
 from service.operations.models import domain_model
-from service.schemas.beliefs import BeliefHistoryOut, BeliefStepOut
 
 
 class BeliefContext:

@@ -16,9 +16,9 @@ from sqlalchemy.orm import Session
 import planner
 from db import repo
 from db.tables import EdgeRow, ModelRow
+from planner import contract as s
 from planner.objects import SpecError, object_from_wire, object_to_wire
 from service import convert
-from service import schemas as s
 from service.cache import ModelCache, ModelJsonCache
 from service.errors import InvalidInput
 

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from sqlalchemy.orm import Session
 
 import planner
-from service import schemas as s
+from planner import contract as s
 from service.cache import ModelCache
 from service.operations.models import domain_model
 

@@ -18,12 +18,19 @@ from db.errors import LeaseLost, NotFound
 from db.repo import experiments as xrepo
 from db.repo.beliefs import history as belief_steps
 from db.repo.trials import LEASE_LOST
-from db.tables import BeliefRow, ModelRow, TrialRow, TrialStatus
+from db.tables import BeliefRow, ModelRow, TrialRow
+from planner import contract as s
+from planner.contract.trials import (
+    IDENTIFY_DEFAULTS,
+    IDENTIFY_KINDS,
+    TrialPredictIn,
+    TrialUpdateIn,
+)
+from planner.enums import IdentifyStop, Outcome, TrialKind, TrialStatus
 from planner.errors import UnknownName
 from planner.learning import record_landing
 from planner.objects import library_names
 from service import convert
-from service import schemas as s
 from service.cache import ModelCache
 from service.errors import (
     NOISE_NUMBER,
@@ -46,12 +53,6 @@ from service.operations.beliefs import (
     update_belief,
 )
 from service.operations.models import domain_model
-from service.schemas.trials import (
-    IDENTIFY_DEFAULTS,
-    IDENTIFY_KINDS,
-    TrialPredictIn,
-    TrialUpdateIn,
-)
 
 MAX_NUMBER = 10**15
 
@@ -360,7 +361,7 @@ def _identification(
             )
         return None
     if ident is None:
-        if result.outcome == "failed":
+        if result.outcome == Outcome.FAILED:
             return None  # it failed before it identified anything (a scene or service error)
         raise InvalidInput("result.identification", IDENTIFICATION_REQUIRED.format(kind=trial.kind))
     field = "result.identification"
@@ -376,8 +377,8 @@ def _identification(
             f"{field}.actions",
             TOO_MANY_ACTIONS.format(n=len(ident.actions), max_actions=max_actions),
         )
-    if trial.kind == "identify" and (result.outcome == "succeeded") != (
-        ident.stop_reason == "entropy"
+    if trial.kind == TrialKind.IDENTIFY and (result.outcome == Outcome.SUCCEEDED) != (
+        ident.stop_reason == IdentifyStop.ENTROPY
     ):
         raise InvalidInput("result.outcome", IDENTIFY_OUTCOME.format(reason=ident.stop_reason))
     marginals = _identified_marginals(session, trial, [a.action for a in ident.actions])

@@ -6,7 +6,7 @@ from typing import Any
 
 from fastapi import Response
 
-from service.schemas import ErrorBody
+from planner.contract import ErrorBody
 
 DESCRIPTIONS = {
     400: "Bad request",

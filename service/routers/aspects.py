@@ -7,11 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Response, status
 
 from db import repo
-from service import convert
-from service import operations as ops
-from service.deps import NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
-from service.routers import PNG_RESPONSE, READ, WRITE, errors
-from service.schemas import (
+from planner.contract import (
     MAX_INT,
     NAME_PATTERN,
     AspectIn,
@@ -27,6 +23,10 @@ from service.schemas import (
     ObservationIn,
     ObservationOut,
 )
+from service import convert
+from service import operations as ops
+from service.deps import NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
+from service.routers import PNG_RESPONSE, READ, WRITE, errors
 
 router = APIRouter(prefix="/models/{model_id}", tags=["aspects and edges"])
 ModelId = Annotated[int, Path(ge=1, le=MAX_INT)]

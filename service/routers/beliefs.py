@@ -9,6 +9,17 @@ from starlette.concurrency import run_in_threadpool
 import planner
 from db import Sessions
 from db.tables import BeliefRow
+from planner.contract import (
+    MAX_INT,
+    AppearanceUpdate,
+    BeliefIn,
+    BeliefOut,
+    LikelihoodUpdate,
+    NextActionIn,
+    NextActionOut,
+    PredictIn,
+)
+from planner.contract.beliefs import BeliefHistoryOut
 from service import convert
 from service import operations as ops
 from service.deps import (
@@ -23,17 +34,6 @@ from service.deps import (
 )
 from service.operations import beliefs as belief_ops
 from service.routers import READ, WRITE, errors, json_response
-from service.schemas import (
-    MAX_INT,
-    AppearanceUpdate,
-    BeliefIn,
-    BeliefOut,
-    LikelihoodUpdate,
-    NextActionIn,
-    NextActionOut,
-    PredictIn,
-)
-from service.schemas.beliefs import BeliefHistoryOut
 
 router = APIRouter(prefix="/beliefs", tags=["beliefs"])
 BeliefId = Annotated[int, Path(ge=1, le=MAX_INT)]

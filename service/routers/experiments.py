@@ -7,11 +7,11 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query, Request, Response, status
 
 from db.repo import experiments as xrepo
+from planner.contract import MAX_INT
+from planner.contract.experiments import CaseList, ExperimentIn, ExperimentList, ExperimentOut
 from service.deps import NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
 from service.experiments import operations as xops
-from service.experiments.schemas import CaseList, ExperimentIn, ExperimentList, ExperimentOut
 from service.routers import PNG_RESPONSE, READ, WRITE, errors
-from service.schemas import MAX_INT
 
 router = APIRouter(prefix="/experiments", tags=["experiments"])
 ExperimentId = Annotated[int, Path(ge=1, le=MAX_INT)]

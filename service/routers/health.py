@@ -5,9 +5,9 @@ from fastapi.responses import JSONResponse
 from sqlalchemy import text
 from sqlalchemy.exc import SQLAlchemyError
 
+from planner.contract import Health
 from service.deps import SessionsDep
 from service.routers import errors
-from service.schemas import Health
 
 router = APIRouter(tags=["health"])
 

@@ -6,6 +6,7 @@ from fastapi import APIRouter, Path, Query, Response, status
 from starlette.concurrency import run_in_threadpool
 
 from db import Sessions, repo
+from planner.contract import MAX_INT, ModelIn, ModelList, ModelOut, ModelSummary
 from service import operations as ops
 from service.cache import ModelJsonCache
 from service.deps import (
@@ -19,7 +20,6 @@ from service.deps import (
     WriteAuth,
 )
 from service.routers import READ, WRITE, errors, json_response
-from service.schemas import MAX_INT, ModelIn, ModelList, ModelOut, ModelSummary
 
 router = APIRouter(prefix="/models", tags=["models"])
 ModelId = Annotated[int, Path(ge=1, le=MAX_INT)]

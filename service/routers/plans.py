@@ -8,12 +8,12 @@ from fastapi import APIRouter, Path, Query, Response
 from starlette.concurrency import run_in_threadpool
 
 from db import Sessions
+from planner.contract import MAX_INT, NAME_PATTERN, AnalysisOut, PlanIn, PlanOut
 from service import convert
 from service import operations as ops
 from service.cache import ModelCache
 from service.deps import CacheDep, ReadAuth, ReadSessionDep, SessionsDep
 from service.routers import READ, errors, json_response
-from service.schemas import MAX_INT, NAME_PATTERN, AnalysisOut, PlanIn, PlanOut
 
 router = APIRouter(prefix="/models/{model_id}", tags=["plans"])
 ModelId = Annotated[int, Path(ge=1, le=MAX_INT)]

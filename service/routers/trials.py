@@ -7,13 +7,8 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Response, status
 
-from db import TrialStatus, repo
-from service import convert
-from service import operations as ops
-from service.deps import CacheDep, NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
-from service.operations import trials as ops_trials
-from service.routers import PNG_RESPONSE, READ, WRITE, errors
-from service.schemas import (
+from db import repo
+from planner.contract import (
     MAX_INT,
     NAME_PATTERN,
     ClaimIn,
@@ -25,8 +20,14 @@ from service.schemas import (
     TrialList,
     TrialOut,
 )
-from service.schemas.beliefs import BeliefOut, NextActionOut
-from service.schemas.trials import ClaimedTrialOut, TrialPredictIn, TrialUpdateIn
+from planner.contract.beliefs import BeliefOut, NextActionOut
+from planner.contract.trials import ClaimedTrialOut, TrialPredictIn, TrialUpdateIn
+from planner.enums import TrialStatus
+from service import convert
+from service import operations as ops
+from service.deps import CacheDep, NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
+from service.operations import trials as ops_trials
+from service.routers import PNG_RESPONSE, READ, WRITE, errors
 
 router = APIRouter(tags=["trials"])
 TrialId = Annotated[int, Path(ge=1, le=MAX_INT)]

@@ -18,14 +18,14 @@ import planner
 from db import NotFound, Sessions, repo
 from db.errors import DbError
 from db.repo import experiments as xrepo
-from db.tables import ExperimentStatus, TrialStatus
+from planner.contract import PlanIn, TrialIn
+from planner.enums import ExperimentStatus, TrialStatus
 from service import operations as ops
 from service.cache import ModelCache
 from service.deps import now_utc, write_gate
 from service.errors import ServiceError
 from service.experiments import operations as xops
 from service.routers.experiments import plot_cache
-from service.schemas import PlanIn, TrialIn
 from service.ui import access, queries, render, views
 from service.ui import session as sess
 from service.ui.access import UiDenied, Viewer

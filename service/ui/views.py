@@ -17,13 +17,14 @@ from sqlalchemy.orm import Session
 import planner
 from db import repo
 from db.repo import experiments as xrepo
-from db.tables import ExperimentStatus, ModelRow, TrialRow, TrialStatus
+from db.tables import ModelRow, TrialRow
 from planner.cache import forget
+from planner.contract.experiments import Progress
+from planner.enums import ExperimentStatus, TrialStatus
 from planner.plan import plan_graph
 from service.cache import VersionCache
 from service.experiments import operations as xops
 from service.experiments.plots import PLOTS
-from service.experiments.schemas import Progress
 from service.operations import beliefs as belief_ops
 from service.ui import charts, graph, queries
 from service.ui.collector import collector_paused

@@ -25,12 +25,8 @@ from sim_worker.actions.motion import (
 )
 from sim_worker.sim.robot import Robot
 
-#: The controller's name in a model's action.
-PUSH = "push"
-
 __all__ = [
     "IK_TOLERANCE_M",
-    "PUSH",
     "VECTORS",
     "PushFailed",
     "PushParameters",

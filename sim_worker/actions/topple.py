@@ -23,8 +23,6 @@ from sim_worker.actions.motion import (
 )
 from sim_worker.sim.robot import Robot
 
-#: The controller's name in a model's action.
-TOPPLE = "topple"
 #: The cloud's top is this percentile of its points' heights.
 TOP_PERCENTILE = 98.0
 

@@ -8,11 +8,12 @@ import os
 from pathlib import Path
 
 from planner import ServoMode, Structure
-from planner.noise_profile import PROFILES
+from planner.enums import Outcome
+from planner.noise_profile import PROFILES, TOOLS_PROFILE
 from sim_worker.errors import InvalidArgument
 
 #: The CLIs' noise profile when --noise-profile is not given (the API's default is "ideal").
-CLI_NOISE_PROFILE = "realistic"
+CLI_NOISE_PROFILE = TOOLS_PROFILE
 
 
 def parse_xy(text: str, flag: str) -> tuple[float, float]:
@@ -200,7 +201,7 @@ def _trial(args: argparse.Namespace) -> int:
         + (f" ({result['reason']})" if result["reason"] else "")
         + f"; pictures in {out}/"
     )
-    return 0 if result["outcome"] == "succeeded" else 1
+    return 0 if result["outcome"] == Outcome.SUCCEEDED else 1
 
 
 def add_trial(sub: argparse._SubParsersAction) -> None:

@@ -14,6 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from planner import ServoMode, Structure
+from planner.enums import TrialKind
+from planner.noise_profile import TOOLS_PROFILE
 from planner.paper import PAPER_REDUCTION_PCT, PAPER_TABLE1_CM
 from sim_worker.cli.commands import add_noise_profile_flag, add_servo_mode_flag
 from sim_worker.errors import SimError
@@ -86,7 +88,7 @@ def _save_images(client: ServiceClient, trial: dict[str, Any], out: Path) -> lis
 
 
 def run_demo(
-    out_dir: Path, servo_mode: ServoMode, port: int | None, noise_profile: str = "realistic"
+    out_dir: Path, servo_mode: ServoMode, port: int | None, noise_profile: str = TOOLS_PROFILE
 ) -> int:
     from planner.noise_profile import PROFILES
     from sim_worker.sim.robot import world_for
@@ -219,7 +221,7 @@ def run_identify_demo(
     print(f"\nidentify-then-manipulate: candidates {names}; on the stand: {IDENTIFY_SCENE_OBJECT}")
     trial = client.create_trial(
         {
-            "kind": "identify-then-manipulate",
+            "kind": TrialKind.IDENTIFY_THEN_MANIPULATE,
             "models": ids,
             "scene_object": IDENTIFY_SCENE_OBJECT,
             "max_actions": IDENTIFY_MAX_ACTIONS,

@@ -30,6 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from planner import ServoMode
+from planner.enums import ProfileName
 from planner.paper import PAPER_GRID_SIZE
 from sim_worker.cli.commands import add_servo_mode_flag
 from sim_worker.errors import InvalidArgument, SimError
@@ -164,8 +165,8 @@ def grid_sizes_for(
     """Cells per side per noise kind of a probe-gn profile's grids, where they differ from
     --grid-size: every realistic grid, and the post-slide grids of every profile (the smaller
     of the two when both apply)."""
-    sizes = {POST_SLIDE: post_slide_grid_size}
-    if profile == "realistic":
+    sizes: dict[str, int] = {POST_SLIDE: post_slide_grid_size}
+    if profile == ProfileName.REALISTIC:
         sizes = {noise: realistic_grid_size for noise in ROA_NOISE_KINDS}
         sizes[POST_SLIDE] = min(realistic_grid_size, post_slide_grid_size)
     return sizes

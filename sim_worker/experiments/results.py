@@ -11,6 +11,7 @@ from types import MappingProxyType
 from typing import Any
 
 from planner import Structure
+from planner.enums import Policy, ProfileName, RoaNoise, TrialKind
 from planner.paper import (
     FALSE_CONVERGENCE_BOUND_M,
     PAPER_ROA_RADIUS_M,
@@ -36,7 +37,7 @@ WORLD_TARGETS = MappingProxyType(
         "excursion_max_cm": 3.0,
     }
 )
-TARGET_PROFILE = "realistic"
+TARGET_PROFILE = ProfileName.REALISTIC
 TARGET_MODE = "probe-gn"
 NA = "n/a"
 
@@ -106,7 +107,7 @@ def _verdict(met: bool | None) -> str:
 
 def _paper_roa(aspect: str, noise: str) -> str:
     """The paper's region of attraction, as the report words it (it gives relative noise's)."""
-    radius_m = PAPER_ROA_RADIUS_M.get(aspect) if noise == "relative" else None
+    radius_m = PAPER_ROA_RADIUS_M.get(aspect) if noise == RoaNoise.RELATIVE else None
     if noise == POST_SLIDE:
         return "not measured"
     return "larger than relative" if radius_m is None else f"about {100 * radius_m:.1f} cm"
@@ -141,7 +142,7 @@ def _roa_key(e: Experiment) -> tuple[str, str, str]:
 
 
 #: The report's row order: the paper's relative noise, then the state a plan produces.
-_NOISE_ORDER = ("relative", POST_SLIDE, "object")
+_NOISE_ORDER = (RoaNoise.RELATIVE, RoaNoise.POST_SLIDE, RoaNoise.OBJECT)
 
 
 def _noise_order(noise: str) -> int:
@@ -343,7 +344,9 @@ def _radius_line(experiments: Sequence[Experiment], aspect: str) -> str:
         "paper's), the radius written back"
     )
     post = _find(experiments, "roa", TARGET_PROFILE, TARGET_MODE, aspect=aspect, noise=POST_SLIDE)
-    rel = _find(experiments, "roa", TARGET_PROFILE, TARGET_MODE, aspect=aspect, noise="relative")
+    rel = _find(
+        experiments, "roa", TARGET_PROFILE, TARGET_MODE, aspect=aspect, noise=RoaNoise.RELATIVE
+    )
     source = post or rel
     if source is None:
         return f"{head}: {NA} (no {TARGET_PROFILE} relative or post-slide grid)"
@@ -636,9 +639,9 @@ IDENTIFICATION_END = "<!-- identification: end -->"
 OBJECTS_SECTION = "objects"
 POLICY_LABELS = MappingProxyType(
     {
-        "entropy": "entropy (greedy expected model entropy)",
-        "random": "random",
-        "pouct": "POUCT (pomdp_py)",
+        Policy.ENTROPY: "entropy (greedy expected model entropy)",
+        Policy.RANDOM: "random",
+        Policy.POUCT: "POUCT (pomdp_py)",
     }
 )
 
@@ -710,7 +713,7 @@ def _identification_experiment(e: Experiment, images: Mapping[int, list[str]]) -
         lines.append(
             f"| {target['target']} | {_target_value(target)} | {_verdict(target.get('met'))} |"
         )
-    manipulate = p.get("trial_kind") == "identify-then-manipulate"
+    manipulate = p.get("trial_kind") == TrialKind.IDENTIFY_THEN_MANIPULATE
     head = (
         "| policy | accuracy | mean actions | median actions | actions: trials | "
         "stopped by entropy | median decision | mean decision |"

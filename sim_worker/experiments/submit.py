@@ -13,7 +13,9 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from planner import ServoMode, paper
-from planner.noise_profile import PROFILES
+from planner.contract.trials import IDENTIFY_KINDS
+from planner.enums import Policy, RoaNoise
+from planner.noise_profile import PROFILES, TOOLS_PROFILE
 from sim_worker.errors import InvalidArgument
 from sim_worker.experiments.naming import experiment_profile
 from sim_worker.remote.client import ServiceClient
@@ -21,11 +23,11 @@ from sim_worker.remote.client import ServiceClient
 #: The funnel aspects whose regions of attraction the paper measured.
 ROA_ASPECTS = tuple(paper.PAPER_ROA_RADIUS_M)
 #: A funnel-slide-funnel trial from the aspect's predecessor, the offset on the slide into it.
-POST_SLIDE = "post-slide"
+POST_SLIDE = RoaNoise.POST_SLIDE
 #: Every region-of-attraction noise kind: the paper's two, and post-slide starts.
-ROA_NOISE_KINDS: tuple[str, ...] = tuple(dict.fromkeys((*paper.ROA_NOISE_KINDS, POST_SLIDE)))
+ROA_NOISE_KINDS: tuple[RoaNoise, ...] = tuple(RoaNoise)
 #: The CLIs' default: the uncertain world (the API's default is "ideal").
-DEFAULT_NOISE_PROFILE = "realistic"
+DEFAULT_NOISE_PROFILE = TOOLS_PROFILE
 NOISE_PROFILES: tuple[str, ...] = tuple(PROFILES)
 POLL_S = 2.0
 JsonDict = dict[str, Any]
@@ -93,8 +95,8 @@ def convergence_body(
 
 
 #: The identification experiment's action choosers (the service's next-action policies).
-POLICIES: tuple[str, ...] = ("entropy", "random", "pouct")
-IDENTIFY_TRIAL_KINDS: tuple[str, ...] = ("identify", "identify-then-manipulate")
+POLICIES: tuple[str, ...] = tuple(Policy)
+IDENTIFY_TRIAL_KINDS: tuple[str, ...] = IDENTIFY_KINDS
 
 
 def identification_body(
@@ -200,7 +202,7 @@ def experiment_bodies(
 
 #: Claim order of the region-of-attraction grids: relative first, then post-slide (whose
 #: accurate radius is the one written back), then object.
-_NOISE_PRIORITY = {"relative": 1, POST_SLIDE: 2, "object": 3}
+_NOISE_PRIORITY: dict[str, int] = {RoaNoise.RELATIVE: 1, RoaNoise.POST_SLIDE: 2, RoaNoise.OBJECT: 3}
 
 
 def claim_priority(body: Mapping[str, Any]) -> int:

@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from planner.noise_profile import PROFILES
+from planner.noise_profile import PROFILES, TOOLS_PROFILE
 from planner.objects import DemonstrationSpec, load_pair
 from sim_worker.sim.robot import Robot, world_for
 from sim_worker.sim.scene import PARK_Q, Scene
@@ -116,7 +116,7 @@ def _view_observations(
 def view_ratios(
     first: str,
     second: str,
-    profile_name: str = "realistic",
+    profile_name: str = TOOLS_PROFILE,
     seeds: range = range(5),
     width_px: int = 320,
     height_px: int = 240,
@@ -147,7 +147,7 @@ def view_ratios(
 def pair_ratios(
     first: str,
     second: str,
-    profile_name: str = "realistic",
+    profile_name: str = TOOLS_PROFILE,
     seeds: range = range(5),
     width_px: int = 320,
     height_px: int = 240,

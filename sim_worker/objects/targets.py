@@ -20,7 +20,7 @@ from pathlib import Path
 
 import planner
 from planner import ServoMode, Structure
-from planner.noise_profile import PROFILES
+from planner.noise_profile import PROFILES, TOOLS_PROFILE
 from planner.objects import load_pair
 from planner.paper import PAPER_DIRECTIONS, PAPER_SLIDE1_MAGNITUDES_M, PAPER_SLIDE2_MAGNITUDES_M
 from sim_worker.sim.robot import world_for
@@ -93,7 +93,7 @@ def measure_object(
     name_or_path: str | Path,
     demo_path: str | Path | None = None,
     cases: int = 24,
-    profile_name: str = "realistic",
+    profile_name: str = TOOLS_PROFILE,
     servo_mode: ServoMode = ServoMode.PROBE_GN,
     build_seed: int = 0,
     log: Callable[[str], None] = lambda _line: None,

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from planner.contract.trials import IDENTIFY_KINDS
 from sim_worker.errors import LeaseLost, ServiceRejected, ServiceUnavailable
 from sim_worker.remote.client import ServiceClient
 from sim_worker.remote.lease import Lease
@@ -106,7 +107,7 @@ def _run_one(
 
     with Lease(client, trial_id, token, config.lease_s) as lease:
         try:
-            if trial.get("kind") in ("identify", "identify-then-manipulate"):
+            if trial.get("kind") in IDENTIFY_KINDS:
                 from sim_worker.trial.identify import execute_identify
 
                 result = execute_identify(executor, trial, stop=lease.lost)

@@ -19,6 +19,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from planner.enums import ProfileName
 from planner.noise_profile import IDEAL, NoiseProfile
 from sim_worker.errors import InvalidArgument, SceneError, UnknownChoice
 from sim_worker.sim.camera import (
@@ -51,14 +52,19 @@ GUARD_TARE_SAMPLES = 20
 
 #: The scene world each named profile runs in: `ideal` is today's world, every other profile
 #: the world with contacts and an arm under gravity.
-PROFILE_WORLDS: dict[str, str] = {"ideal": "ideal", "realistic": "contact"}
+PROFILE_WORLDS: dict[ProfileName, str] = {
+    ProfileName.IDEAL: "ideal",
+    ProfileName.REALISTIC: "contact",
+}
 
 MoveListener = Callable[[], None]
 
 
 def world_for(profile: NoiseProfile) -> str:
     """The Scene world (`Scene(world=...)`) the profile's trials run in."""
-    world = PROFILE_WORLDS.get(profile.name)
+    world = (
+        PROFILE_WORLDS.get(ProfileName(profile.name)) if profile.name in PROFILE_WORLDS else None
+    )
     if world is None:
         raise UnknownChoice("noise.profile", profile.name, PROFILE_WORLDS)
     return world

@@ -10,8 +10,8 @@ world. The screwdriver's spec pair gives the paper's demonstration:
 1. `tool-in-view`: arm parked, the screwdriver on its stand, no robot part in view.
 2. `hand-beside-tool`: the hand about 7 cm right of the handle, at the grasp orientation.
 3. `pregrasp`: after a straight move, thumb, index and middle finger around the handle.
-Each slide's σ̃ is inferred from the aspects it joins: relative-to-cloud-centre, the hand at the
-target aspect minus the segmented cloud centre at the (parked) source aspect; relative-to-hand,
+Each slide's σ̃ is inferred from the aspects it joins: relative_to_cloud_centre, the hand at the
+target aspect minus the segmented cloud centre at the (parked) source aspect; relative_to_hand,
 the hand at the target minus the hand at the source (forward kinematics). Names, ε, RoA and
 ε_u are the spec's.
 
@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from planner import ObjectModel, model_to_body
+from planner.enums import Controller
 from planner.noise_profile import IDEAL, NoiseProfile
 from planner.objects import (
     DemonstrationSpec,
@@ -275,7 +276,7 @@ def build_demonstration(
     offsets: dict[str, Sequence[float]] = {}
     for i, edge in enumerate(spec.edges):
         source_aspect, target = aspects[i], aspects[i + 1]
-        if edge.controller == "relative-to-cloud-centre":
+        if edge.controller == Controller.RELATIVE_TO_CLOUD_CENTRE:
             assert source_aspect.cloud_centre_m is not None  # the spec starts these parked
             offsets[edge.action] = (target.hand_m - source_aspect.cloud_centre_m).tolist()
         else:
@@ -353,7 +354,7 @@ def _observe_manual(
             _move_hand_to(scene, target, f"the pose of {follow.name!r}")
             observation = _observe(scene, robot, kind, max_features)
             reached = _aspect(scene, robot, follow.name, observation)
-            if follow.controller == "relative-to-cloud-centre":
+            if follow.controller == Controller.RELATIVE_TO_CLOUD_CENTRE:
                 assert source.cloud_centre_m is not None  # the spec starts it at the manual one
                 offsets[follow.action] = (reached.hand_m - source.cloud_centre_m).tolist()
             else:

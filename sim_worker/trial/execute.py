@@ -34,6 +34,7 @@ import numpy as np
 
 import planner
 from planner import ActionKind, ObjectModel, ServoMode
+from planner.enums import Controller
 from planner.objects import ObjectSpec, library_names, load_object, object_from_wire
 from planner.paper import (
     START_SETUP_CONTACT_FORCE_MAX_N,
@@ -526,7 +527,7 @@ def _back_out_m(model: ObjectModel, aspect: str) -> np.ndarray:
             edge.target == aspect
             and edge.source != aspect
             and action.kind == ActionKind.SLIDE
-            and action.controller == "relative_to_hand"
+            and action.controller == Controller.RELATIVE_TO_HAND
         ):
             return -slide_offset_m(action)
     return np.zeros(3)

@@ -22,6 +22,8 @@ import numpy as np
 
 from planner import ActionKind, ObjectModel, PlannerError
 from planner.belief import SLIDE_SLIP
+from planner.contract.trials import IDENTIFY_KINDS
+from planner.enums import IdentifyStop, TrialKind
 from planner.objects import HEAD_VIEWPOINT
 from planner.objects.goals import goal_aspects
 from sim_worker.actions.manual import MANUAL_CONTROLLERS, run_manual_action
@@ -48,7 +50,6 @@ from sim_worker.vision.observation import observe
 from sim_worker.vision.target import as_target
 
 Log = Callable[[str], None]
-IDENTIFY_KINDS = ("identify", "identify-then-manipulate")
 #: Head actions land where they are commanded (no slip); arm actions are predicted with the
 #: manipulation's slip (the filter's default).
 HEAD_SLIP = 0.0
@@ -189,7 +190,7 @@ def identify(
     initial = float(belief["model_entropy_bits"])
     say(f"  observed: model entropy {initial:.3f} bits")
     steps: list[IdentifyStep] = []
-    stop_reason = "max_actions"
+    stop_reason = IdentifyStop.MAX_ACTIONS
     while True:
         if stop is not None and stop.is_set():
             raise TrialAbandoned("the lease was lost")
@@ -197,7 +198,7 @@ def identify(
         decision = client.next_trial_action(trial_id, token)
         request_ms = (time.perf_counter() - t0) * 1e3
         if decision.get("stop"):
-            stop_reason = "entropy"
+            stop_reason = IdentifyStop.ENTROPY
             break
         if len(steps) >= max_actions:
             break
@@ -264,18 +265,18 @@ def run_identify_trial(
     robot = Robot(scene, profile, errors)
     with scene.guarded():
         found, belief_filter, runner = identify(client, trial, robot, assets, spec, stop, say)
-        if kind == "identify":
+        if kind == TrialKind.IDENTIFY:
             with scene.evaluation():
                 out_of_stand = scene.tool_out_of_stand()
             record = TrialRecord(
                 steps=(),
                 failures=()
-                if found.stop_reason == "entropy"
+                if found.stop_reason == IdentifyStop.ENTROPY
                 else (
                     "model entropy still above the stop threshold after "
                     f"{len(found.steps)} actions",
                 ),
-                reached_goal=found.stop_reason == "entropy",
+                reached_goal=found.stop_reason == IdentifyStop.ENTROPY,
                 final_error_xy_cm=None,
                 noise_profile=profile.name,
                 tool_out_of_stand=out_of_stand,

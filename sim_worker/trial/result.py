@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.enums import Outcome
 from sim_worker.servo import IterationRecord
 from sim_worker.vision.observation import rgb_png
 
@@ -172,7 +173,7 @@ def result_body(trial: TrialRecord) -> dict[str, Any]:
     """The `result` of `POST /trials/{id}/result`."""
     funnels = [s for s in trial.steps if isinstance(s, FunnelRecord)]
     body: dict[str, Any] = {
-        "outcome": "succeeded" if trial.succeeded else "failed",
+        "outcome": Outcome.SUCCEEDED if trial.succeeded else Outcome.FAILED,
         "reason": "; ".join(trial.failures) or None,
         "final_error_xy_cm": trial.final_error_xy_cm,
         "noise_profile": trial.noise_profile,

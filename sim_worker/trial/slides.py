@@ -32,6 +32,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from planner.enums import Controller
 from sim_worker.errors import InvalidArgument, SceneError, SimError, UnknownController
 from sim_worker.sim.ik import IkResult
 from sim_worker.sim.scene import GRASP_ROTATION
@@ -44,7 +45,10 @@ PARAMETER_NAMES = ("dx_m", "dy_m", "dz_m")
 #: within its excursion bound.
 GUARD_BACK_OFF_M = 0.002
 #: The guarded controllers, and whether their moves may take the scene's detours.
-GUARDED_CONTROLLERS: dict[str, bool] = {"relative_to_hand": False, "relative_to_cloud_centre": True}
+GUARDED_CONTROLLERS: dict[str, bool] = {
+    Controller.RELATIVE_TO_HAND: False,
+    Controller.RELATIVE_TO_CLOUD_CENTRE: True,
+}
 UP = np.array([0.0, 0.0, 1.0])
 #: Retries of a stopped cloud-centre slide. One: a second try by the same route meets the same
 #: contact, and when the target itself is in the object the retry stops at its surface.
@@ -199,8 +203,8 @@ ReferenceFn = Callable[
     "tuple[np.ndarray, np.ndarray]",
 ]
 CONTROLLERS: dict[str, ReferenceFn] = {
-    "relative_to_cloud_centre": _reference_cloud,
-    "relative_to_hand": _reference_hand,
+    Controller.RELATIVE_TO_CLOUD_CENTRE: _reference_cloud,
+    Controller.RELATIVE_TO_HAND: _reference_hand,
 }
 
 

@@ -18,11 +18,10 @@ import planner
 from planner import ActionKind, ServoMode, Structure
 from planner.noise_profile import IDEAL, NoiseProfile, profile_from_body
 from planner.objects import library_names
+from planner.paper import DEFAULT_MAX_ITERATIONS
 from sim_worker.errors import InvalidArgument
 
 XY = tuple[float, float]
-#: The funnel iteration cap a TrialSpec built in process gets (the service's default).
-DEFAULT_MAX_ITERATIONS = 1000
 
 #: The keys of a trial's `noise` object that are injected offsets, not profile parameters.
 OFFSET_KEYS: tuple[str, ...] = ("slide_offsets_m", "object_offset_m", "start_offset_m")

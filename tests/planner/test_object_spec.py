@@ -175,9 +175,9 @@ def test_demonstration_needs_one_edge_per_step(tmp_path: Path) -> None:
 
 def test_demonstration_controller_choices(tmp_path: Path) -> None:
     raw = _demo_raw()
-    raw["edges"][1]["controller"] = "relative-to-head"
+    raw["edges"][1]["controller"] = "relative_to_head"
     err = _error(tmp_path, raw, "demo.yaml")
-    assert err.field == "edges.1.controller" and "relative-to-hand" in str(err)
+    assert err.field == "edges.1.controller" and "relative_to_hand" in str(err)
 
 
 def test_missing_file_and_bad_yaml(tmp_path: Path) -> None:
@@ -290,17 +290,17 @@ def test_bad_chains_after_a_manual_action_name_the_field(tmp_path: Path) -> None
     i = _topple_index(_tin_demo_raw())
 
     def first_by_hand(raw: dict, i: int) -> None:
-        raw["manual"][i]["then"][0]["controller"] = "relative-to-hand"
+        raw["manual"][i]["then"][0]["controller"] = "relative_to_hand"
 
     err = _chain_error(tmp_path, first_by_hand)
     assert err.field == f"manual.{i}.then" and "then.0.controller" in str(err)
-    assert "'relative-to-cloud-centre' from the manual aspect" in str(err)
+    assert "'relative_to_cloud_centre' from the manual aspect" in str(err)
 
     def second_by_cloud(raw: dict, i: int) -> None:
-        raw["manual"][i]["then"][1]["controller"] = "relative-to-cloud-centre"
+        raw["manual"][i]["then"][1]["controller"] = "relative_to_cloud_centre"
 
     err = _chain_error(tmp_path, second_by_cloud)
-    assert err.field == f"manual.{i}.then" and "'relative-to-hand' from then.0" in str(err)
+    assert err.field == f"manual.{i}.then" and "'relative_to_hand' from then.0" in str(err)
 
     def ends_without_funnel(raw: dict, i: int) -> None:
         raw["manual"][i]["then"][1]["roa_radius_m"] = 0.0

@@ -11,7 +11,7 @@ import numpy as np
 from PIL import Image
 from sqlalchemy import Table, create_engine, func, select
 
-from service.schemas import SCREWDRIVER_EXAMPLE
+from planner.contract import SCREWDRIVER_EXAMPLE
 
 
 def screwdriver(name: str = "screwdriver") -> dict[str, Any]:

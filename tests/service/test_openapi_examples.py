@@ -8,10 +8,10 @@ from typing import Any
 from fastapi.testclient import TestClient
 from pydantic import BaseModel
 
+from planner import contract as schemas
+from planner.contract import experiments as experiment_schemas
 from planner.examples import screwdriver_model
 from planner.wire import model_from_body
-from service import schemas
-from service.experiments import schemas as experiment_schemas
 
 
 def _schema_class(name: str) -> type[BaseModel]:

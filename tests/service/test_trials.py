@@ -6,6 +6,7 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+from pydantic import ValidationError
 
 from db.repo import DEAD_REASON, LEASE_LOST, RESULT_CONFLICT
 from service.errors import UNKNOWN_EDGE
@@ -429,14 +430,14 @@ def test_bad_ground_truth_fields_are_422_naming_the_field(client: TestClient, db
     assert table_dump(db_url) == before
 
 
-def test_the_result_profile_names_are_the_planners_profiles() -> None:
-    from typing import get_args
-
+def test_the_profiles_are_the_profile_name_enum_and_the_result_refuses_others() -> None:
     import planner
-    from service.experiments.schemas import NoiseProfileName
-    from service.schemas import ProfileName
+    from planner.contract import TrialResultIn
+    from planner.enums import ProfileName
 
-    assert get_args(ProfileName) == get_args(NoiseProfileName) == tuple(planner.PROFILES)
+    assert tuple(planner.PROFILES) == tuple(ProfileName)
+    with pytest.raises(ValidationError, match="'ideal' or 'realistic'"):
+        TrialResultIn.model_validate({"outcome": "failed", "noise_profile": "noisy"})
 
 
 # --- one belief per trial, identification trials (issue 14) -----------------------------------

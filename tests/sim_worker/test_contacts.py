@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from planner.enums import Controller
 from planner.noise_profile import IDEAL, PROFILES
 from planner.objects import demonstrated_model, load_demonstration, load_object, slide_actions
-from sim_worker.actions.push import PUSH, PushFailed, PushParameters, run_push
+from sim_worker.actions.push import PushFailed, PushParameters, run_push
 from sim_worker.sim.robot import Robot
 from sim_worker.sim.scene import PARK_Q, Scene
 from sim_worker.sim.sensor import draw_trial_errors
@@ -19,7 +20,7 @@ def _push_action() -> PushParameters:
     spec = load_demonstration("tin-red")
     model = demonstrated_model("tin-red", spec, {a: (0.0, 0.0, 0.0) for a in slide_actions(spec)})
     action = model.action(spec.manual[0].action)
-    assert action.controller == PUSH
+    assert action.controller == Controller.PUSH
     # its edges: from the first aspect, and on by the cloud-centre slide
     assert any(e.action == action.name and e.source == "tool-in-view" for e in model.edges)
     assert any(

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from planner import ServoMode
+from planner.contract.trials import StepResult
 from planner.noise_profile import IDEAL, REALISTIC
-from service.schemas.trials import StepResult
 from sim_worker.servo import FunnelConfig, FunnelResult, ServoTarget, run_funnel
 from sim_worker.sim.robot import Robot
 from sim_worker.sim.scene import READY_Q, Scene

@@ -9,13 +9,14 @@ import pytest
 
 import planner
 from planner import Structure
+from planner.enums import Controller
 from planner.errors import UnreachableGoal
 from planner.model import Action, ActionKind
 from planner.noise_profile import IDEAL, PROFILES
 from planner.objects import demonstrated_model, load_demonstration, load_object, slide_actions
 from planner.objects.goals import goal_aspects
 from sim_worker.actions.manual import MANUAL_CONTROLLERS, run_manual_action
-from sim_worker.actions.topple import TOPPLE, ToppleFailed, ToppleParameters, run_topple
+from sim_worker.actions.topple import ToppleFailed, ToppleParameters, run_topple
 from sim_worker.errors import SimError
 from sim_worker.sim.robot import Robot
 from sim_worker.sim.scene import PARK_Q, Scene
@@ -32,8 +33,8 @@ pytestmark = pytest.mark.sim
 def _topple_action(name: str = "tin-red") -> Action:
     spec = load_demonstration(name)
     model = demonstrated_model(name, spec, {a: (0.0, 0.0, 0.0) for a in slide_actions(spec)})
-    action = model.action(next(m.action for m in spec.manual if m.controller == TOPPLE))
-    assert action.controller == TOPPLE
+    action = model.action(next(m.action for m in spec.manual if m.controller == Controller.TOPPLE))
+    assert action.controller == Controller.TOPPLE
     return action
 
 

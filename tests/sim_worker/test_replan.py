@@ -86,7 +86,7 @@ def _kinds(trial: TrialRecord) -> list[tuple[str, str, str]]:
 
 
 def _validate(body: dict[str, Any]) -> None:
-    from service.schemas import TrialResultIn
+    from planner.contract import TrialResultIn
 
     TrialResultIn.model_validate(body)  # raises when the service would refuse it
 

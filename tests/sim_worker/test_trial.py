@@ -43,7 +43,7 @@ def assets(demo: Demonstration) -> ModelAssets:
 
 
 def _validate(body: dict[str, Any]) -> None:
-    from service.schemas import TrialResultIn
+    from planner.contract import TrialResultIn
 
     TrialResultIn.model_validate(body)  # raises when the service would refuse it
 

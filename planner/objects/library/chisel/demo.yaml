@@ -6,8 +6,8 @@ aspects:
   - {name: pregrasp, hand: {position_m: [0.0, 0.0, 0.0]}, approach: straight, waypoints: 10,
      epsilon_radius_m: 0.002, roa_radius_m: 0.005}
 edges:
-  - {action: slide-to-beside, controller: relative-to-cloud-centre, error_bound_m: 0.015}
-  - {action: slide-to-pregrasp, controller: relative-to-hand, error_bound_m: 0.003}
+  - {action: slide-to-beside, controller: relative_to_cloud_centre, error_bound_m: 0.015}
+  - {action: slide-to-pregrasp, controller: relative_to_hand, error_bound_m: 0.003}
 # Information gathering: the parked view from four other head viewpoints. Turned left, right or
 # down the head shows the same few millimetres of steel (a rotation about the neck: likelihood
 # ratios 0.9-1.6 between the screwdriver, the awl and the chisel, design.md 7.5), so those views

@@ -6,8 +6,8 @@ aspects:
   - {name: pregrasp, hand: {position_m: [0.0, 0.0, 0.0]}, approach: straight, waypoints: 10,
      epsilon_radius_m: 0.002, roa_radius_m: 0.005}
 edges:
-  - {action: slide-to-beside, controller: relative-to-cloud-centre, error_bound_m: 0.015}
-  - {action: slide-to-pregrasp, controller: relative-to-hand, error_bound_m: 0.003}
+  - {action: slide-to-beside, controller: relative_to_cloud_centre, error_bound_m: 0.015}
+  - {action: slide-to-pregrasp, controller: relative_to_hand, error_bound_m: 0.003}
 # Information gathering: the parked view from four other head viewpoints. Each view carries the
 # hex-driver's own label: its red hexagonal handle sets it apart in every one (likelihood ratios
 # 2.3-8.4 against the screwdriver, design.md 7.5). The last is a 20x zoom at the steel between

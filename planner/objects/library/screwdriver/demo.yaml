@@ -15,8 +15,8 @@ aspects:
     epsilon_radius_m: 0.002
     roa_radius_m: 0.005
 edges:
-  - {action: slide-to-beside, controller: relative-to-cloud-centre, error_bound_m: 0.015}
-  - {action: slide-to-pregrasp, controller: relative-to-hand, error_bound_m: 0.003}
+  - {action: slide-to-beside, controller: relative_to_cloud_centre, error_bound_m: 0.015}
+  - {action: slide-to-pregrasp, controller: relative_to_hand, error_bound_m: 0.003}
 funnel: {action: servo, controller: visual_servo}
 motor_resources: [right_arm]
 # Information gathering: the parked view from four other head viewpoints. Turned left, right or

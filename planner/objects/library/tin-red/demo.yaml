@@ -12,8 +12,8 @@ aspects:
   - {name: pregrasp, hand: {position_m: [0.0, 0.0, -0.03]}, approach: straight, waypoints: 10,
      epsilon_radius_m: 0.002, roa_radius_m: 0.005}
 edges:
-  - {action: slide-to-beside, controller: relative-to-cloud-centre, error_bound_m: 0.015}
-  - {action: slide-to-pregrasp, controller: relative-to-hand, error_bound_m: 0.003}
+  - {action: slide-to-beside, controller: relative_to_cloud_centre, error_bound_m: 0.015}
+  - {action: slide-to-pregrasp, controller: relative_to_hand, error_bound_m: 0.003}
 # Information gathering: the parked view from four other head viewpoints (the last the stand
 # tools' 20x zoom, on the tin's front face). Their appearance
 # labels are the tins' shared ones, as is push-aside's: no head pose sees the labelled face and
@@ -48,7 +48,7 @@ manual:
      then: [
        {name: hand-beside-toppled, appearance: hand-beside-lying-tin,
         position_m: [0.0, -0.066, -0.056], action: slide-beside-toppled,
-        controller: relative-to-cloud-centre, roa_radius_m: 0.015},
+        controller: relative_to_cloud_centre, roa_radius_m: 0.015},
        {name: pregrasp-toppled, appearance: pregrasp-tin-toppled,
         position_m: [0.0, -0.038, 0.014], action: slide-to-pregrasp-toppled,
-        controller: relative-to-hand, roa_radius_m: 0.005, error_bound_m: 0.003}]}
+        controller: relative_to_hand, roa_radius_m: 0.005, error_bound_m: 0.003}]}

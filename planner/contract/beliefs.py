@@ -7,7 +7,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, Field
 
-from service.schemas.common import MAX_INT, Id, Label, Name, Probability, Strict
+from planner.contract.common import MAX_INT, Id, Label, Name, PolicyField, Probability, Strict
+from planner.enums import Policy
 
 
 class Hypothesis(Strict):
@@ -57,13 +58,10 @@ class AppearanceUpdate(Strict):
     delta: Probability = 0.1
 
 
-Policy = Literal["entropy", "random", "pouct"]
-
-
 class NextActionIn(Strict):
     """How to choose: the policy and its settings (each applies to the policies it names)."""
 
-    policy: Policy = "entropy"
+    policy: PolicyField = Policy.ENTROPY
     # entropy: look-ahead in actions.
     horizon: Annotated[int, Field(ge=1, le=3)] = 2
     # entropy and pouct: the sensor's chance of reporting a wrong appearance label.

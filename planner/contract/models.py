@@ -6,19 +6,29 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from planner.contract.aspects import AspectIn, AspectOut
+from planner.contract.common import (
+    ActionKindField,
+    Count,
+    Finite,
+    Length,
+    Name,
+    Out,
+    ShortText,
+    Strict,
+    Text,
+)
 from planner.examples import screwdriver_model
 from planner.wire import model_to_body
-from service.schemas.aspects import AspectIn, AspectOut
-from service.schemas.common import Count, Finite, Length, Name, Out, ShortText, Strict, Text
 
 
 class ActionIn(Strict):
     name: Name
-    kind: Literal["slide", "funnel"]
+    kind: ActionKindField
     controller: ShortText = ""
     parameters: Annotated[dict[Name, Finite], Field(max_length=64)] = {}
     motor_resources: Annotated[list[Name], Field(max_length=64)] = []

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from service.schemas.aspects import (
+from planner.contract.aspects import (
     GN_ROWS_PER_KEYPOINT,
     MAX_JACOBIAN_ROWS,
     AspectIn,
@@ -22,7 +22,7 @@ from service.schemas.aspects import (
     ObservationOut,
     Pixels,
 )
-from service.schemas.beliefs import (
+from planner.contract.beliefs import (
     AppearanceUpdate,
     BeliefIn,
     BeliefOut,
@@ -34,7 +34,7 @@ from service.schemas.beliefs import (
     NextActionOut,
     PredictIn,
 )
-from service.schemas.common import (
+from planner.contract.common import (
     B64,
     MAX_INT,
     MAX_LENGTH_M,
@@ -58,7 +58,7 @@ from service.schemas.common import (
     Text,
     Token,
 )
-from service.schemas.models import (
+from planner.contract.models import (
     SCREWDRIVER_EXAMPLE,
     ActionIn,
     ActionOut,
@@ -70,14 +70,14 @@ from service.schemas.models import (
     ModelOut,
     ModelSummary,
 )
-from service.schemas.plans import (
+from planner.contract.plans import (
     AnalysisOut,
     BrokenStepOut,
     PlanIn,
     PlanOut,
     PlanStepOut,
 )
-from service.schemas.trials import (
+from planner.contract.trials import (
     NOISE_OFFSET_KEYS,
     XY,
     ClaimIn,
@@ -87,7 +87,6 @@ from service.schemas.trials import (
     LeaseIn,
     Noise,
     OptionalCm,
-    ProfileName,
     Record,
     ResultIn,
     StepResult,
@@ -166,7 +165,6 @@ __all__ = [
     "PlanStepOut",
     "PredictIn",
     "Probability",
-    "ProfileName",
     "Record",
     "ResultIn",
     "ServoModeField",

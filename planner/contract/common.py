@@ -11,7 +11,17 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
-from planner.model import ServoMode, Structure
+from planner.enums import (
+    ExperimentKind,
+    FunnelStop,
+    IdentifyStop,
+    Outcome,
+    Policy,
+    ProfileName,
+    RoaNoise,
+    TrialKind,
+)
+from planner.model import ActionKind, ServoMode, Structure
 
 MAX_LENGTH_M = 1000.0
 MAX_INT = 2**62
@@ -31,6 +41,15 @@ Token = Annotated[str, Field(min_length=1, max_length=128)]
 # Enums parse from their JSON strings even in strict models.
 StructureField = Annotated[Structure, Field(strict=False)]
 ServoModeField = Annotated[ServoMode, Field(strict=False)]
+ActionKindField = Annotated[ActionKind, Field(strict=False)]
+TrialKindField = Annotated[TrialKind, Field(strict=False)]
+PolicyField = Annotated[Policy, Field(strict=False)]
+ProfileField = Annotated[ProfileName, Field(strict=False)]
+RoaNoiseField = Annotated[RoaNoise, Field(strict=False)]
+ExperimentKindField = Annotated[ExperimentKind, Field(strict=False)]
+OutcomeField = Annotated[Outcome, Field(strict=False)]
+IdentifyStopField = Annotated[IdentifyStop, Field(strict=False)]
+FunnelStopField = Annotated[FunnelStop, Field(strict=False)]
 B64 = Annotated[str, Field(max_length=32 * 1024 * 1024)]
 
 

@@ -7,7 +7,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from service.schemas.common import B64, Count, Finite, Label, Length, Name, Offset, Out, Strict
+from planner.contract.common import B64, Count, Finite, Label, Length, Name, Offset, Out, Strict
 
 
 class AspectIn(Strict):

@@ -6,38 +6,42 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from db.tables import TrialStatus
-from db.tables.trials import DEFAULT_MAX_ITERATIONS
-from planner.model import ServoMode, Structure
-from service.schemas.aspects import JacobianValues
-from service.schemas.common import (
+from planner.contract.aspects import JacobianValues
+from planner.contract.common import (
     B64,
+    ActionKindField,
     Id,
+    IdentifyStopField,
     Label,
     Length,
     Name,
     Offset,
+    OutcomeField,
+    PolicyField,
+    ProfileField,
     ServoModeField,
     Strict,
     StructureField,
     Text,
     Token,
+    TrialKindField,
 )
-from service.schemas.plans import PlanOut
+from planner.contract.plans import PlanOut
+from planner.enums import Policy, TrialKind, TrialStatus
+from planner.model import ServoMode, Structure
+from planner.paper import DEFAULT_MAX_ITERATIONS
 
 XY = Annotated[list[Offset], Field(min_length=2, max_length=2)]
 MaxIterations = Annotated[int, Field(ge=1, le=100_000)]
 
-TrialKind = Literal["manipulate", "identify", "identify-then-manipulate"]
-IDENTIFY_KINDS = ("identify", "identify-then-manipulate")
-Policy = Literal["entropy", "random", "pouct"]
+IDENTIFY_KINDS: tuple[TrialKind, ...] = tuple(k for k in TrialKind if k.identifies)
 # The identify kinds' settings a body may leave out, and what they become.
 IDENTIFY_DEFAULTS: dict[str, Any] = {
-    "policy": "entropy",
+    "policy": Policy.ENTROPY,
     "max_actions": 20,
     "stop_entropy_bits": 0.2,
     "horizon": 2,
@@ -70,11 +74,11 @@ class TrialIn(Strict):
     runs a funnel-slide-funnel plan as planned when the filter believes a slide landed in
     another aspect (a region-of-attraction measurement); true (default) replans from there."""
 
-    kind: TrialKind = "manipulate"
+    kind: TrialKindField = TrialKind.MANIPULATE
     model_id: Id | None = None
     models: Annotated[list[Id], Field(min_length=2, max_length=64)] | None = None
     scene_object: Name | None = None
-    policy: Policy | None = None
+    policy: PolicyField | None = None
     max_actions: Annotated[int, Field(ge=1, le=10_000)] | None = None
     stop_entropy_bits: Annotated[float, Field(ge=0.0, le=64.0)] | None = None
     horizon: Annotated[int, Field(ge=1, le=3)] | None = None
@@ -133,7 +137,6 @@ Record = Annotated[
 ]
 OptionalCm = Annotated[float, Field(ge=0.0, le=1e5)] | None
 OptionalForce = Annotated[float, Field(ge=0.0, le=1e9)] | None
-ProfileName = Literal["ideal", "realistic"]
 
 
 class StepResult(Strict):
@@ -146,7 +149,7 @@ class StepResult(Strict):
     (`guard_retries`)."""
 
     index: Annotated[int, Field(ge=0, le=10_000)]
-    kind: Literal["slide", "funnel"]
+    kind: ActionKindField
     action: Name
     aspect: Name
     converged: bool | None = None
@@ -186,7 +189,6 @@ class EdgeOutcome(Strict):
 
 Bits = Annotated[float, Field(ge=0.0, le=64.0)]
 Millis = Annotated[float, Field(ge=0.0, le=1e9)]
-StopReason = Literal["entropy", "max_actions"]
 
 
 class IdentifyAction(Strict):
@@ -211,7 +213,7 @@ class IdentificationIn(Strict):
 
     actions: Annotated[list[IdentifyAction], Field(max_length=10_000)] = []
     identified_model_id: Id
-    stop_reason: StopReason
+    stop_reason: IdentifyStopField
 
 
 class ReplansIn(Strict):
@@ -227,7 +229,7 @@ class TrialResultIn(Strict):
     edge_outcomes naming that model, final error); for "identify" the outcome is "succeeded"
     exactly when it stopped by entropy."""
 
-    outcome: Literal["succeeded", "failed"]
+    outcome: OutcomeField
     reason: Text | None = None
     final_error_xy_cm: OptionalCm = None
     steps: Annotated[list[StepResult], Field(max_length=1000)] = []
@@ -236,7 +238,7 @@ class TrialResultIn(Strict):
     images: Annotated[dict[Name, B64], Field(max_length=64)] = {}
     # The resolved noise profile the trial ran in, and (ground truth) whether the tool ended
     # off its stand.
-    noise_profile: ProfileName | None = None
+    noise_profile: ProfileField | None = None
     tool_out_of_stand: bool | None = None
     identification: IdentificationIn | None = None
     replans: ReplansIn | None = None
@@ -270,7 +272,7 @@ class TrialOut(BaseModel):
     null in lists and claims."""
 
     id: int
-    kind: TrialKind = "manipulate"
+    kind: TrialKind = TrialKind.MANIPULATE
     model_id: int
     models: list[int] | None = None
     scene_object: str | None = None

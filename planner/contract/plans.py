@@ -6,7 +6,7 @@ from typing import Annotated
 
 from pydantic import ConfigDict, Field
 
-from service.schemas.common import Name, Out, Probability, Strict, StructureField
+from planner.contract.common import Name, Out, Probability, Strict, StructureField
 
 
 class PlanIn(Strict):

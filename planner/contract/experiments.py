@@ -3,11 +3,24 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
-from db.tables import ExperimentStatus
+from planner.contract.common import (
+    ExperimentKindField,
+    Id,
+    Name,
+    PolicyField,
+    ProfileField,
+    RoaNoiseField,
+    ServoModeField,
+    Strict,
+    StructureField,
+    TrialKindField,
+)
+from planner.contract.trials import IDENTIFY_DEFAULTS
+from planner.enums import ExperimentStatus, Policy, ProfileName, TrialKind
 from planner.model import ServoMode, Structure
 from planner.paper import (
     CONVERGENCE_STRUCTURES,
@@ -16,13 +29,7 @@ from planner.paper import (
     PAPER_SLIDE1_MAGNITUDES_M,
     PAPER_SLIDE2_MAGNITUDES_M,
 )
-from service.schemas import Id, Name, ServoModeField, Strict, StructureField
-from service.schemas.trials import IDENTIFY_DEFAULTS, Policy
 
-POLICIES: tuple[Policy, ...] = ("entropy", "random", "pouct")
-
-ExperimentKind = Literal["roa", "convergence", "identification"]
-KINDS: tuple[str, ...] = ("roa", "convergence", "identification")
 MAX_GRID_SIZE = 41
 MaxIterations = Annotated[int, Field(ge=1, le=10_000)]
 NoiseMagnitude = Annotated[float, Field(ge=0.0, le=0.1)]
@@ -33,7 +40,7 @@ class ExperimentIn(Strict):
     """`model_id` is the model the experiment is about (required for roa and convergence; an
     identification experiment's is its first candidate)."""
 
-    kind: ExperimentKind
+    kind: ExperimentKindField
     model_id: Id | None = None
     params: dict[str, Any] = Field(default_factory=dict)
     seed: Annotated[int, Field(ge=0, le=2**31 - 1)] = 0
@@ -77,18 +84,15 @@ class ExperimentIn(Strict):
     )
 
 
-# The world every trial of the experiment runs in (planner.noise_profile.PROFILES).
-NoiseProfileName = Literal["ideal", "realistic"]
-
-
 class RoaParams(Strict):
     """Region of attraction (Figures 7-9): a grid_size² grid of X-Y offsets, one trial each.
     noise "post-slide": the offset is added to the slide into the aspect from its predecessor
     (a funnel-slide-funnel trial from the predecessor; the case is the last funnel)."""
 
     aspect: Name
-    noise: Literal["relative", "object", "post-slide"]
-    noise_profile: NoiseProfileName = "ideal"
+    noise: RoaNoiseField
+    # The world every trial of the experiment runs in (planner.noise_profile.PROFILES).
+    noise_profile: ProfileField = ProfileName.IDEAL
     # Default: 0.06 m for hand-beside-tool and pregrasp, else four times the stored radius.
     half_range_m: Annotated[float, Field(gt=0.0, le=0.2)] | None = None
     grid_size: Annotated[int, Field(ge=1, le=MAX_GRID_SIZE)] = PAPER_GRID_SIZE
@@ -110,10 +114,20 @@ class ConvergenceParams(Strict):
         default_factory=lambda: list(CONVERGENCE_STRUCTURES)
     )
     max_iterations: MaxIterations = 1000
-    noise_profile: NoiseProfileName = "ideal"
+    noise_profile: ProfileField = ProfileName.IDEAL
 
 
-IdentifyTrialKind = Literal["identify", "identify-then-manipulate"]
+def _identifies(kind: TrialKind) -> TrialKind:
+    if not kind.identifies:
+        raise ValueError(
+            "an identification experiment runs "
+            + " or ".join(k.value for k in TrialKind if k.identifies)
+            + " trials"
+        )
+    return kind
+
+
+IdentifyTrialKindField = Annotated[TrialKindField, AfterValidator(_identifies)]
 
 
 class IdentificationParams(Strict):
@@ -126,11 +140,11 @@ class IdentificationParams(Strict):
     models: Annotated[list[Id], Field(min_length=2, max_length=64)] | None = None
     scene_objects: Annotated[list[Name], Field(min_length=1, max_length=64)] | None = None
     seeds_per_object: Annotated[int, Field(ge=1, le=1000)] = 5
-    policies: Annotated[list[Policy], Field(min_length=1, max_length=3)] = Field(
-        default_factory=lambda: list(POLICIES)
+    policies: Annotated[list[PolicyField], Field(min_length=1, max_length=3)] = Field(
+        default_factory=lambda: list(Policy)
     )
-    trial_kind: IdentifyTrialKind = "identify"
-    noise_profile: NoiseProfileName = "realistic"
+    trial_kind: IdentifyTrialKindField = TrialKind.IDENTIFY
+    noise_profile: ProfileField = ProfileName.REALISTIC
     max_actions: Annotated[int, Field(ge=1, le=10_000)] = IDENTIFY_DEFAULTS["max_actions"]
     stop_entropy_bits: Annotated[float, Field(ge=0.0, le=64.0)] = IDENTIFY_DEFAULTS[
         "stop_entropy_bits"
