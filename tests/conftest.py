@@ -34,6 +34,18 @@ class FakeClock:
         self.now += timedelta(seconds=seconds)
 
 
+# Screenshots for the docs go into the checkout only when asked (`make screenshots` sets
+# ATG_TEST_SCREENSHOTS=docs/images): otherwise into tmp, so that `make test` leaves git clean.
+SCREENSHOTS_ENV = "ATG_TEST_SCREENSHOTS"
+
+
+@pytest.fixture(scope="session")
+def screenshots_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The folder that screenshots are written under: $ATG_TEST_SCREENSHOTS or a tmp folder."""
+    chosen = os.environ.get(SCREENSHOTS_ENV)
+    return Path(chosen).resolve() if chosen else tmp_path_factory.mktemp("screenshots")
+
+
 def sqlite_url(path: Path) -> str:
     return f"sqlite:///{path}"
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.conftest import ROOT, LiveServer
+from tests.conftest import LiveServer
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 FLAGS = [
@@ -41,7 +41,9 @@ def _chromium(args: list[str], profile: Path) -> subprocess.CompletedProcess[str
     )
 
 
-def test_the_docs_page_renders_offline(live_server: LiveServer, tmp_path: Path) -> None:
+def test_the_docs_page_renders_offline(
+    live_server: LiveServer, tmp_path: Path, screenshots_dir: Path
+) -> None:
     html = live_server.url + "/docs"
     page = _chromium(["--dump-dom", html], tmp_path / "profile-dom")
     assert page.returncode == 0, page.stderr[-2000:]
@@ -57,7 +59,8 @@ def test_the_docs_page_renders_offline(live_server: LiveServer, tmp_path: Path) 
     pixels = np.asarray(Image.open(shot).convert("L"), dtype=float)
     assert pixels.std() > 10, "the screenshot is blank"
     assert (pixels < 128).mean() > 0.005, "no text on the page"
-    target = ROOT / "docs" / "images" / "docs-page.png"
+    # docs/images/docs-page.png under `make screenshots`
+    target = screenshots_dir / "docs-page.png"
     target.parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(shot, target)
 

@@ -1,4 +1,5 @@
-"""Fixtures for the sim_worker tests: one physics scene and one demonstration per session.
+"""Fixtures for the sim_worker tests: one physics scene, one contact-world scene and one
+demonstration per session.
 
 MUJOCO_GL must be set before mujoco is imported anywhere; this conftest is imported first.
 """
@@ -28,3 +29,21 @@ def sim_scene() -> Iterator[Scene]:
 def demo(sim_scene: Scene) -> Demonstration:
     """The scripted demonstration with the tool at its nominal place."""
     return build_demonstration(sim_scene)
+
+
+@pytest.fixture(scope="session")
+def contact_world() -> Iterator[Scene]:
+    """A 320x240 contact-world scene (collisions, a free tool) for the whole session."""
+    with Scene(world="contact") as scene:
+        yield scene
+
+
+@pytest.fixture
+def contact_scene(contact_world: Scene) -> Scene:
+    """The session's contact-world scene as a fresh one is: reset (arm parked, tool at rest,
+    head at rest) with the ground-truth guard off. A fresh scene's only other state (the tool's
+    rest pose, the renderer) is the same for every scene of this world and size
+    (test_contact_moves checks that a reset scene moves as a fresh one)."""
+    contact_world.truth_guarded = False
+    contact_world.reset()
+    return contact_world

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -119,10 +118,12 @@ def test_aspect_images_are_saved(demo: Demonstration, tmp_path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def realistic() -> Iterator[tuple[Scene, Demonstration]]:
-    """The demonstration under the realistic profile, in its (contact) world, build seed 0."""
-    with Scene(world="contact") as scene:
-        yield scene, build_demonstration(scene, profile=REALISTIC)
+def realistic(contact_world: Scene) -> tuple[Scene, Demonstration]:
+    """The demonstration under the realistic profile, in its (contact) world, build seed 0;
+    the scene is left as the demonstration left it (the module's tests read it)."""
+    contact_world.truth_guarded = False
+    contact_world.reset()
+    return contact_world, build_demonstration(contact_world, profile=REALISTIC)
 
 
 def test_the_demonstration_builds_in_the_realistic_world(

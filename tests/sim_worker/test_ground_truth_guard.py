@@ -4,7 +4,7 @@ run to the end with the guard on, which execute_plan sets for every trial."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -41,12 +41,6 @@ TRUTH_READS: dict[str, Callable[[Scene], Any]] = {
     "last_move": lambda s: s.last_move,
     "segment_cloud": lambda s: s.segment_cloud(np.ones((s.height_px, s.width_px))),
 }
-
-
-@pytest.fixture(scope="module")
-def contact_scene() -> Iterator[Scene]:
-    with Scene(world="contact") as scene:
-        yield scene
 
 
 @pytest.fixture(scope="module")

@@ -4,10 +4,7 @@ again at the handle and does not loop; one stopped at its target does not retry.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
-import pytest
 
 from planner import ActionKind
 from planner.model import Action
@@ -32,12 +29,6 @@ TO_BESIDE = Action(
     "relative_to_cloud_centre",
     {"dx_m": 0.01377, "dy_m": -0.06737, "dz_m": 0.08611},
 )
-
-
-@pytest.fixture(scope="module")
-def contact_scene() -> Iterator[Scene]:
-    with Scene(world="contact") as scene:
-        yield scene
 
 
 def _count_guarded_moves(robot: Robot) -> list[bool]:

@@ -32,12 +32,6 @@ def kinematic() -> Iterator[Scene]:
 
 
 @pytest.fixture(scope="module")
-def contact_scene() -> Iterator[Scene]:
-    with Scene(world="contact") as scene:
-        yield scene
-
-
-@pytest.fixture(scope="module")
 def pregrasp_q(kinematic: Scene) -> np.ndarray:
     return hand_offset_q(kinematic, make_ik(kinematic), READY_Q, 0.0, 0.07)
 

@@ -4,8 +4,6 @@ nothing goes where an unguarded one goes; the ideal world has no load cell and n
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
 import pytest
 
@@ -40,12 +38,6 @@ def _slide(
         result = execute_slide(robot, TO_PREGRASP, noise_xy_m=noise_xy_m, guarded=guarded)
     with scene.evaluation():
         return result, scene.tool_displacement_cm(), scene.hand_relative_to_tool_m()
-
-
-@pytest.fixture(scope="module")
-def contact_scene() -> Iterator[Scene]:
-    with Scene(world="contact") as scene:
-        yield scene
 
 
 def test_a_guarded_slide_into_the_handle_stops_before_it_pushes_the_tool(

@@ -4,10 +4,10 @@ reaches the service (a real atg-service on loopback)."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -34,22 +34,18 @@ from sim_worker.trial.demonstration import (
     build_demonstration,
     check_reachable,
 )
+from sim_worker.vision.observation import Observation
 
 pytestmark = pytest.mark.sim
 
 LIBRARY = Path(__file__).resolve().parents[2] / "planner" / "objects" / "library"
 
 # Recorded from the Python-defined screwdriver at commit 934a413 (before object specs): the
-# slides' demonstrated σ̃ and the sha256 of each aspect's observation body, build seed 0.
-RECORDED = {
+# slides' demonstrated σ̃, build seed 0.
+RECORDED_SLIDES = {
     "ideal": (
         {"dx_m": 0.014630995280097037, "dy_m": -0.07010528255877943, "dz_m": 0.08463777441677423},
         {"dx_m": 9.62329567766318e-06, "dy_m": 0.06999388481649726, "dz_m": 4.5483705265469965e-06},
-        {
-            "tool-in-view": "6717f46d5fafabab3c7b9b9d2ea200ef127b918c5d739579c7d16ea8921aeb58",
-            "hand-beside-tool": "6bf46136ea92ff9a8559e6c3bb34829ed1f3415e9d70e59431e948fbe984b2d6",
-            "pregrasp": "100745aa102c667c6c470a6f7189a14d4729e75b75e3f5aa8e21b46e78adbb0b",
-        },
     ),
     "realistic": (
         {"dx_m": 0.013769660481009471, "dy_m": -0.06736538493990012, "dz_m": 0.08611092713406099},
@@ -58,26 +54,61 @@ RECORDED = {
             "dy_m": 0.06994881890376806,
             "dz_m": -9.587264858035294e-05,
         },
-        {
-            "tool-in-view": "6a904853408dfc17f3fce78ba012c0690af13237dd5dbe18dc1cfc7ab3b9c269",
-            "hand-beside-tool": "41bc985ce2d3d156822e4951d4d22744dafa607892dfb01ec86aa1ea1a6534a0",
-            "pregrasp": "10323a62d2ebb3d836fb532cf471aada82b051cdeffea5392354cc1891b4b1e0",
-        },
     ),
 }
+# What each aspect observed, as plain numbers (observation_content), recorded at commit ba5abb2
+# from observations whose tool-in-view bodies still had 934a413's sha256 (the other two differ
+# from it only in the joint readings' last bits).
+RECORDED_OBSERVATIONS = Path(__file__).with_name("recorded") / "screwdriver_observations.json"
 
 
-@pytest.mark.parametrize("profile_name", sorted(RECORDED))
+def observation_content(observation: Observation) -> dict[str, Any]:
+    """An observation's content: sizes, intrinsics, descriptor kind, keypoint positions (N, 2)
+    px, per-channel mean rgb levels, mean depth m, joints (7,) rad, hand truth (3,) m."""
+    return {
+        "width": observation.width,
+        "height": observation.height,
+        "intrinsics": observation.intrinsics.as_dict(),
+        "descriptor_kind": observation.keypoints.kind,
+        "keypoints_xy_px": observation.keypoints.xy_px.astype(float).tolist(),
+        "rgb_mean": observation.rgb.reshape(-1, 3).mean(axis=0).tolist(),
+        "depth_mean_m": float(observation.depth_m.astype(np.float64).mean()),
+        "joint_positions_rad": np.asarray(observation.joint_positions).tolist(),
+        "hand_pose_truth_m": np.asarray(observation.hand_pose_truth_m).tolist(),
+    }
+
+
+def assert_same_content(got: dict[str, Any], recorded: dict[str, Any], aspect: str) -> None:
+    exact = ("width", "height", "intrinsics", "descriptor_kind")
+    assert {k: got[k] for k in exact} == {k: recorded[k] for k in exact}, aspect
+    xy, recorded_xy = np.asarray(got["keypoints_xy_px"]), np.asarray(recorded["keypoints_xy_px"])
+    assert xy.shape == recorded_xy.shape, aspect
+    # ORB on the same pixels finds the same keypoints; 0.05 px leaves room for float32 rounding
+    # in its image pyramid on other SIMD kernels, far below the 1-px grid a moved view shifts.
+    nearest = np.linalg.norm(recorded_xy[:, None, :] - xy[None, :, :], axis=2).min(axis=1)
+    assert nearest.max() <= 0.05, aspect
+    # Mean levels and depth of a rendered view: a moved arm or tool changes them by far more.
+    np.testing.assert_allclose(got["rgb_mean"], recorded["rgb_mean"], atol=0.05, err_msg=aspect)
+    assert got["depth_mean_m"] == pytest.approx(recorded["depth_mean_m"], abs=1e-6), aspect
+    # Joint readings come out of IK, whose BLAS calls round differently per CPU (1e-15 rad
+    # here); 1e-9 rad moves the hand by under a nanometre.
+    np.testing.assert_allclose(
+        got["joint_positions_rad"], recorded["joint_positions_rad"], rtol=0, atol=1e-9
+    )
+    np.testing.assert_allclose(
+        got["hand_pose_truth_m"], recorded["hand_pose_truth_m"], rtol=0, atol=1e-9
+    )
+
+
+@pytest.mark.recorded
+@pytest.mark.parametrize("profile_name", sorted(RECORDED_SLIDES))
 def test_the_spec_built_screwdriver_gives_the_recorded_model_and_observations(
     profile_name: str,
 ) -> None:
     profile = PROFILES[profile_name]
     with Scene(world=world_for(profile), object_spec=load_object("screwdriver")) as scene:
         demo = build_demonstration(scene, profile=profile, seed=0, calibrate=False)
-    slide1, slide2, observations = RECORDED[profile_name]
     expected = model_to_body(screwdriver_model())
-    expected["actions"][0]["parameters"] = slide1
-    expected["actions"][1]["parameters"] = slide2
     # The head views come after the demonstrated chain: without them the body is the recorded one.
     spec = load_demonstration("screwdriver")
     views = {v.name for v in spec.views}
@@ -86,13 +117,21 @@ def test_the_spec_built_screwdriver_gives_the_recorded_model_and_observations(
     body["aspects"] = [a for a in body["aspects"] if a["name"] not in views]
     body["actions"] = [a for a in body["actions"] if a["name"] not in looks]
     body["edges"] = [e for e in body["edges"] if e["action"] not in looks]
+    slides = [body["actions"][0].pop("parameters"), body["actions"][1].pop("parameters")]
+    for action in expected["actions"][:2]:
+        del action["parameters"]
     assert body == expected
+    # The slides are differences of IK-reached hand positions: OpenBLAS kernels differ by CPU
+    # in the last bits (4e-16 m seen); 1e-12 m is 1e4 ulps of a 7 cm slide, far below physics.
+    for got, recorded in zip(slides, RECORDED_SLIDES[profile_name], strict=True):
+        assert got.keys() == recorded.keys()
+        assert got == {k: pytest.approx(v, rel=0, abs=1e-12) for k, v in recorded.items()}
+    observations = json.loads(RECORDED_OBSERVATIONS.read_text())[profile_name]
     assert {a.name for a in demo.aspects} == set(observations) | views
     for aspect in demo.aspects:
-        if aspect.name in views:
-            continue
-        body_bytes = json.dumps(aspect.observation.to_body(), sort_keys=True).encode()
-        assert hashlib.sha256(body_bytes).hexdigest() == observations[aspect.name], aspect.name
+        if aspect.name not in views:
+            content = observation_content(aspect.observation)
+            assert_same_content(content, observations[aspect.name], aspect.name)
 
 
 @pytest.fixture(scope="module", params=library_names())

@@ -4,7 +4,6 @@ naming the physics instability, instead of becoming a trial's figure."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import mujoco
@@ -20,12 +19,6 @@ pytestmark = pytest.mark.sim
 
 # The tool lying on its side: its axis (the body's z) turned onto the world's -y.
 LYING_QUAT = np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])
-
-
-@pytest.fixture(scope="module")
-def contact_scene() -> Iterator[Scene]:
-    with Scene(world="contact") as scene:
-        yield scene
 
 
 def _lay_tool(scene: Scene, xyz_m: tuple[float, float, float], velocity_m_s: float = 0.0) -> None:

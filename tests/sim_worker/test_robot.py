@@ -124,13 +124,13 @@ def test_the_cloud_excludes_missing_depth(sim_scene: Scene) -> None:
     assert np.min(np.linalg.norm(points - camera, axis=1)) > 0.1  # none at the camera centre
 
 
-def test_a_contact_world_robot_senses_its_sagging_arm(sim_scene: Scene) -> None:
+def test_a_contact_world_robot_senses_its_sagging_arm(contact_scene: Scene) -> None:
     errors = draw_trial_errors(REALISTIC, SEED)
-    with Scene(world="contact") as scene:
-        scene.reset(q_arm=READY_Q)
-        robot = Robot(scene, REALISTIC, errors)
-        reached = robot.move_joints(READY_Q)
-        offsets = np.asarray(errors.joint_encoder_offsets_rad)
-        # Gravity leaves a tracking error (about a milliradian) between command and encoders.
-        np.testing.assert_allclose(reached, scene.joint_positions() + offsets, atol=1e-15)
-        assert 1e-5 < np.max(np.abs(reached - READY_Q)) < 5e-3
+    scene = contact_scene
+    scene.reset(q_arm=READY_Q)
+    robot = Robot(scene, REALISTIC, errors)
+    reached = robot.move_joints(READY_Q)
+    offsets = np.asarray(errors.joint_encoder_offsets_rad)
+    # Gravity leaves a tracking error (about a milliradian) between command and encoders.
+    np.testing.assert_allclose(reached, scene.joint_positions() + offsets, atol=1e-15)
+    assert 1e-5 < np.max(np.abs(reached - READY_Q)) < 5e-3

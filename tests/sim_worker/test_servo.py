@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import hashlib
 import itertools
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -322,11 +323,17 @@ def test_the_hand_shift_is_metric_and_moves_with_the_object() -> None:
     )
 
 
+# Recorded as plain numbers (they give the sha256 that commit bdcc02c recorded on its machine).
+RECORDED_POTENTIALS = Path(__file__).with_name("recorded") / "potentials.json"
+
+
+@pytest.mark.recorded
 def test_the_potential_gives_the_values_it_gave_before_its_speedup() -> None:
-    """Bit for bit: sha256 of potentials over seeded sets (2-150 keypoints, with and without a
-    controllable mask), as commit bdcc02c computed them."""
+    """The potentials over seeded sets (2-150 keypoints, with and without a controllable mask)
+    as commit bdcc02c computed them."""
+    recorded = json.loads(RECORDED_POTENTIALS.read_text())["potentials"]
     rng = np.random.default_rng(0)
-    digest = hashlib.sha256()
+    got = []
     for k in (2, 3, 10, 57, 150):
         for _ in range(20):
             xy = rng.uniform(0, 320, (k, 2))
@@ -334,6 +341,13 @@ def test_the_potential_gives_the_values_it_gave_before_its_speedup() -> None:
             txy = xy + rng.normal(0, 2, (k, 2))
             tang = ang + rng.normal(0, 0.1, k)
             controllable = rng.random(k) < 0.5
-            digest.update(np.float64(servo.potential(xy, ang, txy, tang)).tobytes())
-            digest.update(np.float64(servo.potential(xy, ang, txy, tang, controllable)).tobytes())
-    assert digest.hexdigest() == "1d0a0cfdcddfb343e7b45e067248753d99d2ca5b1ad3a1dccbd3778dba69d163"
+            got.append(
+                [
+                    servo.potential(xy, ang, txy, tang),
+                    servo.potential(xy, ang, txy, tang, controllable),
+                ]
+            )
+    # The angle term is a BLAS dot product, whose summation order depends on the CPU's OpenBLAS
+    # kernel. Its terms are non-negative, so any order is within n eps = 1.2e-12 (relative) of
+    # another for the 11,175 pairs of 150 keypoints; a changed formula moves them by far more.
+    np.testing.assert_allclose(got, recorded, rtol=2e-12, atol=0.0)

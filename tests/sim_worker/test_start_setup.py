@@ -5,7 +5,6 @@ cannot be set up without moving the tool reported as not reachable, not as a fun
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -39,12 +38,6 @@ SEED = 3
 @pytest.fixture(scope="module")
 def assets(demo: Demonstration) -> ModelAssets:
     return demo.assets()
-
-
-@pytest.fixture(scope="module")
-def contact_scene() -> Iterator[Scene]:
-    with Scene(world="contact") as scene:
-        yield scene
 
 
 def _spec(assets: ModelAssets, offset_m: tuple[float, float]) -> TrialSpec:

@@ -5,7 +5,6 @@ off-plan landings: test_replan.py)."""
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -163,12 +162,6 @@ def test_a_failed_result_is_the_empty_body_the_service_accepts() -> None:
         "images": {},
     }
     _validate(body)
-
-
-@pytest.fixture(scope="module")
-def contact_scene() -> Iterator[Scene]:
-    with Scene(world="contact") as scene:
-        yield scene
 
 
 def _fsf_spec(assets: ModelAssets, profile: NoiseProfile, seed: int) -> TrialSpec:

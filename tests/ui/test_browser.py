@@ -3,14 +3,15 @@
 
 The service has a token and open reads: the pages show without logging in, the form that writes
 is refused until the token is given. Every request the pages make is recorded and must stay on
-loopback. Screenshots of each page go to docs/images/ui/.
+loopback. Screenshots of each page go to a tmp folder, or to docs/images/ui/ under
+`make screenshots` (ATG_TEST_SCREENSHOTS=docs/images).
 """
 
 from __future__ import annotations
 
 import re
 import shutil
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,12 +28,11 @@ from playwright.sync_api import (
     sync_playwright,
 )
 
-from tests.conftest import ROOT, LiveServer, chromium_binary, start_server, stop_server
+from tests.conftest import LiveServer, chromium_binary, start_server, stop_server
 from tests.service.factories import screwdriver
 from tests.ui import seed
 
 TOKEN = "ui-test-token"
-SHOTS = ROOT / "docs" / "images" / "ui"
 LOOPBACK = {"127.0.0.1", "localhost", "::1"}
 
 pytestmark = [
@@ -119,12 +119,24 @@ def page(stack: Stack) -> Iterator[Page]:
     assert hosts <= LOOPBACK, hosts
 
 
-def shot(page: Page, name: str) -> None:
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(SHOTS / f"{name}.png"), full_page=True)
+Shot = Callable[[Page, str], None]
 
 
-def test_the_models_page_lists_the_model_with_its_counts(page: Page, seeded: seed.Seeded) -> None:
+@pytest.fixture
+def shot(screenshots_dir: Path) -> Shot:
+    """shot(page, name): a full-page screenshot, screenshots_dir/ui/name.png."""
+    folder = screenshots_dir / "ui"
+
+    def take(page: Page, name: str) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(folder / f"{name}.png"), full_page=True)
+
+    return take
+
+
+def test_the_models_page_lists_the_model_with_its_counts(
+    page: Page, seeded: seed.Seeded, shot: Shot
+) -> None:
     page.goto("/ui/models")
     row = page.locator(f"#models tr[data-model-id='{seeded.model_id}']")
     cells = row.locator("td").all_inner_texts()
@@ -136,7 +148,7 @@ def test_the_models_page_lists_the_model_with_its_counts(page: Page, seeded: see
 
 
 def test_the_model_page_draws_every_aspect_and_edge_and_shows_markup_as_text(
-    page: Page, api: httpx.Client, seeded: seed.Seeded
+    page: Page, api: httpx.Client, seeded: seed.Seeded, shot: Shot
 ) -> None:
     model = api.get(f"/models/{seeded.model_id}").json()
     page.goto(f"/ui/models/{seeded.model_id}")
@@ -182,7 +194,7 @@ def test_the_model_page_draws_every_aspect_and_edge_and_shows_markup_as_text(
 
 @pytest.mark.parametrize("structure", ["funnel-slide-funnel", "slide-slide"])
 def test_the_plan_form_shows_the_plan_the_rest_call_returns(
-    page: Page, api: httpx.Client, seeded: seed.Seeded, structure: str
+    page: Page, api: httpx.Client, seeded: seed.Seeded, structure: str, shot: Shot
 ) -> None:
     body = {"goal": "pregrasp", "structure": structure, "start": "tool-in-view"}
     rest = api.post(f"/models/{seeded.model_id}/plan", json=body).json()
@@ -228,7 +240,7 @@ def test_the_plan_form_shows_the_plan_the_rest_call_returns(
 
 
 def test_the_trial_page_shows_each_step_with_its_images_and_the_belief(
-    page: Page, api: httpx.Client, seeded: seed.Seeded
+    page: Page, api: httpx.Client, seeded: seed.Seeded, shot: Shot
 ) -> None:
     rest = api.get(f"/trials/{seeded.trial_id}").json()
     page.goto(f"/ui/trials/{seeded.trial_id}")
@@ -274,7 +286,7 @@ def test_the_trial_page_shows_each_step_with_its_images_and_the_belief(
 
 
 def test_an_identify_trial_page_shows_the_identification_and_the_belief_over_models(
-    page: Page, api: httpx.Client, seeded: seed.Seeded
+    page: Page, api: httpx.Client, seeded: seed.Seeded, shot: Shot
 ) -> None:
     assert seeded.identify_trial_id is not None
     rest = api.get(f"/trials/{seeded.identify_trial_id}").json()
@@ -290,7 +302,7 @@ def test_an_identify_trial_page_shows_the_identification_and_the_belief_over_mod
 
 
 def test_the_trials_page_filters_by_status_and_model(
-    page: Page, api: httpx.Client, seeded: seed.Seeded
+    page: Page, api: httpx.Client, seeded: seed.Seeded, shot: Shot
 ) -> None:
     page.goto("/ui/trials")
     form = page.locator("#trial-filters")
@@ -318,7 +330,7 @@ def test_the_trials_page_filters_by_status_and_model(
 
 
 def test_the_experiment_page_follows_the_progress_and_then_shows_the_results(
-    page: Page, api: httpx.Client, seeded: seed.Seeded
+    page: Page, api: httpx.Client, seeded: seed.Seeded, shot: Shot
 ) -> None:
     eid = seeded.experiment_id
     total = seed.GRID**2
@@ -371,7 +383,7 @@ def test_the_experiment_page_follows_the_progress_and_then_shows_the_results(
     assert page.locator("#trial-status").inner_text() == "done"
 
 
-def test_an_unknown_id_gives_a_404_page(page: Page) -> None:
+def test_an_unknown_id_gives_a_404_page(page: Page, shot: Shot) -> None:
     for path in (
         "/ui/models/999999",
         "/ui/trials/999999",
