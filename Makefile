@@ -18,7 +18,7 @@ export MUJOCO_GL ?= egl
 # process of a fresh clone recompiles fastapi, sqlalchemy, scipy... from source on import.
 export UV_COMPILE_BYTECODE := 1
 
-.PHONY: install lock demo test test-slow lint bench experiments clean
+.PHONY: install lock demo test test-fast test-cpu test-slow screenshots lint bench experiments clean
 
 $(UV):
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -44,8 +44,36 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# The whole suite (everything but -m slow), then the recorded values again under another CPU's
+# kernels (test-cpu): a test that would fail on another machine fails here.
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -m "not slow" -q
+	$(MAKE) --no-print-directory test-cpu
+
+# Values recorded on another machine (-m recorded) under OpenBLAS's Prescott kernels, which
+# round differently from this CPU's own (the README's "Tests" section).
+test-cpu: $(STAMP)
+	OPENBLAS_CORETYPE=Prescott $(BIN)/python -m pytest -m recorded -q
+
+# Under 2 minutes on 2 cores: the pure, db, service and UI-page tests and most sim tests. Left
+# out (by measured duration): the crash/chaos/load runs, end-to-end worker processes, fuzzing,
+# the browser, schemathesis, the worker protocol, experiments, identification and calibration
+# sweeps, replanning, pushes, CI-skip and compose checks, live-server and stateful-lease runs.
+FAST_LEAVES_OUT := tests/reliability tests/e2e tests/fuzz tests/ui/test_browser.py \
+  tests/service/test_docs_page.py tests/service/test_schemathesis.py \
+  tests/service/test_lease_stateful.py tests/service/test_live_server.py \
+  tests/sim_worker/test_worker_protocol.py tests/sim_worker/test_experiment.py \
+  tests/sim_worker/test_identify.py tests/sim_worker/test_calibration.py \
+  tests/sim_worker/test_objects_e2e.py tests/sim_worker/test_replan.py \
+  tests/sim_worker/test_push_topple.py tests/test_ci_skips.py tests/test_compose.py
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "not slow" -q $(addprefix --ignore=,$(FAST_LEAVES_OUT))
+
+# Regenerates the committed screenshots (docs/images/ui/*.png, docs/images/docs-page.png);
+# every other run of these tests writes them into a tmp folder.
+screenshots: $(STAMP)
+	ATG_TEST_SCREENSHOTS=docs/images $(BIN)/python -m pytest -q \
+	  tests/ui/test_browser.py tests/service/test_docs_page.py
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q
