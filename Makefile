@@ -55,19 +55,30 @@ test: $(STAMP) lint
 test-cpu: $(STAMP)
 	OPENBLAS_CORETYPE=Prescott $(BIN)/python -m pytest -m recorded -q
 
-# Under 2 minutes on 2 cores: the pure, db, service and UI-page tests and most sim tests. Left
-# out (by measured duration): the crash/chaos/load runs, end-to-end worker processes, fuzzing,
-# the browser, schemathesis, the worker protocol, experiments, identification and calibration
-# sweeps, replanning, pushes, CI-skip and compose checks, live-server and stateful-lease runs.
+# Under 2 minutes on 2 cores: the pure, db, service and UI-page tests and representative sim
+# tests (servo maths, sensor, scene, IK, vision, slides, the funnel). Left out, by measured
+# duration: the crash/chaos/load runs, end-to-end worker processes, fuzzing, the browser,
+# schemathesis, the worker protocol and the sim files that run whole demonstrations, trials,
+# experiments, identification, calibration, replanning, guarded moves and pushes; the
+# dependency, CI-skip and compose checks; live-server, stateful-lease and log-scanning runs.
 FAST_LEAVES_OUT := tests/reliability tests/e2e tests/fuzz tests/ui/test_browser.py \
   tests/service/test_docs_page.py tests/service/test_schemathesis.py \
   tests/service/test_lease_stateful.py tests/service/test_live_server.py \
   tests/sim_worker/test_worker_protocol.py tests/sim_worker/test_experiment.py \
   tests/sim_worker/test_identify.py tests/sim_worker/test_calibration.py \
   tests/sim_worker/test_objects_e2e.py tests/sim_worker/test_replan.py \
-  tests/sim_worker/test_push_topple.py tests/test_ci_skips.py tests/test_compose.py
+  tests/sim_worker/test_push_topple.py tests/sim_worker/test_objects.py \
+  tests/sim_worker/test_guarded_funnel.py tests/sim_worker/test_trial.py \
+  tests/sim_worker/test_demonstration.py tests/sim_worker/test_guard_retry.py \
+  tests/sim_worker/test_ground_truth_guard.py tests/sim_worker/test_filters.py \
+  tests/sim_worker/test_lookalike_views.py tests/sim_worker/test_contacts.py \
+  tests/sim_worker/test_start_setup.py tests/test_dependencies.py tests/test_ci_skips.py \
+  tests/test_compose.py
+FAST_DESELECTS := \
+  tests/security/test_api_security.py::test_the_token_never_appears_in_the_service_or_worker_logs
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow" -q $(addprefix --ignore=,$(FAST_LEAVES_OUT))
+	$(BIN)/python -m pytest -m "not slow" -q $(addprefix --ignore=,$(FAST_LEAVES_OUT)) \
+	  $(addprefix --deselect=,$(FAST_DESELECTS))
 
 # Regenerates the committed screenshots (docs/images/ui/*.png, docs/images/docs-page.png);
 # every other run of these tests writes them into a tmp folder.
