@@ -56,11 +56,12 @@ test-cpu: $(STAMP)
 	OPENBLAS_CORETYPE=Prescott $(BIN)/python -m pytest -m recorded -q
 
 # Under 2 minutes on 2 cores: the pure, db, service and UI-page tests and representative sim
-# tests (servo maths, sensor, scene, IK, vision, slides, the funnel). Left out, by measured
-# duration: the crash/chaos/load runs, end-to-end worker processes, fuzzing, the browser,
-# schemathesis, the worker protocol and the sim files that run whole demonstrations, trials,
-# experiments, identification, calibration, replanning, guarded moves and pushes; the
-# dependency, CI-skip and compose checks; live-server, stateful-lease and log-scanning runs.
+# tests (servo maths, sensor, scene, IK, vision, slides, the funnel, the demonstration, trials
+# in the scene). Left out, by measured duration: the crash/chaos/load runs, end-to-end worker
+# processes, fuzzing, the browser, schemathesis, the worker protocol and the sim files that
+# run the object library, experiments, identification, calibration, replanning, guarded moves
+# and funnels, the ground-truth guard's trials, start set-ups and pushes; the dependency,
+# CI-skip and compose checks; live-server, stateful-lease and log-scanning runs.
 FAST_LEAVES_OUT := tests/reliability tests/e2e tests/fuzz tests/ui/test_browser.py \
   tests/service/test_docs_page.py tests/service/test_schemathesis.py \
   tests/service/test_lease_stateful.py tests/service/test_live_server.py \
@@ -68,8 +69,7 @@ FAST_LEAVES_OUT := tests/reliability tests/e2e tests/fuzz tests/ui/test_browser.
   tests/sim_worker/test_identify.py tests/sim_worker/test_calibration.py \
   tests/sim_worker/test_objects_e2e.py tests/sim_worker/test_replan.py \
   tests/sim_worker/test_push_topple.py tests/sim_worker/test_objects.py \
-  tests/sim_worker/test_guarded_funnel.py tests/sim_worker/test_trial.py \
-  tests/sim_worker/test_demonstration.py tests/sim_worker/test_guard_retry.py \
+  tests/sim_worker/test_guarded_funnel.py tests/sim_worker/test_guard_retry.py \
   tests/sim_worker/test_ground_truth_guard.py tests/sim_worker/test_filters.py \
   tests/sim_worker/test_lookalike_views.py tests/sim_worker/test_contacts.py \
   tests/sim_worker/test_start_setup.py tests/test_dependencies.py tests/test_ci_skips.py \
