@@ -155,7 +155,7 @@ def _all_trials(client: ServiceClient) -> list[dict[str, Any]]:
     while True:
         page = client.request("GET", "/trials", params={"limit": 50, "offset": offset}).json()
         for item in page["items"]:
-            trials.append(client.get_trial(int(item["id"])))
+            trials.append(client.request("GET", f"/trials/{item['id']}").json())
         offset += len(page["items"])
         if not page["items"] or offset >= page["total"]:
             return trials
@@ -200,7 +200,10 @@ def record(out_file: Path) -> dict[str, Any]:
         stack.processes.append(worker)
         _wait(client, ids, timeout_s=3 * 3600.0)
         trials = {str(t["id"]): _scrub(t) for t in _all_trials(client)}
-        built = {name: _scrub(client.get_model(i)) for name, i in sorted(models.items())}
+        built = {
+            name: _scrub(client.request("GET", f"/models/{i}").json())
+            for name, i in sorted(models.items())
+        }
         summaries = {str(i): _scrub(client.get_experiment(i)["summary"]) for i in ids}
     record = {
         "trials": trials,

@@ -9,6 +9,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from pydantic import BaseModel
+
 from planner.model import Action, ActionEdge, ActionKind, Aspect, ObjectModel, OutcomeStats
 
 
@@ -50,11 +52,14 @@ def model_to_body(model: ObjectModel, description: str = "") -> dict[str, Any]:
     }
 
 
-def model_from_body(body: Mapping[str, Any]) -> ObjectModel:
-    """A model from a `POST /models` body or a `GET /models/{id}` response (extra keys ignored).
+def model_from_body(body: Mapping[str, Any] | BaseModel) -> ObjectModel:
+    """A model from a `POST /models` body or a `GET /models/{id}` response, as JSON or as the
+    contract's ModelIn / ModelOut (extra keys ignored).
 
     Construction validates, so a malformed body raises a PlannerError naming the field.
     """
+    if isinstance(body, BaseModel):
+        body = body.model_dump(mode="json")
     return ObjectModel(
         name=str(body["name"]),
         aspects=tuple(

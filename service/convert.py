@@ -26,7 +26,7 @@ from db.tables import (
 )
 from planner import contract as s
 from planner.enums import TrialStatus
-from planner.model import ServoMode, Structure
+from planner.model import ActionKind, ServoMode, Structure
 
 # --- times ------------------------------------------------------------------------------------
 
@@ -238,13 +238,13 @@ def model_out(row: ModelRow, observed: set[int], calibrated: set[int]) -> s.Mode
 
 def plan_out(p: planner.Plan) -> s.PlanOut:
     return s.PlanOut(
-        structure=p.structure,
+        structure=Structure(p.structure),
         start=p.start,
         goal=p.goal,
         steps=[
             s.PlanStepOut(
                 index=st.index,
-                kind=str(st.kind),
+                kind=ActionKind(st.kind),
                 action=st.action,
                 source=st.source,
                 target=st.target,

@@ -6,6 +6,7 @@ Messages name the offending value and the valid choices.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Any
 
 
 class SimError(Exception):
@@ -56,7 +57,16 @@ class DemonstrationError(SimError):
     """A scripted demonstration did not reach a marked moment."""
 
 
-# The lead adds ServiceUnavailable / ServiceRejected (HTTP client errors) below.
+class InvalidRequest(SimError):
+    """A request body the client refused to send: it does not validate as the contract's model
+    (the first error's field and message, not the whole input)."""
+
+    def __init__(self, model: str, exc: Exception) -> None:
+        errors: list[dict[str, Any]] = getattr(exc, "errors", list)()
+        first = errors[0] if errors else {}
+        field = ".".join(str(p) for p in first.get("loc", ())) or "(body)"
+        super().__init__(f"{model}.{field}: {first.get('msg', exc)}")
+        self.field = field
 
 
 class ServiceUnavailable(SimError):

@@ -7,6 +7,7 @@ from typing import Annotated
 from pydantic import ConfigDict, Field
 
 from planner.contract.common import Name, Out, Probability, Strict, StructureField
+from planner.model import ActionKind, Structure
 
 
 class PlanIn(Strict):
@@ -26,7 +27,7 @@ class PlanIn(Strict):
 
 class PlanStepOut(Out):
     index: int
-    kind: str
+    kind: ActionKind
     action: str
     source: str
     target: str
@@ -41,7 +42,7 @@ class BrokenStepOut(Out):
 
 
 class PlanOut(Out):
-    structure: str
+    structure: Structure
     start: str
     goal: str
     steps: list[PlanStepOut]

@@ -247,24 +247,57 @@ class TrialResultIn(Strict):
     start_unreachable: bool | None = None
 
 
-class TrialResultOut(BaseModel):
-    """The stored result: as posted, with image names instead of their bytes."""
+#: A stored body read back: what the database holds was validated when it was posted, so it is
+#: read leniently (numbers as stored; keys that an older schema had are ignored).
+STORED = ConfigDict(strict=False, extra="ignore")
 
-    outcome: str
-    reason: str | None
-    final_error_xy_cm: float | None
-    steps: list[dict[str, Any]]
-    edge_outcomes: list[dict[str, Any]]
-    jacobians: dict[str, dict[str, Any]]
-    images: list[str]
-    noise_profile: str | None = None
-    tool_out_of_stand: bool | None = None
-    # As posted, plus the service's evaluation: "identified_object" (the identified model's
-    # object), "true_object" (the scene's: scene_object, else the trial model's object) and
-    # "correct" (the two are the same library object).
-    identification: dict[str, Any] | None = None
-    replans: dict[str, Any] | None = None
-    start_unreachable: bool | None = None
+
+class StepResultOut(StepResult):
+    model_config = STORED
+
+
+class EdgeOutcomeOut(EdgeOutcome):
+    model_config = STORED
+
+
+class IdentifyActionOut(IdentifyAction):
+    model_config = STORED
+
+
+class IdentificationOut(IdentificationIn):
+    """As posted, plus the service's evaluation: `identified_object` (the identified model's
+    object), `true_object` (the scene's: scene_object, else the trial model's object) and
+    `correct` (the two are the same library object)."""
+
+    model_config = STORED
+
+    actions: list[IdentifyActionOut] = []  # type: ignore[assignment]
+    identified_object: str | None = None
+    true_object: str | None = None
+    correct: bool | None = None
+
+
+class ReplansOut(ReplansIn):
+    model_config = STORED
+
+
+class JacobianValuesOut(JacobianValues):
+    model_config = STORED
+
+
+class TrialResultOut(TrialResultIn):
+    """The stored result: as posted, with image names instead of their bytes, and an identify
+    kind's identification evaluated by the service."""
+
+    model_config = STORED
+
+    # The read-back forms of the posted parts (mypy sees a narrowing of the posted types).
+    steps: list[StepResultOut] = []  # type: ignore[assignment]
+    edge_outcomes: list[EdgeOutcomeOut] = []  # type: ignore[assignment]
+    jacobians: dict[str, JacobianValuesOut] = {}  # type: ignore[assignment]
+    images: list[str] = []  # type: ignore[assignment]  # names for GET /trials/{id}/images/
+    identification: IdentificationOut | None = None
+    replans: ReplansOut | None = None
 
 
 class TrialOut(BaseModel):

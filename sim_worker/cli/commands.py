@@ -192,16 +192,16 @@ def _trial(args: argparse.Namespace) -> int:
         )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for name, png in result["images"].items():
+    for name, png in result.images.items():
         (out / f"{name}.png").write_bytes(base64.b64decode(png))
-    final = result["final_error_xy_cm"]
+    final = result.final_error_xy_cm
     print(
-        f"{result['outcome']}: final X-Y error "
+        f"{result.outcome}: final X-Y error "
         + (f"{final:.2f} cm" if final is not None else "unknown")
-        + (f" ({result['reason']})" if result["reason"] else "")
+        + (f" ({result.reason})" if result.reason else "")
         + f"; pictures in {out}/"
     )
-    return 0 if result["outcome"] == Outcome.SUCCEEDED else 1
+    return 0 if result.outcome == Outcome.SUCCEEDED else 1
 
 
 def add_trial(sub: argparse._SubParsersAction) -> None:

@@ -11,10 +11,10 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
-from typing import Any
 
-from planner import ServoMode, Structure
-from planner.enums import TrialKind
+from planner import ActionKind, ServoMode, Structure
+from planner.contract import Noise, PlanOut, TrialIn, TrialOut
+from planner.enums import ProfileName, TrialKind
 from planner.noise_profile import TOOLS_PROFILE
 from planner.paper import PAPER_REDUCTION_PCT, PAPER_TABLE1_CM
 from sim_worker.cli.commands import add_noise_profile_flag, add_servo_mode_flag
@@ -24,73 +24,92 @@ from sim_worker.remote.local import LocalStack
 
 # The paper's protocol magnitudes (section 5): 0.5-1.5 cm on slide 1, 0.1-0.3 cm on slide 2.
 DEMO_NOISE_M = {"slide-to-beside": [0.007, -0.007], "slide-to-pregrasp": [0.002, 0.0]}
+DEMO_STRUCTURES = (Structure.FUNNEL_SLIDE_FUNNEL, Structure.SLIDE_SLIDE)
 
 
-def _print_plan(title: str, plan: dict[str, Any]) -> None:
+def _print_plan(title: str, plan: PlanOut) -> None:
     print(
-        f"\n{title}: {plan['structure']} {plan['start']} -> {plan['goal']}  "
-        f"success probability {plan['success_probability']:.3f}, "
-        f"guaranteed: {plan['guaranteed']}"
+        f"\n{title}: {plan.structure} {plan.start} -> {plan.goal}  "
+        f"success probability {plan.success_probability:.3f}, "
+        f"guaranteed: {plan.guaranteed}"
     )
-    for s in plan["steps"]:
-        if s["kind"] == "slide":
-            check = "ok" if s["certified"] else "BROKEN"
+    for s in plan.steps:
+        if s.kind == ActionKind.SLIDE:
+            check = "ok" if s.certified else "BROKEN"
             print(
-                f"  {s['index']}. slide  {s['action']:<18} {s['source']} -> {s['target']}"
-                f"  ε_u {s['error_bound_m'] * 100:.1f} cm vs region of attraction "
-                f"{s['target_roa_radius_m'] * 100:.1f} cm  [{check}]"
+                f"  {s.index}. slide  {s.action:<18} {s.source} -> {s.target}"
+                f"  ε_u {s.error_bound_m * 100:.1f} cm vs region of attraction "
+                f"{s.target_roa_radius_m * 100:.1f} cm  [{check}]"
             )
         else:
-            print(f"  {s['index']}. funnel {s['action']:<18} into {s['target']}")
-    for b in plan["broken"]:
-        print(f"  broken step {b['index']}: {b['reason']}")
+            print(f"  {s.index}. funnel {s.action:<18} into {s.target}")
+    for b in plan.broken:
+        print(f"  broken step {b.index}: {b.reason}")
 
 
-def _print_trial(trial: dict[str, Any]) -> None:
-    result = trial.get("result") or {}
+def _print_trial(trial: TrialOut) -> None:
+    result = trial.result
     print(
-        f"\ntrial {trial['id']} ({trial['structure']}, servo {trial['servo_mode']}): "
-        f"{trial['status']}, {result.get('outcome', '-')}"
+        f"\ntrial {trial.id} ({trial.structure}, servo {trial.servo_mode}): "
+        f"{trial.status}, {result.outcome if result else '-'}"
     )
-    for s in result.get("steps", []):
-        err = s.get("error_xy_cm")
+    for s in result.steps if result else []:
+        err = s.error_xy_cm
         err_text = f", X-Y error {err:.2f} cm" if err is not None else ""
-        if s["kind"] == "slide":
+        if s.kind == ActionKind.SLIDE:
             print(
-                f"  {s['index']}. slide  {s['action']:<18} -> filter says {s['most_likely_aspect']}"
+                f"  {s.index}. slide  {s.action:<18} -> filter says {s.most_likely_aspect}"
                 f"{err_text}"
             )
         else:
-            state = "converged" if s["converged"] else "did NOT converge"
+            state = "converged" if s.converged else "did NOT converge"
             print(
-                f"  {s['index']}. funnel into {s['aspect']:<16} {state} in "
-                f"{s['iterations']} iterations{err_text}"
+                f"  {s.index}. funnel into {s.aspect:<16} {state} in "
+                f"{s.iterations} iterations{err_text}"
             )
-    final = result.get("final_error_xy_cm")
+    final = result.final_error_xy_cm if result else None
     if final is not None:
         print(f"  final hand X-Y error vs the demonstrated pregrasp: {final:.2f} cm")
-    if trial["structure"] == Structure.SLIDE_SLIDE:
+    if trial.structure == Structure.SLIDE_SLIDE:
         print("  (open loop: no funnel checks the ε-region, so 'succeeded' means only that")
         print("   every slide ran and the filter placed the hand in the planned aspect)")
-    if result.get("reason"):
-        print(f"  reason: {result['reason']}")
-    if trial.get("dead_reason"):
-        print(f"  dead: {trial['dead_reason']}")
+    _print_ending(trial)
 
 
-def _save_images(client: ServiceClient, trial: dict[str, Any], out: Path) -> list[Path]:
+def _print_ending(trial: TrialOut) -> None:
+    if trial.result is not None and trial.result.reason:
+        print(f"  reason: {trial.result.reason}")
+    if trial.dead_reason:
+        print(f"  dead: {trial.dead_reason}")
+
+
+def _save_images(client: ServiceClient, trial: TrialOut, out: Path) -> list[Path]:
     saved: list[Path] = []
-    for name in (trial.get("result") or {}).get("images", []):
-        path = out / f"trial{trial['id']}-{name}.png"
-        path.write_bytes(client.get_trial_image(int(trial["id"]), name))
+    for name in trial.result.images if trial.result else []:
+        path = out / f"trial{trial.id}-{name}.png"
+        path.write_bytes(client.get_trial_image(trial.id, name))
         saved.append(path)
     return saved
 
 
-def run_demo(
-    out_dir: Path, servo_mode: ServoMode, port: int | None, noise_profile: str = TOOLS_PROFILE
-) -> int:
+def _run_worker(stack: LocalStack, out_dir: Path, trials: int) -> None:
+    """One `atg-worker run` process (its own MuJoCo renderer) until `trials` are done."""
+    worker = stack.start(
+        "run", "--service", stack.url, "--exit-when-idle", "--max-trials", str(trials),
+        "--out", str(out_dir),
+    )  # fmt: skip
+    code = worker.wait(timeout=600)
+    if code != 0:
+        raise SimError(f"the worker exited with code {code}")
+
+
+def _build_and_post(
+    client: ServiceClient, out_dir: Path, noise_profile: str, object_name: str | None = None
+) -> tuple[int, list[Path]]:
+    """Build a library object's model by demonstration (the robot's own sensors, in the world
+    its trials run in), post it, and save its aspect images when out_dir is given."""
     from planner.noise_profile import PROFILES
+    from planner.objects import load_object
     from sim_worker.sim.robot import world_for
     from sim_worker.sim.scene import Scene
     from sim_worker.trial.demonstration import (
@@ -99,79 +118,88 @@ def run_demo(
         save_aspect_images,
     )
 
+    profile = PROFILES[noise_profile]
+    obj = None if object_name is None else load_object(object_name)
+    with Scene(world=world_for(profile), object_spec=obj) as scene:
+        demo = build_demonstration(scene, profile=profile)
+    images = list(save_aspect_images(demo, out_dir / "aspects")) if object_name is None else []
+    return post_demonstration(client, demo, description="built by atg-worker demo"), images
+
+
+def _queue_manipulations(
+    client: ServiceClient, model_id: int, servo_mode: ServoMode, noise_profile: str
+) -> list[int]:
+    """One trial per structure under the demo's kinematic noise."""
+    trial_ids = []
+    for structure in DEMO_STRUCTURES:
+        trial = client.create_trial(
+            TrialIn(
+                model_id=model_id,
+                start="tool-in-view",
+                goal="pregrasp",
+                structure=structure,
+                servo_mode=servo_mode,
+                noise=Noise.model_validate(
+                    {
+                        "profile": noise_profile,
+                        "slide_offsets_m": DEMO_NOISE_M,
+                        "object_offset_m": [0.0, 0.0],
+                    }
+                ),
+                seed=7,
+            )
+        )
+        trial_ids.append(trial.id)
+    noise_text = ", ".join(
+        f"{k} {v[0] * 100:+.1f},{v[1] * 100:+.1f} cm" for k, v in DEMO_NOISE_M.items()
+    )
+    print(f"\nqueued trials {trial_ids} with kinematic noise {noise_text}")
+    print(f"noise profile: {noise_profile} ({_profile_text(noise_profile)})")
+    print("worker: atg-worker run (a separate process with its own MuJoCo renderer)")
+    return trial_ids
+
+
+def _print_reduction(finals: dict[str, float | None]) -> None:
+    closed = finals.get(Structure.FUNNEL_SLIDE_FUNNEL)
+    opened = finals.get(Structure.SLIDE_SLIDE)
+    if closed is not None and opened:
+        paper_opened = PAPER_TABLE1_CM[Structure.SLIDE_SLIDE]["complete"]
+        paper_closed = PAPER_TABLE1_CM[Structure.FUNNEL_SLIDE_FUNNEL]["complete"]
+        print(
+            f"\nfunnels cut the final X-Y error from {opened:.2f} cm (slide-slide) to "
+            f"{closed:.2f} cm (slide-funnel-slide-funnel): {100 * (1 - closed / opened):.0f}% "
+            f"less (the paper: {paper_opened:.2f} -> {paper_closed:.2f} cm, "
+            f"{PAPER_REDUCTION_PCT:.1f}%)"
+        )
+
+
+def run_demo(
+    out_dir: Path, servo_mode: ServoMode, port: int | None, noise_profile: str = TOOLS_PROFILE
+) -> int:
     started = time.monotonic()
     with LocalStack(out_dir, port, stop_timeout_s=10.0) as stack:
         client = stack.start_service(retry_s=10.0)
         url = stack.url
         print(f"service: {url} on SQLite {stack.db_path} (log: {stack.log_path})")
-
         print("demonstration: parked -> hand beside the screwdriver -> pregrasp ...")
-        # The robot builds its model with its own sensors, in the world its trials run in.
-        profile = PROFILES[noise_profile]
-        with Scene(world=world_for(profile)) as scene:
-            demo = build_demonstration(scene, profile=profile)
-        images = save_aspect_images(demo, out_dir / "aspects")
-        model_id = post_demonstration(client, demo, description="built by atg-worker demo")
+        model_id, pictures = _build_and_post(client, out_dir, noise_profile)
         model = client.get_model(model_id)
         print(
-            f"model {model_id} '{model['name']}': {len(model['aspects'])} aspects "
-            f"({', '.join(a['name'] for a in model['aspects'])}), {len(model['edges'])} slides; "
+            f"model {model_id} '{model.name}': {len(model.aspects)} aspects "
+            f"({', '.join(a.name for a in model.aspects)}), {len(model.edges)} slides; "
             f"aspect images: {out_dir / 'aspects'}/"
         )
-        structures = (Structure.FUNNEL_SLIDE_FUNNEL, Structure.SLIDE_SLIDE)
-        for structure in structures:
+        for structure in DEMO_STRUCTURES:
             _print_plan("plan", client.plan(model_id, "pregrasp", structure, start="tool-in-view"))
-
-        trial_ids = []
-        for structure in structures:
-            trial = client.create_trial(
-                {
-                    "model_id": model_id,
-                    "start": "tool-in-view",
-                    "goal": "pregrasp",
-                    "structure": str(structure),
-                    "servo_mode": str(servo_mode),
-                    "noise": {
-                        "profile": noise_profile,
-                        "slide_offsets_m": DEMO_NOISE_M,
-                        "object_offset_m": [0.0, 0.0],
-                    },
-                    "seed": 7,
-                }
-            )
-            trial_ids.append(int(trial["id"]))
-        noise_text = ", ".join(
-            f"{k} {v[0] * 100:+.1f},{v[1] * 100:+.1f} cm" for k, v in DEMO_NOISE_M.items()
-        )
-        print(f"\nqueued trials {trial_ids} with kinematic noise {noise_text}")
-        print(f"noise profile: {noise_profile} ({_profile_text(noise_profile)})")
-        print("worker: atg-worker run (a separate process with its own MuJoCo renderer)")
-        worker = stack.start(
-            "run", "--service", url, "--exit-when-idle", "--max-trials", str(len(trial_ids)),
-            "--out", str(out_dir),
-        )  # fmt: skip
-        code = worker.wait(timeout=600)
-        if code != 0:
-            raise SimError(f"the worker exited with code {code}")
-
-        pictures: list[Path] = list(images)
+        trial_ids = _queue_manipulations(client, model_id, servo_mode, noise_profile)
+        _run_worker(stack, out_dir, len(trial_ids))
         finals: dict[str, float | None] = {}
         for trial_id in trial_ids:
             trial = client.get_trial(trial_id)
             _print_trial(trial)
-            finals[trial["structure"]] = (trial.get("result") or {}).get("final_error_xy_cm")
+            finals[trial.structure] = trial.result.final_error_xy_cm if trial.result else None
             pictures += _save_images(client, trial, out_dir)
-        closed = finals.get(Structure.FUNNEL_SLIDE_FUNNEL)
-        opened = finals.get(Structure.SLIDE_SLIDE)
-        if closed is not None and opened:
-            paper_opened = PAPER_TABLE1_CM[Structure.SLIDE_SLIDE]["complete"]
-            paper_closed = PAPER_TABLE1_CM[Structure.FUNNEL_SLIDE_FUNNEL]["complete"]
-            print(
-                f"\nfunnels cut the final X-Y error from {opened:.2f} cm (slide-slide) to "
-                f"{closed:.2f} cm (slide-funnel-slide-funnel): {100 * (1 - closed / opened):.0f}% "
-                f"less (the paper: {paper_opened:.2f} -> {paper_closed:.2f} cm, "
-                f"{PAPER_REDUCTION_PCT:.1f}%)"
-            )
+        _print_reduction(finals)
         run_identify_demo(stack, client, model_id, out_dir, noise_profile, servo_mode)
         print(f"\npictures: {out_dir}/ ({len(pictures)} PNG: aspects, servo match pairs)")
         print(f"docs page (while the service runs): {url}/docs")
@@ -199,83 +227,65 @@ def run_identify_demo(
     out_dir: Path,
     noise_profile: str,
     servo_mode: ServoMode,
-) -> dict[str, Any]:
+) -> TrialOut:
     """Build the other candidates, queue one identify-then-manipulate trial with the look-alike
     on the stand, run a worker for it and print its actions, model entropies, the identified
     object and the final pregrasp error. Returns the trial."""
-    from planner.noise_profile import PROFILES
-    from planner.objects import load_object
-    from sim_worker.sim.robot import world_for
-    from sim_worker.sim.scene import Scene
-    from sim_worker.trial.demonstration import build_demonstration, post_demonstration
-
-    profile = PROFILES[noise_profile]
     ids = [screwdriver_id]
     for name in IDENTIFY_OTHERS:
-        with Scene(world=world_for(profile), object_spec=load_object(name)) as scene:
-            demo = build_demonstration(scene, profile=profile)
-        ids.append(post_demonstration(client, demo, description="built by atg-worker demo"))
+        ids.append(_build_and_post(client, out_dir, noise_profile, name)[0])
     names = ", ".join(
         f"{n} (model {i})" for n, i in zip(("screwdriver", *IDENTIFY_OTHERS), ids, strict=True)
     )
     print(f"\nidentify-then-manipulate: candidates {names}; on the stand: {IDENTIFY_SCENE_OBJECT}")
     trial = client.create_trial(
-        {
-            "kind": TrialKind.IDENTIFY_THEN_MANIPULATE,
-            "models": ids,
-            "scene_object": IDENTIFY_SCENE_OBJECT,
-            "max_actions": IDENTIFY_MAX_ACTIONS,
-            "start": "tool-in-view",
-            "goal": "pregrasp",
-            "structure": str(Structure.FUNNEL_SLIDE_FUNNEL),
-            "servo_mode": str(servo_mode),
-            "noise": {"profile": noise_profile},
-            "seed": 7,
-        }
+        TrialIn(
+            kind=TrialKind.IDENTIFY_THEN_MANIPULATE,
+            models=ids,
+            scene_object=IDENTIFY_SCENE_OBJECT,
+            max_actions=IDENTIFY_MAX_ACTIONS,
+            start="tool-in-view",
+            goal="pregrasp",
+            structure=Structure.FUNNEL_SLIDE_FUNNEL,
+            servo_mode=servo_mode,
+            noise=Noise.model_validate({"profile": noise_profile}),
+            seed=7,
+        )
     )
-    worker = stack.start(
-        "run", "--service", stack.url, "--exit-when-idle", "--max-trials", "1",
-        "--out", str(out_dir),
-    )  # fmt: skip
-    code = worker.wait(timeout=600)
-    if code != 0:
-        raise SimError(f"the worker exited with code {code}")
-    trial = client.get_trial(int(trial["id"]))
+    _run_worker(stack, out_dir, 1)
+    trial = client.get_trial(trial.id)
     _print_identify(trial)
     return trial
 
 
-def _print_identify(trial: dict[str, Any]) -> None:
-    result = trial.get("result") or {}
-    found = result.get("identification") or {}
-    history = trial.get("belief_history") or []
+def _print_identify(trial: TrialOut) -> None:
+    result = trial.result
+    found = result.identification if result else None
+    history = trial.belief_history or []
     first = next((s for s in history if s.get("kind") == "update"), None)
-    print(f"trial {trial['id']}: {trial['status']}, manipulation {result.get('outcome', '-')}")
+    print(f"trial {trial.id}: {trial.status}, manipulation {result.outcome if result else '-'}")
     if first is not None:
         print(f"  first observation: model entropy {first['model_entropy_bits']:.3f} bits")
-    for i, a in enumerate(found.get("actions", []), start=1):
+    for i, a in enumerate(found.actions if found else [], start=1):
         print(
-            f"  {i}. {a['action']:<12} model entropy {a['model_entropy_bits']:.3f} bits "
-            f"(decision {a['decision_ms']:.1f} ms)"
+            f"  {i}. {a.action:<12} model entropy {a.model_entropy_bits:.3f} bits "
+            f"(decision {a.decision_ms:.1f} ms)"
         )
     if found:
-        verdict = "right" if found.get("correct") else "WRONG"
+        verdict = "right" if found.correct else "WRONG"
         print(
-            f"  identified: {found.get('identified_object')} (model "
-            f"{found.get('identified_model_id')}), true object {found.get('true_object')}: "
-            f"{verdict}; stopped by {found.get('stop_reason')}"
+            f"  identified: {found.identified_object} (model "
+            f"{found.identified_model_id}), true object {found.true_object}: "
+            f"{verdict}; stopped by {found.stop_reason}"
         )
-    final = result.get("final_error_xy_cm")
+    final = result.final_error_xy_cm if result else None
     if final is not None:
         print(f"  final hand X-Y error vs the identified model's pregrasp: {final:.2f} cm")
-    if result.get("reason"):
-        print(f"  reason: {result['reason']}")
-    if trial.get("dead_reason"):
-        print(f"  dead: {trial['dead_reason']}")
+    _print_ending(trial)
 
 
 def _profile_text(name: str) -> str:
-    if name == "ideal":
+    if name == ProfileName.IDEAL:
         return "the world without sensor or robot error"
     return (
         "contacts, an arm under gravity, depth and RGB noise, camera pose, encoder and tool "

@@ -16,9 +16,11 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from planner.contract import ClaimOut
 from planner.contract.trials import IDENTIFY_KINDS
+from planner.enums import Outcome
 from sim_worker.errors import LeaseLost, ServiceRejected, ServiceUnavailable
 from sim_worker.remote.client import ServiceClient
 from sim_worker.remote.lease import Lease
@@ -94,20 +96,21 @@ def run_worker(config: WorkerConfig, log: Log = _stderr) -> int:
 def _run_one(
     client: ServiceClient,
     executor: TrialExecutor,
-    claimed: dict[str, Any],
+    claimed: ClaimOut,
     config: WorkerConfig,
     worker_id: str,
     log: Log,
 ) -> bool:
-    trial = claimed["trial"]
-    trial_id = int(trial["id"])
-    token = str(claimed["lease_token"])
-    log(f"[{worker_id}] trial {trial_id}: claimed (attempt {trial.get('attempts', '?')})")
+    trial_id = claimed.trial.id
+    token = claimed.lease_token
+    # The executor reads the claimed trial as the JSON the service sent, validated above.
+    trial = claimed.trial.model_dump(mode="json")
+    log(f"[{worker_id}] trial {trial_id}: claimed (attempt {claimed.trial.attempts})")
     from sim_worker.trial.execute import TrialAbandoned  # loaded with the executor already
 
     with Lease(client, trial_id, token, config.lease_s) as lease:
         try:
-            if trial.get("kind") in IDENTIFY_KINDS:
+            if claimed.trial.kind in IDENTIFY_KINDS:
                 from sim_worker.trial.identify import execute_identify
 
                 result = execute_identify(executor, trial, stop=lease.lost)
@@ -142,9 +145,7 @@ def _run_one(
                 time.sleep(2.0)  # busy (503) or failing: the same result, again, later
                 continue
             log(f"[{worker_id}] trial {trial_id}: result rejected: {exc}")
-            if result.get("outcome") != "failed" or not str(result.get("reason", "")).startswith(
-                REJECTED
-            ):
+            if result.outcome != Outcome.FAILED or not (result.reason or "").startswith(REJECTED):
                 # The service found the result malformed: a worker bug, which running the trial
                 # again would repeat. End the trial as failed, with the rejection as its reason.
                 from sim_worker.trial.result import failed_body
@@ -159,13 +160,13 @@ def _run_one(
                 return False
             time.sleep(2.0)
     log(
-        f"[{worker_id}] trial {trial_id}: {result['outcome']}"
+        f"[{worker_id}] trial {trial_id}: {result.outcome}"
         + (
-            f", final X-Y error {result['final_error_xy_cm']:.2f} cm"
-            if result.get("final_error_xy_cm") is not None
+            f", final X-Y error {result.final_error_xy_cm:.2f} cm"
+            if result.final_error_xy_cm is not None
             else ""
         )
-        + (f" ({result['reason']})" if result.get("reason") else "")
+        + (f" ({result.reason})" if result.reason else "")
     )
     return True
 

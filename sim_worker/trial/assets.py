@@ -11,11 +11,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
 from planner import Aspect, ObjectModel
+from planner.contract import CalibrationOut
 from sim_worker.errors import InvalidArgument, SimError
 from sim_worker.servo import Calibration, Epsilon, calibrate_epsilon
 from sim_worker.servo.maths import GN_ROWS_PER_KEYPOINT
@@ -45,7 +46,7 @@ class MissingCalibration(SimError):
 class CalibrationSource(Protocol):
     """What fetch_calibrations needs of the service client."""
 
-    def get_calibration(self, model_id: int, aspect: str) -> dict[str, Any] | None: ...
+    def get_calibration(self, model_id: int, aspect: str) -> CalibrationOut | None: ...
 
 
 @dataclass

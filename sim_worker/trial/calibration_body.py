@@ -1,8 +1,7 @@
-"""An aspect's calibration on the wire (docs/contract.md, PUT/GET
+"""An aspect's calibration on the wire (planner.contract.CalibrationIn / CalibrationOut, PUT/GET
 /models/{id}/aspects/{aspect}/calibration), to and from the servo's `Calibration`.
 
-Body: `{"jacobian": {"rows": R, "cols": 7, "values": [[...]]}, "static_keypoints": [int, ...],
-"epsilon_residual_px": float, "epsilon_potential": float}`. The J_v is probe-gn's layout, 4 rows
+The J_v is probe-gn's layout, 4 rows
 per target keypoint, so R fixes the target's size T = R / 4 and the static keypoints are indices
 into it; the servo keeps them as a (T,) bool mask.
 """
@@ -15,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.contract import CalibrationIn, CalibrationJacobian, CalibrationOut
 from sim_worker.errors import InvalidArgument
 from sim_worker.servo import Calibration, Epsilon
 from sim_worker.servo.maths import GN_ROWS_PER_KEYPOINT
@@ -24,28 +24,31 @@ FIELDS = ("jacobian", "static_keypoints", "epsilon_residual_px", "epsilon_potent
 
 
 def calibration_to_body(calibration: Calibration) -> dict[str, Any]:
-    """The contract body of a measured calibration (J_v (4 T, 7), static (T,) bool, Epsilon)."""
+    """The contract body (planner.contract.CalibrationIn, as JSON) of a measured calibration
+    (J_v (4 T, 7), static (T,) bool, Epsilon)."""
     jac = np.asarray(calibration.jacobian, np.float64)
     static = np.asarray(calibration.static, bool)
     if jac.ndim != 2 or jac.shape[1] != ARM_JOINTS or jac.shape[0] % GN_ROWS_PER_KEYPOINT:
         raise InvalidArgument("jacobian", jac.shape, f"(4 T, {ARM_JOINTS})")
     if static.shape != (jac.shape[0] // GN_ROWS_PER_KEYPOINT,):
         raise InvalidArgument("static", static.shape, f"({jac.shape[0] // GN_ROWS_PER_KEYPOINT},)")
-    return {
-        "jacobian": {
-            "rows": int(jac.shape[0]),
-            "cols": int(jac.shape[1]),
-            "values": jac.tolist(),
-        },
-        "static_keypoints": [int(i) for i in np.flatnonzero(static)],
-        "epsilon_residual_px": _finite("epsilon_residual_px", calibration.epsilon.residual_px),
-        "epsilon_potential": _finite("epsilon_potential", calibration.epsilon.potential),
-    }
+    return CalibrationIn(
+        jacobian=CalibrationJacobian(rows=int(jac.shape[0]), cols=7, values=jac.tolist()),
+        static_keypoints=[int(i) for i in np.flatnonzero(static)],
+        epsilon_residual_px=_finite("epsilon_residual_px", calibration.epsilon.residual_px),
+        epsilon_potential=_finite("epsilon_potential", calibration.epsilon.potential),
+    ).model_dump(mode="json")
 
 
-def calibration_from_body(body: Mapping[str, Any], where: str = "calibration") -> Calibration:
-    """The servo's Calibration from a body the service returned. A malformed body raises
-    InvalidArgument naming the field (`calibration.jacobian.values`, ...)."""
+def calibration_from_body(
+    body: CalibrationOut | Mapping[str, Any], where: str = "calibration"
+) -> Calibration:
+    """The servo's Calibration from a body the service returned. The checks are the schema's
+    and those it cannot state (the values' shape against rows x cols, the static indices
+    against T = rows / 4); a malformed body raises InvalidArgument naming the field
+    (`calibration.jacobian.values`, ...)."""
+    if isinstance(body, CalibrationOut):
+        body = body.model_dump(mode="json")
     if not isinstance(body, Mapping):
         raise InvalidArgument(where, type(body).__name__, "a JSON object")
     missing = [f for f in FIELDS if f not in body]

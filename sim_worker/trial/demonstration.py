@@ -28,7 +28,6 @@ import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -46,6 +45,7 @@ from planner.objects import (
 from planner.objects.spec import AspectSpec, HandPose
 from sim_worker.actions.manual import run_manual_action
 from sim_worker.errors import DemonstrationError, InvalidArgument, SimError
+from sim_worker.remote.client import ServiceClient
 from sim_worker.servo import Calibration
 from sim_worker.sim.robot import Robot, world_for
 from sim_worker.sim.scene import GRASP_ROTATION, PARK_Q, Scene
@@ -446,23 +446,21 @@ def save_aspect_images(demo: Demonstration, out_dir: Path) -> list[Path]:
     return paths
 
 
-def post_demonstration(client: Any, demo: Demonstration, description: str = "") -> int:
+def post_demonstration(client: ServiceClient, demo: Demonstration, description: str = "") -> int:
     """POST the model (with its object spec's wire form as `object`), PUT each aspect's
     observation, then each funnel aspect's calibration (an observation PUT deletes the aspect's
     calibration, so calibrations go last); returns the model id.
 
     A failure after the model exists deletes it again, so no half-built model is left behind,
-    and raises DemonstrationError saying so. `client` is a
-    sim_worker.remote.client.ServiceClient.
+    and raises DemonstrationError saying so.
     """
     body = model_to_body(demo.model, description)
     if demo.object_spec is not None:
         body["object"] = object_to_wire(demo.object_spec)
-    created = client.create_model(body)
-    model_id = int(created["id"])
+    model_id = client.create_model(body).id
     try:
         for a in demo.aspects:
-            client.put_observation(model_id, a.name, a.observation.to_body())
+            client.put_observation(model_id, a.name, a.observation.to_contract())
         for aspect, calibration in demo.calibrations.items():
             client.put_calibration(model_id, aspect, calibration_to_body(calibration))
     except BaseException as exc:

@@ -34,6 +34,7 @@ import numpy as np
 
 import planner
 from planner import ActionKind, ObjectModel, ServoMode
+from planner.contract import ModelOut, TrialResultIn
 from planner.enums import Controller
 from planner.objects import ObjectSpec, library_names, load_object, object_from_wire
 from planner.paper import (
@@ -71,7 +72,7 @@ from sim_worker.trial.result import (
 )
 from sim_worker.trial.self_filter import SelfFilter
 from sim_worker.trial.slides import SlideFailed, execute_slide, slide_offset_m
-from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_body
+from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_of
 from sim_worker.vision.figures import figure3_image
 from sim_worker.vision.likelihood import observation_likelihoods
 from sim_worker.vision.observation import Observation, observe
@@ -630,22 +631,22 @@ class TrialExecutor:
             scene = self._scenes[world] = Scene(world=world, object_spec=obj)
         return scene
 
-    def object_for(self, model_id: int, body: Mapping[str, Any], spec: TrialSpec) -> ObjectSpec:
+    def object_for(self, model_id: int, body: ModelOut, spec: TrialSpec) -> ObjectSpec:
         """The object a trial's scene holds (see the class docstring)."""
         if spec.scene_object is not None:
             return load_object(spec.scene_object)
         if model_id not in self._objects:
-            wire = body.get("object")
+            wire = body.object
             if wire is not None:
                 obj = object_from_wire(wire, source=f"model {model_id}: object")
-            elif body.get("name") in library_names():
-                obj = load_object(str(body["name"]))
+            elif body.name in library_names():
+                obj = load_object(body.name)
             else:
                 obj = load_object(DEFAULT_OBJECT)
             self._objects[model_id] = obj
         return self._objects[model_id]
 
-    def _load(self, model_id: int) -> tuple[ModelAssets, dict[str, Any]]:
+    def _load(self, model_id: int) -> tuple[ModelAssets, ModelOut]:
         """The model (fetched every trial: its statistics change) and its aspects' observations
         and ε thresholds (fetched and calibrated once per model for this worker's lifetime),
         with the model's body."""
@@ -656,10 +657,10 @@ class TrialExecutor:
             cached.model = model
             return cached, body
         observations: dict[str, Observation] = {}
-        for a in body["aspects"]:
-            if a.get("has_observation"):
-                obs_body = self.client.get_observation(model_id, a["name"])
-                observations[a["name"]] = Observation.from_body(obs_body)
+        for a in body.aspects:
+            if a.has_observation:
+                obs_body = self.client.get_observation(model_id, a.name)
+                observations[a.name] = Observation.from_body(obs_body)
         assets = assets_from_observations(model, observations)
         fetch_calibrations(self.client, model_id, assets)
         self._assets[model_id] = assets
@@ -673,7 +674,7 @@ class TrialExecutor:
                 continue
             body = self.client.get_jacobian(model_id, aspect)
             if body is not None:
-                assets.jacobians[aspect] = np.asarray(body["values"], float)
+                assets.jacobians[aspect] = np.asarray(body.values, float)
 
     def execute(self, trial: Mapping[str, Any], stop: threading.Event | None = None) -> TrialRecord:
         """Run a claimed trial body; errors that are the trial's outcome become a failed record,
@@ -688,8 +689,7 @@ class TrialExecutor:
             scene = self.scene_for(world_for(spec.noise_profile), obj)
 
             def replan(start: str) -> Sequence[PlannedStep]:
-                body = self.client.plan(model_id, spec.goal, spec.structure, start=start)
-                return steps_from_body(body["steps"])
+                return steps_of(self.client.plan(model_id, spec.goal, spec.structure, start))
 
             self.log(f"trial {trial_id}: {spec.structure} {spec.start} -> {spec.goal} ({obj.name})")
             return execute_plan(
@@ -719,6 +719,6 @@ class TrialExecutor:
             self.log(traceback.format_exc())
             return TrialRecord.failed(f"internal error in the worker: {type(exc).__name__}: {exc}")
 
-    def run(self, trial: Mapping[str, Any], stop: threading.Event | None = None) -> dict[str, Any]:
+    def run(self, trial: Mapping[str, Any], stop: threading.Event | None = None) -> TrialResultIn:
         """The result body of a claimed trial (what the worker posts)."""
         return result_body(self.execute(trial, stop))

@@ -12,12 +12,13 @@ observation confirms where it ended, so the next slide starts from a belief the 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, Protocol
 
 import planner
 from planner import Belief, ObjectModel
 from planner.belief import SLIDE_SLIP
+from planner.contract import BeliefOut, Hypothesis, Likelihood
 from sim_worker.remote.client import ServiceClient
 
 
@@ -31,8 +32,8 @@ class AspectFilter(Protocol):
     def after_funnel(self, aspect: str, action: str, likelihoods: Mapping[str, float]) -> str: ...
 
 
-def _rows(model_id: int, likelihoods: Mapping[str, float]) -> list[dict[str, Any]]:
-    return [{"model_id": model_id, "aspect": a, "likelihood": p} for a, p in likelihoods.items()]
+def _rows(model_id: int, likelihoods: Mapping[str, float]) -> list[Likelihood]:
+    return [Likelihood(model_id=model_id, aspect=a, likelihood=p) for a, p in likelihoods.items()]
 
 
 class ServiceFilter:
@@ -62,15 +63,15 @@ class ServiceFilter:
             self.trial_id = int(trial["id"])
             self.lease_token = str(trial["lease_token"])
             self.belief_id = int(trial["belief_id"])
-        self.last: dict[str, Any] | None = None  # the belief after the last step
+        self.last: BeliefOut | None = None  # the belief after the last step
 
     def _ensure_belief(self, source: str) -> int:
         if self.belief_id is None:
-            prior = [{"model_id": self.model_id, "aspect": source, "p": 1.0}]
-            self.belief_id = int(self.client.create_belief([self.model_id], prior)["id"])
+            prior = [Hypothesis(model_id=self.model_id, aspect=source, p=1.0)]
+            self.belief_id = self.client.create_belief([self.model_id], prior).id
         return self.belief_id
 
-    def predict(self, action: str, source: str, slip: float | None = None) -> dict[str, Any]:
+    def predict(self, action: str, source: str, slip: float | None = None) -> BeliefOut:
         """Predict the belief through `action` (`source` places a belief not yet created) with
         `slip` (default: the filter's)."""
         slip = self.slip if slip is None else slip
@@ -83,8 +84,8 @@ class ServiceFilter:
         self.last = body
         return body
 
-    def update(self, rows: list[dict[str, Any]]) -> dict[str, Any]:
-        """Update with `[{"model_id", "aspect", "likelihood"}]` (any candidate model's aspects)."""
+    def update(self, rows: Sequence[Likelihood]) -> BeliefOut:
+        """Update with a likelihood per hypothesis (any candidate model's aspects)."""
         if self.trial_id is not None and self.lease_token is not None:
             body = self.client.update_trial_belief(self.trial_id, self.lease_token, rows)
         else:
@@ -101,12 +102,12 @@ class ServiceFilter:
         self.predict(action, aspect, slip=0.0)
         return self._most_likely(self.update(_rows(self.model_id, likelihoods)))
 
-    def _most_likely(self, belief: Mapping[str, Any]) -> str:
+    def _most_likely(self, belief: BeliefOut) -> str:
         """The most likely aspect of this filter's model (a trial's belief may hold others)."""
-        own = [h for h in belief["distribution"] if int(h["model_id"]) == self.model_id]
+        own = [h for h in belief.distribution if h.model_id == self.model_id]
         if not own:
-            return str(belief["most_likely"]["aspect"])
-        return str(max(own, key=lambda h: float(h["p"]))["aspect"])
+            return belief.most_likely.aspect
+        return max(own, key=lambda h: h.p).aspect
 
 
 class LocalFilter:

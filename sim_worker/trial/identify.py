@@ -22,6 +22,14 @@ import numpy as np
 
 from planner import ActionKind, ObjectModel, PlannerError
 from planner.belief import SLIDE_SLIP
+from planner.contract import (
+    BeliefOut,
+    IdentificationIn,
+    IdentifyAction,
+    Likelihood,
+    ModelOut,
+    TrialResultIn,
+)
 from planner.contract.trials import IDENTIFY_KINDS
 from planner.enums import IdentifyStop, TrialKind
 from planner.objects import HEAD_VIEWPOINT
@@ -44,7 +52,7 @@ from sim_worker.trial.filters import ServiceFilter
 from sim_worker.trial.result import TrialRecord, failed_body, result_body
 from sim_worker.trial.self_filter import SelfFilter
 from sim_worker.trial.slides import SlideFailed, execute_slide
-from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_body
+from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_of
 from sim_worker.vision.likelihood import observation_likelihoods
 from sim_worker.vision.observation import observe
 from sim_worker.vision.target import as_target
@@ -76,13 +84,13 @@ class Identification:
     stop_reason: str
     initial_model_entropy_bits: float
 
-    def body(self) -> dict[str, Any]:
-        """The result's `identification` (/tmp/contract-identify.md)."""
-        return {
-            "actions": [dataclasses.asdict(s) for s in self.steps],
-            "identified_model_id": self.identified_model_id,
-            "stop_reason": self.stop_reason,
-        }
+    def body(self) -> IdentificationIn:
+        """The result's `identification`."""
+        return IdentificationIn(
+            actions=[IdentifyAction(**dataclasses.asdict(s)) for s in self.steps],
+            identified_model_id=self.identified_model_id,
+            stop_reason=IdentifyStop(self.stop_reason),
+        )
 
 
 def candidate_ids(trial: Mapping[str, Any]) -> list[int]:
@@ -93,21 +101,21 @@ def candidate_ids(trial: Mapping[str, Any]) -> list[int]:
     return [int(m) for m in models]
 
 
-def likelihood_rows(robot: Robot, assets: Mapping[int, ModelAssets]) -> list[dict[str, Any]]:
+def likelihood_rows(robot: Robot, assets: Mapping[int, ModelAssets]) -> list[Likelihood]:
     """The current observation's likelihood under every stored aspect of every candidate."""
     current = as_target(observe(robot, with_truth=False), TARGET_KEYPOINTS)
-    rows: list[dict[str, Any]] = []
+    rows: list[Likelihood] = []
     for model_id, a in assets.items():
         for aspect, p in observation_likelihoods(current, a.targets).items():
-            rows.append({"model_id": model_id, "aspect": aspect, "likelihood": p})
+            rows.append(Likelihood(model_id=model_id, aspect=aspect, likelihood=p))
     return rows
 
 
-def most_likely_model(belief: Mapping[str, Any]) -> int:
-    """The candidate with the largest model marginal of a belief body."""
+def most_likely_model(belief: BeliefOut) -> int:
+    """The candidate with the largest model marginal of a belief."""
     marginal: dict[int, float] = {}
-    for h in belief["distribution"]:
-        marginal[int(h["model_id"])] = marginal.get(int(h["model_id"]), 0.0) + float(h["p"])
+    for h in belief.distribution:
+        marginal[h.model_id] = marginal.get(h.model_id, 0.0) + h.p
     return max(marginal, key=lambda m: marginal[m])
 
 
@@ -116,9 +124,9 @@ def defined_at(assets: ModelAssets, action: str, aspect: str) -> bool:
     return any(e.action == action and e.source == aspect for e in assets.model.edges)
 
 
-def most_likely_aspect(belief: Mapping[str, Any], model_id: int) -> str:
-    own = [h for h in belief["distribution"] if int(h["model_id"]) == model_id]
-    return str(max(own, key=lambda h: float(h["p"]))["aspect"])
+def most_likely_aspect(belief: BeliefOut, model_id: int) -> str:
+    own = [h for h in belief.distribution if h.model_id == model_id]
+    return max(own, key=lambda h: h.p).aspect
 
 
 class ActionRunner:
@@ -134,7 +142,7 @@ class ActionRunner:
         self.self_filter = SelfFilter(robot.scene.ik.model, robot.scene.ik.qpos_index)
 
     def run(
-        self, assets: ModelAssets, action_name: str, belief: Mapping[str, Any], model_id: int
+        self, assets: ModelAssets, action_name: str, belief: BeliefOut | None, model_id: int
     ) -> None:
         action = assets.model.action(action_name)
         if action.controller == HEAD_VIEWPOINT:
@@ -160,6 +168,8 @@ class ActionRunner:
             except SlideFailed as exc:
                 self.log(f"  {action_name}: {exc}")
             return
+        if belief is None:
+            raise SimError(f"{action_name}: a funnel needs the trial's belief")
         target = most_likely_aspect(belief, model_id)
         aspect = assets.model.aspect(target)
         if aspect.roa_radius_m <= 0.0 or target not in assets.targets:
@@ -187,7 +197,7 @@ def identify(
         raise SimError("an identify trial needs its own belief (belief_id) and lease_token")
     runner = ActionRunner(robot, spec, np.random.default_rng(spec.seed), say)
     belief = belief_filter.update(likelihood_rows(robot, assets))
-    initial = float(belief["model_entropy_bits"])
+    initial = belief.model_entropy_bits
     say(f"  observed: model entropy {initial:.3f} bits")
     steps: list[IdentifyStep] = []
     stop_reason = IdentifyStop.MAX_ACTIONS
@@ -197,12 +207,12 @@ def identify(
         t0 = time.perf_counter()
         decision = client.next_trial_action(trial_id, token)
         request_ms = (time.perf_counter() - t0) * 1e3
-        if decision.get("stop"):
+        if decision.stop:
             stop_reason = IdentifyStop.ENTROPY
             break
         if len(steps) >= max_actions:
             break
-        action = str(decision["action"])
+        action = decision.action
         owner = most_likely_model(belief)
         if not any(a.name == action for a in assets[owner].model.actions):
             owner = next(
@@ -219,13 +229,12 @@ def identify(
             # slide or a look would go where no model predicts (a second relative slide, say).
             say(f"  {action}: not run, {assets[owner].model.name} has no such edge from {where}")
         belief = belief_filter.update(likelihood_rows(robot, assets))
-        expected = decision.get("expected_entropy_bits")
         steps.append(
             IdentifyStep(
                 action=action,
-                model_entropy_bits=float(belief["model_entropy_bits"]),
-                decision_ms=float(decision.get("decision_ms") or 0.0),
-                expected_entropy_bits=None if expected is None else float(expected),
+                model_entropy_bits=belief.model_entropy_bits,
+                decision_ms=decision.decision_ms,
+                expected_entropy_bits=decision.expected_entropy_bits,
                 request_ms=request_ms,
             )
         )
@@ -245,7 +254,7 @@ def run_identify_trial(
     spec: TrialSpec,
     stop: threading.Event | None = None,
     log: Log | None = None,
-) -> dict[str, Any]:
+) -> TrialResultIn:
     """The result body of a claimed identify trial run in `scene` (holding its scene object)."""
     say = log or (lambda _line: None)
     kind = str(trial.get("kind"))
@@ -294,8 +303,7 @@ def run_identify_trial(
                 # toppled tin), and the result says so with the identification.
                 say(f"  manipulation not possible: {exc}")
                 body = failed_body(f"the identified model's manipulation: {exc}")
-    body["identification"] = found.body()
-    return body
+    return body.model_copy(update={"identification": found.body()})
 
 
 def _manipulate(
@@ -309,13 +317,13 @@ def _manipulate(
     runner: ActionRunner,
     stop: threading.Event | None,
     say: Log,
-) -> dict[str, Any]:
+) -> TrialResultIn:
     """Plan and execute the identified model's manipulation from where the belief puts the
     robot, after turning the head back to the default view the model's arm aspects were seen
     from."""
     model_id = found.identified_model_id
     chosen = assets[model_id]
-    belief = belief_filter.last or {}
+    belief = belief_filter.last
     home = [
         a.name
         for a in chosen.model.actions
@@ -326,7 +334,7 @@ def _manipulate(
         belief_filter.predict(home[0], spec.start)
         runner.run(chosen, home[0], belief, model_id)
         belief = belief_filter.update(likelihood_rows(robot, assets))
-    start = most_likely_aspect(belief, model_id) if belief else spec.start
+    start = most_likely_aspect(belief, model_id) if belief is not None else spec.start
     goal, steps = plan_to_goal(client, model_id, chosen.model, spec, start)
     say(
         f"  manipulating {chosen.model.name} (model {model_id}) from {start} to {goal}: "
@@ -337,17 +345,14 @@ def _manipulate(
     belief_filter.slip = SLIDE_SLIP
 
     def replan(start: str) -> Sequence[PlannedStep]:
-        return steps_from_body(
-            client.plan(model_id, goal, spec.structure.value, start=start)["steps"]
-        )
+        return steps_of(client.plan(model_id, goal, spec.structure.value, start=start))
 
     record = run_steps(robot, chosen, manip_spec, belief_filter, replan, stop, say)
     body = result_body(record)
-    for outcome in body["edge_outcomes"]:
-        outcome["model_id"] = model_id
-    if model_id != int(trial["model_id"]):
-        body["jacobians"] = {}  # keyed by the trial model's aspects: these are another model's
-    return body
+    outcomes = [o.model_copy(update={"model_id": model_id}) for o in body.edge_outcomes]
+    # The jacobians are keyed by the trial model's aspects: another model's are dropped.
+    jacobians = body.jacobians if model_id == int(trial["model_id"]) else {}
+    return body.model_copy(update={"edge_outcomes": outcomes, "jacobians": jacobians})
 
 
 def plan_to_goal(
@@ -366,14 +371,14 @@ def plan_to_goal(
                 raise
             refused = refused or exc
             continue
-        return goal, steps_from_body(plan["steps"])
+        return goal, steps_of(plan)
     assert refused is not None
     raise refused
 
 
 def execute_identify(
     executor: TrialExecutor, trial: Mapping[str, Any], stop: threading.Event | None = None
-) -> dict[str, Any]:
+) -> TrialResultIn:
     """The result body of a claimed identify trial, run with the executor's scenes and model
     cache; errors that are the trial's outcome become a failed result (without an
     identification, which a failed identify result may omit), a lost lease or a service gone
@@ -384,7 +389,7 @@ def execute_identify(
         spec = TrialSpec.from_trial(trial)
         ids = candidate_ids(trial)
         assets: dict[int, ModelAssets] = {}
-        bodies: dict[int, Mapping[str, Any]] = {}
+        bodies: dict[int, ModelOut] = {}
         for model_id in ids:
             assets[model_id], bodies[model_id] = executor._load(model_id)
         model_id = int(trial["model_id"])

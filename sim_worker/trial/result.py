@@ -11,7 +11,10 @@ from typing import Any
 
 import numpy as np
 
-from planner.enums import Outcome
+from planner import contract
+from planner.contract import JacobianValues, ReplansIn, StepResult, TrialResultIn
+from planner.enums import Outcome, ProfileName
+from planner.model import ActionKind
 from sim_worker.servo import IterationRecord
 from sim_worker.vision.observation import rgb_png
 
@@ -169,87 +172,91 @@ class TrialRecord:
         return sum(1 for s in self.steps if isinstance(s, SlideRecord) and s.replanned)
 
 
-def result_body(trial: TrialRecord) -> dict[str, Any]:
-    """The `result` of `POST /trials/{id}/result`."""
+def result_body(trial: TrialRecord) -> TrialResultIn:
+    """The `result` of `POST /trials/{id}/result`, as the contract's model (`model_dump(mode=
+    "json")` is the JSON body)."""
     funnels = [s for s in trial.steps if isinstance(s, FunnelRecord)]
-    body: dict[str, Any] = {
-        "outcome": Outcome.SUCCEEDED if trial.succeeded else Outcome.FAILED,
-        "reason": "; ".join(trial.failures) or None,
-        "final_error_xy_cm": trial.final_error_xy_cm,
-        "noise_profile": trial.noise_profile,
-        "tool_out_of_stand": trial.tool_out_of_stand,
-        "steps": [_step_body(s) for s in trial.steps],
-        "edge_outcomes": [
-            {
-                "source": o.source,
-                "target": o.target,
-                "action": o.action,
-                "landed_in": o.landed_in,
-                "landed_in_roa": o.landed_in_roa,
-                "error_m": o.error_m,
-            }
+    return TrialResultIn(
+        outcome=Outcome.SUCCEEDED if trial.succeeded else Outcome.FAILED,
+        reason="; ".join(trial.failures) or None,
+        final_error_xy_cm=trial.final_error_xy_cm,
+        noise_profile=None if trial.noise_profile is None else ProfileName(trial.noise_profile),
+        tool_out_of_stand=trial.tool_out_of_stand,
+        steps=[_step_body(s) for s in trial.steps],
+        edge_outcomes=[
+            contract.EdgeOutcome(
+                source=o.source,
+                target=o.target,
+                action=o.action,
+                landed_in=o.landed_in,
+                landed_in_roa=o.landed_in_roa,
+                error_m=o.error_m,
+            )
             for o in trial.edge_outcomes
         ],
-        "jacobians": {
-            f.aspect: {
-                "rows": int(f.learned_jacobian.shape[0]),
-                "cols": int(f.learned_jacobian.shape[1]),
-                "values": f.learned_jacobian.tolist(),
-            }
+        jacobians={
+            f.aspect: JacobianValues(
+                rows=int(f.learned_jacobian.shape[0]),
+                cols=int(f.learned_jacobian.shape[1]),
+                values=f.learned_jacobian.tolist(),
+            )
             for f in funnels
             if f.learned_jacobian is not None
         },
-        "images": {
+        images={
             f"step{f.index}-{f.aspect}-{label}": base64.b64encode(rgb_png(rgb)).decode("ascii")
             for f in funnels
             for label, rgb in f.pictures
         },
-    }
+        **_optional(trial),
+    )
+
+
+def _optional(trial: TrialRecord) -> dict[str, Any]:
+    """The fields a result carries only when they apply (left unset, not null, otherwise)."""
+    extra: dict[str, Any] = {}
     if trial.start_unreachable:
-        body["start_unreachable"] = True
+        extra["start_unreachable"] = True
     if trial.max_replans is not None:
-        body["replans"] = {"count": trial.replans, "max": trial.max_replans}
-    return body
+        extra["replans"] = ReplansIn(count=trial.replans, max=trial.max_replans)
+    return extra
 
 
-def failed_body(reason: str) -> dict[str, Any]:
+def failed_body(reason: str) -> TrialResultIn:
     return result_body(TrialRecord.failed(reason))
 
 
-def _step_body(step: StepRecord) -> dict[str, Any]:
+def _step_body(step: StepRecord) -> StepResult:
     if isinstance(step, SlideRecord):
-        return {
-            "index": step.index,
-            "kind": "slide",
-            "action": step.action,
-            "aspect": step.planned_aspect,
-            "converged": None,
-            "iterations": None,
-            "error_xy_cm": step.error_xy_cm,
-            "most_likely_aspect": step.most_likely_aspect,
-            "records": [],
-            "error_cm": step.error_cm,
-            "max_contact_force_n": step.max_contact_force_n,
-            "tool_displacement_cm": step.tool_displacement_cm,
-            "guard_stopped": step.guard_stopped,
-            "guard_retries": step.guard_retries,
-        }
-    return {
-        "index": step.index,
-        "kind": "funnel",
-        "action": step.action,
-        "aspect": step.aspect,
-        "converged": step.converged,
-        "iterations": step.iterations,
-        "error_xy_cm": step.error_xy_cm,
-        "most_likely_aspect": step.most_likely_aspect,
-        "records": [list(row) for row in step.records],
-        "error_cm": step.error_cm,
-        "max_contact_force_n": step.max_contact_force_n,
-        "tool_displacement_cm": step.tool_displacement_cm,
-        "start_error_cm": step.start_error_cm,
-        "start_error_xy_cm": step.start_error_xy_cm,
-        "max_excursion_cm": step.max_excursion_cm,
-        "diverged": step.diverged,
-        "guard_stopped": step.guard_stopped,
-    }
+        return StepResult(
+            index=step.index,
+            kind=ActionKind.SLIDE,
+            action=step.action,
+            aspect=step.planned_aspect,
+            error_xy_cm=step.error_xy_cm,
+            most_likely_aspect=step.most_likely_aspect,
+            error_cm=step.error_cm,
+            max_contact_force_n=step.max_contact_force_n,
+            tool_displacement_cm=step.tool_displacement_cm,
+            guard_stopped=step.guard_stopped,
+            guard_retries=step.guard_retries,
+        )
+    return StepResult(
+        index=step.index,
+        kind=ActionKind.FUNNEL,
+        action=step.action,
+        aspect=step.aspect,
+        converged=step.converged,
+        iterations=step.iterations,
+        error_xy_cm=step.error_xy_cm,
+        most_likely_aspect=step.most_likely_aspect,
+        records=[list(row) for row in step.records],
+        error_cm=step.error_cm,
+        max_contact_force_n=step.max_contact_force_n,
+        tool_displacement_cm=step.tool_displacement_cm,
+        start_error_cm=step.start_error_cm,
+        start_error_xy_cm=step.start_error_xy_cm,
+        max_excursion_cm=step.max_excursion_cm,
+        diverged=step.diverged,
+        guard_stopped=step.guard_stopped,
+    )

@@ -16,6 +16,7 @@ from typing import Any, TypeVar
 
 import planner
 from planner import ActionKind, ServoMode, Structure
+from planner.contract import PlanOut
 from planner.noise_profile import IDEAL, NoiseProfile, profile_from_body
 from planner.objects import library_names
 from planner.paper import DEFAULT_MAX_ITERATIONS
@@ -51,6 +52,11 @@ class PlannedStep:
     @classmethod
     def from_plan(cls, step: planner.PlanStep) -> PlannedStep:
         return cls(ActionKind(step.kind), step.action, step.source, step.target)
+
+
+def steps_of(plan: PlanOut) -> tuple[PlannedStep, ...]:
+    """The steps of a plan the service returned (`POST /models/{id}/plan`)."""
+    return tuple(PlannedStep(s.kind, s.action, s.source, s.target) for s in plan.steps)
 
 
 def steps_from_plan(plan: planner.Plan) -> tuple[PlannedStep, ...]:

@@ -1,11 +1,8 @@
-"""The Observation of an aspect and its conversion to and from the contract's JSON body.
+"""The Observation of an aspect and its conversion to and from the contract's body
+(planner.contract.ObservationIn: keypoints [x_px, y_px, size_px, angle_deg, response, octave],
+descriptors uint8 (N, 32) orb or float32 (N, 128) sift little-endian, an RGB PNG (H, W, 3),
+depth float32 (H, W) metres little-endian, all base64).
 
-Body (docs/contract.md, `PUT /models/{id}/aspects/{aspect}/observation`):
-{"width", "height", "intrinsics": {"fx","fy","cx","cy"}, "descriptor_kind": "orb|sift",
- "keypoints": [[x_px, y_px, size_px, angle_deg, response, octave], ...],
- "descriptors_b64": raw row-major (uint8 (N, 32) orb | float32 (N, 128) sift, little-endian),
- "rgb_png_b64": PNG (H, W, 3), "depth_b64": raw little-endian float32 (H, W) metres,
- "joint_positions": [7 floats] | null, "hand_pose_truth": {"x_m","y_m","z_m"} | null}
 hand_pose_truth is the ground-truth hand grasp site minus the screwdriver handle site (world
 axes, metres): for evaluation, never for control.
 """
@@ -19,10 +16,13 @@ from typing import Any
 
 import cv2
 import numpy as np
+from pydantic import ValidationError
 
+from planner.contract import HandPose, ObservationIn, ObservationOut
+from planner.contract import Intrinsics as ContractIntrinsics
 from sim_worker.errors import InvalidArgument
 from sim_worker.sim.camera import Intrinsics
-from sim_worker.vision.keypoints import DESCRIPTOR_KINDS, Keypoints, descriptor_shape, detect
+from sim_worker.vision.keypoints import Keypoints, descriptor_shape, detect
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,66 +48,59 @@ class Observation:
     def height(self) -> int:
         return int(self.rgb.shape[0])
 
-    def to_body(self) -> dict[str, Any]:
-        """The contract's JSON observation body."""
+    def to_contract(self) -> ObservationIn:
+        """The contract's observation body (`PUT /models/{id}/aspects/{aspect}/observation`)."""
         kps = self.keypoints
-        return {
-            "width": self.width,
-            "height": self.height,
-            "intrinsics": self.intrinsics.as_dict(),
-            "descriptor_kind": kps.kind,
-            "keypoints": kps.rows().tolist(),
-            "descriptors_b64": _b64(
+        truth = self.hand_pose_truth_m
+        return ObservationIn(
+            width=self.width,
+            height=self.height,
+            intrinsics=ContractIntrinsics(**self.intrinsics.as_dict()),
+            descriptor_kind=kps.kind,  # type: ignore[arg-type]  # a DESCRIPTOR_KINDS member
+            keypoints=kps.rows().tolist(),
+            descriptors_b64=_b64(
                 np.ascontiguousarray(kps.descriptors)
                 .astype(descriptor_shape(kps.kind)[1].newbyteorder("<"), copy=False)
                 .tobytes()
             ),
-            "rgb_png_b64": _b64(rgb_png(self.rgb)),
-            "depth_b64": _b64(np.ascontiguousarray(self.depth_m, "<f4").tobytes()),
-            "joint_positions": None
+            rgb_png_b64=_b64(rgb_png(self.rgb)),
+            depth_b64=_b64(np.ascontiguousarray(self.depth_m, "<f4").tobytes()),
+            joint_positions=None
             if self.joint_positions is None
             else [float(v) for v in self.joint_positions],
-            "hand_pose_truth": None
-            if self.hand_pose_truth_m is None
-            else dict(zip(("x_m", "y_m", "z_m"), map(float, self.hand_pose_truth_m), strict=True)),
-        }
+            hand_pose_truth=None
+            if truth is None
+            else HandPose(x_m=float(truth[0]), y_m=float(truth[1]), z_m=float(truth[2])),
+        )
+
+    def to_body(self) -> dict[str, Any]:
+        """The contract's observation body as JSON."""
+        return self.to_contract().model_dump(mode="json")
 
     @classmethod
-    def from_body(cls, body: Mapping[str, Any]) -> Observation:
-        """Parse and validate a contract observation body (InvalidArgument names the field)."""
-        width = _int(body, "width")
-        height = _int(body, "height")
-        intr_body = _get(body, "intrinsics")
-        if not isinstance(intr_body, Mapping):
-            raise InvalidArgument("intrinsics", intr_body, 'an object {"fx","fy","cx","cy"}')
-        intr = Intrinsics(
-            fx=_float(intr_body, "fx", "intrinsics."),
-            fy=_float(intr_body, "fy", "intrinsics."),
-            cx=_float(intr_body, "cx", "intrinsics."),
-            cy=_float(intr_body, "cy", "intrinsics."),
-            width=width,
-            height=height,
-        )
-        kind = _get(body, "descriptor_kind")
-        if kind not in DESCRIPTOR_KINDS:
-            raise InvalidArgument("descriptor_kind", kind, "one of " + ", ".join(DESCRIPTOR_KINDS))
-        rows = np.asarray(_get(body, "keypoints"), np.float64)
+    def from_body(cls, body: ObservationIn | ObservationOut | Mapping[str, Any]) -> Observation:
+        """Parse a contract observation body; the model checks the fields, this the contents
+        (buffer sizes, image shape). InvalidArgument names the field."""
+        obs = _validated(body)
+        width, height = obs.width, obs.height
+        i = obs.intrinsics
+        intr = Intrinsics(fx=i.fx, fy=i.fy, cx=i.cx, cy=i.cy, width=width, height=height)
+        kind = str(obs.descriptor_kind)
+        rows = np.asarray(obs.keypoints, np.float64)
         if rows.size == 0:
             rows = rows.reshape(0, 6)
-        if rows.ndim != 2 or rows.shape[1] != 6:
-            raise InvalidArgument("keypoints", f"shape {rows.shape}", "rows of 6 numbers")
         n = rows.shape[0]
-        cols, dtype = descriptor_shape(str(kind))
-        raw = _unb64(body, "descriptors_b64")
+        cols, dtype = descriptor_shape(kind)
+        raw = _unb64(obs.descriptors_b64, "descriptors_b64")
         if len(raw) != n * cols * dtype.itemsize:
             raise InvalidArgument(
                 "descriptors_b64", f"{len(raw)} bytes", f"{n} x {cols} {dtype.name} values"
             )
         descriptors = np.frombuffer(raw, dtype.newbyteorder("<")).astype(dtype).reshape(n, cols)
-        rgb = rgb_from_png(_unb64(body, "rgb_png_b64"))
+        rgb = rgb_from_png(_unb64(obs.rgb_png_b64, "rgb_png_b64"))
         if rgb.shape != (height, width, 3):
             raise InvalidArgument("rgb_png_b64", f"image {rgb.shape}", f"({height}, {width}, 3)")
-        raw_depth = _unb64(body, "depth_b64")
+        raw_depth = _unb64(obs.depth_b64, "depth_b64")
         if len(raw_depth) != width * height * 4:
             raise InvalidArgument(
                 "depth_b64", f"{len(raw_depth)} bytes", f"{height} x {width} float32"
@@ -117,7 +110,7 @@ class Observation:
         c = np.clip(np.rint(xy[:, 0]).astype(int), 0, width - 1)
         r = np.clip(np.rint(xy[:, 1]).astype(int), 0, height - 1)
         keypoints = Keypoints(
-            kind=str(kind),
+            kind=kind,
             xy_px=xy,
             size_px=rows[:, 2].astype(np.float32),
             angle_deg=rows[:, 3].astype(np.float32),
@@ -126,21 +119,10 @@ class Observation:
             depth_m=depth[r, c].astype(np.float32),
             descriptors=descriptors,
         )
-        joints = body.get("joint_positions")
-        joint_positions = None
-        if joints is not None:
-            joint_positions = np.asarray(joints, np.float64)
-            if joint_positions.shape != (7,) or not np.all(np.isfinite(joint_positions)):
-                raise InvalidArgument("joint_positions", joints, "7 finite numbers or null")
-        truth = body.get("hand_pose_truth")
-        truth_m = None
-        if truth is not None:
-            if not isinstance(truth, Mapping):
-                raise InvalidArgument("hand_pose_truth", truth, '{"x_m","y_m","z_m"} or null')
-            truth_m = np.array(
-                [_float(truth, k, "hand_pose_truth.") for k in ("x_m", "y_m", "z_m")]
-            )
-        return cls(rgb, depth, intr, keypoints, joint_positions, truth_m)
+        joints = None if obs.joint_positions is None else np.asarray(obs.joint_positions, float)
+        t = obs.hand_pose_truth
+        truth_m = None if t is None else np.array([t.x_m, t.y_m, t.z_m])
+        return cls(rgb, depth, intr, keypoints, joints, truth_m)
 
 
 def observe(
@@ -182,31 +164,22 @@ def _b64(data: bytes) -> str:
     return base64.b64encode(data).decode("ascii")
 
 
-def _get(body: Mapping[str, Any], key: str) -> Any:
-    if key not in body:
-        raise InvalidArgument(key, "missing", "a value (docs/contract.md, observation body)")
-    return body[key]
+def _validated(body: ObservationIn | ObservationOut | Mapping[str, Any]) -> ObservationIn:
+    """The body as the contract's model; a field it refuses raises InvalidArgument naming it."""
+    if isinstance(body, ObservationIn):
+        return body
+    raw = body.model_dump() if isinstance(body, ObservationOut) else dict(body)
+    try:
+        return ObservationIn.model_validate(raw)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        field = ".".join(str(p) for p in first["loc"]) or "(body)"
+        shown = first.get("input")
+        raise InvalidArgument(field, str(shown)[:40], first["msg"]) from None
 
 
-def _unb64(body: Mapping[str, Any], key: str) -> bytes:
-    value = _get(body, key)
+def _unb64(value: str, key: str) -> bytes:
     try:
         return base64.b64decode(value, validate=True)
     except (ValueError, TypeError) as exc:
         raise InvalidArgument(key, f"{str(value)[:20]}...", "base64 text") from exc
-
-
-def _int(body: Mapping[str, Any], key: str) -> int:
-    value = _get(body, key)
-    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-        raise InvalidArgument(key, value, "a whole number > 0")
-    return value
-
-
-def _float(body: Mapping[str, Any], key: str, prefix: str = "") -> float:
-    if key not in body:
-        raise InvalidArgument(prefix + key, "missing", "a finite number")
-    value = body[key]
-    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
-        raise InvalidArgument(prefix + key, value, "a finite number")
-    return float(value)

@@ -129,17 +129,17 @@ def test_a_calibration_round_trips_through_the_service(
     live_server: LiveServer, demo: Demonstration
 ) -> None:
     with ServiceClient(live_server.url) as client:
-        model_id = int(client.create_model(model_to_body(demo.model, "calibration test"))["id"])
+        model_id = client.create_model(model_to_body(demo.model, "calibration test")).id
         for a in demo.aspects:
             client.put_observation(model_id, a.name, a.observation.to_body())
         assert client.get_calibration(model_id, "pregrasp") is None
         sent = calibration_to_body(demo.calibrations["pregrasp"])
         stored = client.put_calibration(model_id, "pregrasp", sent)
-        assert stored["aspect"] == "pregrasp" and "updated_at" in stored
+        assert stored.aspect == "pregrasp" and stored.updated_at is not None
         got = client.get_calibration(model_id, "pregrasp")
         assert got is not None
         _same(calibration_from_body(got), demo.calibrations["pregrasp"])
-        flags = {a["name"]: a["has_calibration"] for a in client.get_model(model_id)["aspects"]}
+        flags = {a.name: a.has_calibration for a in client.get_model(model_id).aspects}
         # Only pregrasp's calibration was put (the head views are aspects too, never calibrated).
         assert flags == {a.name: a.name == "pregrasp" for a in demo.aspects}
         assert len(flags) == len(demo.model.aspects) and flags["pregrasp"]
@@ -168,7 +168,7 @@ def test_demo_build_posts_the_calibrations_it_measured(
             # The same demonstration in the same world measures the same calibration.
             _same(calibration_from_body(body), demo.calibrations[aspect])
             obs = client.get_observation(model_id, aspect)
-            assert obs == demo.aspect(aspect).observation.to_body()
+            assert obs.model_dump(mode="json") == demo.aspect(aspect).observation.to_body()
 
 
 def test_demo_build_by_default_builds_and_calibrates_in_the_realistic_world(
@@ -188,7 +188,7 @@ def test_demo_build_by_default_builds_and_calibrates_in_the_realistic_world(
             noisy = calibration_from_body(body)
             # Measured on the robot's noisy frames: a larger ε than the noise-free one.
             assert noisy.epsilon.residual_px > demo.calibrations[aspect].epsilon.residual_px
-            joints = client.get_observation(model_id, aspect)["joint_positions"]
+            joints = client.get_observation(model_id, aspect).joint_positions
             ideal = demo.aspect(aspect).observation.joint_positions
             assert ideal is not None and not np.allclose(joints, ideal, rtol=0, atol=1e-4)
 
@@ -260,6 +260,6 @@ def test_a_model_stored_without_calibration_gives_a_failed_trial_with_the_reason
         )
         claimed = client.claim("w", lease_s=60)
         assert claimed is not None
-        result = executor.run(claimed["trial"])
-    assert result["outcome"] == "failed"
-    assert result["reason"] == NO_CALIBRATION
+        result = executor.run(claimed.trial.model_dump(mode="json"))
+    assert result.outcome == "failed"
+    assert result.reason == NO_CALIBRATION

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import pytest
 
 import planner
+from planner.contract import ModelIn, ObservationIn
 from planner.noise_profile import REALISTIC
 from sim_worker.cli import main as cli
 from sim_worker.errors import DemonstrationError, InvalidArgument, ServiceRejected
@@ -226,11 +228,11 @@ class FakeClient:
             )
         return {}
 
-    def create_model(self, body: dict[str, Any]) -> dict[str, Any]:
-        self.calls.append(("create", body["name"]))
-        return {"id": 7}
+    def create_model(self, body: dict[str, Any]) -> SimpleNamespace:
+        self.calls.append(("create", ModelIn.model_validate(body).name))
+        return SimpleNamespace(id=7)
 
-    def put_observation(self, model_id: int, aspect: str, body: dict[str, Any]) -> dict[str, Any]:
+    def put_observation(self, model_id: int, aspect: str, body: ObservationIn) -> dict[str, Any]:
         self.calls.append(("put", aspect))
         Observation.from_body(body)  # what the service must be able to parse
         if self.fail_on_put is not None and len(self.calls) - 1 == self.fail_on_put:

@@ -47,12 +47,12 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
 
 
 def _claimed(client: ServiceClient) -> tuple[int, dict[str, object]]:
-    model_id = int(client.create_model({**CHAIN, "name": f"chain-{next(NAMES)}"})["id"])
+    model_id = client.create_model({**CHAIN, "name": f"chain-{next(NAMES)}"}).id
     body = {"model_id": model_id, "start": "a", "goal": "c", "structure": "slide-slide"}
     client.create_trial(body)
     claimed = client.claim("w", lease_s=30)
     assert claimed is not None
-    return model_id, claimed["trial"]
+    return model_id, claimed.trial.model_dump(mode="json")
 
 
 def test_the_service_filter_steps_the_trials_own_belief_and_nothing_else(
@@ -64,15 +64,16 @@ def test_the_service_filter_steps_the_trials_own_belief_and_nothing_else(
         assert f.after_slide("a", "go", SEES_B) == "b"
         assert f.after_slide("b", "on", {"a": 0.05, "b": 0.05, "c": 0.9}) == "c"
         belief_id = int(str(trial["belief_id"]))
-        steps = client.belief_history(belief_id)["steps"]
-        assert [(s["kind"], s["action"]) for s in steps] == [
+        steps = client.belief_history(belief_id).steps
+        assert [(s.kind, s.action) for s in steps] == [
             ("create", None),
             ("predict", "go"),
             ("update", None),
             ("predict", "on"),
             ("update", None),
         ]
-        assert client.get_trial(int(str(trial["id"])))["belief_history"] == steps
+        history = client.get_trial(int(str(trial["id"]))).belief_history
+        assert history == [s.model_dump(mode="json") for s in steps]
         # No belief of its own: the trial's is the only one.
         assert client.request("GET", f"/beliefs/{belief_id + 1}", ok=(404,)).status_code == 404
 
@@ -131,8 +132,8 @@ def test_a_landing_off_the_plan_is_seen_through_the_slip(server: LiveServer) -> 
         f = ServiceFilter(client, model_id, trial=trial)
         assert f.slip == SLIDE_SLIP > 0.0
         assert f.after_slide("a", "go", SEES_C) == "c"
-        steps = client.belief_history(int(str(trial["belief_id"])))["steps"]
-        predicted = {d["aspect"]: d["p"] for d in steps[1]["distribution"]}
+        steps = client.belief_history(int(str(trial["belief_id"]))).steps
+        predicted = {d.aspect: d.p for d in steps[1].distribution}
         assert predicted["c"] == pytest.approx(f.slip / 2)
         # Without the slip the same observation cannot move the belief off {b, a}.
         model_id, trial = _claimed(client)

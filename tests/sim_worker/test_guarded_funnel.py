@@ -125,6 +125,6 @@ def test_a_contact_stop_is_in_the_trial_result_as_guard_stopped() -> None:
         guard_stopped=True,
     )
     trial = TrialRecord(steps=(funnel,), failures=(), reached_goal=False, final_error_xy_cm=None)
-    body = result_body(trial)
+    body = result_body(trial).model_dump(mode="json")
     step = StepResult.model_validate(body["steps"][0])
     assert step.kind == "funnel" and step.guard_stopped is True

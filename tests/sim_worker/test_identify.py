@@ -161,14 +161,14 @@ def test_the_manipulation_plans_to_the_goals_variant_only_where_the_goal_is_out_
         start="tool-in-view", goal="pregrasp", structure=Structure.FUNNEL_SLIDE_FUNNEL, steps=()
     )
     with ServiceClient(live_server.url) as client:
-        model_id = int(client.create_model(model_to_body(model))["id"])
+        model_id = client.create_model(model_to_body(model)).id
         goal, steps = plan_to_goal(client, model_id, model, trial, "tool-in-view")
         assert goal == "pregrasp" and steps[-1].target == "pregrasp"
         goal, steps = plan_to_goal(client, model_id, model, trial, "tool-toppled")
         assert goal == "pregrasp-toppled"
         assert [s.target for s in steps] == ["hand-beside-toppled"] * 2 + ["pregrasp-toppled"] * 2
         plain = screwdriver_model()
-        plain_id = int(client.create_model(model_to_body(plain))["id"])
+        plain_id = client.create_model(model_to_body(plain)).id
         back = dataclasses.replace(trial, goal="tool-in-view")
         with pytest.raises(ServiceRejected) as refused:
             plan_to_goal(client, plain_id, plain, back, "pregrasp")

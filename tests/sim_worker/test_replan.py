@@ -109,7 +109,7 @@ def test_a_slide_that_lands_in_an_aspect_off_its_edge_funnels_there_and_reaches_
     assert funnel.converged and trial.succeeded
     goal_roa_cm = 100.0 * assets.model.aspect("pregrasp").roa_radius_m
     assert trial.final_error_xy_cm is not None and trial.final_error_xy_cm < goal_roa_cm
-    body = result_body(trial)
+    body = result_body(trial).model_dump(mode="json")
     _validate(body)
     (outcome,) = body["edge_outcomes"]
     assert outcome["action"] == "slide-to-beside" and outcome["target"] == "hand-beside-tool"
@@ -146,7 +146,7 @@ def test_a_short_slide_funnels_back_and_its_retry_is_measured_from_where_the_han
         assert slide.error_xy_cm == pytest.approx(5.0, abs=0.1)
     assert not trial.succeeded
     assert trial.failures == (f"gave up after {MAX_REPLANS} replans (at hand-beside-tool)",)
-    body = result_body(trial)
+    body = result_body(trial).model_dump(mode="json")
     _validate(body)
     assert body["replans"] == {"count": MAX_REPLANS, "max": MAX_REPLANS}
     # Every slide's landing is reported, the last one too (no funnel measured it).
@@ -179,7 +179,7 @@ def test_without_replanning_the_plans_funnel_runs_from_where_the_slide_left_the_
     assert isinstance(slide, SlideRecord) and isinstance(funnel, FunnelRecord)
     assert not slide.replanned and slide.planned_aspect == "pregrasp"
     assert funnel.start_error_xy_cm == pytest.approx(5.0, abs=0.2)
-    body = result_body(trial)
+    body = result_body(trial).model_dump(mode="json")
     _validate(body)
     # The slide is booked where the filter put it; the funnel into another aspect measures none.
     outcome = body["edge_outcomes"][-1]
@@ -196,11 +196,8 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
 
 
 def _edge_counts(client: ServiceClient, model_id: int) -> dict[str, tuple[int, int]]:
-    edges = client.get_model(model_id)["edges"]
-    return {
-        f"{e['source']}->{e['target']}:{e['action']}": (e["successes"], e["failures"])
-        for e in edges
-    }
+    edges = client.get_model(model_id).edges
+    return {f"{e.source}->{e.target}:{e.action}": (e.successes, e.failures) for e in edges}
 
 
 def _run_in_service(
@@ -221,10 +218,10 @@ def _run_in_service(
     )
     claimed = client.claim("replan-test", lease_s=120)
     assert claimed is not None
-    trial = claimed["trial"]
+    trial = claimed.trial.model_dump(mode="json")
     body = TrialExecutor(client, output_dir=tmp, scene=scene).run(trial)
-    client.post_result(int(trial["id"]), str(claimed["lease_token"]), body)
-    return model_id, client.get_trial(int(trial["id"]))
+    client.post_result(claimed.trial.id, claimed.lease_token, body)
+    return model_id, client.get_trial(claimed.trial.id).model_dump(mode="json")
 
 
 def test_the_service_books_each_landing_where_it_happened(

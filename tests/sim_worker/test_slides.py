@@ -173,7 +173,7 @@ def test_a_trial_whose_slide_target_is_out_of_reach_fails_with_that_reason(
     assert not trial.succeeded and trial.steps == ()
     assert len(trial.failures) == 1
     assert trial.failures[0].startswith("slide 'slide-to-beside': no joint configuration reaches")
-    body = result_body(trial)
+    body = result_body(trial).model_dump(mode="json")
     assert body["outcome"] == "failed" and body["reason"] == trial.failures[0]
     assert body["final_error_xy_cm"] is not None  # measured where the arm stayed
 

@@ -104,7 +104,7 @@ def test_a_start_inside_the_handle_is_reported_not_reachable_not_as_a_funnel(
     assert trial.steps == () and not trial.succeeded
     (reason,) = trial.failures
     assert reason.startswith(START_UNREACHABLE) and trial.start_unreachable
-    assert result_body(trial)["start_unreachable"] is True
+    assert result_body(trial).start_unreachable is True
     assert "moved the tool" in reason
     with contact_scene.evaluation():
         assert contact_scene.tool_displacement_cm() > START_SETUP_TOOL_DISPLACEMENT_MAX_CM

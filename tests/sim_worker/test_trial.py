@@ -150,7 +150,9 @@ def test_a_trial_body_the_worker_cannot_run_names_the_field_and_the_choices(
 
 
 def test_a_failed_result_is_the_empty_body_the_service_accepts() -> None:
-    body = failed_body("aspect(s) b have no stored observation")
+    body = failed_body("aspect(s) b have no stored observation").model_dump(
+        mode="json", exclude_unset=True
+    )
     assert body == {
         "outcome": "failed",
         "reason": "aspect(s) b have no stored observation",
@@ -196,7 +198,7 @@ def test_an_ideal_trial_reports_no_contact_and_an_unmoved_tool(
     trial = execute_plan(
         sim_scene, assets, _fsf_spec(assets, IDEAL, 2), LocalFilter(assets.model), _no_replan
     )
-    body = result_body(trial)
+    body = result_body(trial).model_dump(mode="json")
     assert body["noise_profile"] == "ideal" and body["tool_out_of_stand"] is False
     for step in body["steps"]:
         assert step["max_contact_force_n"] == 0.0 and step["tool_displacement_cm"] == 0.0
@@ -219,7 +221,7 @@ def test_a_realistic_trial_runs_in_its_drawn_world_and_reports_its_contacts(
     jitter = draw_trial_errors(REALISTIC, seed).tool_xy_jitter_m
     with contact_scene.evaluation():
         np.testing.assert_allclose(contact_scene.object_offset_m(), jitter, atol=1e-12)
-    body = result_body(trial)
+    body = result_body(trial).model_dump(mode="json")
     assert body["noise_profile"] == "realistic"
     assert isinstance(body["tool_out_of_stand"], bool)
     steps = body["steps"]
@@ -257,7 +259,7 @@ def test_a_start_that_knocks_the_tool_out_fails_the_trial_with_the_reason(
     (reason,) = trial.failures
     assert "the start state puts the hand into the tool" in reason
     assert "knocked the tool out of its stand" in reason
-    body = result_body(trial)
+    body = result_body(trial).model_dump(mode="json")
     assert body["outcome"] == "failed" and body["reason"] == reason
 
 

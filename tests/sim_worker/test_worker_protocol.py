@@ -12,6 +12,8 @@ from pathlib import Path
 import httpx
 import pytest
 
+from planner.contract import TrialResultIn
+from planner.enums import Outcome
 from sim_worker.errors import LeaseLost, ServiceRejected, ServiceUnavailable
 from sim_worker.remote.client import ServiceClient
 from sim_worker.remote.lease import Lease
@@ -40,9 +42,9 @@ def secured(tmp_path: Path, db_url: str) -> Iterator[LiveServer]:
 def _queue_trial(client: ServiceClient, **fields: object) -> int:
     model = client.create_model(MODEL)
     trial = client.create_trial(
-        {"model_id": model["id"], "start": "a", "goal": "b", "structure": "slide-slide", **fields}
+        {"model_id": model.id, "start": "a", "goal": "b", "structure": "slide-slide", **fields}
     )
-    return int(trial["id"])
+    return trial.id
 
 
 def test_a_claimed_trial_carries_its_own_iteration_cap_which_the_spec_reads(
@@ -53,8 +55,8 @@ def test_a_claimed_trial_carries_its_own_iteration_cap_which_the_spec_reads(
     with ServiceClient(secured.url, token=TOKEN) as client:
         trial_id = _queue_trial(client, max_iterations=42, noise={"start_offset_m": [0.001, 0.0]})
         claimed = client.claim("w", lease_s=30)
-        assert claimed is not None and int(claimed["trial"]["id"]) == trial_id
-        trial = claimed["trial"]
+        assert claimed is not None and claimed.trial.id == trial_id
+        trial = claimed.trial.model_dump(mode="json")
         assert trial["max_iterations"] == 42 and "max_iterations" not in trial["noise"]
         spec = TrialSpec.from_trial(trial)
         assert spec.max_iterations == 42 and spec.start_offset_m == (0.001, 0.0)
@@ -104,21 +106,21 @@ def test_a_lease_taken_over_by_another_worker_is_noticed_and_its_result_refused(
     ):
         trial_id = _queue_trial(first)
         mine = first.claim("first", lease_s=0.3)
-        assert mine is not None and int(mine["trial"]["id"]) == trial_id
+        assert mine is not None and mine.trial.id == trial_id
         time.sleep(0.6)  # the lease expires on the server's clock
         theirs = second.claim("second", lease_s=30)
-        assert theirs is not None and int(theirs["trial"]["id"]) == trial_id
+        assert theirs is not None and theirs.trial.id == trial_id
 
-        with Lease(first, trial_id, str(mine["lease_token"]), lease_s=0.3) as lease:
+        with Lease(first, trial_id, mine.lease_token, lease_s=0.3) as lease:
             assert lease.lost.wait(timeout=5.0)
         assert "lease lost" in lease.lost_reason
 
-        result = {"outcome": "failed", "reason": "late", "steps": [], "edge_outcomes": []}
+        result = TrialResultIn(outcome=Outcome.FAILED, reason="late")
         with pytest.raises(LeaseLost):
-            first.post_result(trial_id, str(mine["lease_token"]), result)
-        accepted = {**result, "reason": "on time"}
-        second.post_result(trial_id, str(theirs["lease_token"]), accepted)
-        second.post_result(trial_id, str(theirs["lease_token"]), accepted)  # a repeat: no-op
+            first.post_result(trial_id, mine.lease_token, result)
+        accepted = result.model_copy(update={"reason": "on time"})
+        second.post_result(trial_id, theirs.lease_token, accepted)
+        second.post_result(trial_id, theirs.lease_token, accepted)  # a repeat: no-op
         done = httpx.get(
             f"{secured.url}/trials/{trial_id}", headers={"Authorization": f"Bearer {TOKEN}"}
         ).json()
@@ -130,7 +132,7 @@ def test_heartbeats_keep_a_short_lease_alive(secured: LiveServer) -> None:
         trial_id = _queue_trial(client)
         claimed = client.claim("w", lease_s=0.6)
         assert claimed is not None
-        with Lease(client, trial_id, str(claimed["lease_token"]), lease_s=0.6) as lease:
+        with Lease(client, trial_id, claimed.lease_token, lease_s=0.6) as lease:
             time.sleep(2.0)  # three lease lengths
             assert not lease.lost.is_set()
             assert client.claim("thief", lease_s=10) is None
@@ -145,10 +147,9 @@ def test_a_result_the_service_rejects_ends_the_trial_failed_with_the_rejection(
     class OutOfBounds:
         """Builds a result the schema refuses (a tool 2 km away), as an unstable simulation did."""
 
-        def run(self, trial: dict[str, object], stop: object = None) -> dict[str, object]:
+        def run(self, trial: dict[str, object], stop: object = None) -> TrialResultIn:
             body = failed_body("the funnel did not converge")
-            body["final_error_xy_cm"] = 2e5
-            return body
+            return body.model_copy(update={"final_error_xy_cm": 2e5})  # not validated here
 
     with ServiceClient(secured.url, token=TOKEN) as client:
         trial_id = _queue_trial(client)
@@ -158,8 +159,8 @@ def test_a_result_the_service_rejects_ends_the_trial_failed_with_the_rejection(
         lines: list[str] = []
         _run_one(client, OutOfBounds(), claimed, config, "w", lines.append)  # type: ignore[arg-type]
         trial = client.get_trial(trial_id)
-    assert trial["status"] == "done", lines
-    assert trial["result"]["outcome"] == "failed"
-    assert trial["result"]["reason"].startswith(REJECTED)
-    assert "final_error_xy_cm" in trial["result"]["reason"]
+    assert trial.status == "done" and trial.result is not None, lines
+    assert trial.result.outcome == "failed"
+    assert trial.result.reason is not None and trial.result.reason.startswith(REJECTED)
+    assert "final_error_xy_cm" in trial.result.reason
     assert any("result rejected" in line for line in lines)
