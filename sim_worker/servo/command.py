@@ -3,8 +3,8 @@
 A position-controlled arm under gravity settles short of its command by a steady tracking error.
 A step commanded from the sensed joints (sensed + step) lowers the command by that error at every
 move, so the arm sinks by it each iteration; near the pose, where steps are as small as the
-error, the hand drifts instead of converging (docs/design.md 5.18). A step
-added to the last command moves the sensed joints by the step, the error staying constant.
+error, the hand drifts instead of converging (docs/decisions/0022-tracking-error-command.md).
+A step added to the last command moves the sensed joints by the step, the error staying constant.
 """
 
 from __future__ import annotations

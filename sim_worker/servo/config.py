@@ -63,7 +63,8 @@ class FunnelConfig:
     # A step is added to the last joint command (`command.JointCommand`); when the sensed joints
     # lag that command by more than this the arm is not following (a contact blocks it), and the
     # command restarts from the sensed joints. Well above the arm's steady tracking error under
-    # gravity and a largest step, so a free arm never restarts (docs/design.md 5.18).
+    # gravity and a largest step, so a free arm never restarts
+    # (docs/decisions/0022-tracking-error-command.md).
     max_command_lead_rad: float = 0.02
     # The ε-test's evidence (`target_error.HandError.seen_enough`): fractions of the target's hand
     # and static keypoints that must be matched.
@@ -74,20 +75,22 @@ class FunnelConfig:
     epsilon_frames: int = 3
     # ... and with the hand's orientation (forward kinematics of the sensed joints) within this of
     # its orientation at the funnel's start: the residual barely sees a turn of the small hand
-    # combined with a shift of its grasp site, so a turned hand is not at the pose (design.md 5.11).
+    # combined with a shift of its grasp site, so a turned hand is not at the pose
+    # (docs/decisions/0016-epsilon-test.md).
     epsilon_max_rotation_rad: float = math.radians(1.0)
     # ... and with the hand's 3-D displacement from the target relative to the object
     # (`target_error.hand_shift_m`) below this: between the aspects' 2 mm ε radius and the
-    # tightest false-convergence bound, 5 mm (its readings at both: design.md 5.11).
+    # tightest false-convergence bound, 5 mm (its readings at both:
+    # docs/decisions/0016-epsilon-test.md).
     epsilon_shift_m: float = 0.003
     # ... and with the static keypoints moving together (`target_error.reference_refusal`): more
     # than `reference_outliers_max` of them beyond `reference_outlier_px` from the others' median
     # image displacement and within it of each other, or seeing a depth more than
     # `reference_depth_outlier_m` from the target's where they should be, and the reference is
     # not one object at rest. Each bound is the second-largest deviation measured with the tool
-    # at rest, rounded up (design.md 5.22): the largest is often a gross mismatch, hence one
-    # outlier is allowed. Gross mismatches persist over held frames, so only outliers that moved
-    # together count.
+    # at rest, rounded up (docs/decisions/0017-epsilon-test-reference-check.md): the largest is
+    # often a gross mismatch, hence one outlier is allowed. Gross mismatches persist over held
+    # frames, so only outliers that moved together count.
     reference_outlier_px: float = 6.0
     reference_depth_outlier_m: float = 0.01
     reference_outliers_max: int = 1

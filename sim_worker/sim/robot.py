@@ -45,7 +45,8 @@ from sim_worker.sim.sensor import (
 #: A guarded move stops when the forearm load cell's reading, tared at the start of the move,
 #: has changed by more than this (N): about five sigma of the load cell's noise (docs/noise.md)
 #: above the arm's own peak load at the wrist in free motion at the guarded speed
-#: (scene.GUARDED_JOINT_SPEED_RAD_S; design.md 5.25), so the arm alone does not trip it.
+#: (scene.GUARDED_JOINT_SPEED_RAD_S; docs/decisions/0023-guarded-moves.md), so the arm alone
+#: does not trip it.
 GUARD_FORCE_THRESHOLD_N = 2.0
 #: Readings averaged to tare the load cell before a guarded move (the arm at rest).
 GUARD_TARE_SAMPLES = 20

@@ -1,7 +1,8 @@
 """The MuJoCo tool-stand scene: arm, head RGB-D camera, an object on a stand or table (stateful).
 
 One `Scene` holds one MjModel, one MjData and one `mujoco.Renderer` (creating a renderer is
-slow, docs/design.md), reused for every frame: RGB and depth come from one render pass, the
+slow: docs/decisions/0006-one-blas-thread-and-one-renderer-per-process.md), reused for every
+frame: RGB and depth come from one render pass, the
 segmentation (tests only) from the renderer's segmentation mode. Create it after any fork, in
 the process that renders. World frame: X forward, Y left, Z up, metres.
 
@@ -486,8 +487,9 @@ class Scene:
             mujoco.mj_forward(self.model, self.data)
             self._handle_at_reset_m = self._handle_m()
             self._last_move = self._settle(self.data.ctrl[self._actuator_index].copy(), 0)
-            # A start that puts the hand into the tool throws it (design.md 5.26): the trial
-            # reports that start as unreachable, so the reset does not judge the tool's speed.
+            # A start that puts the hand into the tool throws it
+            # (docs/decisions/0010-physics-instability-check.md): the trial reports that start
+            # as unreachable, so the reset does not judge the tool's speed.
             self._check_stable(tool_speed=False)
             return
         mujoco.mj_forward(self.model, self.data)

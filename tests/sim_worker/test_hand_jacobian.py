@@ -17,7 +17,8 @@ from sim_worker.sim.sensor import draw_trial_errors
 pytestmark = pytest.mark.sim
 
 # Forward differences of 1e-4 rad are off by about h/2 times the second derivative, far below
-# this; a wrong row, sign or axis convention is off by orders of magnitude more (design.md 5.16).
+# this; a wrong row, sign or axis convention is off by orders of magnitude more
+# (docs/decisions/0021-self-motion-hold.md).
 FD_TOLERANCE = 1e-4
 
 

@@ -191,7 +191,8 @@ def test_every_library_demonstration_has_its_head_views_a_zoom_and_a_way_back() 
         assert all("zoom" not in model.action(v.action).parameters for v in spec.views[:-1])
         if load_object(name).rests_on == "stand":
             assert labels[name][spec.views[-1].name] == f"{name}-zoomed"
-    # views that do not tell look-alikes apart (measured, design.md 7.5) share their labels
+    # views that do not tell look-alikes apart share their labels (measured:
+    # docs/decisions/0031-honest-labels-and-the-zoom.md)
     for a, b in (("screwdriver", "awl"), ("screwdriver", "chisel"), ("tin-red", "tin-blue")):
         shared = {v for v in labels[a] if labels[a][v] == labels[b].get(v)}
         assert {"tool-from-left", "tool-from-right", "tool-from-above"} <= shared, (a, b)

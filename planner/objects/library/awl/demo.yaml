@@ -10,7 +10,8 @@ edges:
   - {action: slide-to-pregrasp, controller: relative_to_hand, error_bound_m: 0.003}
 # Information gathering: the parked view from four other head viewpoints. Turned left, right or
 # down the head shows the same few millimetres of steel (a rotation about the neck: likelihood
-# ratios 0.9-1.6 between the screwdriver, the awl and the chisel, design.md 7.5), so those views
+# ratios 0.9-1.6 between the screwdriver, the awl and the chisel:
+# docs/decisions/0031-honest-labels-and-the-zoom.md), so those views
 # share the stand tools' labels. The last is a 20x zoom at the steel between the stand's post
 # and the handle, which resolves the tip: it carries the tool's own label.
 views:

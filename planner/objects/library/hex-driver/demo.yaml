@@ -10,7 +10,8 @@ edges:
   - {action: slide-to-pregrasp, controller: relative_to_hand, error_bound_m: 0.003}
 # Information gathering: the parked view from four other head viewpoints. Each view carries the
 # hex-driver's own label: its red hexagonal handle sets it apart in every one (likelihood ratios
-# 2.3-8.4 against the screwdriver, design.md 7.5). The last is a 20x zoom at the steel between
+# 2.3-8.4 against the screwdriver: docs/decisions/0031-honest-labels-and-the-zoom.md). The
+# last is a 20x zoom at the steel between
 # the stand's post and the handle.
 views:
   - {name: tool-from-left, appearance: hex-driver-from-left, action: look-left,

@@ -17,7 +17,8 @@ edges:
 # Information gathering: the parked view from four other head viewpoints (the last the stand
 # tools' 20x zoom, on the tin's front face). Their appearance
 # labels are the tins' shared ones, as is push-aside's: no head pose sees the labelled face and
-# push-aside leaves it unseen (likelihood ratio 1.00, design.md 7.5); only the topple's label
+# push-aside leaves it unseen (likelihood ratio 1.00:
+# docs/decisions/0031-honest-labels-and-the-zoom.md); only the topple's label
 # is the tin's own.
 views:
   - {name: tool-from-left, appearance: tin-from-left, action: look-left,
