@@ -1,1 +1,2 @@
-"""The simulated world: the MuJoCo scene, inverse kinematics, the head camera and textures."""
+"""The simulated world: the MuJoCo scene (scene.Scene, composed of its parts here), the robot's
+body, inverse kinematics, the head camera, physics, ground truth and textures."""

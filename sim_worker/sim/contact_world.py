@@ -16,11 +16,10 @@ World frame as in the scene: X forward, Y left, Z up, metres.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import mujoco
 
 from sim_worker.errors import SceneError
+from sim_worker.sim.robot_body import RobotDescription
 
 STAND_BODY = "tool_stand"
 
@@ -31,7 +30,6 @@ WORLD_CONTYPE, WORLD_CONAFFINITY = 2, 1
 TOOL_CONTYPE, TOOL_CONAFFINITY = 2, 3
 HIDDEN_GROUP = 3  # mjvOption draws groups 0-2 by default
 
-ROBOT_COLLISION_GEOMS = ("upper_arm", "forearm", "wrist_ball", "palm", "thumb", "index", "middle")
 FLOOR_GEOM = "floor"  # drawn only; its collision is FLOOR_PLANE_GEOM
 FLOOR_PLANE_GEOM = "floor_plane"
 ENV_COLLISION_GEOMS = ("table_top",)
@@ -64,32 +62,10 @@ ROLLING_FRICTION_M = 0.0001
 FLOOR_CONDIM = 6
 
 
-@dataclass(frozen=True, slots=True)
-class JointServo:
-    """One arm joint's position servo: kp N·m/rad, kv N·m·s/rad, torque limit N·m."""
-
-    kp: float
-    kv: float
-    max_torque_nm: float
-
-
-# Shoulder and elbow carry the arm's weight; the wrist only the hand.
-ARM_SERVOS: dict[str, JointServo] = {
-    "shoulder_pitch": JointServo(2000.0, 80.0, 60.0),
-    "shoulder_roll": JointServo(2000.0, 80.0, 60.0),
-    "shoulder_yaw": JointServo(1500.0, 50.0, 40.0),
-    "elbow": JointServo(1500.0, 50.0, 40.0),
-    "wrist_yaw": JointServo(300.0, 6.0, 10.0),
-    "wrist_pitch": JointServo(300.0, 6.0, 10.0),
-    "wrist_roll": JointServo(300.0, 6.0, 10.0),
-}
-
-ARM_BODIES = ("shoulder", "forearm", "wrist", "hand", "thumb", "index", "middle")
-
 # The forearm's six-axis load cell (Robonaut 2 has one in each forearm): a MuJoCo force sensor
 # at the wrist body's origin, which reads the force the forearm exerts on the wrist and
-# everything beyond it (the hand and its fingers), in the wrist's frame.
-WRIST_BODY = "wrist"
+# everything beyond it (the hand and its fingers), in the wrist's frame. The robot names its
+# wrist body (RobotDescription.wrist_body).
 WRIST_LOAD_CELL_SITE = "wrist_load_cell"
 WRIST_FORCE_SENSOR = "wrist_force"
 
@@ -203,13 +179,13 @@ def peg_socket_m(
     )
 
 
-def _physical_arm(spec: mujoco.MjSpec) -> None:
-    for name in ARM_BODIES:
+def _physical_arm(spec: mujoco.MjSpec, robot: RobotDescription) -> None:
+    for name in robot.arm_bodies:
         body = spec.body(name)
         if body is None:
             raise SceneError(f"the scene has no arm body {name!r}")
         body.gravcomp = 0.0
-    for name, servo in ARM_SERVOS.items():
+    for name, servo in zip(robot.arm_actuators, robot.servos, strict=True):
         actuator = spec.actuator(name)
         if actuator is None:
             raise SceneError(f"the scene has no actuator {name!r}")
@@ -219,10 +195,10 @@ def _physical_arm(spec: mujoco.MjSpec) -> None:
         actuator.forcerange = [-servo.max_torque_nm, servo.max_torque_nm]
 
 
-def _wrist_load_cell(spec: mujoco.MjSpec) -> None:
-    wrist = spec.body(WRIST_BODY)
+def _wrist_load_cell(spec: mujoco.MjSpec, wrist_body: str) -> None:
+    wrist = spec.body(wrist_body)
     if wrist is None:
-        raise SceneError(f"the scene has no arm body {WRIST_BODY!r}")
+        raise SceneError(f"the scene has no arm body {wrist_body!r}")
     wrist.add_site(name=WRIST_LOAD_CELL_SITE, pos=[0.0, 0.0, 0.0], group=HIDDEN_GROUP)
     spec.add_sensor(
         name=WRIST_FORCE_SENSOR,
@@ -232,11 +208,13 @@ def _wrist_load_cell(spec: mujoco.MjSpec) -> None:
     )
 
 
-def contact_spec(spec: mujoco.MjSpec, socket_m: tuple[float, float, float] | None) -> mujoco.MjSpec:
+def contact_spec(
+    spec: mujoco.MjSpec, socket_m: tuple[float, float, float] | None, robot: RobotDescription
+) -> mujoco.MjSpec:
     """Edit the scene spec in place into the contact world; returns it. socket_m: the socket
     (see peg_socket_m) of the object on the stand, None when it rests on the table (the scene
-    then has no stand geoms)."""
-    for name in ROBOT_COLLISION_GEOMS:
+    then has no stand geoms). robot: whose arm collides and holds itself against gravity."""
+    for name in robot.collision_geoms:
         _collide(_geom(spec, name), ROBOT_CONTYPE, ROBOT_CONAFFINITY, FRICTION_ROBOT)
     for name in ENV_COLLISION_GEOMS:
         _collide(_geom(spec, name), WORLD_CONTYPE, WORLD_CONAFFINITY, FRICTION_TABLE)
@@ -248,6 +226,6 @@ def contact_spec(spec: mujoco.MjSpec, socket_m: tuple[float, float, float] | Non
         if stand is None:
             raise SceneError(f"the scene has no body {STAND_BODY!r}")
         _add_socket(stand, *socket_m)
-    _physical_arm(spec)
-    _wrist_load_cell(spec)
+    _physical_arm(spec, robot)
+    _wrist_load_cell(spec, robot.wrist_body)
     return spec

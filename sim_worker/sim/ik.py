@@ -140,3 +140,22 @@ class ArmIk:
                 dq *= self.max_step_rad / norm
             q = np.clip(q + dq, self.lower, self.upper)
         return IkResult(q, pos_err, rot_err, max_iterations, False)
+
+    def solve_or_retry(
+        self,
+        target_pos_m: np.ndarray,
+        target_rot: np.ndarray | None,
+        q_init: np.ndarray,
+        retry_q: np.ndarray,
+    ) -> IkResult:
+        """`solve` from q_init (n,); when that does not converge (far moves), again from
+        retry_q (n,) (a seed near the work), keeping the better result."""
+        best = self.solve(target_pos_m, target_rot, q_init)
+        if not best.converged:
+            retry = self.solve(target_pos_m, target_rot, retry_q)
+            if (retry.converged, -retry.position_error_m) > (
+                best.converged,
+                -best.position_error_m,
+            ):
+                best = retry
+        return best

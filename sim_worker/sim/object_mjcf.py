@@ -33,6 +33,7 @@ from sim_worker.sim.contact_world import (
     WORLD_CONTYPE,
 )
 from sim_worker.sim.textures import blob_texture, png_bytes
+from sim_worker.sim.worlds import World
 
 #: The stand's post top, in the stand's (mocap carrier's) frame: an object on the stand has its
 #: origin there; one on the table at the carrier's origin, on the table top.
@@ -115,7 +116,7 @@ def _uniform_density(obj: ObjectSpec, volumes: dict[str, float]) -> float:
 def _geom(
     obj: ObjectSpec,
     part: PartSpec,
-    world: str,
+    world: World,
     name: str,
     density: float,
     bits: tuple[int, int],
@@ -138,7 +139,7 @@ def _geom(
         attrs.append(f'rgba="{_nums(part.rgba)}"')
     if not part.visible:
         attrs.append(f'group="{HIDDEN_GROUP}" rgba="0 0 0 0"')
-    if world == "contact":
+    if world == World.CONTACT:
         if part.collides:
             friction = part.friction if part.friction is not None else obj.friction
             attrs.append(
@@ -182,12 +183,12 @@ def mesh_volume_m3(obj: ObjectSpec, part: PartSpec) -> float:
     return float(model.body_mass[1])
 
 
-def _body(obj: ObjectSpec, world: str, name_geoms: bool, bits: tuple[int, int]) -> list[str]:
-    volumes = _part_volumes(obj) if world == "contact" else {}
-    density = _uniform_density(obj, volumes) if world == "contact" else 0.0
+def _body(obj: ObjectSpec, world: World, name_geoms: bool, bits: tuple[int, int]) -> list[str]:
+    volumes = _part_volumes(obj) if world == World.CONTACT else {}
+    density = _uniform_density(obj, volumes) if world == World.CONTACT else 0.0
     lines = []
     for part in obj.parts:
-        if world == "ideal" and not part.visible:
+        if world == World.IDEAL and not part.visible:
             continue
         name = part.name if name_geoms else f"{obj.name}/{part.name}"
         lines.append(_geom(obj, part, world, name, density, bits))
@@ -203,20 +204,20 @@ def _peg_bottom_z_m(obj: ObjectSpec) -> float:
 
 def object_mjcf(
     obj: ObjectSpec,
-    world: str,
+    world: World,
     carrier_pos_m: tuple[float, float, float],
     extras: tuple[tuple[ObjectSpec, tuple[float, float, float]], ...] = (),
 ) -> ObjectMjcf:
     """The MJCF of the scene's object `obj` (the one the hand demonstrates on, held by the
     stand's carrier at carrier_pos_m) and of `extras`, each fixed at its (x, y, yaw) on the
-    table, in `world` ("ideal" or "contact")."""
+    table, in `world`."""
     files: dict[str, bytes] = {}
     assets = _assets(obj, files)
     origin_z = STAND_TOP_Z_M if obj.rests_on == "stand" else 0.0
     sites = [f'<site name="{HANDLE_SITE}" pos="{_nums(obj.grasp_site_m)}"/>']
     geoms = _body(obj, world, True, (TOOL_CONTYPE, TOOL_CONAFFINITY))
     carried, top = "", ""
-    if world == "ideal":
+    if world == World.IDEAL:
         carried = "\n".join(
             [f'<body name="{obj.name}" pos="0 0 {_num(origin_z)}">', *geoms, *sites, "</body>"]
         )

@@ -41,26 +41,27 @@ from sim_worker.sim.sensor import (
     noisy_force_n,
     noisy_frame,
 )
+from sim_worker.sim.worlds import World
 
 #: A guarded move stops when the forearm load cell's reading, tared at the start of the move,
 #: has changed by more than this (N): about five sigma of the load cell's noise (docs/noise.md)
 #: above the arm's own peak load at the wrist in free motion at the guarded speed
-#: (scene.GUARDED_JOINT_SPEED_RAD_S; design.md 5.25), so the arm alone does not trip it.
+#: (stepping.GUARDED_JOINT_SPEED_RAD_S), so the arm alone does not trip it.
 GUARD_FORCE_THRESHOLD_N = 2.0
 #: Readings averaged to tare the load cell before a guarded move (the arm at rest).
 GUARD_TARE_SAMPLES = 20
 
 #: The scene world each named profile runs in: `ideal` is today's world, every other profile
 #: the world with contacts and an arm under gravity.
-PROFILE_WORLDS: dict[ProfileName, str] = {
-    ProfileName.IDEAL: "ideal",
-    ProfileName.REALISTIC: "contact",
+PROFILE_WORLDS: dict[ProfileName, World] = {
+    ProfileName.IDEAL: World.IDEAL,
+    ProfileName.REALISTIC: World.CONTACT,
 }
 
 MoveListener = Callable[[], None]
 
 
-def world_for(profile: NoiseProfile) -> str:
+def world_for(profile: NoiseProfile) -> World:
     """The Scene world (`Scene(world=...)`) the profile's trials run in."""
     world = (
         PROFILE_WORLDS.get(ProfileName(profile.name)) if profile.name in PROFILE_WORLDS else None

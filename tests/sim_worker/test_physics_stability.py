@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sim_worker.errors import PhysicsUnstable, SimError
-from sim_worker.sim import scene as scene_module
+from sim_worker.sim import stepping
 from sim_worker.sim.scene import PARK_Q, Scene
 from sim_worker.trial.demonstration import Demonstration
 
@@ -103,7 +103,7 @@ def test_a_reset_that_throws_the_tool_is_left_to_the_trial_to_report(
     # The stand moved 5 cm onto the hand parked at pregrasp: the reset's contacts throw the tool
     # (design.md 5.26). The trial reports such a start as unreachable
     # (execute._unphysical_start), so the reset does not judge the tool's speed.
-    monkeypatch.setattr(scene_module, "MAX_TOOL_SPEED_M_S", 0.5)
+    monkeypatch.setattr(stepping, "MAX_TOOL_SPEED_M_S", 0.5)
     q = demo.assets().observations["pregrasp"].joint_positions
     contact_scene.reset(object_offset_m=(0.04, -0.03), q_arm=q)
     with contact_scene.evaluation():
