@@ -18,6 +18,10 @@ class World(StrEnum):
     IDEAL = "ideal"
     CONTACT = "contact"
 
+    def __repr__(self) -> str:
+        # Error messages quote values with !r: 'contact', as when the worlds were plain strings.
+        return repr(self.value)
+
 
 WORLDS: tuple[World, ...] = tuple(World)
 
