@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from planner.objects import ObjectSpec, load_object
-from sim_worker.errors import InvalidArgument
+from sim_worker.errors import InvalidArgument, SceneError
 from sim_worker.sim.assembly import (
     DEFAULT_OBJECT,
     TABLE_GEOM,
@@ -363,6 +363,7 @@ class Scene:
         return self.truth.render_segmentation()
 
     def body_id(self, name: str) -> int:
+        """The id of the body called `name` (SceneError when the scene has none)."""
         return object_id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
 
     def camera_pose(self) -> CameraPose:
@@ -451,13 +452,16 @@ class Scene:
     def _tool_dof_index(self) -> np.ndarray | None:
         return None if self.driver.contact is None else self.driver.contact.tool.dof_index
 
+    def _route_planner(self) -> RoutePlanner:
+        if self.driver.contact is None:
+            raise SceneError("route planning is the contact world's; this scene is ideal")
+        return self.driver.contact.routes
+
     def _routes(self, q: np.ndarray) -> Iterator[list[np.ndarray]]:
-        assert self.driver.contact is not None, "routes are the contact world's"
-        return self.driver.contact.routes.routes(q)
+        return self._route_planner().routes(q)
 
     def _route_left_at_contact(self, start: np.ndarray, route: Sequence[np.ndarray]) -> float:
-        assert self.driver.contact is not None, "routes are the contact world's"
-        return self.driver.contact.routes.left_at_contact(start, route)
+        return self._route_planner().left_at_contact(start, route)
 
     def close(self) -> None:
         """Free the renderer's GL context."""
