@@ -14,6 +14,7 @@ from planner.contract.aspects import JacobianValues
 from planner.contract.common import (
     B64,
     ActionKindField,
+    FunnelStopField,
     Id,
     IdentifyStopField,
     Label,
@@ -146,7 +147,8 @@ class StepResult(Strict):
     they stopped by their divergence or excursion test. Slides and funnels say whether a guarded
     move stopped on a contact the forearm load cell sensed (`guard_stopped`: the robot's
     reading), and slides how often a stopped slide tried again by another route
-    (`guard_retries`)."""
+    (`guard_retries`). Funnels say which test stopped them (`stop`; `converged` when the ε-test
+    passed; null from older workers), beside the reason in words."""
 
     index: Annotated[int, Field(ge=0, le=10_000)]
     kind: ActionKindField
@@ -166,6 +168,7 @@ class StepResult(Strict):
     diverged: bool | None = None
     guard_stopped: bool | None = None
     guard_retries: Annotated[int, Field(ge=0, le=10)] | None = None
+    stop: FunnelStopField | None = None
 
 
 class EdgeOutcome(Strict):

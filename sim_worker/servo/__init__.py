@@ -2,8 +2,8 @@
 
 One module per concept: `maths` (pure numpy), `observer` (a frame per iteration), `target_error`
 (potential and relative residual), `broyden`, `probing`, `calibration`, `jacobian_layout`,
-`controller` (the Protocol) with `paper`, `probe_gn` and `oracle`, `loop` (run_funnel) and
-`result`. The names callers use are exported here.
+`controller` (the Protocol) with `paper`, `probe_gn` and `oracle`, `stops` (the loop's stop
+tests), `loop` (run_funnel) and `result`. The names callers use are exported here.
 """
 
 from sim_worker.servo.calibration import Calibration, calibrate_epsilon
@@ -15,6 +15,7 @@ from sim_worker.servo.modes import parse_servo_mode
 from sim_worker.servo.observer import Frame, Observer, SceneLike, Snapshot
 from sim_worker.servo.probing import Measurement, measure_at, static_keypoints
 from sim_worker.servo.result import FunnelResult, IterationRecord
+from sim_worker.servo.stops import Stop
 from sim_worker.vision.target import ServoTarget, as_target, target_from_keypoints
 
 __all__ = [
@@ -32,6 +33,7 @@ __all__ = [
     "SceneLike",
     "ServoTarget",
     "Snapshot",
+    "Stop",
     "as_target",
     "calibrate_epsilon",
     "jacobian_fits",

@@ -1,7 +1,8 @@
 """What a servo controller is to the funnel's loop: one per servo mode, behind one Protocol.
 
 The loop observes, asks the controller for a step, moves the arm and applies the stop tests
-(lost keypoints, divergence, the iteration cap); the controller owns J_v and its ε-test. A
+(`stops`: lost keypoints, divergence, the iteration cap, ...); the controller owns J_v and its
+ε-test, and says when it refuses to start or to pass it (a typed `stops.Stop`). A
 controller reads only observations and its own joint positions, never the ground truth.
 """
 
@@ -15,6 +16,7 @@ import numpy as np
 from planner import ServoMode
 from sim_worker.servo.config import FunnelConfig
 from sim_worker.servo.observer import Frame, Observer, SceneLike
+from sim_worker.servo.stops import Stop
 
 
 @dataclass(frozen=True, slots=True)
@@ -38,7 +40,7 @@ class Opening(NamedTuple):
     # observations of moves made while starting (probe moves), each with the norm rad of the
     # move that led to it; they count as iterations
     observations: list[tuple[Frame, float]]
-    refusal: str | None = None  # why the funnel cannot start (it stops unconverged)
+    refusal: Stop | None = None  # why the funnel cannot start (it stops unconverged)
 
 
 class Proposal(NamedTuple):
@@ -50,7 +52,7 @@ class Proposal(NamedTuple):
     residual_px: float = float("nan")  # relative residual RMS px (Gauss-Newton modes), recorded
     # why the ε-test cannot pass here although its error is within ε; the loop stops the funnel
     # unconverged with it (Gauss-Newton modes: `EpsilonStreak` after `epsilon_frames` frames)
-    refusal: str | None = None
+    refusal: Stop | None = None
 
 
 def hold(n_joints: int, potential: float) -> Proposal:

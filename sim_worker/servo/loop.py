@@ -11,7 +11,8 @@ step added to the last command (`command.JointCommand`), so the arm's tracking e
 accumulate. On a robot with a forearm load cell (`LoadCellScene`) every step is a guarded move, as
 a real arm's contact monitor would make it, against one tare taken before the funnel moves: when
 the cell trips, the step is undone (the last command again) and the funnel stops with a
-"contact: ..." reason instead of pushing on.
+contact stop instead of pushing on. The stop tests themselves are `stops`; every stop is typed
+(`FunnelResult.stop`) beside its reason in words.
 """
 
 from __future__ import annotations
@@ -23,10 +24,11 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from planner import ServoMode
+from planner.enums import FunnelStop
 from sim_worker.errors import InvalidArgument
 from sim_worker.servo.command import JointCommand
 from sim_worker.servo.config import FunnelConfig
-from sim_worker.servo.controller import Controller, ControllerSetup
+from sim_worker.servo.controller import Controller, ControllerSetup, Proposal
 from sim_worker.servo.jacobian_layout import check_jacobian
 from sim_worker.servo.modes import parse_servo_mode
 from sim_worker.servo.observer import Frame, Observer, SceneLike, Snapshot
@@ -35,6 +37,16 @@ from sim_worker.servo.paper import PaperController
 from sim_worker.servo.probe_gn import ProbeGnController
 from sim_worker.servo.result import FunnelResult, IterationRecord
 from sim_worker.servo.safety import DivergenceWatch, excursion_m
+from sim_worker.servo.stops import (
+    LostKeypoints,
+    Stop,
+    contact,
+    diverged,
+    divergence_watch,
+    excursion,
+    iteration_cap,
+    potential_not_finite,
+)
 from sim_worker.servo.target_error import full_potential
 from sim_worker.vision.target import ServoTarget, as_target
 
@@ -77,8 +89,6 @@ class _RunLog:
         self.control_s = 0.0
         self.t0_s = time.perf_counter()
         self.max_excursion_m = 0.0
-        self.diverged = False
-        self.contact_stopped = False
 
     def add(
         self, frame: Frame, potential: float, residual_px: float, step_rad: float, probe: bool
@@ -99,14 +109,16 @@ class _RunLog:
         """Count the time since t0_s as control time, less what was spent observing."""
         self.control_s += time.perf_counter() - t0_s - (self.observer.busy_s - observing_s)
 
-    def result(self, reason: str | None, start: Frame, last: Frame) -> FunnelResult:
+    def result(self, stop: Stop | None, start: Frame, last: Frame) -> FunnelResult:
+        """The run's result; stop None: it converged."""
         count = max(self.observer.count, 1)
+        kind = FunnelStop.CONVERGED if stop is None else stop.kind
         return FunnelResult(
-            converged=reason is None,
+            converged=stop is None,
             iterations=len(self.records),
             records=tuple(self.records),
             jacobian=self.controller.jacobian,
-            reason=reason,
+            reason=None if stop is None else stop.detail,
             mode=self.controller.mode,
             start=Snapshot.of(start),
             final=Snapshot.of(last),
@@ -116,9 +128,10 @@ class _RunLog:
                 "control": 1e3 * self.control_s / max(len(self.records), 1),
             },
             static=self.controller.static,
-            diverged=self.diverged,
+            stop=kind,
+            diverged=kind in (FunnelStop.DIVERGED, FunnelStop.EXCURSION),
             max_excursion_m=self.max_excursion_m,
-            contact_stopped=self.contact_stopped,
+            contact_stopped=kind is FunnelStop.CONTACT,
         )
 
 
@@ -141,7 +154,8 @@ def run_funnel(
     not to move with the arm (`calibrate_epsilon` measures them at the aspect), the reference of
     the Gauss-Newton modes' relative residual; None: those the probe moves at the start show.
     probe-gn refuses a memorised J_v without `static`. Returns within max_iterations
-    observations (probe moves included), never hangs; `reason` says why it stopped unconverged.
+    observations (probe moves included), never hangs; `stop` and `reason` say why it stopped
+    unconverged.
     """
     servo_mode = parse_servo_mode(mode)
     if max_iterations < 1:
@@ -179,89 +193,104 @@ def run_funnel(
     if opening.observations:
         q = np.asarray(scene.joint_positions(), np.float64).copy()
         frame = opening.observations[-1][0]
+    servo = _Servo(scene, controller, log, cfg, servo_mode, max_iterations, (load_cell, tare_n))
+    return servo.run(start, frame, q_start, q)
 
-    # the probe moves' commands are the controller's: the funnel's own start at the sensed joints
-    command = JointCommand(q, cfg.max_command_lead_rad)
-    hand_start_m = scene.hand_position_from_joints_m(q_start)
-    log.max_excursion_m = excursion_m(scene.hand_position_from_joints_m(q), hand_start_m)
-    if servo_mode is ServoMode.PAPER:
-        # the potential is a squared distance (px^2): the same growth of a distance is factor^2
-        watch = DivergenceWatch(
-            cfg.divergence_window, cfg.divergence_factor**2, cfg.epsilon.potential
-        )
-    else:
-        watch = DivergenceWatch(
-            cfg.divergence_window, cfg.divergence_factor, cfg.epsilon.residual_px
-        )
-    previous: Frame | None = None
-    previous_q = q
-    lost = 0
-    while True:
-        k = frame.matched
-        if k < cfg.min_matched:
-            lost += 1
-            if lost >= cfg.lost_patience:
-                if k == 0:
-                    return log.result("lost all keypoints", start, frame)
-                return log.result(f"lost keypoints: {k} matched < {cfg.min_matched}", start, frame)
-        else:
-            lost = 0
-        t0, observing = time.perf_counter(), observer.busy_s
-        if previous is not None:
-            controller.learn(previous, frame, q - previous_q)
-        phi = full_potential(frame, observer.target_v) if k >= 2 else float("inf")
-        if not np.isfinite(phi) and k >= 2:
-            return log.result("potential is not finite", start, frame)
-        proposal = controller.propose(frame, q, phi)
-        log.timed(t0, observing)
-        if proposal.converged or proposal.refusal is not None:  # a refusal never converged
-            log.add(frame, phi, proposal.residual_px, 0.0, probe=False)
-            return log.result(proposal.refusal, start, frame)
-        growth = watch.update(proposal.error) if k >= cfg.min_matched else None
-        if growth is not None:
-            log.add(frame, phi, proposal.residual_px, 0.0, probe=False)
-            log.diverged = True
-            return log.result(f"diverged: {controller.error_name} {growth}", start, frame)
-        if len(log.records) >= max_iterations - 1:
-            log.add(frame, phi, proposal.residual_px, 0.0, probe=False)
-            return log.result(f"not converged within {max_iterations} iterations", start, frame)
-        q_next = q + proposal.step_rad
-        reach_m = excursion_m(scene.hand_position_from_joints_m(q_next), hand_start_m)
-        if reach_m > cfg.max_excursion_m:
-            log.add(frame, phi, proposal.residual_px, 0.0, probe=False)
-            log.diverged = True
-            return log.result(
-                f"excursion: the next step would take the hand {100.0 * reach_m:.2f} cm from "
-                f"where the funnel started > {100.0 * cfg.max_excursion_m:.2f} cm",
-                start,
-                frame,
-            )
-        previous, previous_q = frame, q
-        stopped = False
-        if np.any(proposal.step_rad):
-            q_command = command.after(q, proposal.step_rad)
-            if load_cell is not None:
-                q, stopped = load_cell.move_joints_guarded(q_command, tare_n=tare_n)
-                if stopped:
-                    # back off: the command before the step, the way the hand came (free)
-                    q = scene.move_joints(q_command - proposal.step_rad)
-            else:
-                q = scene.move_joints(q_command)
-            q = np.asarray(q, np.float64)
-        # else hold: no command at all, since commanding the sensed joints again would let a
-        # position-controlled arm sag by its tracking error at every held frame
-        log.max_excursion_m = max(
-            log.max_excursion_m,
-            excursion_m(scene.hand_position_from_joints_m(q), hand_start_m),
-        )
-        log.add(frame, phi, proposal.residual_px, float(np.linalg.norm(q - previous_q)), False)
+
+class _Servo:
+    """The servo loop after the controller's opening: observe, learn, propose, the stop tests
+    (`stops`), the step; one per run. guard: the load-cell scene and its tare when the steps are
+    guarded moves, else (None, None)."""
+
+    def __init__(
+        self,
+        scene: SceneLike,
+        controller: Controller,
+        log: _RunLog,
+        cfg: FunnelConfig,
+        mode: ServoMode,
+        max_iterations: int,
+        guard: tuple[LoadCellScene | None, np.ndarray | None],
+    ) -> None:
+        self.scene = scene
+        self.controller = controller
+        self.log = log
+        self.cfg = cfg
+        self.mode = mode
+        self.max_iterations = max_iterations
+        self.load_cell, self.tare_n = guard
+        self.hand_start_m = np.full(3, np.nan)  # set when the loop starts
+
+    def run(self, start: Frame, frame: Frame, q_start: np.ndarray, q: np.ndarray) -> FunnelResult:
+        """Servo from `frame` at joints q (rad), the funnel having started at q_start (rad)."""
+        cfg, log, controller, observer = self.cfg, self.log, self.controller, self.log.observer
+        # the probe moves' commands are the controller's: the funnel's own start at the sensed
+        # joints
+        command = JointCommand(q, cfg.max_command_lead_rad)
+        self.hand_start_m = self.scene.hand_position_from_joints_m(q_start)
+        log.max_excursion_m = self._away_m(q)
+        watch = divergence_watch(self.mode, cfg)
+        lost = LostKeypoints(cfg.min_matched, cfg.lost_patience)
+        previous: Frame | None = None
+        previous_q = q
+        while True:
+            k = frame.matched
+            stop = lost.update(k)
+            if stop is not None:
+                return log.result(stop, start, frame)
+            t0, observing = time.perf_counter(), observer.busy_s
+            if previous is not None:
+                controller.learn(previous, frame, q - previous_q)
+            phi = full_potential(frame, observer.target_v) if k >= 2 else float("inf")
+            stop = potential_not_finite(phi, k)
+            if stop is not None:
+                return log.result(stop, start, frame)
+            proposal = controller.propose(frame, q, phi)
+            log.timed(t0, observing)
+            if not proposal.converged:  # a refusal never converged
+                stop = proposal.refusal or self._before_step(watch, proposal, k, q)
+            if proposal.converged or stop is not None:
+                log.add(frame, phi, proposal.residual_px, 0.0, probe=False)
+                return log.result(stop, start, frame)
+            previous, previous_q = frame, q
+            q, stopped = self._step(command, q, proposal.step_rad)
+            log.max_excursion_m = max(log.max_excursion_m, self._away_m(q))
+            log.add(frame, phi, proposal.residual_px, float(np.linalg.norm(q - previous_q)), False)
+            if stopped:
+                stop = contact(len(log.records), self._away_m(q))
+                return log.result(stop, start, observer.observe())
+            frame = observer.observe()
+
+    def _away_m(self, q: np.ndarray) -> float:
+        """The hand's distance (m) at joints q from where the funnel started."""
+        return excursion_m(self.scene.hand_position_from_joints_m(q), self.hand_start_m)
+
+    def _before_step(
+        self, watch: DivergenceWatch, proposal: Proposal, matched: int, q: np.ndarray
+    ) -> Stop | None:
+        """The stop tests of a proposed step, in order: divergence, the iteration cap, the
+        excursion the step would make (forward kinematics of q + step, before moving)."""
+        name = self.controller.error_name
+        stop = diverged(watch, proposal.error, matched, self.cfg.min_matched, name)
+        if stop is None:
+            stop = iteration_cap(len(self.log.records), self.max_iterations)
+        if stop is None:
+            stop = excursion(self._away_m(q + proposal.step_rad), self.cfg.max_excursion_m)
+        return stop
+
+    def _step(
+        self, command: JointCommand, q: np.ndarray, step_rad: np.ndarray
+    ) -> tuple[np.ndarray, bool]:
+        """Make the step (rad) from joints q: the sensed joints after it, and whether the load
+        cell stopped it (then undone: the command before the step, the way the hand came)."""
+        if not np.any(step_rad):
+            # hold: no command at all, since commanding the sensed joints again would let a
+            # position-controlled arm sag by its tracking error at every held frame
+            return q, False
+        q_command = command.after(q, step_rad)
+        if self.load_cell is None:
+            return np.asarray(self.scene.move_joints(q_command), np.float64), False
+        q_moved, stopped = self.load_cell.move_joints_guarded(q_command, tare_n=self.tare_n)
         if stopped:
-            log.contact_stopped = True
-            away_m = excursion_m(scene.hand_position_from_joints_m(q), hand_start_m)
-            return log.result(
-                f"contact: the load cell stopped step {len(log.records)}, which was undone "
-                f"(the hand {100.0 * away_m:.2f} cm from where the funnel started)",
-                start,
-                observer.observe(),
-            )
-        frame = observer.observe()
+            q_moved = self.scene.move_joints(q_command - step_rad)
+        return np.asarray(q_moved, np.float64), stopped

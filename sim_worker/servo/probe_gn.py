@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner import ServoMode
+from planner.enums import FunnelStop
 from sim_worker.errors import InvalidArgument
 from sim_worker.servo import maths
 from sim_worker.servo.broyden import broyden_between
@@ -26,6 +27,7 @@ from sim_worker.servo.observer import Frame, SceneLike
 from sim_worker.servo.orientation import OrientationHold, rotation_from_joints
 from sim_worker.servo.probing import probe_jacobian, static_keypoints
 from sim_worker.servo.self_motion import SelfMotionHold, jacobian_from_joints
+from sim_worker.servo.stops import Stop
 from sim_worker.servo.target_error import (
     hand_error,
     hand_keypoints,
@@ -81,9 +83,8 @@ def gauss_newton_proposal(
         )
     refusal = reference_refusal(frame, target_v, static, config, camera_px) if converged else None
     if refusal is not None:
-        return Proposal(
-            np.zeros(jacobian.shape[1]), False, error.median_px, error.median_px, refusal
-        )
+        stop = Stop(FunnelStop.REFERENCE_INCONSISTENT, refusal)
+        return Proposal(np.zeros(jacobian.shape[1]), False, error.median_px, error.median_px, stop)
     residual, rows, weights = relative_residual(frame, target_v, jacobian, config, static, goal)
     step = np.zeros(jacobian.shape[1])
     if not converged and residual.shape[0] > 0:
@@ -205,7 +206,9 @@ class ProbeGnController:
         if self._memorised and not cfg.probe_when_memorised:
             return Opening([])
         if q.shape[0] + 1 > max_iterations:
-            return Opening([], "iteration cap too small for the probe moves")
+            return Opening(
+                [], Stop(FunnelStop.START_REFUSED, "iteration cap too small for the probe moves")
+            )
         # the servo starts from the last probe: n observations, not n + 1
         moves = probe_jacobian(
             self._setup.scene,

@@ -8,6 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from planner import ServoMode
+from planner.enums import FunnelStop
 from sim_worker.servo.observer import Snapshot
 
 
@@ -28,19 +29,21 @@ class IterationRecord(NamedTuple):
 @dataclass(frozen=True, slots=True)
 class FunnelResult:
     """converged, iterations (= len(records)), records, jacobian (the learned J_v, to memorise),
-    reason (None when converged), mode, start/final snapshots for the figure, timings (mean ms:
-    render and features per observation, control per iteration), static (T,) bool (the
-    static-keypoint set the relative residual used; None in paper mode), diverged (stopped by
-    the divergence or the excursion test; `reason` says which), max_excursion_m (the largest
-    distance of the hand from where the funnel started, by forward kinematics of the sensed
-    joints), contact_stopped (the robot's load cell stopped a step, which was undone; `reason`
-    starts "contact:")."""
+    reason (the stop in words, None when converged), stop (which test stopped the run,
+    FunnelStop.CONVERGED when it converged), mode, start/final snapshots for the figure,
+    timings (mean ms: render and features per observation, control per iteration), static (T,)
+    bool (the static-keypoint set the relative residual used; None in paper mode), diverged
+    (stopped by the divergence or the excursion test; `stop` says which), max_excursion_m (the
+    largest distance of the hand from where the funnel started, by forward kinematics of the
+    sensed joints), contact_stopped (the robot's load cell stopped a step, which was undone;
+    `stop` is FunnelStop.CONTACT)."""
 
     converged: bool
     iterations: int
     records: tuple[IterationRecord, ...]
     jacobian: np.ndarray
     reason: str | None
+    stop: FunnelStop
     mode: ServoMode
     start: Snapshot | None
     final: Snapshot | None

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.enums import Outcome
+from planner.enums import FunnelStop, Outcome
 from sim_worker.servo import IterationRecord
 from sim_worker.vision.observation import rgb_png
 
@@ -91,7 +91,8 @@ class EdgeOutcome:
 class FunnelRecord:
     """One executed funnel into `aspect`.
 
-    reason: why the funnel stopped unconverged (the servo's words), None when it converged.
+    reason: why the funnel stopped unconverged (the servo's words), None when it converged;
+        stop: which of the servo's tests stopped it (FunnelStop.CONVERGED when it converged).
     error_xy_cm: as SlideRecord's, against `aspect`.
     records: the servo's per-iteration rows.
     learned_jacobian: the J_v (4 T, 7) to post back for the aspect, None when not memorised.
@@ -100,8 +101,8 @@ class FunnelRecord:
     start_error_cm, start_error_xy_cm: the hand's distances from the aspect's demonstrated pose
         when the funnel started; max_excursion_cm: the largest distance of the hand from where
         the funnel started, over the funnel (all ground truth).
-    diverged: the funnel stopped by its divergence or excursion test (`reason` says which).
-    guard_stopped: the robot's load cell stopped one of its steps (undone; `reason` "contact:").
+    diverged: the funnel stopped by its divergence or excursion test (`stop` says which).
+    guard_stopped: the robot's load cell stopped one of its steps (undone; `stop` "contact").
     most_likely_aspect: where the trial's belief put the hand after the funnel (its
         observation), None when not filtered.
     """
@@ -112,6 +113,7 @@ class FunnelRecord:
     converged: bool
     iterations: int
     reason: str | None
+    stop: FunnelStop
     error_xy_cm: float | None
     records: tuple[ServoRow, ...]
     learned_jacobian: np.ndarray | None
@@ -252,4 +254,5 @@ def _step_body(step: StepRecord) -> dict[str, Any]:
         "max_excursion_cm": step.max_excursion_cm,
         "diverged": step.diverged,
         "guard_stopped": step.guard_stopped,
+        "stop": step.stop,
     }

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from planner import ServoMode
+from planner.enums import FunnelStop
 from sim_worker.errors import InvalidArgument, UnknownChoice
 from sim_worker.servo import (
     CONTROLLERS,
@@ -56,7 +57,7 @@ def test_probe_gn_converges_from_5_mm_beside_the_tool_and_ends_closer(
     result = run_funnel(scene, beside, mode=ServoMode.PROBE_GN, max_iterations=300)
     final_error_m = xy_error_m(scene, truth)
     assert result.converged, result.reason
-    assert result.reason is None
+    assert result.reason is None and result.stop is FunnelStop.CONVERGED
     assert final_error_m < start_error_m
     assert final_error_m < 0.003
     assert result.jacobian.shape == (4 * beside.size, 7)
@@ -108,7 +109,7 @@ def test_paper_mode_from_a_random_jacobian_converges_5_mm_off_and_ends_closer(
         scene, beside, mode="paper", max_iterations=40, rng=np.random.default_rng(3)
     )
     assert bounded.diverged and bounded.reason is not None
-    assert bounded.reason.startswith(("excursion: ", "diverged: "))
+    assert bounded.stop in (FunnelStop.EXCURSION, FunnelStop.DIVERGED), bounded.reason
     moved_m = float(np.linalg.norm(scene.hand_position_m() - hand_start_m))
     assert moved_m <= FunnelConfig().max_excursion_m
     scene.reset(q_arm=q_start)
@@ -153,7 +154,7 @@ def test_a_target_nothing_matches_fails_with_lost_keypoints(
     scene.reset(q_arm=READY_Q)
     result = run_funnel(scene, alien, mode="probe-gn", max_iterations=1000)
     assert not result.converged
-    assert result.reason is not None and "lost" in result.reason
+    assert result.stop is FunnelStop.LOST_KEYPOINTS and result.reason is not None
     assert result.iterations < 30
 
 
@@ -251,7 +252,7 @@ def test_a_funnel_given_a_wrong_jacobian_stops_by_its_divergence_test_within_the
     )  # fmt: skip
     assert not result.converged
     assert result.diverged
-    assert result.reason is not None and result.reason.startswith("diverged: "), result.reason
+    assert result.stop is FunnelStop.DIVERGED and result.reason is not None, result.reason
     assert 0.0 < result.max_excursion_m <= config.max_excursion_m
     # ground truth: the hand stayed within the bound of where it started, and the end error
     # within the bound of the start error
@@ -277,7 +278,7 @@ def test_the_excursion_test_stops_a_funnel_before_the_step_that_would_pass_the_b
         max_iterations=300, config=config,
     )  # fmt: skip
     assert result.diverged
-    assert result.reason is not None and result.reason.startswith("excursion: "), result.reason
+    assert result.stop is FunnelStop.EXCURSION and result.reason is not None, result.reason
     assert result.max_excursion_m <= 0.01
     assert float(np.linalg.norm(scene.hand_position_m() - hand_start_m)) <= 0.01
     scene.reset(q_arm=READY_Q)

@@ -15,7 +15,7 @@ from planner import ServoMode, Structure
 from planner.noise_profile import PROFILES
 from sim_worker.sim.robot import world_for
 from sim_worker.sim.scene import GroundTruthAccess, Scene
-from sim_worker.trial import execute
+from sim_worker.trial import steps
 from sim_worker.trial.assets import ModelAssets
 from sim_worker.trial.demonstration import Demonstration
 from sim_worker.trial.execute import execute_plan
@@ -125,12 +125,12 @@ def test_whole_trials_run_with_the_ground_truth_guard_on(
 def test_a_trial_whose_robot_reads_ground_truth_raises(
     sim_scene: Scene, assets: ModelAssets, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    real_observe = execute.observe
+    real_observe = steps.observe  # a slide's observation
 
     def cheating_observe(robot: Any, **kwargs: Any) -> Any:
         return real_observe(robot.scene, **kwargs)  # the scene's true table depth
 
-    monkeypatch.setattr(execute, "observe", cheating_observe)
+    monkeypatch.setattr(steps, "observe", cheating_observe)
     with pytest.raises(GroundTruthAccess, match=r"^Scene\.table_depth_m"):
         _trial(sim_scene, assets, Structure.SLIDE_SLIDE, "ideal")
     assert not sim_scene.truth_guarded

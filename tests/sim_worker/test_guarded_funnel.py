@@ -11,6 +11,7 @@ import pytest
 
 from planner import ServoMode
 from planner.contract.trials import StepResult
+from planner.enums import FunnelStop
 from planner.noise_profile import IDEAL, REALISTIC
 from sim_worker.servo import FunnelConfig, FunnelResult, ServoTarget, run_funnel
 from sim_worker.sim.robot import Robot
@@ -72,7 +73,7 @@ def test_a_funnel_driven_into_the_handle_stops_on_contact_and_moves_the_tool_les
     guarded, moved_cm = _funnel(contact_scene, pregrasp_q, in_the_handle)
     assert not plain.contact_stopped and plain_moved_cm > 1.0, (plain.reason, plain_moved_cm)
     assert guarded.contact_stopped and not guarded.converged
-    assert guarded.reason is not None and guarded.reason.startswith("contact:")
+    assert guarded.stop is FunnelStop.CONTACT and guarded.reason is not None
     assert moved_cm < 0.3 and moved_cm < plain_moved_cm / 5, (moved_cm, plain_moved_cm)
     # it stopped at once: no step after the one the load cell stopped
     assert guarded.iterations < plain.iterations
@@ -87,6 +88,7 @@ def test_a_funnel_that_touches_nothing_is_not_stopped(
     )
     result, moved_cm = _funnel(contact_scene, pregrasp_q, away)
     assert result.converged and not result.contact_stopped, result.reason
+    assert result.stop is FunnelStop.CONVERGED
     assert result.max_excursion_m > 0.005  # it moved the hand about the centimetre asked
     assert moved_cm < 0.1
 
@@ -106,11 +108,12 @@ def test_in_the_ideal_world_the_funnel_is_unchanged(
     (guarded, q_guarded), (plain, q_plain) = runs
     assert not guarded.contact_stopped
     assert guarded.reason == plain.reason and guarded.iterations == plain.iterations
+    assert guarded.stop is plain.stop
     assert np.array_equal(guarded.record_rows(), plain.record_rows())
     assert np.array_equal(q_guarded, q_plain)
 
 
-def test_a_contact_stop_is_in_the_trial_result_as_guard_stopped() -> None:
+def test_a_contact_stop_is_in_the_trial_result_as_guard_stopped_and_its_stop() -> None:
     funnel = FunnelRecord(
         index=1,
         action="funnel",
@@ -118,6 +121,7 @@ def test_a_contact_stop_is_in_the_trial_result_as_guard_stopped() -> None:
         converged=False,
         iterations=12,
         reason="contact: the load cell stopped step 12",
+        stop=FunnelStop.CONTACT,
         error_xy_cm=1.0,
         records=(),
         learned_jacobian=None,
@@ -128,3 +132,4 @@ def test_a_contact_stop_is_in_the_trial_result_as_guard_stopped() -> None:
     body = result_body(trial)
     step = StepResult.model_validate(body["steps"][0])
     assert step.kind == "funnel" and step.guard_stopped is True
+    assert step.stop is FunnelStop.CONTACT

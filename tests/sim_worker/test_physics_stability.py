@@ -101,8 +101,8 @@ def test_a_reset_that_throws_the_tool_is_left_to_the_trial_to_report(
     contact_scene: Scene, demo: Demonstration, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # The stand moved 5 cm onto the hand parked at pregrasp: the reset's contacts throw the tool
-    # (design.md 5.26). The trial reports such a start as unreachable
-    # (execute._unphysical_start), so the reset does not judge the tool's speed.
+    # (design.md). The trial reports such a start as unreachable
+    # (start_setup.unphysical_start), so the reset does not judge the tool's speed.
     monkeypatch.setattr(scene_module, "MAX_TOOL_SPEED_M_S", 0.5)
     q = demo.assets().observations["pregrasp"].joint_positions
     contact_scene.reset(object_offset_m=(0.04, -0.03), q_arm=q)

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.enums import FunnelStop
 from sim_worker.servo.config import FunnelConfig
 from sim_worker.servo.controller import Proposal
 from sim_worker.servo.observer import Frame
 from sim_worker.servo.probe_gn import EpsilonStreak, gauss_newton_proposal
+from sim_worker.servo.stops import Stop
 from sim_worker.servo.target_error import reference_refusal, static_outliers
 
 N_HAND, N_STAND, N_TOOL = 30, 40, 4
@@ -83,13 +85,17 @@ def test_the_epsilon_test_refuses_a_hand_at_its_pose_relative_to_the_stand_only(
         assert proposal.converged is not refused
         assert (proposal.refusal is not None) is refused
         if refused:
+            assert proposal.refusal is not None
+            assert proposal.refusal.kind is FunnelStop.REFERENCE_INCONSISTENT
+            assert proposal.refusal.detail.startswith("object reference inconsistent: ")
             assert not np.any(proposal.step_rad)
 
 
 def test_a_refusal_stands_after_as_many_frames_as_a_pass() -> None:
     step = np.full(7, 0.01)
     passing = Proposal(step, True, 1.0, 1.0)
-    refusing = Proposal(np.zeros(7), False, 1.0, 1.0, "object reference inconsistent")
+    inconsistent = Stop(FunnelStop.REFERENCE_INCONSISTENT, "object reference inconsistent")
+    refusing = Proposal(np.zeros(7), False, 1.0, 1.0, inconsistent)
     streak = EpsilonStreak(3)
     for _ in range(2):
         held = streak.judge(refusing, 7)

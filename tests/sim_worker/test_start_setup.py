@@ -23,14 +23,12 @@ from sim_worker.sim.scene import Scene
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.assets import ModelAssets
 from sim_worker.trial.demonstration import Demonstration
-from sim_worker.trial.execute import (
-    StepMonitor,
-    _set_up_displaced_start,
-    execute_plan,
-)
+from sim_worker.trial.execute import execute_plan
 from sim_worker.trial.filters import LocalFilter
+from sim_worker.trial.monitor import StepMonitor
 from sim_worker.trial.result import result_body
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_plan
+from sim_worker.trial.start_setup import set_up_displaced_start
 
 FSF = Structure.FUNNEL_SLIDE_FUNNEL
 SEED = 3
@@ -85,7 +83,7 @@ def test_a_displaced_pregrasp_start_is_reached_without_touching_the_tool(
     robot = _robot_at_pregrasp(contact_scene, assets)
     monitor = StepMonitor(contact_scene)
     with robot.watching(monitor), contact_scene.guarded():
-        assert _set_up_displaced_start(robot, assets.model, _spec(assets, offset_m)) is None
+        assert set_up_displaced_start(robot, assets.model, _spec(assets, offset_m)) is None
     with contact_scene.evaluation():
         assert contact_scene.tool_displacement_cm() <= START_SETUP_TOOL_DISPLACEMENT_MAX_CM
         relative_m = contact_scene.hand_relative_to_tool_m() - assets.truth_m("pregrasp")

@@ -26,13 +26,14 @@ from sim_worker.sim.scene import Scene
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.assets import ModelAssets
 from sim_worker.trial.demonstration import Demonstration
-from sim_worker.trial.execute import _unphysical_start, execute_plan
+from sim_worker.trial.execute import execute_plan
 from sim_worker.trial.filters import LocalFilter
 from sim_worker.trial.result import (
     failed_body,
     result_body,
 )
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_plan
+from sim_worker.trial.start_setup import unphysical_start
 
 FSF = Structure.FUNNEL_SLIDE_FUNNEL
 
@@ -272,7 +273,7 @@ def test_a_start_that_pushes_the_tool_is_unreachable_and_a_clear_one_is_not(
     q_pregrasp = assets.observations["pregrasp"].joint_positions
     for offset_m, reachable in (((0.0, -0.024), False), ((0.0, 0.012), True)):
         contact_scene.reset(object_offset_m=offset_m, q_arm=q_pregrasp)
-        reason = _unphysical_start(
+        reason = unphysical_start(
             contact_scene, dataclasses.replace(spec, object_offset_m=offset_m)
         )
         with contact_scene.evaluation():
