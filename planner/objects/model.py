@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 from planner.enums import Controller
 from planner.errors import InvalidValue
 from planner.model import Action, ActionEdge, ActionKind, Aspect, ObjectModel
-from planner.objects.spec import DemonstrationSpec, HeadView
+from planner.objects.spec import DemonstrationSpec, HeadView, ManualSpec
 
 #: The controller of the look actions: turn the head to the action's (pan_rad, tilt_rad) with
 #: the lens at its zoom (σ̃ "zoom", 1 when absent).
@@ -58,57 +58,76 @@ def demonstrated_model(
     if demo.views:
         _add_views(demo, aspects, actions, edges)
     for m in demo.manual:
-        aspects.append(
-            Aspect(
-                m.name,
-                epsilon_radius_m=m.epsilon_radius_m,
-                roa_radius_m=0.0,
-                appearance=m.appearance or m.name,
-            )
-        )
-        params = {"waypoints": float(m.waypoints)}
-        for vector, values in (
-            ("approach", m.approach_m),
-            ("start", m.start_m),
-            ("push", m.push_m),
-        ):
-            for axis, value in zip(("dx", "dy", "dz"), values, strict=True):
-                params[f"{vector}_{axis}_m"] = float(value)
-        actions.append(
-            Action(
-                m.action,
-                ActionKind.SLIDE,
-                controller=m.controller,
-                parameters=params,
-                motor_resources=resources,
-            )
-        )
-        first, second = demo.aspects[0].name, demo.aspects[1].name
-        edges.append(ActionEdge(first, m.name, m.action, error_bound_m=m.error_bound_m))
-        if m.controller == Controller.PUSH:
-            edges.append(
-                ActionEdge(
-                    m.name, second, demo.edges[0].action, error_bound_m=demo.edges[0].error_bound_m
-                )
-            )
-        source = m.name
-        for follow in m.then:
-            aspects.append(
-                Aspect(
-                    follow.name,
-                    epsilon_radius_m=follow.epsilon_radius_m,
-                    roa_radius_m=follow.roa_radius_m,
-                    appearance=follow.appearance or follow.name,
-                )
-            )
-            actions.append(_slide(follow.action, follow.controller, offsets_m, resources))
-            edges.append(
-                ActionEdge(source, follow.name, follow.action, error_bound_m=follow.error_bound_m)
-            )
-            source = follow.name
+        _add_manual(demo, m, (aspects, actions, edges), offsets_m, resources)
     return ObjectModel(
         name=name, aspects=tuple(aspects), actions=tuple(actions), edges=tuple(edges)
     )
+
+
+def _manual_parameters(m: ManualSpec) -> dict[str, float]:
+    """A manual action's σ̃: its waypoints and the approach, start and push vectors (m)."""
+    params = {"waypoints": float(m.waypoints)}
+    for vector, values in (
+        ("approach", m.approach_m),
+        ("start", m.start_m),
+        ("push", m.push_m),
+    ):
+        for axis, value in zip(("dx", "dy", "dz"), values, strict=True):
+            params[f"{vector}_{axis}_m"] = float(value)
+    return params
+
+
+def _add_manual(
+    demo: DemonstrationSpec,
+    m: ManualSpec,
+    graph: tuple[list[Aspect], list[Action], list[ActionEdge]],
+    offsets_m: Mapping[str, Sequence[float]],
+    resources: tuple[str, ...],
+) -> None:
+    """A manual action's aspect, its action and edge from the first aspect (and, for a push,
+    the first edge's slide on from it), then the chain of aspects that follow it, appended to
+    graph = (aspects, actions, edges)."""
+    aspects, actions, edges = graph
+    aspects.append(
+        Aspect(
+            m.name,
+            epsilon_radius_m=m.epsilon_radius_m,
+            roa_radius_m=0.0,
+            appearance=m.appearance or m.name,
+        )
+    )
+    actions.append(
+        Action(
+            m.action,
+            ActionKind.SLIDE,
+            controller=m.controller,
+            parameters=_manual_parameters(m),
+            motor_resources=resources,
+        )
+    )
+    first, second = demo.aspects[0].name, demo.aspects[1].name
+    edges.append(ActionEdge(first, m.name, m.action, error_bound_m=m.error_bound_m))
+    if m.controller == Controller.PUSH:
+        edges.append(
+            ActionEdge(
+                m.name, second, demo.edges[0].action, error_bound_m=demo.edges[0].error_bound_m
+            )
+        )
+    source = m.name
+    for follow in m.then:
+        aspects.append(
+            Aspect(
+                follow.name,
+                epsilon_radius_m=follow.epsilon_radius_m,
+                roa_radius_m=follow.roa_radius_m,
+                appearance=follow.appearance or follow.name,
+            )
+        )
+        actions.append(_slide(follow.action, follow.controller, offsets_m, resources))
+        edges.append(
+            ActionEdge(source, follow.name, follow.action, error_bound_m=follow.error_bound_m)
+        )
+        source = follow.name
 
 
 def _head_parameters(head: HeadView) -> dict[str, float]:
