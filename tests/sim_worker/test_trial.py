@@ -13,6 +13,7 @@ import pytest
 
 import planner
 from planner import ServoMode, Structure
+from planner.enums import FunnelStop
 from planner.noise_profile import (
     IDEAL,
     REALISTIC,
@@ -232,6 +233,9 @@ def test_a_realistic_trial_runs_in_its_drawn_world_and_reports_its_contacts(
         assert funnel["start_error_cm"] >= funnel["start_error_xy_cm"] > 0.0
         assert funnel["max_excursion_cm"] > 0.0
         assert isinstance(funnel["diverged"], bool)
+        # which test stopped it, typed: the ε-test exactly when it converged
+        assert funnel["stop"] in set(FunnelStop)
+        assert (funnel["stop"] == FunnelStop.CONVERGED) is funnel["converged"]
     # Slides and funnels say whether a guarded move stopped on a contact (these touch nothing).
     assert [s.get("guard_stopped") for s in steps] == [False, False, False, False]
     assert [s.get("guard_retries") for s in steps] == [0, None, 0, None]
