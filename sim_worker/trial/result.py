@@ -13,7 +13,7 @@ import numpy as np
 
 from planner import contract
 from planner.contract import JacobianValues, ReplansIn, StepResult, TrialResultIn
-from planner.enums import Outcome, ProfileName
+from planner.enums import FunnelStop, Outcome, ProfileName
 from planner.model import ActionKind
 from sim_worker.servo import IterationRecord
 from sim_worker.vision.observation import rgb_png
@@ -94,7 +94,8 @@ class EdgeOutcome:
 class FunnelRecord:
     """One executed funnel into `aspect`.
 
-    reason: why the funnel stopped unconverged (the servo's words), None when it converged.
+    reason: why the funnel stopped unconverged (the servo's words), None when it converged;
+        stop: which of the servo's tests stopped it (FunnelStop.CONVERGED when it converged).
     error_xy_cm: as SlideRecord's, against `aspect`.
     records: the servo's per-iteration rows.
     learned_jacobian: the J_v (4 T, 7) to post back for the aspect, None when not memorised.
@@ -103,8 +104,8 @@ class FunnelRecord:
     start_error_cm, start_error_xy_cm: the hand's distances from the aspect's demonstrated pose
         when the funnel started; max_excursion_cm: the largest distance of the hand from where
         the funnel started, over the funnel (all ground truth).
-    diverged: the funnel stopped by its divergence or excursion test (`reason` says which).
-    guard_stopped: the robot's load cell stopped one of its steps (undone; `reason` "contact:").
+    diverged: the funnel stopped by its divergence or excursion test (`stop` says which).
+    guard_stopped: the robot's load cell stopped one of its steps (undone; `stop` "contact").
     most_likely_aspect: where the trial's belief put the hand after the funnel (its
         observation), None when not filtered.
     """
@@ -115,6 +116,7 @@ class FunnelRecord:
     converged: bool
     iterations: int
     reason: str | None
+    stop: FunnelStop
     error_xy_cm: float | None
     records: tuple[ServoRow, ...]
     learned_jacobian: np.ndarray | None
@@ -259,4 +261,5 @@ def _step_body(step: StepRecord) -> StepResult:
         max_excursion_cm=step.max_excursion_cm,
         diverged=step.diverged,
         guard_stopped=step.guard_stopped,
+        stop=step.stop,
     )

@@ -99,6 +99,7 @@ FULL_FUNNEL_STEP: dict[str, Any] = {
     "diverged": False,
     "guard_stopped": False,
     "guard_retries": 1,
+    "stop": "converged",
 }
 
 
@@ -123,7 +124,7 @@ def test_a_result_with_every_field_set_comes_back_as_posted(
     # The body names every field of the result and of a step: a field the model gains is missing
     # here, a field it loses is refused (the request models forbid unknown keys).
     assert set(posted) >= set(contract.TrialResultIn.model_fields) - {"identification", "images"}
-    assert set(FULL_FUNNEL_STEP) == set(contract.StepResult.model_fields) - {"stop"}
+    assert set(FULL_FUNNEL_STEP) == set(contract.StepResult.model_fields)
     trial, token = claim()
     answer = client.post(f"/trials/{trial}/result", json={"lease_token": token, "result": posted})
     assert answer.status_code == 200, answer.text

@@ -102,7 +102,7 @@ def test_a_reset_that_throws_the_tool_is_left_to_the_trial_to_report(
 ) -> None:
     # The stand moved 5 cm onto the hand parked at pregrasp: the reset's contacts throw the tool
     # (docs/decisions/0010-physics-instability-check.md). The trial reports such a start as
-    # unreachable (execute._unphysical_start), so the reset does not judge the tool's speed.
+    # unreachable (start_setup.unphysical_start), so the reset does not judge the tool's speed.
     monkeypatch.setattr(stepping, "MAX_TOOL_SPEED_M_S", 0.5)
     q = demo.assets().observations["pregrasp"].joint_positions
     contact_scene.reset(object_offset_m=(0.04, -0.03), q_arm=q)

@@ -8,6 +8,7 @@ import json
 import numpy as np
 
 from planner.contract import TrialResultIn
+from planner.enums import FunnelStop
 from sim_worker.trial.result import (
     EdgeOutcome,
     FunnelRecord,
@@ -27,6 +28,7 @@ FUNNEL_KEYS = {
     "index", "kind", "action", "aspect", "converged", "iterations", "error_xy_cm",
     "most_likely_aspect", "records", "error_cm", "max_contact_force_n", "tool_displacement_cm",
     "start_error_cm", "start_error_xy_cm", "max_excursion_cm", "diverged", "guard_stopped",
+    "stop",
 }  # fmt: skip
 
 
@@ -39,7 +41,7 @@ def _record() -> TrialRecord:
     )  # fmt: skip
     funnel = FunnelRecord(
         index=1, action="servo", aspect="hand-beside-tool", converged=True, iterations=7,
-        reason=None, error_xy_cm=0.1, records=((1.5, 40.0, 0.01), (None, 0.0, 0.0)),
+        reason=None, stop=FunnelStop.CONVERGED, error_xy_cm=0.1, records=((1.5, 40.0, 0.01), (None, 0.0, 0.0)),
         learned_jacobian=np.ones((8, 7)), pictures=(("final", np.zeros((4, 6, 3), np.uint8)),),
         error_cm=0.2, max_contact_force_n=0.1, tool_displacement_cm=0.0, start_error_cm=1.0,
         start_error_xy_cm=0.9, max_excursion_cm=0.3, diverged=False,
@@ -67,6 +69,7 @@ def test_every_recorded_field_reaches_the_body_and_the_body_validates() -> None:
     assert set(slide) == SLIDE_KEYS
     assert set(funnel) >= FUNNEL_KEYS
     assert slide["guard_retries"] == 1 and funnel["max_excursion_cm"] == 0.3
+    assert funnel["stop"] == "converged"
     assert sent["replans"] == {"count": 0, "max": 3} and sent["start_unreachable"] is True
     assert sent["jacobians"]["hand-beside-tool"]["rows"] == 8
     assert list(sent["images"]) == ["step1-hand-beside-tool-final"]

@@ -13,6 +13,7 @@ import pytest
 
 import planner
 from planner import ServoMode, Structure
+from planner.enums import FunnelStop
 from planner.noise_profile import (
     IDEAL,
     REALISTIC,
@@ -26,13 +27,14 @@ from sim_worker.sim.scene import Scene
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.assets import ModelAssets
 from sim_worker.trial.demonstration import Demonstration
-from sim_worker.trial.execute import _unphysical_start, execute_plan
+from sim_worker.trial.execute import execute_plan
 from sim_worker.trial.filters import LocalFilter
 from sim_worker.trial.result import (
     failed_body,
     result_body,
 )
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_plan
+from sim_worker.trial.start_setup import unphysical_start
 
 FSF = Structure.FUNNEL_SLIDE_FUNNEL
 
@@ -233,6 +235,9 @@ def test_a_realistic_trial_runs_in_its_drawn_world_and_reports_its_contacts(
         assert funnel["start_error_cm"] >= funnel["start_error_xy_cm"] > 0.0
         assert funnel["max_excursion_cm"] > 0.0
         assert isinstance(funnel["diverged"], bool)
+        # which test stopped it, typed: the ε-test exactly when it converged
+        assert funnel["stop"] in set(FunnelStop)
+        assert (funnel["stop"] == FunnelStop.CONVERGED) is funnel["converged"]
     # Slides and funnels say whether a guarded move stopped on a contact (these touch nothing).
     assert [s.get("guard_stopped") for s in steps] == [False, False, False, False]
     assert [s.get("guard_retries") for s in steps] == [0, None, 0, None]
@@ -274,7 +279,7 @@ def test_a_start_that_pushes_the_tool_is_unreachable_and_a_clear_one_is_not(
     q_pregrasp = assets.observations["pregrasp"].joint_positions
     for offset_m, reachable in (((0.0, -0.024), False), ((0.0, 0.012), True)):
         contact_scene.reset(object_offset_m=offset_m, q_arm=q_pregrasp)
-        reason = _unphysical_start(
+        reason = unphysical_start(
             contact_scene, dataclasses.replace(spec, object_offset_m=offset_m)
         )
         with contact_scene.evaluation():
