@@ -41,7 +41,8 @@ def _record() -> TrialRecord:
     )  # fmt: skip
     funnel = FunnelRecord(
         index=1, action="servo", aspect="hand-beside-tool", converged=True, iterations=7,
-        reason=None, stop=FunnelStop.CONVERGED, error_xy_cm=0.1, records=((1.5, 40.0, 0.01), (None, 0.0, 0.0)),
+        reason=None, stop=FunnelStop.CONVERGED, error_xy_cm=0.1,
+        records=((1.5, 40.0, 0.01), (None, 0.0, 0.0)),
         learned_jacobian=np.ones((8, 7)), pictures=(("final", np.zeros((4, 6, 3), np.uint8)),),
         error_cm=0.2, max_contact_force_n=0.1, tool_displacement_cm=0.0, start_error_cm=1.0,
         start_error_xy_cm=0.9, max_excursion_cm=0.3, diverged=False,
