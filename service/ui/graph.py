@@ -326,6 +326,15 @@ def draw(nodes: Sequence[Node], edges: Sequence[Edge]) -> Drawing:
             )
         out.append("</g>")
     out.append("</g>")
+    node_out = _node_svg(nodes, pos, node_h, thumbs)
+    return Drawing(head, "".join(out), "".join(node_out), pos, paths, mids, node_h)
+
+
+def _node_svg(
+    nodes: Sequence[Node], pos: dict[str, tuple[float, float]], node_h: float, thumbs: bool
+) -> list[str]:
+    """Each aspect's box (with its picture when thumbs), name, ε and region of attraction."""
+    hh = node_h / 2
     node_out = ['<g class="nodes">']
     for n in nodes:
         x, y = pos[n.name]
@@ -352,7 +361,7 @@ def draw(nodes: Sequence[Node], edges: Sequence[Edge]) -> Drawing:
             f"ε {n.epsilon_radius_m * 100:.2f} cm · {roa}</text></g>"
         )
     node_out.append("</g>")
-    return Drawing(head, "".join(out), "".join(node_out), pos, paths, mids, node_h)
+    return node_out
 
 
 def _ring(d: Drawing, aspect: str, cls: str, badge: str = "", pad: float = 3.0) -> str:
