@@ -117,7 +117,7 @@ def choose_action(
     expected: float | None = None
     simulations = 0
     t0 = time.perf_counter()
-    if policy == "entropy":
+    if policy == Policy.ENTROPY:
         choice = next_action(
             belief, models, horizon=horizon, delta=delta, sensor=sensor, history=history
         )
@@ -126,7 +126,7 @@ def choose_action(
             dict(choice.candidates),
             choice.expected_entropy_bits,
         )
-    elif policy == "random":
+    elif policy == Policy.RANDOM:
         action = j.actions[int(rng.integers(len(j.actions)))]
         candidates = {a: 1.0 / len(j.actions) for a in j.actions}
     else:

@@ -15,6 +15,7 @@ from planner.noise_profile import IDEAL
 from planner.objects import library_names, load_pair
 from sim_worker.objects.lookalike import LOOKALIKE_RATIO_MAX, PairRatios, ratio_table
 from sim_worker.sim.scene import Scene
+from sim_worker.sim.worlds import World
 from sim_worker.trial.demonstration import build_demonstration
 from sim_worker.vision.observation import rgb_png
 
@@ -28,7 +29,7 @@ def write_object_pictures(
     out: dict[str, list[tuple[str, Path]]] = {}
     for name in names or library_names():
         obj, demo_spec = load_pair(name)
-        with Scene(world="ideal", object_spec=obj) as scene:
+        with Scene(world=World.IDEAL, object_spec=obj) as scene:
             demo = build_demonstration(scene, profile=IDEAL, spec=demo_spec, calibrate=False)
         rows = []
         folder = docs_dir / IMAGES / name

@@ -50,6 +50,7 @@ from sim_worker.servo import Calibration
 from sim_worker.sim.robot import Robot, world_for
 from sim_worker.sim.scene import GRASP_ROTATION, PARK_Q, Scene
 from sim_worker.sim.sensor import draw_trial_errors
+from sim_worker.sim.worlds import World
 from sim_worker.trial.assets import (
     TARGET_KEYPOINTS,
     ModelAssets,
@@ -233,7 +234,7 @@ def demonstrable(spec: DemonstrationSpec, world: str) -> DemonstrationSpec:
     """The part of `spec` a demonstration in `world` can show. Where nothing collides (the ideal
     world) a manual action moves nothing, so the chains that follow it from where it leaves the
     object are left out of the model: no pose relative to where a toppled object lies exists."""
-    if world != "ideal" or not any(m.then for m in spec.manual):
+    if world != World.IDEAL or not any(m.then for m in spec.manual):
         return spec
     manual = [m.model_copy(update={"then": []}) for m in spec.manual]
     return spec.model_copy(update={"manual": manual})
