@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 from planner.contract.common import (
     ExperimentKindField,
@@ -19,8 +19,9 @@ from planner.contract.common import (
     StructureField,
     TrialKindField,
 )
+from planner.contract.summaries import Summary, parse_summary
 from planner.contract.trials import IDENTIFY_DEFAULTS
-from planner.enums import ExperimentStatus, Policy, ProfileName, TrialKind
+from planner.enums import ExperimentKind, ExperimentStatus, Policy, ProfileName, TrialKind
 from planner.model import ServoMode, Structure
 from planner.paper import (
     CONVERGENCE_STRUCTURES,
@@ -166,25 +167,44 @@ class Progress(BaseModel):
 
 
 class ExperimentOut(BaseModel):
+    """`summary` is the model of the experiment's kind (planner.contract.summaries), None until
+    the experiment is done and in lists."""
+
     id: int
     model_id: int
-    kind: str
+    kind: ExperimentKind
     servo_mode: str
     seed: int
     params: dict[str, Any]
     status: ExperimentStatus
     progress: Progress
-    summary: dict[str, Any] | None
+    summary: Summary | None
     written_roa_radius_m: float | None
     plots: list[str]  # names for GET /experiments/{id}/plots/{name}.png (when done)
     created_at: datetime
     updated_at: datetime
     completed_at: datetime | None
 
+    @model_validator(mode="before")
+    @classmethod
+    def _summary_of_its_kind(cls, data: Any) -> Any:
+        # The kind discriminates the summary (the summaries carry no kind of their own).
+        if isinstance(data, dict) and isinstance(data.get("summary"), dict):
+            data = {**data, "summary": parse_summary(str(data.get("kind")), data["summary"])}
+        return data
+
 
 class ExperimentList(BaseModel):
     items: list[ExperimentOut]  # without the summary (GET one experiment for it)
     total: int
+
+
+class CaseFunnel(BaseModel):
+    """One funnel step of a case's trial (None: the step did not report it)."""
+
+    aspect: str | None
+    converged: bool
+    iterations: int | None
 
 
 class CaseOut(BaseModel):
@@ -196,7 +216,7 @@ class CaseOut(BaseModel):
     converged: bool | None  # every funnel of the trial converged (None: no funnel ran)
     iterations: int | None  # of the first funnel
     final_error_xy_cm: float | None
-    funnels: list[dict[str, Any]]  # [{"aspect", "converged", "iterations"}] in step order
+    funnels: list[CaseFunnel]  # in step order
 
 
 class CaseList(BaseModel):

@@ -15,10 +15,17 @@ policy they compare with did not run.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
+from planner.contract.summaries import (
+    Confusion,
+    IdentificationCase,
+    IdentificationSummary,
+    PolicySummary,
+    Target,
+)
 from planner.enums import IdentifyStop, Policy
 
 ACCURACY_MIN = 0.95
@@ -66,7 +73,7 @@ def _ratio(num: float | None, den: float | None) -> float | None:
 
 def policy_summary(
     cases: Sequence[IdentifyFacts], objects: Sequence[str], manipulate: bool
-) -> dict[str, Any]:
+) -> PolicySummary:
     """One policy's figures (`objects`: the confusion matrix's columns)."""
     finished = [c for c in cases if not c.dead]
     actions = [c.actions for c in finished]
@@ -75,22 +82,22 @@ def policy_summary(
     for n in sorted(actions):
         distribution[str(n)] = distribution.get(str(n), 0) + 1
     correct = sum(1 for c in cases if c.correct)
-    out: dict[str, Any] = {
-        "cases": len(cases),
-        "finished": len(finished),
-        "dead": len(cases) - len(finished),
-        "correct": correct,
-        "accuracy": correct / len(cases) if cases else None,
-        "mean_actions": _mean(actions),
-        "median_actions": _median(actions),
-        "max_actions_seen": max(actions) if actions else None,
-        "actions_distribution": distribution,
-        "stopped_by_entropy": sum(1 for c in finished if c.stop_reason == IdentifyStop.ENTROPY),
-        "decisions": len(decisions),
-        "median_decision_ms": _median(decisions),
-        "mean_decision_ms": _mean(decisions),
-        "confusion": confusion(cases, objects),
-    }
+    out = PolicySummary(
+        cases=len(cases),
+        finished=len(finished),
+        dead=len(cases) - len(finished),
+        correct=correct,
+        accuracy=correct / len(cases) if cases else None,
+        mean_actions=_mean(actions),
+        median_actions=_median(actions),
+        max_actions_seen=max(actions) if actions else None,
+        actions_distribution=distribution,
+        stopped_by_entropy=sum(1 for c in finished if c.stop_reason == IdentifyStop.ENTROPY),
+        decisions=len(decisions),
+        median_decision_ms=_median(decisions),
+        mean_decision_ms=_mean(decisions),
+        confusion=confusion(cases, objects),
+    )
     if manipulate:
         good = [
             c
@@ -101,13 +108,14 @@ def policy_summary(
             and c.final_error_xy_cm <= MANIPULATION_ERROR_MAX_CM
         ]
         errors = [c.final_error_xy_cm for c in finished if c.final_error_xy_cm is not None]
-        out["manipulation_success"] = len(good)
-        out["manipulation_success_rate"] = len(good) / len(cases) if cases else None
-        out["median_final_error_xy_cm"] = _median(errors)
+        # Set (even to None) only here: a summary without manipulation has none of them.
+        out.manipulation_success = len(good)
+        out.manipulation_success_rate = len(good) / len(cases) if cases else None
+        out.median_final_error_xy_cm = _median(errors)
     return out
 
 
-def confusion(cases: Sequence[IdentifyFacts], objects: Sequence[str]) -> dict[str, Any]:
+def confusion(cases: Sequence[IdentifyFacts], objects: Sequence[str]) -> Confusion:
     """{"rows": scene objects, "columns": objects (+ "(none)" when a case identified nothing),
     "counts": [[trials]]}."""
     rows = list(dict.fromkeys(c.scene_object for c in cases))
@@ -121,22 +129,22 @@ def confusion(cases: Sequence[IdentifyFacts], objects: Sequence[str]) -> dict[st
     for c in cases:
         column = c.identified_object if c.identified_object is not None else NOT_IDENTIFIED
         counts[rows.index(c.scene_object)][columns.index(column)] += 1
-    return {"rows": rows, "columns": columns, "counts": counts}
+    return Confusion(rows=rows, columns=columns, counts=counts)
 
 
-def _target(text: str, value: float | None, met: bool | None, unit: str) -> dict[str, Any]:
+def _target(text: str, value: float | None, met: bool | None, unit: str) -> Target:
     """unit: "fraction" (a rate) or "ratio" (one policy's figure over another's)."""
-    return {"target": text, "value": value, "met": met, "unit": unit}
+    return Target(target=text, value=value, met=met, unit=unit)
 
 
-def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list[dict[str, Any]]:
+def targets(policies: Mapping[str, PolicySummary], manipulate: bool) -> list[Target]:
     """The issue's targets, each with its figure and met (None: a policy it needs did not run
     or nothing was measured)."""
     ent = policies.get(Policy.ENTROPY)
     rnd = policies.get(Policy.RANDOM)
     pou = policies.get(Policy.POUCT)
     out = []
-    acc = None if ent is None else ent["accuracy"]
+    acc = None if ent is None else ent.accuracy
     out.append(
         _target(
             f"entropy accuracy >= {ACCURACY_MIN:.0%}",
@@ -150,14 +158,12 @@ def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list
         (pou, Policy.POUCT, 1.0),
     ):
         ratio = (
-            None
-            if ent is None or other is None
-            else _ratio(ent["mean_actions"], other["mean_actions"])
+            None if ent is None or other is None else _ratio(ent.mean_actions, other.mean_actions)
         )
         at_least = (
             None
-            if ent is None or other is None or ent["accuracy"] is None or other["accuracy"] is None
-            else ent["accuracy"] >= other["accuracy"]
+            if ent is None or other is None or ent.accuracy is None or other.accuracy is None
+            else ent.accuracy >= other.accuracy
         )
         out.append(
             _target(
@@ -170,7 +176,7 @@ def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list
     speedup = (
         None
         if ent is None or pou is None
-        else _ratio(pou["median_decision_ms"], ent["median_decision_ms"])
+        else _ratio(pou.median_decision_ms, ent.median_decision_ms)
     )
     out.append(
         _target(
@@ -181,7 +187,7 @@ def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list
         )
     )
     if manipulate:
-        rate = None if ent is None else ent.get("manipulation_success_rate")
+        rate = None if ent is None else ent.manipulation_success_rate
         out.append(
             _target(
                 f"identify-then-manipulate (entropy): >= {MANIPULATION_SUCCESS_MIN:.0%} end "
@@ -194,7 +200,7 @@ def targets(policies: Mapping[str, Mapping[str, Any]], manipulate: bool) -> list
     return out
 
 
-def ratios(policies: Mapping[str, Mapping[str, Any]]) -> dict[str, float | None]:
+def ratios(policies: Mapping[str, PolicySummary]) -> dict[str, float | None]:
     """entropy / other of mean actions, and other / entropy of median decision time."""
     ent = policies.get(Policy.ENTROPY)
     out: dict[str, float | None] = {}
@@ -202,9 +208,9 @@ def ratios(policies: Mapping[str, Mapping[str, Any]]) -> dict[str, float | None]
         o = policies.get(other)
         if ent is None or o is None:
             continue
-        out[f"actions_entropy_vs_{other}"] = _ratio(ent["mean_actions"], o["mean_actions"])
+        out[f"actions_entropy_vs_{other}"] = _ratio(ent.mean_actions, o.mean_actions)
         out[f"decision_speedup_entropy_vs_{other}"] = _ratio(
-            o["median_decision_ms"], ent["median_decision_ms"]
+            o.median_decision_ms, ent.median_decision_ms
         )
     return out
 
@@ -214,32 +220,32 @@ def identification_summary(
     policies: Sequence[str],
     objects: Sequence[str],
     manipulate: bool,
-) -> dict[str, Any]:
+) -> IdentificationSummary:
     """The stored summary: per policy, ratios, targets and every case's belief trajectory."""
     per_policy = {
         p: policy_summary([c for c in cases if c.policy == p], objects, manipulate)
         for p in policies
     }
-    return {
-        "cases": len(cases),
-        "dead_cases": sum(1 for c in cases if c.dead),
-        "policies": per_policy,
-        "ratios": ratios(per_policy),
-        "targets": targets(per_policy, manipulate),
-        "objects": list(objects),
-        "cases_detail": [
-            {
-                "trial_id": c.trial_id,
-                "policy": c.policy,
-                "scene_object": c.scene_object,
-                "seed_index": c.seed_index,
-                "dead": c.dead,
-                "identified_object": c.identified_object,
-                "correct": c.correct,
-                "actions": c.actions,
-                "stop_reason": c.stop_reason,
-                "true_object_p": list(c.true_object_p),
-            }
+    return IdentificationSummary(
+        cases=len(cases),
+        dead_cases=sum(1 for c in cases if c.dead),
+        policies=per_policy,
+        ratios=ratios(per_policy),
+        targets=targets(per_policy, manipulate),
+        objects=list(objects),
+        cases_detail=[
+            IdentificationCase(
+                trial_id=c.trial_id,
+                policy=c.policy,
+                scene_object=c.scene_object,
+                seed_index=c.seed_index,
+                dead=c.dead,
+                identified_object=c.identified_object,
+                correct=c.correct,
+                actions=c.actions,
+                stop_reason=c.stop_reason,
+                true_object_p=list(c.true_object_p),
+            )
             for c in cases
         ],
-    }
+    )

@@ -29,11 +29,21 @@ The uncertain world (every experiment, from the funnel steps' ground-truth field
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from scipy import ndimage
 
+from planner.contract.summaries import (
+    ConvergenceCase,
+    ConvergenceFigures,
+    ExcludedCell,
+    FailedCase,
+    NoiseFigures,
+    RoaGrid,
+    Table1Row,
+)
+from planner.enums import ProfileName
 from planner.model import Structure
 from planner.paper import (
     PAPER_CONVERGENCE,
@@ -164,7 +174,7 @@ def _max(values: Sequence[float | None]) -> float | None:
 
 def noise_summary(
     trials: Sequence[TrialFacts], radii_m: Mapping[str, float], noise_profile: str
-) -> dict[str, Any]:
+) -> NoiseFigures:
     """False convergences, certificate violations (module docstring), the largest excursion, how
     much farther than its start any funnel ended (`end_beyond_start_cm`; also over the funnels
     that left the tool still, and how many moved it: `moved_tool`), the largest tool
@@ -177,22 +187,22 @@ def noise_summary(
     false = [s for s in converged if is_false_convergence(s)]
     inside = [s for s in funnels if started_inside_roa(s, radii_m)]
     violations = [s for s in inside if not s.converged or is_false_convergence(s)]
-    return {
-        "noise_profile": noise_profile,
-        "funnels_converged": len(converged),
-        "false_convergences": len(false),
-        "false_convergence_rate": _rate(len(false), len(converged)),
-        "funnels_started_inside_roa": len(inside),
-        "certificate_violations": len(violations),
-        "certificate_violation_rate": _rate(len(violations), len(inside)),
-        "max_excursion_cm": _max([s.max_excursion_cm for s in funnels]),
-        "max_end_beyond_start_cm": _max([end_beyond_start_cm(s) for s in funnels]),
-        "max_end_beyond_start_tool_still_cm": _max([end_beyond_start_cm(s) for s in still]),
-        "funnels_moved_tool": len(motion) - len(still),
-        "max_tool_displacement_cm": _max([s.tool_displacement_cm for t in trials for s in t.steps]),
-        "tool_out_of_stand_trials": sum(bool(t.tool_out_of_stand) for t in trials),
-        "start_unreachable_trials": sum(t.start_unreachable for t in trials),
-    }
+    return NoiseFigures(
+        noise_profile=ProfileName(noise_profile),
+        funnels_converged=len(converged),
+        false_convergences=len(false),
+        false_convergence_rate=_rate(len(false), len(converged)),
+        funnels_started_inside_roa=len(inside),
+        certificate_violations=len(violations),
+        certificate_violation_rate=_rate(len(violations), len(inside)),
+        max_excursion_cm=_max([s.max_excursion_cm for s in funnels]),
+        max_end_beyond_start_cm=_max([end_beyond_start_cm(s) for s in funnels]),
+        max_end_beyond_start_tool_still_cm=_max([end_beyond_start_cm(s) for s in still]),
+        funnels_moved_tool=len(motion) - len(still),
+        max_tool_displacement_cm=_max([s.tool_displacement_cm for t in trials for s in t.steps]),
+        tool_out_of_stand_trials=sum(bool(t.tool_out_of_stand) for t in trials),
+        start_unreachable_trials=sum(t.start_unreachable for t in trials),
+    )
 
 
 def slide_slide_noise(outcomes: Sequence[ConvergenceOutcome]) -> dict[str, float | None]:
@@ -266,7 +276,7 @@ def roa_summary(
     axis_m: np.ndarray,
     spacing_m: float,
     tolerance_cm: float = 1.0,
-) -> dict[str, Any]:
+) -> RoaGrid:
     """Iterations per cell, the converged mask and the radius. Missing or dead cells count as
     not converged (they block the region); excluded cells (module docstring) are counted apart.
 
@@ -281,13 +291,13 @@ def roa_summary(
     errors = np.full((grid_size, grid_size), np.nan)
     false = np.zeros((grid_size, grid_size), dtype=bool)
     excluded = np.zeros((grid_size, grid_size), dtype=bool)
-    excluded_cells: list[dict[str, Any]] = []
+    excluded_cells: list[ExcludedCell] = []
     dead = 0
     for o in outcomes:
         dead += int(o.dead)
         if o.excluded is not None and not o.dead:
             excluded[o.row, o.col] = True
-            excluded_cells.append({"row": o.row, "col": o.col, "reason": o.excluded})
+            excluded_cells.append(ExcludedCell(row=o.row, col=o.col, reason=o.excluded))
             continue
         converged[o.row, o.col] = o.converged and not o.dead
         false[o.row, o.col] = o.false_convergence and not o.dead
@@ -300,38 +310,38 @@ def roa_summary(
     accurate = converged & ~false & within
     accurate_estimate = roa_radius(accurate, axis_m, spacing_m, excluded)
     conv_iters = iterations[converged & ~np.isnan(iterations)]
-    return {
-        "grid_size": grid_size,
-        "axis_m": [float(v) for v in axis_m],
-        "cell_spacing_m": spacing_m,
-        "iterations": _nan_to_none(iterations),
-        "converged": converged.astype(int).tolist(),
-        "connected": estimate.region.astype(int).tolist(),
-        "final_error_xy_cm": _nan_to_none(errors),
-        "converged_cases": int(converged.sum()),
-        "connected_cases": int(estimate.region.sum()),
-        "cases": len(outcomes),
-        "dead_cases": dead,
-        "excluded": excluded.astype(int).tolist(),
-        "excluded_cases": int(excluded.sum()),
-        "excluded_cells": excluded_cells,
-        "mean_iterations_converged": float(conv_iters.mean()) if conv_iters.size else None,
-        "radius_m": estimate.radius_m,
-        "radius_saturated": estimate.saturated,
-        "accuracy_tolerance_cm": tolerance_cm,
-        "accurate": accurate.astype(int).tolist(),
-        "accurate_cases": int(accurate.sum()),
-        "false_convergence_cells": int((converged & false).sum()),
+    return RoaGrid(
+        grid_size=grid_size,
+        axis_m=[float(v) for v in axis_m],
+        cell_spacing_m=spacing_m,
+        iterations=_nan_to_none(iterations),
+        converged=converged.astype(int).tolist(),
+        connected=estimate.region.astype(int).tolist(),
+        final_error_xy_cm=_nan_to_none(errors),
+        converged_cases=int(converged.sum()),
+        connected_cases=int(estimate.region.sum()),
+        cases=len(outcomes),
+        dead_cases=dead,
+        excluded=excluded.astype(int).tolist(),
+        excluded_cases=int(excluded.sum()),
+        excluded_cells=excluded_cells,
+        mean_iterations_converged=float(conv_iters.mean()) if conv_iters.size else None,
+        radius_m=estimate.radius_m,
+        radius_saturated=estimate.saturated,
+        accuracy_tolerance_cm=tolerance_cm,
+        accurate=accurate.astype(int).tolist(),
+        accurate_cases=int(accurate.sum()),
+        false_convergence_cells=int((converged & false).sum()),
         # counted, not excluded: in a post-slide grid the plan's own slide moved the tool
-        "tool_moved_before_funnel_cases": sum(
+        tool_moved_before_funnel_cases=sum(
             o.tool_moved_before and not o.dead and o.excluded is None for o in outcomes
         ),
-        "accurate_radius_m": accurate_estimate.radius_m,
-        "accurate_radius_saturated": accurate_estimate.saturated,
-        "mean_final_error_converged_cm": (
+        accurate_radius_m=accurate_estimate.radius_m,
+        accurate_radius_saturated=accurate_estimate.saturated,
+        mean_final_error_converged_cm=(
             float(np.nanmean(errors[converged])) if np.isfinite(errors[converged]).any() else None
         ),
-    }
+    )
 
 
 def _mean(values: Sequence[float]) -> float | None:
@@ -346,7 +356,7 @@ def _reduction_pct(baseline: float | None, ours: float | None) -> float | None:
 
 def convergence_summary(
     outcomes: Sequence[ConvergenceOutcome], funnel_aspects: Sequence[str]
-) -> dict[str, Any]:
+) -> ConvergenceFigures:
     """Convergence rates of funnel-slide-funnel into each funnel aspect, and Table 1.
 
     The converged test set is the cases whose funnel-slide-funnel trial converged into every
@@ -362,7 +372,7 @@ def convergence_summary(
     converged_cases = {
         o.case for o in fsf if not o.dead and all(bool(o.converged.get(a)) for a in funnel_aspects)
     }
-    table: dict[str, dict[str, Any]] = {}
+    table: dict[str, Table1Row] = {}
     for structure in sorted({o.structure for o in outcomes}):
         rows = [o for o in outcomes if o.structure == structure and o.final_error_xy_cm is not None]
         complete = [o.final_error_xy_cm for o in rows if o.final_error_xy_cm is not None]
@@ -371,52 +381,56 @@ def convergence_summary(
             for o in rows
             if o.case in converged_cases and o.final_error_xy_cm is not None
         ]
-        table[structure] = {
-            "complete_cm": _mean(complete),
-            "converged_cm": _mean(conv),
-            "complete_cases": len(complete),
-            "converged_cases": len(conv),
-            "paper_complete_cm": PAPER_TABLE1_CM.get(structure, {}).get("complete"),
-            "paper_converged_cm": PAPER_TABLE1_CM.get(structure, {}).get("converged"),
-        }
-    ss = table.get(Structure.SLIDE_SLIDE, {})
-    ours = table.get(Structure.FUNNEL_SLIDE_FUNNEL, {})
-    reduction = _reduction_pct(ss.get("complete_cm"), ours.get("complete_cm"))
-    reduction_conv = _reduction_pct(ss.get("converged_cm"), ours.get("converged_cm"))
-    return {
-        "cases": len({o.case for o in outcomes}),
-        "trials": len(outcomes),
-        "dead_trials": sum(o.dead for o in outcomes),
-        "convergence_rate": rates,
-        "paper_convergence_rate": {a: PAPER_CONVERGENCE.get(a) for a in funnel_aspects},
-        "converged_case_indices": sorted(converged_cases),
-        "table1": table,
-        "reduction_pct": reduction,
-        "reduction_converged_pct": reduction_conv,
-        "paper_reduction_pct": PAPER_REDUCTION_PCT,
-        "cases_detail": [
-            {
-                "case": o.case,
-                "structure": o.structure,
-                "slide1_xy_m": list(o.slide1_xy_m),
-                "slide2_xy_m": list(o.slide2_xy_m),
-                "dead": o.dead,
-                "converged": dict(o.converged),
-                "final_error_xy_cm": o.final_error_xy_cm,
-            }
+        table[structure] = Table1Row(
+            complete_cm=_mean(complete),
+            converged_cm=_mean(conv),
+            complete_cases=len(complete),
+            converged_cases=len(conv),
+            paper_complete_cm=PAPER_TABLE1_CM.get(structure, {}).get("complete"),
+            paper_converged_cm=PAPER_TABLE1_CM.get(structure, {}).get("converged"),
+        )
+    ss = table.get(Structure.SLIDE_SLIDE)
+    ours = table.get(Structure.FUNNEL_SLIDE_FUNNEL)
+    reduction = _reduction_pct(
+        None if ss is None else ss.complete_cm, None if ours is None else ours.complete_cm
+    )
+    reduction_conv = _reduction_pct(
+        None if ss is None else ss.converged_cm, None if ours is None else ours.converged_cm
+    )
+    return ConvergenceFigures(
+        cases=len({o.case for o in outcomes}),
+        trials=len(outcomes),
+        dead_trials=sum(o.dead for o in outcomes),
+        convergence_rate=rates,
+        paper_convergence_rate={a: PAPER_CONVERGENCE.get(a) for a in funnel_aspects},
+        converged_case_indices=sorted(converged_cases),
+        table1=table,
+        reduction_pct=reduction,
+        reduction_converged_pct=reduction_conv,
+        paper_reduction_pct=PAPER_REDUCTION_PCT,
+        cases_detail=[
+            ConvergenceCase(
+                case=o.case,
+                structure=o.structure,
+                slide1_xy_m=list(o.slide1_xy_m),
+                slide2_xy_m=list(o.slide2_xy_m),
+                dead=o.dead,
+                converged=dict(o.converged),
+                final_error_xy_cm=o.final_error_xy_cm,
+            )
             for o in outcomes
         ],
-        "failed_cases": [
-            {
-                "case": o.case,
-                "slide1_xy_m": list(o.slide1_xy_m),
-                "slide2_xy_m": list(o.slide2_xy_m),
-                "converged": dict(o.converged),
-            }
+        failed_cases=[
+            FailedCase(
+                case=o.case,
+                slide1_xy_m=list(o.slide1_xy_m),
+                slide2_xy_m=list(o.slide2_xy_m),
+                converged=dict(o.converged),
+            )
             for o in fsf
             if o.case not in converged_cases
         ],
-    }
+    )
 
 
 def _cm(v: float | None) -> str:
@@ -427,7 +441,7 @@ def _pct(v: float | None) -> str:
     return "-" if v is None else f"{100.0 * v:.1f}%"
 
 
-def table1_markdown(summary: Mapping[str, Any]) -> str:
+def table1_markdown(summary: ConvergenceFigures) -> str:
     """Table 1 with the paper's numbers beside ours, and the convergence rates, as markdown."""
     names = {
         Structure.SLIDE_SLIDE: '"slide-slide"',
@@ -438,29 +452,28 @@ def table1_markdown(summary: Mapping[str, Any]) -> str:
         "|---|---|---|",
     ]
     for structure in (Structure.SLIDE_SLIDE, Structure.FUNNEL_SLIDE_FUNNEL):
-        row = summary["table1"].get(structure)
+        row = summary.table1.get(structure)
         if row is None:
             continue
         lines.append(
-            f"| {names[structure]} | {_cm(row['complete_cm'])} ({_cm(row['paper_complete_cm'])}, "
-            f"n={row['complete_cases']}) | {_cm(row['converged_cm'])} "
-            f"({_cm(row['paper_converged_cm'])}, n={row['converged_cases']}) |"
+            f"| {names[structure]} | {_cm(row.complete_cm)} ({_cm(row.paper_complete_cm)}, "
+            f"n={row.complete_cases}) | {_cm(row.converged_cm)} "
+            f"({_cm(row.paper_converged_cm)}, n={row.converged_cases}) |"
         )
-    red = summary.get("reduction_pct")
-    red_c = summary.get("reduction_converged_pct")
+    red = summary.reduction_pct
+    red_c = summary.reduction_converged_pct
     lines.append("")
     lines.append(
         "Error reduction of slide-funnel-slide-funnel against slide-slide: "
         + ("-" if red is None else f"{red:.1f}%")
-        + f" on the complete set (paper {summary['paper_reduction_pct']}%), "
+        + f" on the complete set (paper {summary.paper_reduction_pct}%), "
         + ("-" if red_c is None else f"{red_c:.1f}%")
         + " on the converged set."
     )
     lines.append("")
-    for aspect, rate in summary["convergence_rate"].items():
-        paper = summary["paper_convergence_rate"].get(aspect)
+    for aspect, rate in summary.convergence_rate.items():
+        paper = summary.paper_convergence_rate.get(aspect)
         lines.append(
-            f"- converged to {aspect}: {_pct(rate)} of {summary['cases']} cases "
-            f"(paper {_pct(paper)})"
+            f"- converged to {aspect}: {_pct(rate)} of {summary.cases} cases (paper {_pct(paper)})"
         )
     return "\n".join(lines) + "\n"

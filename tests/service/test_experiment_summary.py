@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from planner.contract.summaries import ExcludedCell, NoiseFigures
 from planner.paper import cell_spacing_m, grid_axis_m
 from service.experiments.cases import convergence_cases, roa_cases
 from service.experiments.summary import (
@@ -129,11 +130,11 @@ def test_roa_summary_counts_dead_and_missing_cells_as_not_converged() -> None:
         for i in range(3) for j in range(3) if (i, j) != (0, 0)
     ]  # fmt: skip
     s = roa_summary(outcomes, 3, axis, h)
-    assert s["converged"] == [[0, 1, 1], [1, 1, 0], [1, 1, 1]]
-    assert s["dead_cases"] == 1 and s["cases"] == 8
-    assert s["iterations"][0][0] is None and s["iterations"][2][2] == 9
-    assert s["radius_m"] == pytest.approx(0.005)  # (x=+1 cm, y=0) is dead: 1 cm - 0.5 cm
-    assert s["converged_cases"] == 7 and s["connected_cases"] == 7
+    assert s.converged == [[0, 1, 1], [1, 1, 0], [1, 1, 1]]
+    assert s.dead_cases == 1 and s.cases == 8
+    assert s.iterations[0][0] is None and s.iterations[2][2] == 9
+    assert s.radius_m == pytest.approx(0.005)  # (x=+1 cm, y=0) is dead: 1 cm - 0.5 cm
+    assert s.converged_cases == 7 and s.connected_cases == 7
 
 
 def test_excluded_cells_neither_block_nor_join_the_region_and_connect_it() -> None:
@@ -170,14 +171,14 @@ def test_roa_summary_counts_excluded_cells_apart_with_their_reason() -> None:
     outcomes[5] = RoaOutcome(1, 2, False, False, None, None, excluded="start not reachable: x")
     axis = np.array([-1.0, 0.0, 1.0])
     s = roa_summary(outcomes, 3, axis, 1.0)
-    assert s["excluded_cases"] == 1 and s["converged_cases"] == 8
-    assert s["excluded_cells"] == [{"row": 1, "col": 2, "reason": "start not reachable: x"}]
-    assert s["excluded"][1][2] == 1 and s["converged"][1][2] == 0
-    assert s["radius_m"] == pytest.approx(1.5) and s["radius_saturated"]
-    assert s["accurate_radius_m"] == pytest.approx(1.5)
+    assert s.excluded_cases == 1 and s.converged_cases == 8
+    assert s.excluded_cells == [ExcludedCell(row=1, col=2, reason="start not reachable: x")]
+    assert s.excluded[1][2] == 1 and s.converged[1][2] == 0
+    assert s.radius_m == pytest.approx(1.5) and s.radius_saturated
+    assert s.accurate_radius_m == pytest.approx(1.5)
     # the same cell failed, not excluded: it blocks
     outcomes[5] = RoaOutcome(1, 2, False, False, None, None)
-    assert roa_summary(outcomes, 3, axis, 1.0)["radius_m"] == pytest.approx(0.5)
+    assert roa_summary(outcomes, 3, axis, 1.0).radius_m == pytest.approx(0.5)
 
 
 def test_a_false_convergence_within_the_x_y_tolerance_is_not_accurate() -> None:
@@ -190,13 +191,13 @@ def test_a_false_convergence_within_the_x_y_tolerance_is_not_accurate() -> None:
         for j in range(3)
     ]  # fmt: skip
     s = roa_summary(outcomes, 3, np.array([-1.0, 0.0, 1.0]), 1.0, tolerance_cm=1.0)
-    assert s["radius_m"] == pytest.approx(1.5) and s["radius_saturated"]
-    assert s["accurate_radius_m"] == pytest.approx(0.5) and s["accurate_cases"] == 8
-    assert s["false_convergence_cells"] == 1
-    assert s["tool_moved_before_funnel_cases"] == 0
+    assert s.radius_m == pytest.approx(1.5) and s.radius_saturated
+    assert s.accurate_radius_m == pytest.approx(0.5) and s.accurate_cases == 8
+    assert s.false_convergence_cells == 1
+    assert s.tool_moved_before_funnel_cases == 0
     outcomes[0] = outcomes[0]._replace(tool_moved_before=True)
     assert (
-        roa_summary(outcomes, 3, np.array([-1.0, 0.0, 1.0]), 1.0)["tool_moved_before_funnel_cases"]
+        roa_summary(outcomes, 3, np.array([-1.0, 0.0, 1.0]), 1.0).tool_moved_before_funnel_cases
         == 1
     )
 
@@ -240,14 +241,14 @@ def test_table1_averages_both_structures_over_the_complete_and_the_converged_set
         _outcome(3, "slide-slide", False, False, 2.0),
     ]
     s = convergence_summary(outcomes, ASPECTS)
-    assert s["convergence_rate"] == {"hand-beside-tool": 0.75, "pregrasp": 0.5}
-    assert s["converged_case_indices"] == [0, 1]
-    fsf, ss = s["table1"]["funnel-slide-funnel"], s["table1"]["slide-slide"]
-    assert fsf["complete_cm"] == pytest.approx(0.95) and fsf["converged_cm"] == pytest.approx(0.3)
-    assert ss["complete_cm"] == pytest.approx(2.0) and ss["converged_cm"] == pytest.approx(2.5)
-    assert s["reduction_pct"] == pytest.approx(52.5)
-    assert s["reduction_converged_pct"] == pytest.approx(88.0)
-    assert [f["case"] for f in s["failed_cases"]] == [2, 3]
+    assert s.convergence_rate == {"hand-beside-tool": 0.75, "pregrasp": 0.5}
+    assert s.converged_case_indices == [0, 1]
+    fsf, ss = s.table1["funnel-slide-funnel"], s.table1["slide-slide"]
+    assert fsf.complete_cm == pytest.approx(0.95) and fsf.converged_cm == pytest.approx(0.3)
+    assert ss.complete_cm == pytest.approx(2.0) and ss.converged_cm == pytest.approx(2.5)
+    assert s.reduction_pct == pytest.approx(52.5)
+    assert s.reduction_converged_pct == pytest.approx(88.0)
+    assert [f.case for f in s.failed_cases] == [2, 3]
     md = table1_markdown(s)
     assert '| "slide-slide" | 2.00 cm (2.24 cm, n=4) | 2.50 cm (2.06 cm, n=2) |' in md
     assert '| "slide-funnel-slide-funnel" | 0.95 cm (0.99 cm, n=4) | 0.30 cm (0.75 cm, n=2) |' in md
@@ -258,9 +259,9 @@ def test_table1_averages_both_structures_over_the_complete_and_the_converged_set
 def test_dead_trials_count_as_not_converged_and_have_no_error() -> None:
     dead = ConvergenceOutcome(0, "funnel-slide-funnel", (0, 0), (0, 0), True, {}, None)
     s = convergence_summary([dead, _outcome(0, "slide-slide", False, False, 2.0)], ASPECTS)
-    assert s["convergence_rate"]["pregrasp"] == 0.0 and s["dead_trials"] == 1
-    assert s["table1"]["funnel-slide-funnel"]["complete_cm"] is None
-    assert s["reduction_pct"] is None
+    assert s.convergence_rate["pregrasp"] == 0.0 and s.dead_trials == 1
+    assert s.table1["funnel-slide-funnel"].complete_cm is None
+    assert s.reduction_pct is None
 
 
 def _funnel(
@@ -316,39 +317,39 @@ def test_the_noise_summary_counts_false_convergences_and_certificate_violations(
         TrialFacts((), tool_out_of_stand=None, start_unreachable=True),
     ]
     s = noise_summary(trials, RADII_M, "realistic")
-    assert s == {
-        "noise_profile": "realistic",
-        "funnels_converged": 4,
-        "false_convergences": 2,
-        "false_convergence_rate": 0.5,
-        "funnels_started_inside_roa": 3,
-        "certificate_violations": 2,
-        "certificate_violation_rate": 2 / 3,
-        "max_excursion_cm": 6.5,
-        "max_end_beyond_start_cm": 1.4,
+    assert s == NoiseFigures(
+        noise_profile="realistic",
+        funnels_converged=4,
+        false_convergences=2,
+        false_convergence_rate=0.5,
+        funnels_started_inside_roa=3,
+        certificate_violations=2,
+        certificate_violation_rate=2 / 3,
+        max_excursion_cm=6.5,
+        max_end_beyond_start_cm=1.4,
         # no funnel moved the tool further from its reset place than the step before had
-        "max_end_beyond_start_tool_still_cm": 1.4,
-        "funnels_moved_tool": 0,
-        "max_tool_displacement_cm": 0.9,
-        "tool_out_of_stand_trials": 1,
-        "start_unreachable_trials": 1,
-    }
+        max_end_beyond_start_tool_still_cm=1.4,
+        funnels_moved_tool=0,
+        max_tool_displacement_cm=0.9,
+        tool_out_of_stand_trials=1,
+        start_unreachable_trials=1,
+    )
 
 
 def test_an_aspect_without_a_named_bound_uses_one_centimetre() -> None:
     inside = TrialFacts((_funnel("grasp", True, 1.01, 0.1),), False)
     within = TrialFacts((_funnel("grasp", True, 0.99, 0.1),), False)
-    assert noise_summary([inside], {"grasp": 0.01}, "ideal")["false_convergences"] == 1
-    assert noise_summary([within], {"grasp": 0.01}, "ideal")["false_convergences"] == 0
+    assert noise_summary([inside], {"grasp": 0.01}, "ideal").false_convergences == 1
+    assert noise_summary([within], {"grasp": 0.01}, "ideal").false_convergences == 0
 
 
 def test_the_noise_summary_of_nothing_has_no_rates() -> None:
     s = noise_summary([TrialFacts((_slide("pregrasp", None),), None)], RADII_M, "ideal")
-    assert s["funnels_converged"] == s["funnels_started_inside_roa"] == 0
-    assert s["false_convergence_rate"] is None and s["certificate_violation_rate"] is None
-    assert s["max_excursion_cm"] is None and s["max_tool_displacement_cm"] is None
-    assert s["max_end_beyond_start_cm"] is None
-    assert s["max_end_beyond_start_tool_still_cm"] is None and s["funnels_moved_tool"] == 0
+    assert s.funnels_converged == s.funnels_started_inside_roa == 0
+    assert s.false_convergence_rate is None and s.certificate_violation_rate is None
+    assert s.max_excursion_cm is None and s.max_tool_displacement_cm is None
+    assert s.max_end_beyond_start_cm is None
+    assert s.max_end_beyond_start_tool_still_cm is None and s.funnels_moved_tool == 0
 
 
 def test_end_beyond_start_over_the_funnels_that_left_the_tool_still() -> None:
@@ -378,15 +379,15 @@ def test_end_beyond_start_over_the_funnels_that_left_the_tool_still() -> None:
         tool_out_of_stand=False,
     )
     s = noise_summary([knocked, first, edge], RADII_M, "realistic")
-    assert s["max_end_beyond_start_cm"] == pytest.approx(8.0)
-    assert s["max_end_beyond_start_tool_still_cm"] == pytest.approx(1.0)
-    assert s["funnels_moved_tool"] == 2
+    assert s.max_end_beyond_start_cm == pytest.approx(8.0)
+    assert s.max_end_beyond_start_tool_still_cm == pytest.approx(1.0)
+    assert s.funnels_moved_tool == 2
     assert [
         round(m, 6) if m is not None else None for _, m in funnels_with_tool_motion(knocked)
     ] == [0.05, 4.9, 0.05]
     moved_only = noise_summary([first], RADII_M, "realistic")
-    assert moved_only["max_end_beyond_start_tool_still_cm"] is None
-    assert moved_only["funnels_moved_tool"] == 1
+    assert moved_only.max_end_beyond_start_tool_still_cm is None
+    assert moved_only.funnels_moved_tool == 1
 
 
 def test_end_beyond_start_is_signed_and_needs_both_errors() -> None:
@@ -397,13 +398,13 @@ def test_end_beyond_start_is_signed_and_needs_both_errors() -> None:
     assert end_beyond_start_cm(_funnel("pregrasp", True, 0.2, 0.3)) is None
     assert end_beyond_start_cm(_slide("pregrasp", None)) is None
     s = noise_summary([TrialFacts((nearer,), None)], RADII_M, "ideal")
-    assert s["max_end_beyond_start_cm"] == pytest.approx(-0.8)
-    assert s["tool_out_of_stand_trials"] == 0
+    assert s.max_end_beyond_start_cm == pytest.approx(-0.8)
+    assert s.tool_out_of_stand_trials == 0
 
 
 def test_an_aspect_without_a_known_radius_never_starts_inside() -> None:
     s = noise_summary([TrialFacts((_funnel("pregrasp", False, 2.0, 0.0),), None)], {}, "ideal")
-    assert s["funnels_started_inside_roa"] == 0 and s["certificate_violations"] == 0
+    assert s.funnels_started_inside_roa == 0 and s.certificate_violations == 0
 
 
 def test_slide_slide_error_against_the_injected_noise() -> None:

@@ -290,8 +290,8 @@ def _facts(policy: str, correct: bool, **kw: Any) -> IdentifyFacts:
 
 def test_targets_without_the_policies_they_compare_with_are_not_measured() -> None:
     s = identification_summary([_facts("entropy", True)], ["entropy"], ["awl", "chisel"], False)
-    assert [t["met"] for t in s["targets"]] == [True, None, None, None]
-    assert s["ratios"] == {} and s["policies"]["entropy"]["median_decision_ms"] == 2.0
+    assert [t.met for t in s.targets] == [True, None, None, None]
+    assert s.ratios == {} and s.policies["entropy"].median_decision_ms == 2.0
 
 
 def test_identify_then_manipulate_counts_only_the_right_object_converged_within_half_a_cm() -> None:
@@ -303,12 +303,10 @@ def test_identify_then_manipulate_counts_only_the_right_object_converged_within_
         _facts("entropy", True, final_error_xy_cm=0.5),
     ]
     s = identification_summary(cases, ["entropy"], ["awl", "chisel"], True)
-    e = s["policies"]["entropy"]
-    assert (e["manipulation_success"], e["manipulation_success_rate"]) == (2, 0.4)
-    assert s["targets"][-1]["met"] is False and s["targets"][-1]["unit"] == "fraction"
-    assert (
-        "manipulation_success"
-        not in identification_summary(cases, ["entropy"], ["awl", "chisel"], False)["policies"][
-            "entropy"
-        ]
-    )
+    e = s.policies["entropy"]
+    assert (e.manipulation_success, e.manipulation_success_rate) == (2, 0.4)
+    assert s.targets[-1].met is False and s.targets[-1].unit == "fraction"
+    # Only an identify-then-manipulate summary has the manipulation figures, in its JSON too.
+    assert "manipulation_success" in s.model_dump(mode="json")["policies"]["entropy"]
+    without = identification_summary(cases, ["entropy"], ["awl", "chisel"], False)
+    assert "manipulation_success" not in without.model_dump(mode="json")["policies"]["entropy"]
