@@ -30,6 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from planner import ServoMode
+from planner.contract.experiments import ExperimentIn, ExperimentOut
 from planner.enums import ProfileName
 from planner.paper import PAPER_GRID_SIZE
 from sim_worker.cli.commands import add_servo_mode_flag
@@ -49,7 +50,7 @@ from sim_worker.experiments.submit import (
     POST_SLIDE,
     ROA_ASPECTS,
     ROA_NOISE_KINDS,
-    JsonDict,
+    body_json,
     claim_priority,
     convergence_body,
     experiment_bodies,
@@ -75,11 +76,15 @@ def _client(args: argparse.Namespace) -> ServiceClient:
     return ServiceClient(args.service, token=args.token, retry_s=args.retry_s)
 
 
-def _finish(client: ServiceClient, created: JsonDict, args: argparse.Namespace) -> int:
-    print(f"experiment {created['id']}: {created['progress']['total']} cases queued")
+def _create(client: ServiceClient, body: ExperimentIn) -> ExperimentOut:
+    return ExperimentOut.model_validate(client.create_experiment(body_json(body)))
+
+
+def _finish(client: ServiceClient, created: ExperimentOut, args: argparse.Namespace) -> int:
+    print(f"experiment {created.id}: {created.progress.total} cases queued")
     if args.no_wait:
         return 0
-    (done,) = wait_for(client, [int(created["id"])], show=not args.quiet)
+    (done,) = wait_for(client, [created.id], show=not args.quiet)
     for path in download(client, done, Path(args.out)):
         print(f"wrote {path}")
     print(describe(done))
@@ -99,7 +104,7 @@ def _roa(args: argparse.Namespace) -> int:
         args.noise_profile,
     )
     with _client(args) as client:
-        return _finish(client, client.create_experiment(body), args)
+        return _finish(client, _create(client, body), args)
 
 
 def _convergence(args: argparse.Namespace) -> int:
@@ -107,7 +112,7 @@ def _convergence(args: argparse.Namespace) -> int:
         args.model, args.max_iterations, args.seed, ServoMode(args.servo_mode), args.noise_profile
     )
     with _client(args) as client:
-        return _finish(client, client.create_experiment(body), args)
+        return _finish(client, _create(client, body), args)
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -195,14 +200,14 @@ def _start_workers(stack: LocalStack, workers: int, out: Path, log_name: str) ->
     return log_path
 
 
-def _submit(client: ServiceClient, bodies: Sequence[JsonDict]) -> list[int]:
+def _submit(client: ServiceClient, bodies: Sequence[ExperimentIn]) -> list[int]:
     ids: list[int] = []
     for body in sorted(bodies, key=claim_priority):
-        created = client.create_experiment(body)
-        ids.append(int(created["id"]))
+        created = _create(client, body)
+        ids.append(created.id)
         print(
-            f"model {body['model_id']}: experiment {created['id']} "
-            f"{experiment_slug(created)}: {created['progress']['total']} cases"
+            f"model {body.model_id}: experiment {created.id} "
+            f"{experiment_slug(created)}: {created.progress.total} cases"
         )
     return ids
 
@@ -249,7 +254,7 @@ def _all(args: argparse.Namespace) -> int:
     with LocalStack(out, args.port) as stack:
         client = stack.start_service()
         print(f"service: {stack.url} on SQLite {stack.db_path} (log: {stack.log_path})")
-        bodies: list[JsonDict] = []
+        bodies: list[ExperimentIn] = []
         for mode in modes:
             paper = mode == ServoMode.PAPER
             for profile in profiles:
@@ -312,7 +317,7 @@ def _all(args: argparse.Namespace) -> int:
 
 def _identification_body(
     args: argparse.Namespace, models: Sequence[int] | None, trial_kind: str
-) -> JsonDict:
+) -> ExperimentIn:
     from planner.objects import library_names
 
     scene = (
@@ -346,10 +351,10 @@ def _identification_notes(args: argparse.Namespace, built: Sequence[str]) -> lis
 
 
 def _identification_finish(
-    client: ServiceClient, created: Sequence[JsonDict], args: argparse.Namespace,
+    client: ServiceClient, created: Sequence[ExperimentOut], args: argparse.Namespace,
     wall_start: float, built: Sequence[str] = (),
 ) -> int:  # fmt: skip
-    for done in wait_for(client, [int(c["id"]) for c in created], show=not args.quiet):
+    for done in wait_for(client, [c.id for c in created], show=not args.quiet):
         for path in download(client, done, Path(args.out) / experiment_slug(done)):
             print(f"wrote {path}")
         print(describe(done))
@@ -399,12 +404,14 @@ def _identification(args: argparse.Namespace) -> int:
         return _identification_finish(client, created, args, started, objects)
 
 
-def _create_identification(client: ServiceClient, bodies: Sequence[JsonDict]) -> list[JsonDict]:
+def _create_identification(
+    client: ServiceClient, bodies: Sequence[ExperimentIn]
+) -> list[ExperimentOut]:
     """One identification experiment per trial kind, in order."""
     created = []
     for body in bodies:
-        c = client.create_experiment(body)
-        print(f"experiment {c['id']}: {c['progress']['total']} cases queued")
+        c = _create(client, body)
+        print(f"experiment {c.id}: {c.progress.total} cases queued")
         created.append(c)
     return created
 

@@ -9,23 +9,29 @@ import os
 import platform
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
+from planner.contract.experiments import CaseList, ExperimentList, ExperimentOut
+from planner.contract.summaries import ConvergenceSummary, IdentificationSummary, RoaSummary
+from planner.enums import ExperimentKind, ExperimentStatus
 from sim_worker.errors import InvalidArgument
+from sim_worker.experiments.formatting import (
+    NA,
+    false_convergences,
+    num,
+    pct,
+    verdict,
+    violations,
+)
 from sim_worker.experiments.naming import Experiment, experiment_slug
 from sim_worker.experiments.results import (
     OBJECTS_SECTION,
     existing_section,
-    false_convergences,
     identification_section,
     latest_per_slug,
     report_markdown,
     splice_section,
-    violations,
 )
 from sim_worker.remote.client import ServiceClient
-
-JsonDict = dict[str, Any]
 
 CSV_FIELDS = (
     "case_index", "trial_id", "status", "outcome", "converged", "iterations",
@@ -34,14 +40,14 @@ CSV_FIELDS = (
 
 
 def write_cases_csv(client: ServiceClient, e: Experiment, path: Path) -> Path:
-    cases = client.get_experiment_cases(int(e["id"]))["items"]
+    cases = CaseList.model_validate(client.get_experiment_cases(e.id)).items
     with path.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=CSV_FIELDS)
         writer.writeheader()
         for c in cases:
-            row = {k: c.get(k) for k in CSV_FIELDS}
-            row["params"] = json.dumps(c["params"], sort_keys=True)
-            row["funnels"] = json.dumps(c["funnels"])
+            row = c.model_dump(mode="json", include=set(CSV_FIELDS))
+            row["params"] = json.dumps(c.params, sort_keys=True)
+            row["funnels"] = json.dumps([fn.model_dump(mode="json") for fn in c.funnels])
             writer.writerow(row)
     return path
 
@@ -54,48 +60,51 @@ def download(client: ServiceClient, e: Experiment, out: Path) -> list[Path]:
         raise InvalidArgument("--out", str(out), f"a writable directory ({exc})") from exc
     slug = experiment_slug(e)
     saved = []
-    for name in e["plots"]:
+    for name in e.plots:
         path = out / f"{slug}-{name}.png"
-        path.write_bytes(client.get_experiment_plot(int(e["id"]), name))
+        path.write_bytes(client.get_experiment_plot(e.id, name))
         saved.append(path)
     summary_path = out / f"{slug}-summary.json"
-    summary_path.write_text(json.dumps(e, indent=1, sort_keys=True))
+    summary_path.write_text(json.dumps(e.model_dump(mode="json"), indent=1, sort_keys=True))
     saved.append(summary_path)
     saved.append(write_cases_csv(client, e, out / f"{slug}-cases.csv"))
     return saved
 
 
+def _decision(v: float | None) -> str:
+    return NA if v is None else f"{v:.3g} ms"
+
+
 def describe(e: Experiment) -> str:
-    s = e.get("summary") or {}
-    if e["kind"] == "identification":
-        parts = []
-        for policy, ps in s.get("policies", {}).items():
-            acc = ps.get("accuracy")
-            mean = ps.get("mean_actions")
-            ms = ps.get("median_decision_ms")
-            parts.append(
-                f"{policy}: accuracy {'n/a' if acc is None else f'{100 * acc:.1f}%'}, mean "
-                f"actions {'n/a' if mean is None else f'{mean:.2f}'}, median decision "
-                f"{'n/a' if ms is None else f'{ms:.3g} ms'}"
-            )
-        words = {None: "not measured", True: "met", False: "MISSED"}
-        verdicts = "; ".join(f"{t['target']}: {words[t['met']]}" for t in s.get("targets", []))
-        return f"experiment {e['id']} {experiment_slug(e)}: " + " | ".join(parts) + f"\n{verdicts}"
-    if e["kind"] == "roa":
-        bound = ">= " if s.get("radius_saturated") else ""
+    """One experiment's figures in a line or two, for the terminal."""
+    s = e.summary
+    if e.kind == ExperimentKind.IDENTIFICATION:
+        policies = s.policies if isinstance(s, IdentificationSummary) else {}
+        parts = [
+            f"{policy}: accuracy {pct(ps.accuracy)}, mean actions "
+            f"{num(ps.mean_actions, digits=2)}, median decision {_decision(ps.median_decision_ms)}"
+            for policy, ps in policies.items()
+        ]
+        targets = s.targets if isinstance(s, IdentificationSummary) else []
+        verdicts = "; ".join(f"{t.target}: {verdict(t.met)}" for t in targets)
+        return f"experiment {e.id} {experiment_slug(e)}: " + " | ".join(parts) + f"\n{verdicts}"
+    if isinstance(s, RoaSummary):
+        bound = ">= " if s.radius_saturated else ""
         return (
-            f"experiment {e['id']} {experiment_slug(e)}: region of attraction radius "
-            f"{bound}{100 * s.get('radius_m', 0.0):.2f} cm ({s.get('converged_cases')} of "
-            f"{s.get('cases')} cells converged, {s.get('dead_cases')} dead, "
-            f"{s.get('excluded_cases', 0)} start not reachable; false convergences "
+            f"experiment {e.id} {experiment_slug(e)}: region of attraction radius "
+            f"{bound}{100 * s.radius_m:.2f} cm ({s.converged_cases} of "
+            f"{s.cases} cells converged, {s.dead_cases} dead, "
+            f"{s.excluded_cases or 0} start not reachable; false convergences "
             f"{false_convergences(s)}, certificate violations {violations(s)}); "
-            f"{s.get('write_back', '')}"
+            f"{s.write_back or ''}"
         )
-    return (
-        f"experiment {e['id']} {experiment_slug(e)} (false convergences "
-        f"{false_convergences(s)}, certificate violations {violations(s)}):\n"
-        f"{s.get('table1_markdown', '')}"
-    )
+    if isinstance(s, ConvergenceSummary):
+        return (
+            f"experiment {e.id} {experiment_slug(e)} (false convergences "
+            f"{false_convergences(s)}, certificate violations {violations(s)}):\n"
+            f"{s.table1_markdown}"
+        )
+    return f"experiment {e.id} {experiment_slug(e)}: no summary"
 
 
 def machine() -> dict[str, str]:
@@ -119,16 +128,18 @@ def machine() -> dict[str, str]:
     }
 
 
-def finished_experiments(client: ServiceClient) -> list[JsonDict]:
-    items: list[JsonDict] = []
-    offset = 0
+def get_experiment(client: ServiceClient, experiment_id: int) -> ExperimentOut:
+    return ExperimentOut.model_validate(client.get_experiment(experiment_id))
+
+
+def finished_experiments(client: ServiceClient) -> list[ExperimentOut]:
+    items: list[ExperimentOut] = []
     while True:
-        page = client.list_experiments(limit=500, offset=offset)
-        items += page["items"]
-        offset += len(page["items"])
-        if offset >= page["total"] or not page["items"]:
+        page = ExperimentList.model_validate(client.list_experiments(limit=500, offset=len(items)))
+        items += page.items
+        if len(items) >= page.total or not page.items:
             break
-    return [client.get_experiment(int(e["id"])) for e in items if e["status"] == "done"]
+    return [get_experiment(client, e.id) for e in items if e.status == ExperimentStatus.DONE]
 
 
 def download_figures(
@@ -139,10 +150,10 @@ def download_figures(
     image_dir.mkdir(parents=True, exist_ok=True)
     images: dict[int, list[str]] = {}
     for e in latest_per_slug(experiments):
-        for name in e["plots"]:
+        for name in e.plots:
             path = image_dir / f"{experiment_slug(e)}-{name}.png"
-            path.write_bytes(client.get_experiment_plot(int(e["id"]), name))
-            images.setdefault(int(e["id"]), []).append(str(path))
+            path.write_bytes(client.get_experiment_plot(e.id, name))
+            images.setdefault(e.id, []).append(str(path))
     return images
 
 
@@ -162,7 +173,7 @@ def write_report(
     text = report_markdown(experiments, images, command, machine(), wall_s, notes, profiles)
     if path.exists():
         old = path.read_text()
-        if not any(e["kind"] == "identification" for e in experiments):
+        if not any(e.kind == ExperimentKind.IDENTIFICATION for e in experiments):
             # The identification experiment runs on its own service: keep its last section.
             text = splice_section(text, existing_section(old))
         # So do the object library's targets (`atg-worker object-targets --docs`).
@@ -180,7 +191,9 @@ def write_identification_report(
 ) -> Path:
     """Download the finished identification experiments' figures into docs/images and replace
     (or add) the identification section of docs/results.md, leaving the rest as it is."""
-    experiments = [e for e in finished_experiments(client) if e["kind"] == "identification"]
+    experiments = [
+        e for e in finished_experiments(client) if e.kind == ExperimentKind.IDENTIFICATION
+    ]
     images = download_figures(client, experiments, docs / "images")
     path = docs / "results.md"
     before = path.read_text() if path.exists() else "# Results\n"

@@ -12,9 +12,18 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from pydantic import BaseModel, ValidationError
+
 from planner import ServoMode, paper
+from planner.contract.experiments import (
+    ConvergenceParams,
+    ExperimentIn,
+    ExperimentOut,
+    IdentificationParams,
+    RoaParams,
+)
 from planner.contract.trials import IDENTIFY_KINDS
-from planner.enums import Policy, RoaNoise
+from planner.enums import ExperimentKind, ExperimentStatus, Policy, RoaNoise
 from planner.noise_profile import PROFILES, TOOLS_PROFILE
 from sim_worker.errors import InvalidArgument
 from sim_worker.experiments.naming import experiment_profile
@@ -46,6 +55,32 @@ def parse_profiles(text: str, flag: str = "--profiles") -> list[str]:
     return list(dict.fromkeys(names))
 
 
+def _checked(model: type[BaseModel], **fields: Any) -> BaseModel:
+    """`model(**fields)`, or InvalidArgument naming the first bad field (before any request)."""
+    try:
+        return model(**fields)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ".".join(str(p) for p in first.get("loc", ()))
+        raise InvalidArgument(
+            loc or model.__name__, first.get("input"), str(first["msg"])
+        ) from None
+
+
+def _body(kind: ExperimentKind, params: BaseModel, **fields: Any) -> ExperimentIn:
+    """The POST /experiments body: only the params given are sent (the service fills in its
+    defaults, as it always has)."""
+    sent = params.model_dump(mode="json", exclude_unset=True)
+    body = _checked(ExperimentIn, kind=kind, params=sent, **fields)
+    assert isinstance(body, ExperimentIn)
+    return body
+
+
+def body_json(body: ExperimentIn) -> JsonDict:
+    """What is posted: the fields that were set."""
+    return body.model_dump(mode="json", exclude_unset=True)
+
+
 def roa_body(
     model_id: int,
     aspect: str,
@@ -56,25 +91,20 @@ def roa_body(
     seed: int = 0,
     servo_mode: ServoMode = ServoMode.PROBE_GN,
     noise_profile: str = DEFAULT_NOISE_PROFILE,
-) -> JsonDict:
+) -> ExperimentIn:
     """The POST /experiments body of one region-of-attraction grid (half_range_m None: the
     service's default for the aspect)."""
-    params: JsonDict = {
-        "aspect": aspect,
-        "noise": noise,
-        "grid_size": grid_size,
-        "max_iterations": max_iterations,
-        "noise_profile": noise_profile,
-    }
-    if half_range_m is not None:
-        params["half_range_m"] = half_range_m
-    return {
-        "kind": "roa",
-        "model_id": model_id,
-        "params": params,
-        "seed": seed,
-        "servo_mode": str(servo_mode),
-    }
+    half = {} if half_range_m is None else {"half_range_m": half_range_m}
+    params = _checked(
+        RoaParams,
+        aspect=aspect,
+        noise=noise,
+        grid_size=grid_size,
+        max_iterations=max_iterations,
+        noise_profile=noise_profile,
+        **half,
+    )
+    return _body(ExperimentKind.ROA, params, model_id=model_id, seed=seed, servo_mode=servo_mode)
 
 
 def convergence_body(
@@ -83,15 +113,12 @@ def convergence_body(
     seed: int = 0,
     servo_mode: ServoMode = ServoMode.PROBE_GN,
     noise_profile: str = DEFAULT_NOISE_PROFILE,
-) -> JsonDict:
+) -> ExperimentIn:
     """The POST /experiments body of the 72-case convergence test (both structures)."""
-    return {
-        "kind": "convergence",
-        "model_id": model_id,
-        "params": {"max_iterations": max_iterations, "noise_profile": noise_profile},
-        "seed": seed,
-        "servo_mode": str(servo_mode),
-    }
+    params = _checked(ConvergenceParams, max_iterations=max_iterations, noise_profile=noise_profile)
+    return _body(
+        ExperimentKind.CONVERGENCE, params, model_id=model_id, seed=seed, servo_mode=servo_mode
+    )
 
 
 #: The identification experiment's action choosers (the service's next-action policies).
@@ -111,28 +138,26 @@ def identification_body(
     trial_kind: str = "identify",
     seed: int = 0,
     servo_mode: ServoMode = ServoMode.PROBE_GN,
-) -> JsonDict:
+) -> ExperimentIn:
     """The POST /experiments body of an identification experiment (models None: every posted
     library object's newest model; scene_objects None: the candidates' objects)."""
-    params: JsonDict = {
-        "seeds_per_object": seeds_per_object,
-        "policies": list(policies),
-        "noise_profile": noise_profile,
-        "max_actions": max_actions,
-        "stop_entropy_bits": stop_entropy_bits,
-        "horizon": horizon,
-        "trial_kind": trial_kind,
-    }
+    chosen: JsonDict = {}
     if models is not None:
-        params["models"] = list(models)
+        chosen["models"] = list(models)
     if scene_objects is not None:
-        params["scene_objects"] = list(scene_objects)
-    return {
-        "kind": "identification",
-        "params": params,
-        "seed": seed,
-        "servo_mode": str(servo_mode),
-    }
+        chosen["scene_objects"] = list(scene_objects)
+    params = _checked(
+        IdentificationParams,
+        seeds_per_object=seeds_per_object,
+        policies=list(policies),
+        noise_profile=noise_profile,
+        max_actions=max_actions,
+        stop_entropy_bits=stop_entropy_bits,
+        horizon=horizon,
+        trial_kind=trial_kind,
+        **chosen,
+    )
+    return _body(ExperimentKind.IDENTIFICATION, params, seed=seed, servo_mode=servo_mode)
 
 
 def parse_names(text: str, flag: str, choices: Sequence[str]) -> list[str]:
@@ -170,13 +195,13 @@ def experiment_bodies(
     noise_kinds: Sequence[str] = ROA_NOISE_KINDS,
     noise_profile: str = DEFAULT_NOISE_PROFILE,
     grid_sizes: Mapping[str, int] | None = None,
-) -> list[JsonDict]:
+) -> list[ExperimentIn]:
     """Every roa grid (both aspects, the noise kinds) and the convergence test, for one mode and
     one noise profile. half_ranges_m: grid half-range per "aspect/noise" or per aspect (else the
     service's default); grid_sizes: cells per side per noise kind (else grid_size)."""
     halves = half_ranges_m or {}
     sizes = grid_sizes or {}
-    bodies: list[JsonDict] = []
+    bodies: list[ExperimentIn] = []
     if roa:
         for aspect in ROA_ASPECTS:
             for noise in noise_kinds:
@@ -205,53 +230,60 @@ def experiment_bodies(
 _NOISE_PRIORITY: dict[str, int] = {RoaNoise.RELATIVE: 1, RoaNoise.POST_SLIDE: 2, RoaNoise.OBJECT: 3}
 
 
-def claim_priority(body: Mapping[str, Any]) -> int:
+def claim_priority(body: ExperimentIn) -> int:
     """Sort key: workers claim the oldest trial first, so submit the convergence tests, then the
     relative-noise grids, then the post-slide grids, then the object-noise grids."""
-    if body["kind"] == "convergence":
-        return 0
-    return _NOISE_PRIORITY.get(str(body["params"]["noise"]), len(_NOISE_PRIORITY) + 1)
+    if body.kind != ExperimentKind.ROA:
+        return 0 if body.kind == ExperimentKind.CONVERGENCE else len(_NOISE_PRIORITY) + 1
+    return _NOISE_PRIORITY[RoaParams.model_validate(body.params).noise]
 
 
-def submit_phases(bodies: Sequence[JsonDict]) -> tuple[list[JsonDict], list[JsonDict]]:
+def submit_phases(
+    bodies: Sequence[ExperimentIn],
+) -> tuple[list[ExperimentIn], list[ExperimentIn]]:
     """(first, then): the convergence tests of every servo mode but paper wait for the grids,
     so that their funnels' certificates are the radii the grids wrote back. Paper mode's test
     goes first: its grids run with the J_v it learned online there."""
     waits = [
-        b for b in bodies if b["kind"] == "convergence" and b["servo_mode"] != ServoMode.PAPER.value
+        b
+        for b in bodies
+        if b.kind == ExperimentKind.CONVERGENCE and b.servo_mode != ServoMode.PAPER
     ]
-    if not any(b["kind"] == "roa" for b in bodies):
+    if not any(b.kind == ExperimentKind.ROA for b in bodies):
         return list(bodies), []
     return [b for b in bodies if b not in waits], waits
 
 
-def progress_line(experiments: Sequence[Mapping[str, Any]]) -> str:
+def progress_line(experiments: Sequence[ExperimentOut]) -> str:
     parts = []
     for e in experiments:
-        p = e["progress"]
-        label = e["kind"] if e["kind"] != "roa" else f"roa {e['params']['aspect']}"
+        p = e.progress
+        label = str(e.kind) if e.kind != ExperimentKind.ROA else f"roa {e.params['aspect']}"
         label += f" {experiment_profile(e)}"
-        dead = f", {p['dead']} dead" if p["dead"] else ""
-        parts.append(f"#{e['id']} {label} {p['finished']}/{p['total']}{dead}")
+        dead = f", {p.dead} dead" if p.dead else ""
+        parts.append(f"#{e.id} {label} {p.finished}/{p.total}{dead}")
     return " | ".join(parts)
 
 
 def wait_for(
     client: ServiceClient, ids: Sequence[int], poll_s: float = POLL_S, show: bool = True
-) -> list[JsonDict]:
+) -> list[ExperimentOut]:
     """Poll until every experiment is done; a progress bar (tqdm) over all their cases."""
     from tqdm import tqdm
 
-    experiments = [client.get_experiment(i) for i in ids]
-    total = sum(e["progress"]["total"] for e in experiments)
+    def get(i: int) -> ExperimentOut:
+        return ExperimentOut.model_validate(client.get_experiment(i))
+
+    experiments = [get(i) for i in ids]
+    total = sum(e.progress.total for e in experiments)
     with tqdm(total=total, unit="case", disable=not show, dynamic_ncols=True) as bar:
         while True:
-            finished = sum(e["progress"]["finished"] for e in experiments)
+            finished = sum(e.progress.finished for e in experiments)
             bar.set_postfix_str(progress_line(experiments)[-120:], refresh=False)
             bar.update(finished - bar.n)
-            if all(e["status"] == "done" for e in experiments):
+            if all(e.status == ExperimentStatus.DONE for e in experiments):
                 return experiments
             time.sleep(poll_s)
             experiments = [
-                client.get_experiment(e["id"]) if e["status"] != "done" else e for e in experiments
+                get(e.id) if e.status != ExperimentStatus.DONE else e for e in experiments
             ]
