@@ -31,6 +31,7 @@ from sim_worker.experiments.submit import (
     DEFAULT_NOISE_PROFILE,
     NOISE_PROFILES,
     ROA_NOISE_KINDS,
+    body_json,
     roa_body,
 )
 from sim_worker.remote.local import LocalStack, console_script
@@ -84,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
             servo_mode=ServoMode(args.servo_mode),
             noise_profile=args.noise_profile,
         )
-        created = client.create_experiment(body)
+        created = client.create_experiment(body_json(body))
         experiment_id = int(created["id"])
         started = time.monotonic()
         with (out / "workers.log").open("wb") as wlog:

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.contract.summaries import ExcludedCell, NoiseFigures
+from planner.contract.summaries import ConvergenceFigures, ExcludedCell, NoiseFigures, RoaGrid
 from planner.paper import cell_spacing_m, grid_axis_m
 from service.experiments.cases import convergence_cases, roa_cases
 from service.experiments.summary import (
@@ -421,3 +421,18 @@ def test_slide_slide_error_against_the_injected_noise() -> None:
     got = slide_slide_noise(outcomes)
     assert got["slide_slide_error_cm"] == pytest.approx(2.0)
     assert got["injected_noise_cm"] == pytest.approx(3.5)
+
+
+def test_the_builders_set_every_field_of_their_summary_model() -> None:
+    # A field a builder forgot (or a key renamed on one side only) would be None in the JSON.
+    axis = np.array([-1.0, 0.0, 1.0])
+    grid = roa_summary([RoaOutcome(1, 1, False, True, 5, 0.1)], 3, axis, 1.0)
+    assert grid.model_fields_set == set(RoaGrid.model_fields)
+    noise = noise_summary([TrialFacts((_funnel("pregrasp", True, 0.1, 0.1),), False)], {}, "ideal")
+    assert noise.model_fields_set == set(NoiseFigures.model_fields)
+    outcomes = [_outcome(0, "funnel-slide-funnel", True, True, 0.5)]
+    figures = convergence_summary(outcomes, ASPECTS)
+    assert figures.model_fields_set == set(ConvergenceFigures.model_fields)
+    stored = grid.model_dump(mode="json")
+    assert set(stored) == set(RoaGrid.model_fields)
+    assert RoaGrid.model_validate(stored) == grid

@@ -8,6 +8,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from planner.contract.summaries import RoaSummary
 from service.experiments.operations import (
     NO_FUNNEL,
     NOT_FINISHED,
@@ -152,6 +153,8 @@ def test_a_finished_roa_experiment_summarises_and_writes_the_radius_back_once(
         "finished": 9,
     }
     s = done["summary"]
+    # Every key of the typed summary is stored and served, the write-back sentence included.
+    assert set(s) == set(RoaSummary.model_fields) and s["write_back"].startswith("written")
     assert s["radius_m"] == pytest.approx(0.005)
     assert s["converged"] == [[1, 1, 1], [1, 1, 0], [1, 1, 1]]
     assert s["iterations"][1][1] == 10

@@ -10,12 +10,15 @@ import subprocess
 import sys
 import threading
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
 
+from planner.contract.experiments import ExperimentOut, Progress
+from planner.contract.summaries import ConvergenceSummary, RoaSummary, Table1Row
 from sim_worker.cli.main import main
 from tests.conftest import LiveServer
 from tests.service.factories import observation, screwdriver
@@ -194,9 +197,9 @@ def test_half_ranges_apply_per_aspect_and_noise_and_bad_ones_name_the_choices() 
     halves = parse_half_ranges(["hand-beside-tool=0.12", "hand-beside-tool/object=0.05"])
     bodies = experiment_bodies(1, ServoMode.PROBE_GN, 17, 200, 1000, roa=True, half_ranges_m=halves)
     by_grid = {
-        (b["params"]["aspect"], b["params"]["noise"]): b["params"].get("half_range_m")
+        (b.params["aspect"], b.params["noise"]): b.params.get("half_range_m")
         for b in bodies
-        if b["kind"] == "roa"
+        if b.kind == "roa"
     }
     assert by_grid == {
         ("hand-beside-tool", "relative"): 0.12,
@@ -229,59 +232,78 @@ def _roa(
     converged: int,
     written_m: float | None = None,
 ) -> dict[str, Any]:
-    summary = {
-        "cases": 121, "converged_cases": converged, "dead_cases": 0,
-        "mean_iterations_converged": 30.0, "mean_final_error_converged_cm": 0.3,
-        "radius_m": accurate_radius_m + 0.01, "radius_saturated": False,
-        "accurate_radius_m": accurate_radius_m, "accurate_radius_saturated": False,
-        "accuracy_tolerance_cm": 1.0, "accurate_cases": converged,
-        "false_convergences": 0 if false_rate is None else round(false_rate * converged),
-        "funnels_converged": converged, "false_convergence_rate": false_rate,
-        "certificate_violations": 0, "funnels_started_inside_roa": 9,
-        "certificate_violation_rate": 0.0, "max_excursion_cm": 1.4,
-        "max_end_beyond_start_cm": 0.3, "max_end_beyond_start_tool_still_cm": 0.2,
-        "funnels_moved_tool": 2, "max_tool_displacement_cm": 0.25,
-        "tool_out_of_stand_trials": 0, "noise_profile": profile,
-    }  # fmt: skip
+    grid = [[0] * 11 for _ in range(11)]
+    summary = RoaSummary(
+        grid_size=11, axis_m=[0.012 * (k - 5) for k in range(11)], cell_spacing_m=0.012,
+        iterations=[[None] * 11 for _ in range(11)], converged=grid, connected=grid,
+        final_error_xy_cm=[[None] * 11 for _ in range(11)], connected_cases=converged,
+        cases=121, converged_cases=converged, dead_cases=0,
+        mean_iterations_converged=30.0, mean_final_error_converged_cm=0.3,
+        radius_m=accurate_radius_m + 0.01, radius_saturated=False,
+        accurate_radius_m=accurate_radius_m, accurate_radius_saturated=False,
+        accuracy_tolerance_cm=1.0, accurate_cases=converged,
+        false_convergences=0 if false_rate is None else round(false_rate * converged),
+        funnels_converged=converged, false_convergence_rate=false_rate,
+        certificate_violations=0, funnels_started_inside_roa=9,
+        certificate_violation_rate=0.0, max_excursion_cm=1.4,
+        max_end_beyond_start_cm=0.3, max_end_beyond_start_tool_still_cm=0.2,
+        funnels_moved_tool=2, max_tool_displacement_cm=0.25,
+        tool_out_of_stand_trials=0, noise_profile=profile,
+    )  # fmt: skip
     params = {
         "aspect": aspect, "noise": noise, "grid_size": 11, "half_range_m": 0.06,
         "max_iterations": 200, "noise_profile": profile, "previous_roa_radius_m": 0.015,
     }  # fmt: skip
-    return {
-        "id": id_, "kind": "roa", "servo_mode": "probe-gn", "status": "done", "params": params,
-        "plots": ["heatmap", "surface"], "summary": summary, "written_roa_radius_m": written_m,
-    }  # fmt: skip
+    return _done(id_, "roa", params, summary, ["heatmap", "surface"], written_m)
+
+
+def _done(
+    id_: int, kind: str, params: dict[str, Any], summary: Any, plots: list[str],
+    written_m: float | None = None,
+) -> ExperimentOut:  # fmt: skip
+    """A finished experiment as GET /experiments/{id} returns it."""
+    at = datetime(2026, 12, 1, tzinfo=UTC)
+    return ExperimentOut(
+        id=id_, model_id=1, kind=kind, servo_mode="probe-gn", seed=0, params=params,
+        status="done", progress=Progress(total=1, queued=0, leased=0, done=1, dead=0, finished=1),
+        summary=summary, written_roa_radius_m=written_m, plots=plots, created_at=at,
+        updated_at=at, completed_at=at,
+    )  # fmt: skip
 
 
 def _convergence(
     id_: int, profile: str, pregrasp: float, fsf_cm: float, reduction_pct: float
 ) -> dict[str, Any]:
-    def row(cm: float) -> dict[str, Any]:
-        return {"complete_cm": cm, "converged_cm": cm, "complete_cases": 72, "converged_cases": 72}
+    def row(cm: float, paper: tuple[float, float]) -> Table1Row:
+        return Table1Row(
+            complete_cm=cm, converged_cm=cm, complete_cases=72, converged_cases=72,
+            paper_complete_cm=paper[0], paper_converged_cm=paper[1],
+        )  # fmt: skip
 
-    summary = {
-        "cases": 72, "trials": 144, "dead_trials": 0,
-        "convergence_rate": {"hand-beside-tool": 1.0, "pregrasp": pregrasp},
-        "paper_convergence_rate": {"hand-beside-tool": 1.0, "pregrasp": 0.875},
-        "table1": {"slide-slide": row(1.37), "funnel-slide-funnel": row(fsf_cm)},
-        "reduction_pct": reduction_pct, "reduction_converged_pct": reduction_pct,
-        "paper_reduction_pct": 55.8,
-        "false_convergences": 0, "funnels_converged": 0, "false_convergence_rate": None,
-        "certificate_violations": 1, "funnels_started_inside_roa": 140,
-        "certificate_violation_rate": 1 / 140, "max_excursion_cm": 2.6,
-        "max_end_beyond_start_cm": -0.1, "max_end_beyond_start_tool_still_cm": -0.2,
-        "funnels_moved_tool": 3, "max_tool_displacement_cm": 0.8,
-        "tool_out_of_stand_trials": 1,
-        "slide_slide_error_cm": 1.37, "injected_noise_cm": 1.2, "noise_profile": profile,
-    }  # fmt: skip
-    return {
-        "id": id_, "kind": "convergence", "servo_mode": "probe-gn", "status": "done",
-        "params": {"max_iterations": 1000, "noise_profile": profile}, "plots": ["scatter"],
-        "summary": summary, "written_roa_radius_m": None,
-    }  # fmt: skip
+    summary = ConvergenceSummary(
+        cases=72, trials=144, dead_trials=0,
+        convergence_rate={"hand-beside-tool": 1.0, "pregrasp": pregrasp},
+        paper_convergence_rate={"hand-beside-tool": 1.0, "pregrasp": 0.875},
+        converged_case_indices=[], cases_detail=[], failed_cases=[], table1_markdown="",
+        table1={
+            "slide-slide": row(1.37, (2.24, 2.06)),
+            "funnel-slide-funnel": row(fsf_cm, (0.99, 0.75)),
+        },
+        reduction_pct=reduction_pct, reduction_converged_pct=reduction_pct,
+        paper_reduction_pct=55.8,
+        false_convergences=0, funnels_converged=0, false_convergence_rate=None,
+        certificate_violations=1, funnels_started_inside_roa=140,
+        certificate_violation_rate=1 / 140, max_excursion_cm=2.6,
+        max_end_beyond_start_cm=-0.1, max_end_beyond_start_tool_still_cm=-0.2,
+        funnels_moved_tool=3, max_tool_displacement_cm=0.8,
+        tool_out_of_stand_trials=1,
+        slide_slide_error_cm=1.37, injected_noise_cm=1.2, noise_profile=profile,
+    )  # fmt: skip
+    params = {"max_iterations": 1000, "noise_profile": profile}
+    return _done(id_, "convergence", params, summary, ["scatter"])
 
 
-def _experiments() -> list[dict[str, Any]]:
+def _experiments() -> list[ExperimentOut]:
     return [
         _convergence(1, "ideal", 1.0, 0.17, 87.6),
         _convergence(2, "realistic", 0.903, 0.41, 70.1),
@@ -293,7 +315,7 @@ def _experiments() -> list[dict[str, Any]]:
     ]
 
 
-def _report(experiments: list[dict[str, Any]]) -> str:
+def _report(experiments: list[ExperimentOut]) -> str:
     from sim_worker.experiments.results import report_markdown
 
     return report_markdown(
@@ -333,7 +355,7 @@ def test_the_report_shows_both_profiles_side_by_side_with_the_uncertain_world_fi
     assert "| funnels that moved the tool more than 0.1 cm | 3 | 3 | - |" in text
 
 
-def _excursion_target(experiments: list[dict[str, Any]]) -> str:
+def _excursion_target(experiments: list[ExperimentOut]) -> str:
     text = _report(experiments)
     targets = text.split("## Targets (realistic profile, probe-gn)")[1].split("\n## ")[0]
     (line,) = [t for t in targets.splitlines() if "beyond its start error" in t]
@@ -352,23 +374,23 @@ def test_the_excursion_target_is_read_from_the_funnels_end_beyond_their_start() 
     # shows what the funnels that did not move it did.
     from sim_worker.experiments.naming import experiment_slug
 
-    experiments[3]["summary"]["max_end_beyond_start_cm"] = 84638.0
-    experiments[4]["summary"]["max_end_beyond_start_tool_still_cm"] = 1.88
+    experiments[3].summary.max_end_beyond_start_cm = 84638.0  # type: ignore[union-attr]
+    experiments[4].summary.max_end_beyond_start_tool_still_cm = 1.88  # type: ignore[union-attr]
     line = _excursion_target(experiments)
     assert "the worst funnel ended 84638.00 cm beyond its start error" in line
     assert f"during the funnel) 1.88 cm, {experiment_slug(experiments[4])};" in line
     assert line.endswith("(MISSED)")
-    experiments[3]["summary"]["max_end_beyond_start_cm"] = 3.2
+    experiments[3].summary.max_end_beyond_start_cm = 3.2  # type: ignore[union-attr]
     assert _excursion_target(experiments).endswith("(MISSED)")
     # results from before the split say nothing of it
     for e in experiments:
-        e["summary"].pop("max_end_beyond_start_tool_still_cm")
-        e["summary"].pop("funnels_moved_tool")
+        e.summary.max_end_beyond_start_tool_still_cm = None  # type: ignore[union-attr]
+        e.summary.funnels_moved_tool = None  # type: ignore[union-attr]
     assert "tool still" not in _excursion_target(experiments)
     # results without the figure: the max excursion bounds it, and above 3 cm shows nothing
     for e in experiments:
-        e["summary"].pop("max_end_beyond_start_cm")
-    experiments[3]["summary"]["max_excursion_cm"] = 4.0
+        e.summary.max_end_beyond_start_cm = None  # type: ignore[union-attr]
+    experiments[3].summary.max_excursion_cm = 4.0  # type: ignore[union-attr]
     worst = f"max excursion 4.00 cm, {experiment_slug(experiments[3])} (NOT SHOWN by this bound)"
     assert _excursion_target(experiments).endswith(worst)
 
@@ -411,7 +433,7 @@ def test_a_rate_with_nothing_to_count_prints_n_a_never_zero() -> None:
 def test_a_written_radius_of_one_grid_spacing_meets_its_target_despite_rounding() -> None:
     # the pregrasp post-slide radius a 7x7 grid of ±6 cm wrote back (2 cm less half a cell)
     radius_m = 0.009999999999999997
-    experiments = [e for e in _experiments() if e["id"] != 6]
+    experiments = [e for e in _experiments() if e.id != 6]
     experiments.append(_roa(6, "pregrasp", "post-slide", "realistic", radius_m, 0.0, 50, radius_m))
     targets = _report(experiments).split("## Targets (realistic profile, probe-gn)")[1]
     assert "pregrasp >= 1.0 cm" in targets
@@ -419,7 +441,7 @@ def test_a_written_radius_of_one_grid_spacing_meets_its_target_despite_rounding(
 
 
 def test_targets_without_a_realistic_run_are_not_measured_never_met() -> None:
-    ideal_only = [e for e in _experiments() if e["params"]["noise_profile"] == "ideal"]
+    ideal_only = [e for e in _experiments() if e.params["noise_profile"] == "ideal"]
     text = _report(ideal_only)
     targets = text.split("## Targets (realistic profile, probe-gn)")[1].split("\n## ")[0]
     assert "(met)" not in targets and "(MISSED)" not in targets
@@ -432,7 +454,8 @@ def test_an_experiment_without_a_profile_is_the_api_default_ideal_and_slugs_name
     from sim_worker.experiments.naming import experiment_profile, experiment_slug
 
     old = _roa(9, "pregrasp", "relative", "ideal", 0.01, 0.0, 10)
-    del old["params"]["noise_profile"], old["summary"]["noise_profile"]
+    del old.params["noise_profile"]
+    old.summary.noise_profile = None  # type: ignore[union-attr]
     assert experiment_profile(old) == "ideal"
     assert experiment_slug(old) == "roa-pregrasp-relative-probe-gn-ideal-11x11-6cm"
     assert experiment_slug(_convergence(2, "realistic", 1.0, 0.2, 80.0)) == (
@@ -457,9 +480,9 @@ def test_noise_profile_flags_default_to_realistic_and_reach_params() -> None:
                  "--noise-profile", "ideal")  # fmt: skip
     assert conv.noise_profile == "ideal"
     body = roa_body(1, "pregrasp", "post-slide", 11, 200, noise_profile=roa.noise_profile)
-    assert body["params"]["noise_profile"] == "realistic"
+    assert body.params["noise_profile"] == "realistic"
     body = convergence_body(1, 1000, 0, ServoMode.PROBE_GN, conv.noise_profile)
-    assert body["params"] == {"max_iterations": 1000, "noise_profile": "ideal"}
+    assert body.params == {"max_iterations": 1000, "noise_profile": "ideal"}
     assert _args("experiment", "all").profiles == "ideal,realistic"
 
 
@@ -505,17 +528,15 @@ def test_every_profile_gets_every_experiment_and_the_smaller_grids_where_asked()
         )
     ]
     sizes = {
-        (b["params"]["noise_profile"], b["params"]["aspect"], b["params"]["noise"]): b["params"][
-            "grid_size"
-        ]
+        (b.params["noise_profile"], b.params["aspect"], b.params["noise"]): b.params["grid_size"]
         for b in bodies
-        if b["kind"] == "roa"
+        if b.kind == "roa"
     }
     assert len(sizes) == 12  # 2 profiles x 2 aspects x 3 noise kinds
     assert sizes[("ideal", "pregrasp", "relative")] == 17
     assert sizes[("ideal", "pregrasp", "post-slide")] == 9
     assert sizes[("realistic", "hand-beside-tool", "object")] == 11
-    conv = [b["params"]["noise_profile"] for b in bodies if b["kind"] == "convergence"]
+    conv = [b.params["noise_profile"] for b in bodies if b.kind == "convergence"]
     assert conv == ["ideal", "realistic"]
 
 
@@ -529,13 +550,13 @@ def test_probe_gn_convergence_waits_for_the_grids_and_claims_go_relative_post_sl
         2, ServoMode.PAPER, 3, 10, 10, roa=True, noise_kinds=("relative",)
     )
     first, then = submit_phases(bodies)
-    assert [(b["kind"], b["servo_mode"]) for b in then] == [("convergence", "probe-gn")]
-    assert ("convergence", "paper") in [(b["kind"], b["servo_mode"]) for b in first]
-    order = [b["params"].get("noise", b["kind"]) for b in sorted(first, key=claim_priority)]
+    assert [(b.kind, b.servo_mode) for b in then] == [("convergence", "probe-gn")]
+    assert ("convergence", "paper") in [(b.kind, b.servo_mode) for b in first]
+    order = [b.params.get("noise", b.kind) for b in sorted(first, key=claim_priority)]
     # Both models' relative grids (2 + 2), then probe-gn's post-slide and object grids.
     assert order == ["convergence"] + ["relative"] * 4 + ["post-slide"] * 2 + ["object"] * 2
     # Without grids nothing waits.
-    assert submit_phases([b for b in bodies if b["kind"] == "convergence"])[1] == []
+    assert submit_phases([b for b in bodies if b.kind == "convergence"])[1] == []
 
 
 def test_the_report_notes_state_the_smaller_grids_and_the_claim_order() -> None:
@@ -656,10 +677,10 @@ def test_bad_identification_flags_name_the_choices(capsys: pytest.CaptureFixture
 
 
 def test_the_identification_body_carries_every_setting() -> None:
-    from sim_worker.experiments.submit import identification_body
+    from sim_worker.experiments.submit import body_json, identification_body
 
     body = identification_body([3, 4], ["awl"], 2, ["pouct"], "ideal", 7, 0.5, 1, "identify", 9)
-    assert body == {
+    assert body_json(body) == {
         "kind": "identification",
         "params": {
             "models": [3, 4], "scene_objects": ["awl"], "seeds_per_object": 2,
@@ -669,7 +690,7 @@ def test_the_identification_body_carries_every_setting() -> None:
         "seed": 9,
         "servo_mode": "probe-gn",
     }  # fmt: skip
-    assert "models" not in identification_body()["params"]
+    assert "models" not in identification_body().params
 
 
 def test_the_object_library_section_is_replaced_alone_and_kept_by_other_writers(
