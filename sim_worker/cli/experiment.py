@@ -50,9 +50,9 @@ from sim_worker.experiments.submit import (
     POST_SLIDE,
     ROA_ASPECTS,
     ROA_NOISE_KINDS,
-    body_json,
     claim_priority,
     convergence_body,
+    create,
     experiment_bodies,
     identification_body,
     parse_ids,
@@ -74,10 +74,6 @@ POOL_EXIT_S = 120.0
 
 def _client(args: argparse.Namespace) -> ServiceClient:
     return ServiceClient(args.service, token=args.token, retry_s=args.retry_s)
-
-
-def _create(client: ServiceClient, body: ExperimentIn) -> ExperimentOut:
-    return ExperimentOut.model_validate(client.create_experiment(body_json(body)))
 
 
 def _finish(client: ServiceClient, created: ExperimentOut, args: argparse.Namespace) -> int:
@@ -104,7 +100,7 @@ def _roa(args: argparse.Namespace) -> int:
         args.noise_profile,
     )
     with _client(args) as client:
-        return _finish(client, _create(client, body), args)
+        return _finish(client, create(client, body), args)
 
 
 def _convergence(args: argparse.Namespace) -> int:
@@ -112,7 +108,7 @@ def _convergence(args: argparse.Namespace) -> int:
         args.model, args.max_iterations, args.seed, ServoMode(args.servo_mode), args.noise_profile
     )
     with _client(args) as client:
-        return _finish(client, _create(client, body), args)
+        return _finish(client, create(client, body), args)
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -203,7 +199,7 @@ def _start_workers(stack: LocalStack, workers: int, out: Path, log_name: str) ->
 def _submit(client: ServiceClient, bodies: Sequence[ExperimentIn]) -> list[int]:
     ids: list[int] = []
     for body in sorted(bodies, key=claim_priority):
-        created = _create(client, body)
+        created = create(client, body)
         ids.append(created.id)
         print(
             f"model {body.model_id}: experiment {created.id} "
@@ -410,7 +406,7 @@ def _create_identification(
     """One identification experiment per trial kind, in order."""
     created = []
     for body in bodies:
-        c = _create(client, body)
+        c = create(client, body)
         print(f"experiment {c.id}: {c.progress.total} cases queued")
         created.append(c)
     return created
@@ -550,7 +546,10 @@ def add_experiment(sub: argparse._SubParsersAction) -> None:
     rep.set_defaults(command=_report)
 
     _identification_parser(kinds)
+    _all_parser(kinds)
 
+
+def _all_parser(kinds: argparse._SubParsersAction) -> None:
     everything = kinds.add_parser(
         "all", help="service + workers + models + every experiment + docs/results.md"
     )

@@ -81,6 +81,11 @@ def body_json(body: ExperimentIn) -> JsonDict:
     return body.model_dump(mode="json", exclude_unset=True)
 
 
+def create(client: ServiceClient, body: ExperimentIn) -> ExperimentOut:
+    """POST /experiments: the created experiment, parsed."""
+    return ExperimentOut.model_validate(client.create_experiment(body_json(body)))
+
+
 def roa_body(
     model_id: int,
     aspect: str,
