@@ -21,7 +21,14 @@ from planner.contract.common import (
 )
 from planner.contract.summaries import Summary, parse_summary
 from planner.contract.trials import IDENTIFY_DEFAULTS
-from planner.enums import ExperimentKind, ExperimentStatus, Policy, ProfileName, TrialKind
+from planner.enums import (
+    ExperimentKind,
+    ExperimentStatus,
+    Policy,
+    ProfileName,
+    RoaNoise,
+    TrialKind,
+)
 from planner.model import ServoMode, Structure
 from planner.paper import (
     CONVERGENCE_STRUCTURES,
@@ -157,6 +164,71 @@ class IdentificationParams(Strict):
     max_iterations: MaxIterations = 1000
 
 
+class RoaParamsOut(BaseModel):
+    """A region-of-attraction experiment's params as the service stores them (RoaParams with
+    its defaults resolved, and what it derived). None: a key that experiments from before it
+    was stored lack."""
+
+    aspect: str
+    noise: RoaNoise
+    noise_profile: ProfileName | None = None  # None: before noise profiles (the ideal world)
+    half_range_m: float
+    grid_size: int
+    max_iterations: int
+    accuracy_tolerance_cm: float | None = None
+    cell_spacing_m: float
+    previous_roa_radius_m: float | None = None  # the aspect's radius when it was created
+    roa_radii_m: dict[str, float] | None = None  # every aspect's, likewise
+    predecessor: str | None = None  # post-slide noise: the aspect the slide starts from
+    slide_action: str | None = None
+
+
+class ConvergenceParamsOut(BaseModel):
+    """A convergence experiment's params as stored (ConvergenceParams resolved, with the plan's
+    two slides and its funnel aspects)."""
+
+    start: str
+    goal: str
+    slide1_magnitudes_m: list[float]
+    slide2_magnitudes_m: list[float]
+    directions: int
+    direction_phase_rad: float
+    structures: list[str]
+    max_iterations: int
+    noise_profile: ProfileName | None = None
+    slide_actions: list[str]
+    funnel_aspects: list[str]
+    roa_radii_m: dict[str, float] | None = None
+
+
+class IdentificationParamsOut(BaseModel):
+    """An identification experiment's params as stored (IdentificationParams resolved: the
+    candidates, the scene objects, and each candidate's object by model id)."""
+
+    models: list[int]
+    scene_objects: list[str] = Field(default_factory=list)
+    seeds_per_object: int | None = None
+    policies: list[str]
+    trial_kind: TrialKind | None = None
+    noise_profile: ProfileName | None = None
+    max_actions: int | None = None
+    stop_entropy_bits: float | None = None
+    horizon: int | None = None
+    start: str | None = None
+    goal: str | None = None
+    structure: str | None = None
+    max_iterations: int | None = None
+    candidate_objects: dict[str, str]  # model id -> library object
+
+
+ResolvedParams = RoaParamsOut | ConvergenceParamsOut | IdentificationParamsOut
+RESOLVED_PARAMS: dict[str, type[ResolvedParams]] = {
+    ExperimentKind.ROA: RoaParamsOut,
+    ExperimentKind.CONVERGENCE: ConvergenceParamsOut,
+    ExperimentKind.IDENTIFICATION: IdentificationParamsOut,
+}
+
+
 class Progress(BaseModel):
     total: int
     queued: int
@@ -184,6 +256,12 @@ class ExperimentOut(BaseModel):
     created_at: datetime
     updated_at: datetime
     completed_at: datetime | None
+
+    @property
+    def resolved(self) -> ResolvedParams:
+        """`params` parsed as the model of the experiment's kind (the stored JSON is served as
+        it is; readers use this)."""
+        return RESOLVED_PARAMS[self.kind].model_validate(self.params)
 
     @model_validator(mode="before")
     @classmethod

@@ -1,18 +1,31 @@
-"""What an experiment is called: the noise profile it ran under and a file-name stem."""
+"""What an experiment is called: the noise profile it ran under and a file-name stem; and its
+params as the model of its kind."""
 
 from __future__ import annotations
 
-from planner.contract.experiments import ExperimentOut
+from planner.contract.experiments import (
+    ExperimentOut,
+    IdentificationParamsOut,
+    RoaParamsOut,
+)
 from planner.contract.summaries import NoiseFigures
-from planner.enums import ExperimentKind
+from planner.enums import ExperimentKind, TrialKind
 
 Experiment = ExperimentOut
+
+
+def roa_params(e: Experiment) -> RoaParamsOut:
+    """The params of a region-of-attraction experiment (ValueError for another kind)."""
+    p = e.resolved
+    if not isinstance(p, RoaParamsOut):
+        raise ValueError(f"experiment {e.id} is a {e.kind} experiment, not {ExperimentKind.ROA}")
+    return p
 
 
 def experiment_profile(e: Experiment) -> str:
     """The noise profile an experiment ran under (an experiment that names none ran in the
     API's default world, ideal)."""
-    named = e.params.get("noise_profile") or (
+    named = e.resolved.noise_profile or (
         e.summary.noise_profile if isinstance(e.summary, NoiseFigures) else None
     )
     return str(named) if named else "ideal"
@@ -22,13 +35,10 @@ def experiment_slug(e: Experiment) -> str:
     """A file-name stem that tells experiments apart (kind, aspect, noise, mode, profile,
     grid)."""
     profile = experiment_profile(e)
-    if e.kind == ExperimentKind.ROA:
-        p = e.params
-        size, half_cm = p["grid_size"], 100.0 * float(p["half_range_m"])
-        return (
-            f"roa-{p['aspect']}-{p['noise']}-{e.servo_mode}-{profile}-{size}x{size}-{half_cm:g}cm"
-        )
-    if e.kind == ExperimentKind.IDENTIFICATION:
-        kind = str(e.params.get("trial_kind", "identify"))
-        return f"identification-{kind}-{profile}"
+    p = e.resolved
+    if isinstance(p, RoaParamsOut):
+        size, half_cm = p.grid_size, 100.0 * p.half_range_m
+        return f"roa-{p.aspect}-{p.noise}-{e.servo_mode}-{profile}-{size}x{size}-{half_cm:g}cm"
+    if isinstance(p, IdentificationParamsOut):
+        return f"identification-{p.trial_kind or TrialKind.IDENTIFY}-{profile}"
     return f"convergence-{e.servo_mode}-{profile}"

@@ -37,7 +37,12 @@ from sim_worker.experiments.formatting import (
     verdict,
     violations,
 )
-from sim_worker.experiments.naming import Experiment, experiment_profile, experiment_slug
+from sim_worker.experiments.naming import (
+    Experiment,
+    experiment_profile,
+    experiment_slug,
+    roa_params,
+)
 from sim_worker.experiments.render import render
 from sim_worker.experiments.submit import NOISE_PROFILES, ROA_ASPECTS
 
@@ -122,7 +127,8 @@ def report_profiles(experiments: Sequence[Experiment], profiles: Sequence[str] =
 
 
 def _roa_key(e: Experiment) -> tuple[str, str, str]:
-    return str(e.params["aspect"]), str(e.params["noise"]), e.servo_mode
+    p = roa_params(e)
+    return p.aspect, str(p.noise), e.servo_mode
 
 
 #: The report's row order: the paper's relative noise, then the state a plan produces.
@@ -143,7 +149,7 @@ def _find(
         if e.kind == kind
         and experiment_profile(e) == profile
         and e.servo_mode == mode
-        and all(e.params.get(k) == v for k, v in params.items())
+        and all(getattr(e.resolved, k, None) == v for k, v in params.items())
     ]
     return max(found, key=lambda e: e.id) if found else None
 
@@ -196,7 +202,7 @@ def _radius_line(experiments: Sequence[Experiment], aspect: str) -> str:
     written = source.written_roa_radius_m
     accurate_m = s.accurate_radius_m if s.accurate_radius_m is not None else 0.0
     radius_m = float(written if written is not None else accurate_m)
-    whence = f"accurate radius of the {source.params['noise']} grid" + (
+    whence = f"accurate radius of the {roa_params(source).noise} grid" + (
         "" if written is not None else ", not written"
     )
     also = ""

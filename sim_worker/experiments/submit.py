@@ -26,7 +26,7 @@ from planner.contract.trials import IDENTIFY_KINDS
 from planner.enums import ExperimentKind, ExperimentStatus, Policy, RoaNoise
 from planner.noise_profile import PROFILES, TOOLS_PROFILE
 from sim_worker.errors import InvalidArgument
-from sim_worker.experiments.naming import experiment_profile
+from sim_worker.experiments.naming import experiment_profile, roa_params
 from sim_worker.remote.client import ServiceClient
 
 #: The funnel aspects whose regions of attraction the paper measured.
@@ -263,7 +263,7 @@ def progress_line(experiments: Sequence[ExperimentOut]) -> str:
     parts = []
     for e in experiments:
         p = e.progress
-        label = str(e.kind) if e.kind != ExperimentKind.ROA else f"roa {e.params['aspect']}"
+        label = str(e.kind) if e.kind != ExperimentKind.ROA else f"roa {roa_params(e).aspect}"
         label += f" {experiment_profile(e)}"
         dead = f", {p.dead} dead" if p.dead else ""
         parts.append(f"#{e.id} {label} {p.finished}/{p.total}{dead}")

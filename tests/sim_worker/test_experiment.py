@@ -17,7 +17,7 @@ from typing import Any
 import httpx
 import pytest
 
-from planner.contract.experiments import ExperimentOut, Progress
+from planner.contract.experiments import ConvergenceParams, ExperimentOut, Progress
 from planner.contract.summaries import ConvergenceSummary, RoaSummary, Table1Row
 from sim_worker.cli.main import main
 from tests.conftest import LiveServer
@@ -253,6 +253,7 @@ def _roa(
     params = {
         "aspect": aspect, "noise": noise, "grid_size": 11, "half_range_m": 0.06,
         "max_iterations": 200, "noise_profile": profile, "previous_roa_radius_m": 0.015,
+        "cell_spacing_m": 0.012,
     }  # fmt: skip
     return _done(id_, "roa", params, summary, ["heatmap", "surface"], written_m)
 
@@ -299,7 +300,11 @@ def _convergence(
         tool_out_of_stand_trials=1,
         slide_slide_error_cm=1.37, injected_noise_cm=1.2, noise_profile=profile,
     )  # fmt: skip
-    params = {"max_iterations": 1000, "noise_profile": profile}
+    params = {
+        **ConvergenceParams(max_iterations=1000, noise_profile=profile).model_dump(mode="json"),
+        "slide_actions": ["slide-to-beside", "slide-to-pregrasp"],
+        "funnel_aspects": ["hand-beside-tool", "pregrasp"],
+    }
     return _done(id_, "convergence", params, summary, ["scatter"])
 
 
