@@ -723,3 +723,34 @@ def test_the_object_library_section_is_replaced_alone_and_kept_by_other_writers(
     assert "| chisel |" in kept and "The paper's figures stay" not in kept
     # The identification section is another section: splicing one leaves the other.
     assert existing_section(kept) == []
+
+
+def test_a_bad_experiment_setting_is_refused_before_any_request_naming_the_field() -> None:
+    from sim_worker.errors import InvalidArgument
+    from sim_worker.experiments.submit import roa_body
+
+    with pytest.raises(InvalidArgument, match=r"^grid_size: got 50; expected .*less than or equal"):
+        roa_body(1, "pregrasp", "relative", 50, 200)
+    with pytest.raises(InvalidArgument, match=r"^noise: got 'wind'"):
+        roa_body(1, "pregrasp", "wind", 11, 200)
+
+
+def test_an_experiment_parses_its_summary_and_params_as_the_models_of_its_kind() -> None:
+    from planner.contract.experiments import ConvergenceParamsOut, RoaParamsOut
+
+    roa, conv = (
+        _roa(3, "pregrasp", "relative", "ideal", 0.01, 0.0, 10),
+        _convergence(1, "ideal", 1.0, 0.2, 80.0),
+    )
+    for e, summary, params in (
+        (roa, RoaSummary, RoaParamsOut),
+        (conv, ConvergenceSummary, ConvergenceParamsOut),
+    ):
+        wire = e.model_dump(mode="json")
+        parsed = ExperimentOut.model_validate(wire)
+        assert isinstance(parsed.summary, summary) and isinstance(parsed.resolved, params)
+        assert parsed.model_dump(mode="json") == wire  # served as stored
+    wire = roa.model_dump(mode="json")
+    del wire["summary"]["radius_m"]  # a summary without a key every one has
+    with pytest.raises(ValueError, match="radius_m"):
+        ExperimentOut.model_validate(wire)
