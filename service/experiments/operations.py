@@ -1,4 +1,5 @@
-"""What the experiment routes do: validate, fan out one trial per case, track, summarise.
+"""What the experiment routes do: validate, fan out one trial per case, track, complete (the
+summary itself is service/experiments/summarising.py's).
 
 Every function runs inside the caller's transaction. An experiment is created with all its
 trials and case rows in one transaction; it is completed (summary stored, and for a

@@ -10,7 +10,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.contract.summaries import ConvergenceFigures, ExcludedCell, NoiseFigures, RoaGrid
+from planner.contract.summaries import (
+    ConvergenceFigures,
+    ExcludedCell,
+    NoiseFigures,
+    RoaGrid,
+    RoaSummary,
+)
 from planner.paper import cell_spacing_m, grid_axis_m
 from service.experiments.cases import convergence_cases, roa_cases
 from service.experiments.summary import (
@@ -436,3 +442,15 @@ def test_the_builders_set_every_field_of_their_summary_model() -> None:
     stored = grid.model_dump(mode="json")
     assert set(stored) == set(RoaGrid.model_fields)
     assert RoaGrid.model_validate(stored) == grid
+
+
+def test_a_summary_stored_before_the_later_keys_still_loads_with_them_unmeasured() -> None:
+    grid = roa_summary([RoaOutcome(1, 1, False, True, 5, 0.1)], 3, np.array([-1.0, 0.0, 1.0]), 1.0)
+    first_version = {
+        k: v
+        for k, v in grid.model_dump(mode="json").items()
+        if RoaGrid.model_fields[k].is_required()
+    }
+    old = RoaSummary.model_validate(first_version)
+    assert old.accurate_radius_m is None and old.false_convergence_rate is None
+    assert old.radius_m == grid.radius_m
