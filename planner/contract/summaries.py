@@ -10,9 +10,9 @@ metres; rates are fractions in [0, 1]; grids are (grid_size, grid_size) lists, r
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
-from pydantic import BaseModel, SerializerFunctionWrapHandler, model_serializer
+from pydantic import BaseModel
 
 from planner.enums import ExperimentKind, ProfileName
 
@@ -154,9 +154,7 @@ class Confusion(BaseModel):
 
 
 class PolicySummary(BaseModel):
-    """One identification policy's figures (identification_summary.py `policy_summary`). The
-    manipulation figures exist only for identify-then-manipulate experiments: they are left out
-    of the JSON when they were never set, as the stored summaries have them."""
+    """One identification policy's figures (identification_summary.py `policy_summary`)."""
 
     cases: int
     finished: int
@@ -172,23 +170,15 @@ class PolicySummary(BaseModel):
     median_decision_ms: float | None
     mean_decision_ms: float | None
     confusion: Confusion
-    manipulation_success: int | None = None
-    manipulation_success_rate: float | None = None
-    median_final_error_xy_cm: float | None = None
 
-    _only_when_set: ClassVar[tuple[str, ...]] = (
-        "manipulation_success",
-        "manipulation_success_rate",
-        "median_final_error_xy_cm",
-    )
 
-    @model_serializer(mode="wrap")
-    def _omit_unset_manipulation(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
-        out: dict[str, Any] = handler(self)
-        for name in self._only_when_set:
-            if name not in self.model_fields_set:
-                out.pop(name, None)
-        return out
+class ManipulationPolicySummary(PolicySummary):
+    """A policy's figures in an identify-then-manipulate experiment: also how many cases ended
+    converged in the goal of the right object within MANIPULATION_ERROR_MAX_CM."""
+
+    manipulation_success: int
+    manipulation_success_rate: float | None
+    median_final_error_xy_cm: float | None
 
 
 class Target(BaseModel):
@@ -222,7 +212,9 @@ class IdentificationSummary(BaseModel):
 
     cases: int
     dead_cases: int
-    policies: dict[str, PolicySummary]
+    # Validation picks the member with the most fields set: the manipulation figures when a
+    # stored summary has them.
+    policies: dict[str, ManipulationPolicySummary | PolicySummary]
     ratios: dict[str, float | None]
     targets: list[Target]
     objects: list[str]

@@ -23,6 +23,7 @@ from planner.contract.summaries import (
     Confusion,
     IdentificationCase,
     IdentificationSummary,
+    ManipulationPolicySummary,
     PolicySummary,
     Target,
 )
@@ -98,21 +99,23 @@ def policy_summary(
         mean_decision_ms=_mean(decisions),
         confusion=confusion(cases, objects),
     )
-    if manipulate:
-        good = [
-            c
-            for c in cases
-            if c.correct
-            and c.goal_converged
-            and c.final_error_xy_cm is not None
-            and c.final_error_xy_cm <= MANIPULATION_ERROR_MAX_CM
-        ]
-        errors = [c.final_error_xy_cm for c in finished if c.final_error_xy_cm is not None]
-        # Set (even to None) only here: a summary without manipulation has none of them.
-        out.manipulation_success = len(good)
-        out.manipulation_success_rate = len(good) / len(cases) if cases else None
-        out.median_final_error_xy_cm = _median(errors)
-    return out
+    if not manipulate:
+        return out
+    good = [
+        c
+        for c in cases
+        if c.correct
+        and c.goal_converged
+        and c.final_error_xy_cm is not None
+        and c.final_error_xy_cm <= MANIPULATION_ERROR_MAX_CM
+    ]
+    errors = [c.final_error_xy_cm for c in finished if c.final_error_xy_cm is not None]
+    return ManipulationPolicySummary(
+        **dict(out),
+        manipulation_success=len(good),
+        manipulation_success_rate=len(good) / len(cases) if cases else None,
+        median_final_error_xy_cm=_median(errors),
+    )
 
 
 def confusion(cases: Sequence[IdentifyFacts], objects: Sequence[str]) -> Confusion:
@@ -187,7 +190,7 @@ def targets(policies: Mapping[str, PolicySummary], manipulate: bool) -> list[Tar
         )
     )
     if manipulate:
-        rate = None if ent is None else ent.manipulation_success_rate
+        rate = ent.manipulation_success_rate if isinstance(ent, ManipulationPolicySummary) else None
         out.append(
             _target(
                 f"identify-then-manipulate (entropy): >= {MANIPULATION_SUCCESS_MIN:.0%} end "
