@@ -10,6 +10,7 @@ import warnings
 import numpy as np
 from PIL import Image
 
+from planner.objects.png import MAX_PIXELS, PngRefused, check_header
 from service.errors import (
     BAD_BASE64,
     DEPTH_SIZE,
@@ -21,8 +22,8 @@ from service.errors import (
     InvalidInput,
 )
 
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-MAX_PIXELS = 8192 * 8192
+__all__ = ["MAX_PIXELS", "check_depth", "check_descriptors", "check_png", "decode_b64"]
+
 DESCRIPTOR_ROW_BYTES = {"orb": 32, "sift": 128 * 4}
 
 
@@ -36,9 +37,12 @@ def decode_b64(field: str, text: str) -> bytes:
 def check_png(
     field: str, data: bytes, width: int | None = None, height: int | None = None
 ) -> tuple[int, int]:
-    """Signature check, then a full decode with Pillow. Returns (width, height)."""
-    if not data.startswith(PNG_SIGNATURE):
-        raise InvalidInput(field, NOT_PNG.format(reason="missing PNG signature"))
+    """The header (planner.objects.png: format, size, decoded size, nothing after IEND) before
+    any pixel is decoded, then a full decode with Pillow. Returns (width, height)."""
+    try:
+        check_header(data)
+    except PngRefused as exc:
+        raise InvalidInput(field, NOT_PNG.format(reason=str(exc))) from None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", Image.DecompressionBombWarning)

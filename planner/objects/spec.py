@@ -31,10 +31,20 @@ from pydantic import (
 )
 
 from planner.enums import MANUAL_CONTROLLERS, SLIDE_CONTROLLERS, Controller
-from planner.errors import PlannerError
+from planner.objects.png import check_header
+from planner.objects.spec_errors import SpecError as SpecError  # re-exported
+from planner.objects.spec_errors import spec_error_from
 
 #: The largest inlined file (decoded), bytes: a mesh or texture of an object, not a scan.
 MAX_FILE_BYTES = 2 * 1024 * 1024
+#: Its base64 text, chars (checked before decoding it).
+MAX_FILE_B64_CHARS = 4 * (MAX_FILE_BYTES // 3 + 1)
+#: The texture pixels of one object, all its images together: a worker holds each as a cube map
+#: (six faces) in each world, about 36 bytes a pixel (2048^2 pixels measured +176 MB, 4096^2
+#: +606 MB), and its peak RSS stays under 1 GB only below this.
+MAX_TEXTURE_PIXELS = 2 * 2048 * 2048
+#: The longest free-text description of an object, chars.
+MAX_DESCRIPTION_CHARS = 10_000
 MESH_FORMATS = ("stl", "obj")
 IMAGE_FORMATS = ("png",)
 PART_TYPES = ("box", "sphere", "cylinder", "capsule", "ellipsoid", "mesh")
@@ -66,34 +76,6 @@ SlideControllerField = Annotated[Controller, Field(strict=False), _one_of(SLIDE_
 ManualControllerField = Annotated[Controller, Field(strict=False), _one_of(MANUAL_CONTROLLERS)]
 
 
-class SpecError(PlannerError):
-    """A bad object or demonstration spec: names the file (or wire source) and the field."""
-
-    def __init__(self, file: str, field: str, message: str) -> None:
-        self.file = file
-        self.field = field
-        self.message = message
-        super().__init__(f"{file}: {field}: {message}")
-
-
-def _loc(loc: tuple[int | str, ...]) -> str:
-    return ".".join(str(p) for p in loc) or "(top level)"
-
-
-def spec_error_from(exc: ValidationError, file: str) -> SpecError:
-    """The first of pydantic's errors as a SpecError naming `file` and the field (its loc); the
-    others are appended to the message."""
-    errors = exc.errors(include_url=False)
-    first = errors[0]
-    message = str(first["msg"])
-    if "input" in first and first["type"] != "missing":
-        message += f" (got {first['input']!r})"
-    if len(errors) > 1:
-        others = "; ".join(f"{_loc(e['loc'])}: {e['msg']}" for e in errors[1:])
-        message += f"; also {others}"
-    return SpecError(file, _loc(tuple(first["loc"])), message)
-
-
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -103,7 +85,7 @@ class InlineFile(_Strict):
 
     file: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")]
     sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
-    data_base64: str
+    data_base64: Annotated[str, Field(max_length=MAX_FILE_B64_CHARS)]
 
     @model_validator(mode="after")
     def _check(self) -> InlineFile:
@@ -162,9 +144,18 @@ class TextureSpec(_Strict):
             raise ValueError("a generated pattern needs seed and base_rgb")
         if not generated and (self.seed is not None or self.base_rgb is not None):
             raise ValueError("seed and base_rgb belong to a generated pattern, not an image")
-        if self.image is not None and self.image.suffix not in IMAGE_FORMATS:
-            raise ValueError(f"image {self.image.file!r}: formats {', '.join(IMAGE_FORMATS)}")
+        if self.image is not None:
+            if self.image.suffix not in IMAGE_FORMATS:
+                raise ValueError(f"image {self.image.file!r}: formats {', '.join(IMAGE_FORMATS)}")
+            self.image_pixels()  # the same caps as observations, from the header
         return self
+
+    def image_pixels(self) -> int:
+        """The image's pixels as its header declares them (0 for a generated pattern)."""
+        if self.image is None:
+            return 0
+        header = check_header(self.image.data)
+        return header.width_px * header.height_px
 
 
 # MuJoCo's size parameters per primitive (half-sizes and radii, m).
@@ -269,10 +260,10 @@ class ObjectSpec(_Strict):
     """
 
     name: Name
-    description: str = ""
+    description: Annotated[str, Field(max_length=MAX_DESCRIPTION_CHARS)] = ""
     rests_on: Literal["stand", "table"]
     parts: Annotated[list[PartSpec], Field(min_length=1, max_length=64)]
-    textures: dict[Name, TextureSpec] = Field(default_factory=dict)
+    textures: Annotated[dict[Name, TextureSpec], Field(max_length=64)] = Field(default_factory=dict)
     mass_kg: Positive
     friction: Positive
     grasp_site_m: Vec3
@@ -290,6 +281,9 @@ class ObjectSpec(_Strict):
                 raise ValueError(
                     f"part {part.name!r}: unknown texture {part.texture!r}; known: {known}"
                 )
+        pixels = sum(t.image_pixels() for t in self.textures.values())
+        if pixels > MAX_TEXTURE_PIXELS:
+            raise ValueError(f"textures: {pixels} image pixels in all; at most {MAX_TEXTURE_PIXELS}")
         if not any(p.visible for p in self.parts):
             raise ValueError("parts: at least one part must be visible")
         colliding = [p for p in self.parts if p.collides]

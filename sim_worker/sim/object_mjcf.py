@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from planner.objects import ObjectSpec
+from planner.objects.png import PngRefused, check_header
 from planner.objects.spec import PartSpec
 from sim_worker.errors import SceneError
 from sim_worker.sim.contact_world import (
@@ -69,6 +70,10 @@ def _texture_png(obj: ObjectSpec, name: str) -> bytes:
     texture = obj.textures[name]
     if texture.image is not None:
         data = texture.image.data
+        try:  # the spec checked it; a decoder never sees an unchecked header (a bomb)
+            check_header(data)
+        except PngRefused as exc:
+            raise SceneError(f"object {obj.name!r}: textures.{name}.image: {exc}") from None
         image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
         if image is None:
             raise SceneError(f"object {obj.name!r}: textures.{name}.image is not a readable PNG")
