@@ -6,10 +6,14 @@ import base64
 import binascii
 import io
 import warnings
+from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from fastapi import Depends
 from PIL import Image
 
+from planner.contract import ObservationIn, ResultIn
 from planner.objects.png import MAX_PIXELS, PngRefused, check_header
 from service.errors import (
     BAD_BASE64,
@@ -22,7 +26,15 @@ from service.errors import (
     InvalidInput,
 )
 
-__all__ = ["MAX_PIXELS", "check_depth", "check_descriptors", "check_png", "decode_b64"]
+__all__ = [
+    "MAX_PIXELS",
+    "CheckedObservationDep",
+    "CheckedResultDep",
+    "check_depth",
+    "check_descriptors",
+    "check_png",
+    "decode_b64",
+]
 
 DESCRIPTOR_ROW_BYTES = {"orb": 32, "sift": 128 * 4}
 
@@ -87,3 +99,48 @@ def check_descriptors(field: str, data: bytes, kind: str, n: int) -> None:
         )
     if kind == "sift" and not bool(np.all(np.isfinite(np.frombuffer(data, dtype="<f4")))):
         raise InvalidInput(field, DESCRIPTOR_VALUES)
+
+
+# --- checked before the write gate ------------------------------------------------------------
+# A route takes one of these dependencies before its SessionDep: FastAPI solves dependencies in
+# the order of the parameters, so the decoding (seconds for 40 large images) runs in the thread
+# pool while other writers use the database, and only the checked bytes enter the transaction.
+
+
+@dataclass(frozen=True, slots=True)
+class CheckedResult:
+    body: ResultIn
+    images: dict[str, bytes]  # name -> PNG bytes, each checked
+
+
+def checked_result(body: ResultIn) -> CheckedResult:
+    """A posted result with its images decoded from base64 and checked (check_png)."""
+    images: dict[str, bytes] = {}
+    for name, text in body.result.images.items():
+        data = decode_b64(f"result.images.{name}", text)
+        check_png(f"result.images.{name}", data)
+        images[name] = data
+    return CheckedResult(body, images)
+
+
+@dataclass(frozen=True, slots=True)
+class CheckedObservation:
+    body: ObservationIn
+    descriptors: bytes
+    png: bytes
+    depth: bytes
+
+
+def checked_observation(body: ObservationIn) -> CheckedObservation:
+    """An observation with its descriptors, RGB image and depth decoded and checked."""
+    descriptors = decode_b64("descriptors_b64", body.descriptors_b64)
+    check_descriptors("descriptors_b64", descriptors, body.descriptor_kind, len(body.keypoints))
+    png = decode_b64("rgb_png_b64", body.rgb_png_b64)
+    check_png("rgb_png_b64", png, body.width, body.height)
+    depth = decode_b64("depth_b64", body.depth_b64)
+    check_depth("depth_b64", depth, body.width, body.height)
+    return CheckedObservation(body, descriptors, png, depth)
+
+
+CheckedResultDep = Annotated[CheckedResult, Depends(checked_result)]
+CheckedObservationDep = Annotated[CheckedObservation, Depends(checked_observation)]

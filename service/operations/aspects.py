@@ -17,7 +17,7 @@ from service.errors import (
     STATIC_KEYPOINT,
     InvalidInput,
 )
-from service.media import check_depth, check_descriptors, check_png, decode_b64
+from service.media import CheckedObservation
 
 
 def add_aspect(session: Session, model_id: int, body: s.AspectIn, now: datetime) -> ModelRow:
@@ -43,17 +43,14 @@ def patch_aspect(
 
 
 def put_observation(
-    session: Session, model_id: int, name: str, body: s.ObservationIn, now: datetime
+    session: Session, model_id: int, name: str, checked: CheckedObservation, now: datetime
 ) -> ObservationRow:
+    """Store an observation whose buffers service.media checked (before the write gate)."""
     row = repo.get_model(session, model_id)
     aspect = repo.get_aspect(row, name)
-    descriptors = decode_b64("descriptors_b64", body.descriptors_b64)
-    check_descriptors("descriptors_b64", descriptors, body.descriptor_kind, len(body.keypoints))
-    png = decode_b64("rgb_png_b64", body.rgb_png_b64)
-    check_png("rgb_png_b64", png, body.width, body.height)
-    depth = decode_b64("depth_b64", body.depth_b64)
-    check_depth("depth_b64", depth, body.width, body.height)
-    obs = convert.observation_row(body, descriptors, png, depth, now)
+    obs = convert.observation_row(
+        checked.body, checked.descriptors, checked.png, checked.depth, now
+    )
     # The model's body says which aspects have an observation and a calibration (which goes).
     repo.touch_model(row, now)
     return repo.put_observation(session, aspect, obs)

@@ -42,7 +42,6 @@ from service.errors import (
 )
 from service.experiments import operations as xops
 from service.experiments.scene_objects import object_of
-from service.media import check_png, decode_b64
 from service.operations.aspects import check_matrix
 from service.operations.beliefs import (
     BeliefContext,
@@ -407,8 +406,11 @@ def result_digest(result: s.TrialResultIn) -> str:
     return hashlib.sha256(canonical.encode()).hexdigest()
 
 
-def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: datetime) -> TrialRow:
-    """Store a result, book each slide where it landed and store the Jacobians (one tx)."""
+def accept_result(
+    session: Session, trial_id: int, body: s.ResultIn, now: datetime, images: dict[str, bytes]
+) -> TrialRow:
+    """Store a result, book each slide where it landed and store the Jacobians (one tx).
+    images: the result's PNGs, decoded and checked by service.media before the write gate."""
     result = body.result
     digest = result_digest(result)
     trial, is_new = repo.begin_completion(session, trial_id, body.lease_token, digest)
@@ -434,11 +436,6 @@ def accept_result(session: Session, trial_id: int, body: s.ResultIn, now: dateti
             )
         check_matrix(f"result.jacobians.{aspect_name}.values", j)
         repo.put_jacobian(session, aspect.id, j.rows, j.cols, j.values, None, now)
-    images: dict[str, bytes] = {}
-    for name, text in result.images.items():
-        data = decode_b64(f"result.images.{name}", text)
-        check_png(f"result.images.{name}", data)
-        images[name] = data
     stored = convert.stored_result(result)
     stored["identification"] = identification
     finished = repo.finish(session, trial, stored, digest, images, now)

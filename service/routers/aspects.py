@@ -20,12 +20,12 @@ from planner.contract import (
     EdgePatch,
     JacobianIn,
     JacobianOut,
-    ObservationIn,
     ObservationOut,
 )
 from service import convert
 from service import operations as ops
 from service.deps import NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
+from service.media import CheckedObservationDep
 from service.routers import PNG_RESPONSE, READ, WRITE, errors
 
 router = APIRouter(prefix="/models/{model_id}", tags=["aspects and edges"])
@@ -166,9 +166,13 @@ def delete_edge(model_id: ModelId, edge_id: EdgeId, session: SessionDep, now: No
     dependencies=[WriteAuth],
 )
 def put_observation(
-    model_id: ModelId, aspect: AspectName, body: ObservationIn, session: SessionDep, now: NowDep
+    model_id: ModelId,
+    aspect: AspectName,
+    checked: CheckedObservationDep,  # before session: decoded outside the write gate
+    session: SessionDep,
+    now: NowDep,
 ) -> ObservationOut:
-    return convert.observation_out(ops.put_observation(session, model_id, aspect, body, now))
+    return convert.observation_out(ops.put_observation(session, model_id, aspect, checked, now))
 
 
 @router.get(

@@ -15,7 +15,6 @@ from planner.contract import (
     ClaimOut,
     HeartbeatOut,
     LeaseIn,
-    ResultIn,
     TrialIn,
     TrialList,
     TrialOut,
@@ -26,6 +25,7 @@ from planner.enums import TrialStatus
 from service import convert
 from service import operations as ops
 from service.deps import CacheDep, NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
+from service.media import CheckedResultDep
 from service.operations import trials as ops_trials
 from service.routers import PNG_RESPONSE, READ, WRITE, errors
 
@@ -125,8 +125,13 @@ def release(trial_id: TrialId, body: LeaseIn, session: SessionDep, now: NowDep) 
     dependencies=[WriteAuth],
     tags=["workers"],
 )
-def post_result(trial_id: TrialId, body: ResultIn, session: SessionDep, now: NowDep) -> TrialOut:
-    return convert.trial_out(ops.accept_result(session, trial_id, body, now))
+def post_result(
+    trial_id: TrialId, checked: CheckedResultDep, session: SessionDep, now: NowDep
+) -> TrialOut:
+    # checked before session: its images are decoded outside the write gate.
+    return convert.trial_out(
+        ops.accept_result(session, trial_id, checked.body, now, checked.images)
+    )
 
 
 @router.post(
