@@ -13,9 +13,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import ValidationError
 
+from planner.objects.bounded_yaml import MAX_SPEC_BYTES, load_bounded
 from planner.objects.spec import (
     MAX_FILE_BYTES,
     DemonstrationSpec,
@@ -24,6 +24,7 @@ from planner.objects.spec import (
     SpecError,
     spec_error_from,
 )
+from planner.objects.spec_errors import excerpt
 
 OBJECT_FILE = "object.yaml"
 DEMO_FILE = "demo.yaml"
@@ -40,32 +41,48 @@ def library_names() -> tuple[str, ...]:
     return tuple(sorted(p.name for p in root.iterdir() if (p / OBJECT_FILE).is_file()))
 
 
+def _read_capped(path: Path, limit: int) -> bytes | None:
+    """The bytes of a regular file, or None when it holds more than `limit` (read no further)."""
+    with path.open("rb") as f:
+        data = f.read(limit + 1)
+    return None if len(data) > limit else data
+
+
 def _read_yaml(path: Path) -> Any:
     try:
-        text = path.read_text(encoding="utf-8")
+        if not path.is_file():
+            raise FileNotFoundError(path)
+        data = _read_capped(path, MAX_SPEC_BYTES)
+        if data is None:
+            raise SpecError(str(path), "(file)", f"a spec file is at most {MAX_SPEC_BYTES} bytes")
+        text = data.decode("utf-8")
     except FileNotFoundError:
         raise SpecError(str(path), "(file)", "no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise SpecError(str(path), "(file)", f"cannot read it: {exc}") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise SpecError(str(path), "(file)", f"not valid YAML: {exc}") from None
+        raise SpecError(str(path), "(file)", f"cannot read it: {excerpt(str(exc))}") from None
+    return load_bounded(text, str(path))
 
 
 def _inline(path: Path, field: str, value: Any) -> Any:
-    """A file name beside the spec -> its InlineFile form; anything else is left to pydantic."""
+    """A file name beside the spec -> its InlineFile form; anything else is left to pydantic.
+    The file must resolve inside the spec's directory after following symlinks."""
     if not isinstance(value, str):
         return value
+    shown = excerpt(value)
     name = Path(value)
     if name.name != value:
-        raise SpecError(str(path), field, f"{value!r}: name a file beside the spec, no directories")
-    target = path.parent / value
+        raise SpecError(str(path), field, f"{shown!r}: name a file beside the spec, no directories")
+    folder = path.parent.resolve()
+    target = (path.parent / value).resolve()
+    if target.parent != folder:
+        raise SpecError(
+            str(path), field, f"{shown!r} is a link to a file outside the spec's directory"
+        )
     if not target.is_file():
-        raise SpecError(str(path), field, f"no such file {value!r} beside the spec ({target})")
-    data = target.read_bytes()
-    if len(data) > MAX_FILE_BYTES:
-        raise SpecError(str(path), field, f"{value} is {len(data)} bytes; at most {MAX_FILE_BYTES}")
+        raise SpecError(str(path), field, f"no such file {shown!r} beside the spec")
+    data = _read_capped(target, MAX_FILE_BYTES)
+    if data is None:
+        raise SpecError(str(path), field, f"{shown} is over {MAX_FILE_BYTES} bytes")
     return InlineFile.of(value, data).model_dump()
 
 

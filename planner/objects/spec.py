@@ -283,7 +283,9 @@ class ObjectSpec(_Strict):
                 )
         pixels = sum(t.image_pixels() for t in self.textures.values())
         if pixels > MAX_TEXTURE_PIXELS:
-            raise ValueError(f"textures: {pixels} image pixels in all; at most {MAX_TEXTURE_PIXELS}")
+            raise ValueError(
+                f"textures: {pixels} image pixels in all; at most {MAX_TEXTURE_PIXELS}"
+            )
         if not any(p.visible for p in self.parts):
             raise ValueError("parts: at least one part must be visible")
         colliding = [p for p in self.parts if p.collides]
