@@ -7,6 +7,7 @@ gave the token may do both; any other only reads, and only when ATG_OPEN_READS=t
 from __future__ import annotations
 
 import secrets
+import time
 from dataclasses import dataclass
 from urllib.parse import parse_qsl
 
@@ -14,6 +15,7 @@ from fastapi import Request, Response
 
 from service.settings import Settings
 from service.ui import session as sess
+from service.ui.guard import LiveSessions, LoginThrottle
 
 MAX_FORM_BYTES = 64 * 1024
 
@@ -63,11 +65,44 @@ def session_key(request: Request) -> bytes:
     return sess.signing_key(_token(_settings(request)), key)
 
 
+def live_sessions(request: Request) -> LiveSessions:
+    state = request.app.state
+    live: LiveSessions | None = getattr(state, "ui_live_sessions", None)
+    if live is None:
+        live = state.ui_live_sessions = LiveSessions(sess.MAX_AGE_S)
+    return live
+
+
+def login_throttle(request: Request) -> LoginThrottle:
+    state = request.app.state
+    throttle: LoginThrottle | None = getattr(state, "ui_login_throttle", None)
+    if throttle is None:
+        throttle = state.ui_login_throttle = LoginThrottle()
+    return throttle
+
+
+def client_address(request: Request) -> str:
+    return request.client.host if request.client is not None else "(unknown)"
+
+
+def cross_site(request: Request) -> bool:
+    """A request the browser says another site started (a link, a form): it carries no
+    SameSite=strict cookie, which is why it must not be given a new one."""
+    return request.headers.get("sec-fetch-site") == "cross-site"
+
+
 def viewer(request: Request, session: sess.UiSession | None = None) -> Viewer:
     settings = _settings(request)
     new = session is not None
     if session is None:
         session = sess.decode(request.cookies.get(sess.COOKIE), session_key(request))
+        # A signed login is a login only while the server holds it: logout revokes it.
+        if (
+            session is not None
+            and session.authenticated
+            and not live_sessions(request).alive(session.csrf, time.time())
+        ):
+            session = None
     if session is None:
         session, new = sess.new_session(), True
     if settings.api_token is None:
@@ -77,6 +112,8 @@ def viewer(request: Request, session: sess.UiSession | None = None) -> Viewer:
 
 
 def set_cookie(request: Request, response: Response, session: sess.UiSession) -> None:
+    if cross_site(request):
+        return  # the browser's live session cookie was withheld, not absent: keep it
     response.set_cookie(
         sess.COOKIE,
         sess.encode(session, session_key(request)),

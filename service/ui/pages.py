@@ -6,6 +6,8 @@ a 422 page naming the field. Routes are thin; what a page shows is built in view
 
 from __future__ import annotations
 
+import math
+import re
 from collections.abc import Callable
 from typing import Any
 
@@ -35,6 +37,8 @@ PAGE_SIZE = 50
 # A drawn 10,000-edge graph is a few MB of markup: keep only the last few models.
 MODEL_PAGES_CACHED = 8
 MAX_ID = 2**31 - 1
+# Ids and offsets fit in 10 digits (MAX_ID, seeds below 2**32): longer text is refused unread.
+ASCII_NUMBER = re.compile(r"[0-9]{1,10}")
 STRUCTURES = ("funnel-slide-funnel", "slide-slide")
 SERVO_MODES = ("probe-gn", "paper", "oracle-gn")
 STATUSES = tuple(s.value for s in TrialStatus)
@@ -44,6 +48,7 @@ BAD_CHOICE = "{field} must be one of {choices}, not {value!r}"
 BAD_BELIEF = "belief must be 'aspect: p' pairs separated by commas, such as 'a: 0.7, b: 0.3'"
 WRONG_TOKEN = "that is not the service's API token"
 NO_TOKEN = "the service has no API token: there is nothing to log into"
+TOO_MANY_LOGINS = "too many wrong tokens from this address: try again in {s:.0f} s"
 
 
 def _sessions(request: Request) -> Sessions:
@@ -72,8 +77,13 @@ def _facts(request: Request) -> views.FinishedTrialFacts:
     return facts
 
 
+def _digits(text: str) -> bool:
+    # ASCII digits only: str.isdigit() takes '²' and '٣', which int() refuses or reads.
+    return ASCII_NUMBER.fullmatch(text) is not None
+
+
 def _id(kind: str, text: str) -> int:
-    if not text.isdigit() or not 1 <= int(text) <= MAX_ID:
+    if not _digits(text) or not 1 <= int(text) <= MAX_ID:
         raise UiDenied(404, NOT_FOUND.format(kind=kind, value=text))
     return int(text)
 
@@ -81,7 +91,7 @@ def _id(kind: str, text: str) -> int:
 def _int(field: str, text: str | None, default: int, low: int = 0, high: int = MAX_ID) -> int:
     if text is None or text == "":
         return default
-    if not text.isdigit() or not low <= int(text) <= high:
+    if not _digits(text) or not low <= int(text) <= high:
         raise UiDenied(422, BAD_NUMBER.format(field=field, low=low, high=high, value=text))
     return int(text)
 
@@ -123,6 +133,8 @@ FAILURES = (UiDenied, NotFound, planner.PlannerError, ServiceError, ValidationEr
 
 async def _read(request: Request, build: Callable[[Viewer], Response]) -> Response:
     """A page that reads: the login first when this viewer may not read."""
+    if _needs_bounce(request):
+        return render.bounce(request)
     who = access.viewer(request)
     if not who.can_read:
         return _login_redirect(request)
@@ -130,6 +142,10 @@ async def _read(request: Request, build: Callable[[Viewer], Response]) -> Respon
         return await run_in_threadpool(build, who)
     except FAILURES as exc:
         return _failure(request, who, exc)
+
+
+def _needs_bounce(request: Request) -> bool:
+    return access.cross_site(request) and sess.COOKIE not in request.cookies
 
 
 def _in_read(request: Request, work: Callable[[Any], Any]) -> Any:
@@ -154,6 +170,8 @@ def _safe_next(target: str | None) -> str:
 
 @router.get("/login")
 async def login_page(request: Request, next: str | None = None) -> Response:
+    if _needs_bounce(request):
+        return render.bounce(request)
     who = access.viewer(request)
     if not who.token_set:
         return RedirectResponse("/ui/models", status_code=303)
@@ -163,13 +181,21 @@ async def login_page(request: Request, next: str | None = None) -> Response:
 @router.post("/login")
 async def login(request: Request) -> Response:
     who = access.viewer(request)
+    throttle = access.login_throttle(request)
+    address = access.client_address(request)
     try:
         form = await access.read_form(request)
         access.check_csrf(who, form)
         settings = request.app.state.settings
         if settings.api_token is None:
             raise UiDenied(400, NO_TOKEN)
+        wait_s = throttle.retry_after_s(address)
+        if wait_s > 0:
+            response = _failure(request, who, UiDenied(429, TOO_MANY_LOGINS.format(s=wait_s)))
+            response.headers["Retry-After"] = str(math.ceil(wait_s))
+            return response
         if not sess.same_token(form.get("token", ""), settings.api_token.get_secret_value()):
+            throttle.failed(address)
             return render.page(
                 request, who, "login.html", 403, next=_safe_next(form.get("next")),
                 message=WRONG_TOKEN,
@@ -177,7 +203,9 @@ async def login(request: Request) -> Response:
     except UiDenied as exc:
         return _failure(request, who, exc)
     response = RedirectResponse(_safe_next(form.get("next")), status_code=303)
-    access.set_cookie(request, response, sess.new_session(authenticated=True))
+    session = sess.new_session(authenticated=True)
+    access.live_sessions(request).add(session.csrf, session.issued_s)
+    access.set_cookie(request, response, session)
     return response
 
 
@@ -188,6 +216,7 @@ async def logout(request: Request) -> Response:
         access.check_csrf(who, await access.read_form(request))
     except UiDenied as exc:
         return _failure(request, who, exc)
+    access.live_sessions(request).revoke(who.csrf)  # the old cookie is no login any more
     response = RedirectResponse("/ui/login", status_code=303)
     access.set_cookie(request, response, sess.new_session())
     return response
@@ -452,6 +481,8 @@ async def _complete_if_finished(request: Request, experiment_id: int) -> None:
 
 @router.get("/experiments/{experiment_id}")
 async def experiment_page(request: Request, experiment_id: str) -> Response:
+    if _needs_bounce(request):
+        return render.bounce(request)
     who = access.viewer(request)
     if not who.can_read:
         return _login_redirect(request)

@@ -57,3 +57,16 @@ def page(
     if who.new_cookie:
         set_cookie(request, response, who.session)
     return response
+
+
+def bounce(request: Request) -> HTMLResponse:
+    """A page that reloads itself at once. A navigation another site started carries no
+    SameSite=strict cookie; the reload is this site's own, so the browser sends it."""
+    response = HTMLResponse(
+        '<!doctype html><meta charset="utf-8"><meta http-equiv="refresh" content="0">'
+        "<title>atg</title><p>Loading…</p>"
+    )
+    response.headers["Content-Security-Policy"] = CSP
+    response.headers["Cache-Control"] = "no-store"
+    response.headers["Referrer-Policy"] = "same-origin"
+    return response

@@ -1,5 +1,6 @@
 """The browser view's session: an HMAC-signed cookie holding a CSRF token and whether the user
-gave the service's token. Nothing else is stored; the server keeps no session state.
+gave the service's token. The server also holds the logged-in sessions' CSRF tokens (as their ids,
+service.ui.guard.LiveSessions), so that logout revokes a cookie before it expires.
 
 The signing key is derived from ATG_API_TOKEN, so changing the token logs everybody out. Without a
 token there is nothing to log into, and a per-process random key only protects the CSRF token.

@@ -5,6 +5,7 @@ Each function runs inside the caller's read transaction and returns plain data f
 
 from __future__ import annotations
 
+import math
 import threading
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
@@ -243,7 +244,9 @@ def trial_view(session: Session, trial_id: int) -> TrialView:
         )
         used.update(mine)
         records = s.get("records") or []
-        potential = charts.potential_chart([float(r[0]) for r in records]) if records else None
+        # A record's potential is null where no keypoint matched (the schema allows it).
+        potentials = [math.nan if r[0] is None else float(r[0]) for r in records]
+        potential = charts.potential_chart(potentials) if records else None
         steps.append(
             StepView(
                 s,
