@@ -17,6 +17,8 @@ services:
     environment:
       <<: *common-env
       ATG_DATABASE_URL: ${ATG_DATABASE_URL:-sqlite:////data/atg.db}
+      # The workers reach it as "service"; add the name you browse it by (a JSON list).
+      ATG_TRUSTED_HOSTS: ${ATG_TRUSTED_HOSTS:-["localhost", "127.0.0.1", "[::1]", "service"]}
     volumes:
       - atg-data:/data
     depends_on:

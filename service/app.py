@@ -12,9 +12,11 @@ from fastapi.routing import APIRoute
 from fastapi_offline import FastAPIOffline
 from sqlalchemy.exc import IntegrityError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 import planner
 from db import Conflict, DbError, NotFound, Sessions, make_engine, upgrade
+from planner.objects.spec_errors import excerpt
 from service.cache import ModelCache, ModelJsonCache
 from service.deps import Clock, reject_unknown_query, system_clock
 from service.errors import DATABASE_BUSY, INTEGRITY, ServiceError
@@ -40,6 +42,27 @@ def _body(
     if choices is not None:
         body["choices"] = choices
     return body
+
+
+#: A 422 lists at most this many validation issues.
+MAX_ISSUES = 20
+
+
+def _input_excerpt(value: Any) -> str:
+    if isinstance(value, dict | list | tuple):
+        return f"a {type(value).__name__} of {len(value)} items"
+    return excerpt(repr(value))
+
+
+def _issue(error: Any) -> dict[str, Any]:
+    issue: dict[str, Any] = {
+        "loc": [excerpt(str(p)) for p in error.get("loc", ())],
+        "msg": excerpt(str(error.get("msg", "")), 300),
+        "type": str(error.get("type", "")),
+    }
+    if "input" in error and error.get("type") != "missing":
+        issue["input"] = _input_excerpt(error["input"])
+    return issue
 
 
 def planner_status(exc: planner.PlannerError) -> int:
@@ -71,16 +94,9 @@ def install_error_handlers(app: FastAPI, routes: list[APIRoute]) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def on_validation(_request: Request, exc: RequestValidationError) -> JSONResponse:
-        # FastAPI's default echoes the input, which may be NaN and then cannot be JSON: keep
-        # loc, msg and type only.
-        issues = [
-            {
-                "loc": [str(p) for p in e.get("loc", ())],
-                "msg": str(e.get("msg", "")),
-                "type": str(e.get("type", "")),
-            }
-            for e in exc.errors()
-        ]
+        # FastAPI's default echoes the whole input (megabytes, or a NaN that is not JSON): give
+        # loc, msg and type, and the input as a short excerpt of its repr.
+        issues = [_issue(e) for e in exc.errors()[:MAX_ISSUES]]
         field = ".".join(issues[0]["loc"]) if issues else None
         return JSONResponse(_body(issues, field), status_code=422)  # type: ignore[arg-type]
 
@@ -147,4 +163,6 @@ def create_app(settings: Settings | None = None, clock: Clock = system_clock) ->
     app.include_router(ui_static_router)  # before /ui's catch-all 404
     app.include_router(ui_router)
     app.add_middleware(BodyLimit, max_body_bytes=settings.max_body_bytes)
+    # Added last, so outermost: a request for another host is refused before anything else.
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.trusted_hosts)
     return app

@@ -20,6 +20,12 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(default=16 * MIB, ge=1)
     migrate_on_start: bool = True
     model_cache_size: int = Field(default=256, ge=1)
+    # Host headers the service answers (Starlette's TrustedHostMiddleware; others get 400): a
+    # DNS-rebinding page cannot reach a service bound to loopback. A JSON list, e.g.
+    # ATG_TRUSTED_HOSTS='["localhost", "127.0.0.1", "[::1]", "atg.example.org"]'; "*" allows any.
+    trusted_hosts: list[str] = Field(
+        default_factory=lambda: ["localhost", "127.0.0.1", "[::1]"], min_length=1
+    )
 
 
 @lru_cache(maxsize=1)

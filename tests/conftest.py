@@ -19,6 +19,8 @@ import pytest
 from fastapi.testclient import TestClient
 
 ROOT = Path(__file__).resolve().parent.parent
+# TestClient sends Host: testserver; the service answers loopback names only by default.
+os.environ.setdefault("ATG_TRUSTED_HOSTS", '["localhost", "127.0.0.1", "[::1]", "testserver"]')
 
 
 @dataclass
