@@ -120,9 +120,7 @@ def test_the_header_check_refuses_what_a_decoder_should_not_see() -> None:
     for reason, data in cases.items():
         with pytest.raises(PngRefused) as info:
             check_header(data)
-        assert (
-            reason in str(info.value) or reason == "too large" and "too large" in str(info.value)
-        ), (reason, info.value)
+        assert reason in str(info.value), (reason, info.value)
     assert MAX_PIXELS == 8192 * 8192  # the same cap as observations
 
 
