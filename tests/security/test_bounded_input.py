@@ -3,7 +3,10 @@ probe found, each of which fails on the code before the fix (the docstrings say 
 
 from __future__ import annotations
 
+import functools
+import http.server
 import json
+import re
 import os
 import struct
 import subprocess
@@ -23,6 +26,7 @@ from planner.objects.spec import InlineFile, ObjectSpec, TextureSpec
 from service import media
 from service.app import create_app
 from service.settings import Settings
+from tests.conftest import chromium_binary, start_server, stop_server
 from tests.service.factories import b64, observation, png_bytes, result, screwdriver, trial
 from tests.ui import seed
 from tests.ui.test_pages import csrf_of
@@ -416,3 +420,48 @@ def test_a_long_description_is_refused_with_a_short_422(client: TestClient) -> N
     r = client.post("/models", json={**screwdriver(), "description": "e" * (4 * 1024 * 1024)})
     assert r.status_code == 422 and len(r.content) < 2000, len(r.content)
     assert r.json()["detail"][0]["input"].startswith("'eeee")
+
+
+@pytest.mark.chromium
+@pytest.mark.skipif(chromium_binary() is None, reason="no chromium binary on PATH")
+def test_in_a_real_browser_a_link_from_another_site_keeps_the_login(
+    tmp_path: Path, migrated_template: Path
+) -> None:
+    """As a user meets it: log in, then follow a link to the view from another site (a page on
+    localhost, while the view is on 127.0.0.1). The browser withholds the SameSite=strict
+    cookie on that navigation; the view answered as to a stranger (the login page, and a fresh
+    cookie with it)."""
+    import shutil
+
+    from playwright.sync_api import sync_playwright
+
+    shutil.copyfile(migrated_template, tmp_path / "atg.db")
+    site = tmp_path / "site"
+    site.mkdir()
+    live = start_server(f"sqlite:///{tmp_path / 'atg.db'}", tmp_path / "server.log",
+                        env={"ATG_API_TOKEN": TOKEN})  # fmt: skip
+    (site / "link.html").write_text(f'<a id="go" href="{live.url}/ui/models">the view</a>')
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(site))
+    other = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    other_site = f"http://localhost:{other.server_address[1]}"
+    threading.Thread(target=other.serve_forever, daemon=True).start()
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=chromium_binary(), args=["--no-sandbox"])
+            page = browser.new_context(base_url=live.url).new_page()
+            page.goto("/ui/login?next=/ui/models")
+            page.fill("input[name=token]", TOKEN)
+            page.locator("form.card button[type=submit]").click()
+            page.wait_for_url("**/ui/models")
+            assert page.locator("form[action='/ui/logout']").count() == 1
+            page.goto(f"{other_site}/link.html")  # localhost is another site than 127.0.0.1
+            page.click("#go")
+            page.wait_for_url(re.compile(r"^http://127\.0\.0\.1:\d+/ui/models$"))
+            page.wait_for_selector("form[action='/ui/logout']", timeout=10_000)
+            page.goto("/ui/models")  # and the cookie the browser holds is still the login
+            assert page.locator("form[action='/ui/logout']").count() == 1
+            browser.close()
+    finally:
+        other.shutdown()
+        other.server_close()
+        stop_server(live)
