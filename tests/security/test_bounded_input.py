@@ -6,8 +6,8 @@ from __future__ import annotations
 import functools
 import http.server
 import json
-import re
 import os
+import re
 import struct
 import subprocess
 import sys
