@@ -17,13 +17,14 @@ import yaml
 from planner.objects.spec_errors import SpecError, excerpt
 
 #: The largest spec file, bytes (the library's largest is under 4 KB).
-MAX_SPEC_BYTES = 256 * 1024
+MAX_SPEC_BYTES = 64 * 1024
 #: The deepest nesting of mappings and sequences (the specs use 5 levels).
 MAX_DEPTH = 32
 #: The most nodes (scalars, mappings, sequences) in one file.
-MAX_NODES = 50_000
+MAX_NODES = 20_000
 
-_Loader: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+# yaml.safe_load's own loader, so that a spec within the bounds loads exactly as before.
+_Loader = yaml.SafeLoader
 
 
 @dataclass(slots=True)

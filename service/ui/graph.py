@@ -270,6 +270,40 @@ class Drawing:
     node_h: float
 
 
+def _node_markup(
+    nodes: Sequence[Node], pos: dict[str, tuple[float, float]], thumbs: bool, node_h: float
+) -> str:
+    """The nodes' group: a box per aspect with its name, ε and RoA (and thumbnail)."""
+    hh = node_h / 2
+    node_out = ['<g class="nodes">']
+    for n in nodes:
+        x, y = pos[n.name]
+        left, top = x - NODE_W / 2, y - hh
+        name = escape(n.name)
+        roa = f"RoA {n.roa_radius_m * 100:.2f} cm" if n.roa_radius_m > 0 else "no funnel"
+        node_out.append(
+            f'<g class="node" data-aspect="{name}"><title>{name}: ε '
+            f"{n.epsilon_radius_m * 100:.2f} cm, {roa}</title>"
+            f'<rect x="{left:.1f}" y="{top:.1f}" width="{NODE_W:.0f}" '
+            f'height="{node_h:.0f}" rx="8"/>'
+        )
+        text_y = top + 18
+        if thumbs and n.image_url:
+            node_out.append(
+                f'<image href="{escape(n.image_url)}" x="{left + 29:.1f}" y="{top + 6:.1f}" '
+                f'width="112" height="84" preserveAspectRatio="xMidYMid meet"/>'
+            )
+        if thumbs:
+            text_y = top + 104
+        node_out.append(
+            f'<text x="{x:.1f}" y="{text_y:.1f}" class="node-name">{name}</text>'
+            f'<text x="{x:.1f}" y="{text_y + 15:.1f}" class="node-facts">'
+            f"ε {n.epsilon_radius_m * 100:.2f} cm · {roa}</text></g>"
+        )
+    node_out.append("</g>")
+    return "".join(node_out)
+
+
 def draw(nodes: Sequence[Node], edges: Sequence[Edge]) -> Drawing:
     thumbs = len(nodes) <= MAX_THUMBNAILS and any(n.image_url for n in nodes)
     node_h = NODE_H_IMAGE if thumbs else NODE_H
@@ -326,33 +360,8 @@ def draw(nodes: Sequence[Node], edges: Sequence[Edge]) -> Drawing:
             )
         out.append("</g>")
     out.append("</g>")
-    node_out = ['<g class="nodes">']
-    for n in nodes:
-        x, y = pos[n.name]
-        left, top = x - NODE_W / 2, y - hh
-        name = escape(n.name)
-        roa = f"RoA {n.roa_radius_m * 100:.2f} cm" if n.roa_radius_m > 0 else "no funnel"
-        node_out.append(
-            f'<g class="node" data-aspect="{name}"><title>{name}: ε '
-            f"{n.epsilon_radius_m * 100:.2f} cm, {roa}</title>"
-            f'<rect x="{left:.1f}" y="{top:.1f}" width="{NODE_W:.0f}" '
-            f'height="{node_h:.0f}" rx="8"/>'
-        )
-        text_y = top + 18
-        if thumbs and n.image_url:
-            node_out.append(
-                f'<image href="{escape(n.image_url)}" x="{left + 29:.1f}" y="{top + 6:.1f}" '
-                f'width="112" height="84" preserveAspectRatio="xMidYMid meet"/>'
-            )
-        if thumbs:
-            text_y = top + 104
-        node_out.append(
-            f'<text x="{x:.1f}" y="{text_y:.1f}" class="node-name">{name}</text>'
-            f'<text x="{x:.1f}" y="{text_y + 15:.1f}" class="node-facts">'
-            f"ε {n.epsilon_radius_m * 100:.2f} cm · {roa}</text></g>"
-        )
-    node_out.append("</g>")
-    return Drawing(head, "".join(out), "".join(node_out), pos, paths, mids, node_h)
+    node_out = _node_markup(nodes, pos, thumbs, node_h)
+    return Drawing(head, "".join(out), node_out, pos, paths, mids, node_h)
 
 
 def _ring(d: Drawing, aspect: str, cls: str, badge: str = "", pad: float = 3.0) -> str:
