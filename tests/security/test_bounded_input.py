@@ -75,6 +75,40 @@ def test_a_servo_record_with_a_null_potential_does_not_break_the_trial_page(
     assert 'class="card step"' in r.text
 
 
+def _extreme_result() -> dict[str, Any]:
+    """A result at the schema's edges: nulls wherever allowed, extreme and negative numbers,
+    a step index far past the others, images named for steps that do not exist."""
+    records = [[None, None, None], [-1e15, 0.0, 1e15], [1e15, 1e15, -1e15], [0.0, None, 0.0]]
+    step: dict[str, Any] = {
+        "index": 10_000, "kind": "funnel", "action": "servo", "aspect": "pregrasp",
+        "records": records, "converged": None, "iterations": 0, "error_xy_cm": 1e5,
+        "most_likely_aspect": None, "diverged": True, "guard_stopped": None,
+        "guard_retries": 10, "max_contact_force_n": 1e9,
+    }  # fmt: skip
+    only_none = {"index": 0, "kind": "slide", "action": "slide-to-beside",
+                 "aspect": "hand-beside-tool", "records": [[None, None, None]]}  # fmt: skip
+    png = b64(png_bytes(4, 3))
+    return {
+        "outcome": "failed", "reason": "", "final_error_xy_cm": None,
+        "steps": [only_none, step, {**step, "index": 0, "records": []}],
+        "images": {"step10000-start": png, "step77-converged": png, "x": png},
+        "noise_profile": None, "tool_out_of_stand": None, "replans": {"count": 0, "max": 0},
+        "start_unreachable": True,
+    }  # fmt: skip
+
+
+def test_a_result_at_the_schemas_edges_shows_on_every_page(client: TestClient) -> None:
+    """The UI never answers 500 for a stored result the schema accepts."""
+    mid = seed.make_model(client)
+    tid = seed.ok(client.post("/trials", json=trial(mid)), 201)["id"]
+    claimed = seed.claim(client)
+    seed.ok(client.post(f"/trials/{tid}/result", json={"lease_token": claimed["lease_token"],
+                                                        "result": _extreme_result()}))  # fmt: skip
+    for path in (f"/ui/trials/{tid}", "/ui/trials", f"/ui/models/{mid}", "/ui/models"):
+        r = client.get(path)
+        assert r.status_code == 200, (path, r.text[:500])
+
+
 # --- 4. decompression bombs and images that are not one plain PNG ---------------------------
 
 
