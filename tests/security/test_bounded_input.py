@@ -312,7 +312,7 @@ def test_50000_levels_of_nesting_are_a_spec_error_not_a_recursion_error(
 
 def test_a_spec_error_quotes_only_an_excerpt_of_the_input(tmp_path: Path) -> None:
     """spec_error_from appended the whole input (got '...') to the message."""
-    text = "name: " + "x" * 200_000 + "\n"
+    text = "name: " + "x" * 50_000 + "\n"
     with pytest.raises(SpecError) as info:
         load_object(_spec_file(tmp_path, text))
     assert info.value.field == "name" and len(str(info.value)) < 1000
