@@ -12,6 +12,7 @@ import pytest
 
 import planner
 from planner import ServoMode, Structure
+from planner.enums import FunnelStop
 from planner.noise_profile import (
     IDEAL,
     REALISTIC,
@@ -25,13 +26,14 @@ from sim_worker.sim.scene import Scene
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.assets import ModelAssets
 from sim_worker.trial.demonstration import Demonstration
-from sim_worker.trial.execute import _unphysical_start, execute_plan
+from sim_worker.trial.execute import execute_plan
 from sim_worker.trial.filters import LocalFilter
 from sim_worker.trial.result import (
     failed_body,
     result_body,
 )
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_from_plan
+from sim_worker.trial.start_setup import unphysical_start
 
 FSF = Structure.FUNNEL_SLIDE_FUNNEL
 
@@ -149,7 +151,9 @@ def test_a_trial_body_the_worker_cannot_run_names_the_field_and_the_choices(
 
 
 def test_a_failed_result_is_the_empty_body_the_service_accepts() -> None:
-    body = failed_body("aspect(s) b have no stored observation")
+    body = failed_body("aspect(s) b have no stored observation").model_dump(
+        mode="json", exclude_unset=True
+    )
     assert body == {
         "outcome": "failed",
         "reason": "aspect(s) b have no stored observation",
@@ -189,7 +193,7 @@ def test_an_ideal_trial_reports_no_contact_and_an_unmoved_tool(
     trial = execute_plan(
         sim_scene, assets, _fsf_spec(assets, IDEAL, 2), LocalFilter(assets.model), _no_replan
     )
-    body = result_body(trial)
+    body = result_body(trial).model_dump(mode="json")
     assert body["noise_profile"] == "ideal" and body["tool_out_of_stand"] is False
     for step in body["steps"]:
         assert step["max_contact_force_n"] == 0.0 and step["tool_displacement_cm"] == 0.0
@@ -212,7 +216,7 @@ def test_a_realistic_trial_runs_in_its_drawn_world_and_reports_its_contacts(
     jitter = draw_trial_errors(REALISTIC, seed).tool_xy_jitter_m
     with contact_scene.evaluation():
         np.testing.assert_allclose(contact_scene.object_offset_m(), jitter, atol=1e-12)
-    body = result_body(trial)
+    body = result_body(trial).model_dump(mode="json")
     assert body["noise_profile"] == "realistic"
     assert isinstance(body["tool_out_of_stand"], bool)
     steps = body["steps"]
@@ -224,6 +228,9 @@ def test_a_realistic_trial_runs_in_its_drawn_world_and_reports_its_contacts(
         assert funnel["start_error_cm"] >= funnel["start_error_xy_cm"] > 0.0
         assert funnel["max_excursion_cm"] > 0.0
         assert isinstance(funnel["diverged"], bool)
+        # which test stopped it, typed: the ε-test exactly when it converged
+        assert funnel["stop"] in set(FunnelStop)
+        assert (funnel["stop"] == FunnelStop.CONVERGED) is funnel["converged"]
     # Slides and funnels say whether a guarded move stopped on a contact (these touch nothing).
     assert [s.get("guard_stopped") for s in steps] == [False, False, False, False]
     assert [s.get("guard_retries") for s in steps] == [0, None, 0, None]
@@ -250,7 +257,7 @@ def test_a_start_that_knocks_the_tool_out_fails_the_trial_with_the_reason(
     (reason,) = trial.failures
     assert "the start state puts the hand into the tool" in reason
     assert "knocked the tool out of its stand" in reason
-    body = result_body(trial)
+    body = result_body(trial).model_dump(mode="json")
     assert body["outcome"] == "failed" and body["reason"] == reason
 
 
@@ -265,7 +272,7 @@ def test_a_start_that_pushes_the_tool_is_unreachable_and_a_clear_one_is_not(
     q_pregrasp = assets.observations["pregrasp"].joint_positions
     for offset_m, reachable in (((0.0, -0.024), False), ((0.0, 0.012), True)):
         contact_scene.reset(object_offset_m=offset_m, q_arm=q_pregrasp)
-        reason = _unphysical_start(
+        reason = unphysical_start(
             contact_scene, dataclasses.replace(spec, object_offset_m=offset_m)
         )
         with contact_scene.evaluation():
