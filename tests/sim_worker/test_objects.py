@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterator
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import mujoco
@@ -207,10 +208,10 @@ def test_the_object_travels_with_the_model_body(built: tuple[Scene, Demonstratio
     scene, demo = built
     posted: list[dict] = []
 
-    class Recorder:
-        def create_model(self, body: dict) -> dict:
+    class Recorder:  # the ServiceClient's two calls, answering as it does (a ModelOut's id)
+        def create_model(self, body: dict) -> SimpleNamespace:
             posted.append(body)
-            return {"id": 1}
+            return SimpleNamespace(id=1)
 
         def put_observation(self, *args: object) -> dict:
             return {}
@@ -303,10 +304,15 @@ def test_the_worker_takes_the_scene_object_from_the_trial_the_model_or_its_name(
          "servo_mode": "probe-gn", "max_iterations": 10, "scene_object": "tin-blue"}
     )  # fmt: skip
     awl = load_object("awl")
-    assert executor.object_for(1, {"name": "x", "object": object_to_wire(awl)}, plain) == awl
-    assert executor.object_for(2, {"name": "tin-red"}, plain).name == "tin-red"
-    assert executor.object_for(3, {"name": "my-old-model"}, plain).name == "screwdriver"
-    assert executor.object_for(1, {"name": "x"}, swapped).name == "tin-blue"
-    bad = {"name": "x", "object": {**object_to_wire(awl), "mass_kg": -1}}
+
+    def model(name: str, obj: dict | None = None) -> Any:
+        """The model's name and object as the client's ModelOut carries them."""
+        return SimpleNamespace(name=name, object=obj)
+
+    assert executor.object_for(1, model("x", object_to_wire(awl)), plain) == awl
+    assert executor.object_for(2, model("tin-red"), plain).name == "tin-red"
+    assert executor.object_for(3, model("my-old-model"), plain).name == "screwdriver"
+    assert executor.object_for(1, model("x"), swapped).name == "tin-blue"
+    bad = model("x", {**object_to_wire(awl), "mass_kg": -1})
     with pytest.raises(SpecError, match=r"model 4: object: mass_kg"):
         executor.object_for(4, bad, plain)
