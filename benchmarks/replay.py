@@ -11,6 +11,7 @@ removed, to --out. `--compare A.json B.json` prints the trials that differ.
     python -m benchmarks.replay --out atg-output/replay/before.json
     python -m benchmarks.replay --out atg-output/replay/after.json
     python -m benchmarks.replay --compare atg-output/replay/before.json atg-output/replay/after.json
+    (--ignore stop leaves out a key a change added on purpose)
 
 The last line printed is one JSON object: trials, digest, wall_s (or, with --compare, differing).
 """
@@ -231,8 +232,19 @@ def _diff(a: Any, b: Any, path: str, out: list[str]) -> None:
         out.append(f"{path}: {str(a)[:80]} -> {str(b)[:80]}")
 
 
-def compare(before: Path, after: Path) -> dict[str, Any]:
-    a, b = _scrub(json.loads(before.read_text())), _scrub(json.loads(after.read_text()))
+def _without(value: Any, keys: frozenset[str]) -> Any:
+    if isinstance(value, dict):
+        return {k: _without(v, keys) for k, v in value.items() if k not in keys}
+    if isinstance(value, list):
+        return [_without(v, keys) for v in value]
+    return value
+
+
+def compare(before: Path, after: Path, ignore: frozenset[str] = frozenset()) -> dict[str, Any]:
+    """The differences of two recordings, without the keys in `ignore` (a field a change added
+    on purpose, such as a funnel step's `stop`)."""
+    a = _without(_scrub(json.loads(before.read_text())), ignore)
+    b = _without(_scrub(json.loads(after.read_text())), ignore)
     differences: list[str] = []
     _diff(a, b, "", differences)
     for line in differences[:40]:
@@ -244,8 +256,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("atg-output/replay/replay.json"))
     parser.add_argument("--compare", nargs=2, type=Path, metavar=("BEFORE", "AFTER"))
+    parser.add_argument(
+        "--ignore", action="append", default=[], metavar="KEY", help="a key to leave out"
+    )
     args = parser.parse_args(argv)
-    summary = compare(*args.compare) if args.compare else record(args.out)
+    if args.compare:
+        before, after = args.compare
+        summary = compare(before, after, ignore=frozenset(args.ignore))
+    else:
+        summary = record(args.out)
     print(json.dumps(summary))
     return 0 if summary.get("differing", 0) == 0 else 1
 
