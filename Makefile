@@ -56,23 +56,22 @@ test-cpu: $(STAMP)
 	OPENBLAS_CORETYPE=Prescott $(BIN)/python -m pytest -m recorded -q
 
 # Under 2 minutes on 2 cores: the pure, db, service and UI-page tests and representative sim
-# tests (servo maths, sensor, scene, IK, vision, slides, the funnel, the demonstration, trials
-# in the scene). Left out, by measured duration: the crash/chaos/load runs, end-to-end worker
-# processes, fuzzing, the browser, schemathesis, the worker protocol and the sim files that
-# run the object library, experiments, identification, calibration, replanning, guarded moves
-# and funnels, the ground-truth guard's trials, start set-ups and pushes; the dependency,
-# CI-skip and compose checks; live-server, stateful-lease and log-scanning runs.
-FAST_LEAVES_OUT := tests/reliability tests/e2e tests/fuzz tests/ui/test_browser.py \
-  tests/service/test_docs_page.py tests/service/test_schemathesis.py \
-  tests/service/test_lease_stateful.py tests/service/test_live_server.py \
-  tests/sim_worker/test_worker_protocol.py tests/sim_worker/test_experiment.py \
-  tests/sim_worker/test_identify.py tests/sim_worker/test_calibration.py \
-  tests/sim_worker/test_objects_e2e.py tests/sim_worker/test_replan.py \
-  tests/sim_worker/test_push_topple.py tests/sim_worker/test_objects.py \
-  tests/sim_worker/test_guarded_funnel.py tests/sim_worker/test_guard_retry.py \
-  tests/sim_worker/test_ground_truth_guard.py tests/sim_worker/test_filters.py \
-  tests/sim_worker/test_lookalike_views.py tests/sim_worker/test_contacts.py \
-  tests/sim_worker/test_start_setup.py tests/test_dependencies.py tests/test_ci_skips.py \
+# tests (servo maths and loop, sensor, scene, IK, vision, slides, the demonstration, trials in
+# the scene). Left out, by measured duration: the crash/chaos/load runs, end-to-end worker
+# processes, fuzzing, the browser and docs page, schemathesis, the worker protocol and the sim
+# files that run the object library, experiments, identification, calibration, replanning,
+# the slide retry, start set-ups, pushes and topples; the dependency, CI-skip and compose
+# checks; live-server, stateful-lease and log-scanning runs.
+FAST_LEAVES_OUT := tests/reliability tests/e2e tests/fuzz tests/service/ui/test_browser.py \
+  tests/service/test_app.py tests/service/test_schemathesis.py \
+  tests/service/operations/test_trials.py tests/service/test_cli.py \
+  tests/sim_worker/remote/test_worker.py tests/sim_worker/cli/test_experiment.py \
+  tests/sim_worker/trial/test_identify.py tests/sim_worker/trial/test_calibration_body.py \
+  tests/e2e/test_objects.py tests/sim_worker/trial/test_execute_replan.py \
+  tests/sim_worker/actions/test_topple.py tests/sim_worker/sim/test_object_mjcf.py \
+  tests/sim_worker/trial/test_slides_guard_retry.py tests/sim_worker/trial/test_filters.py \
+  tests/sim_worker/objects/test_lookalike.py tests/sim_worker/actions/test_push.py \
+  tests/sim_worker/trial/test_start_setup.py tests/test_dependencies.py tests/test_ci_skips.py \
   tests/test_compose.py
 FAST_DESELECTS := \
   tests/security/test_api_security.py::test_the_token_never_appears_in_the_service_or_worker_logs
@@ -84,7 +83,7 @@ test-fast: $(STAMP)
 # every other run of these tests writes them into a tmp folder.
 screenshots: $(STAMP)
 	ATG_TEST_SCREENSHOTS=docs/images $(BIN)/python -m pytest -q \
-	  tests/ui/test_browser.py tests/service/test_docs_page.py
+	  tests/service/ui/test_browser.py tests/service/test_app.py
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q

@@ -23,7 +23,7 @@ from sqlalchemy.dialects import postgresql, sqlite
 
 from db import Sessions, make_engine, repo, upgrade
 from db.tables import Base
-from tests.db.test_claim_concurrency import _seed
+from tests.db.repo.test_trials import _seed
 from tests.reliability.harness import (
     BIN,
     EXECUTING,

@@ -28,8 +28,8 @@ from service.app import create_app
 from service.settings import Settings
 from tests.conftest import chromium_binary, start_server, stop_server
 from tests.service.factories import b64, observation, png_bytes, result, screwdriver, trial
-from tests.ui import seed
-from tests.ui.test_pages import csrf_of
+from tests.service.ui import seed
+from tests.service.ui.test_pages import csrf_of
 
 ROOT = Path(__file__).resolve().parents[2]
 TOKEN = "tok-bounded-input-0123456789abcdef"
