@@ -143,7 +143,7 @@ def _experiments(models: dict[str, int], objects: list[str]) -> list[dict[str, A
 def _wait(client: ServiceClient, ids: list[int], timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        states = [client.get_experiment(i)["status"] for i in ids]
+        states = [client.get_experiment(i).status for i in ids]
         if all(s == "done" for s in states):
             return
         time.sleep(2.0)
@@ -191,7 +191,7 @@ def record(out_file: Path) -> dict[str, Any]:
         )
         for obj in objects:
             models[f"{obj}-realistic"] = _build(stack, work, obj, "realistic", f"{obj}-realistic")
-        ids = [int(client.create_experiment(b)["id"]) for b in _experiments(models, objects)]
+        ids = [client.create_experiment(b).id for b in _experiments(models, objects)]
         with (work / "worker.log").open("wb") as log:
             worker = subprocess.Popen(
                 [console_script("atg-worker"), "run", "--service", stack.url, "--workers", "1",
@@ -205,7 +205,11 @@ def record(out_file: Path) -> dict[str, Any]:
             name: _scrub(client.request("GET", f"/models/{i}").json())
             for name, i in sorted(models.items())
         }
-        summaries = {str(i): _scrub(client.get_experiment(i)["summary"]) for i in ids}
+        # The summaries as the service stores and sends them (raw JSON, not re-dumped).
+        summaries = {
+            str(i): _scrub(client.request("GET", f"/experiments/{i}").json()["summary"])
+            for i in ids
+        }
     record = {
         "trials": trials,
         "models": built,

@@ -85,8 +85,7 @@ def main(argv: list[str] | None = None) -> int:
             servo_mode=ServoMode(args.servo_mode),
             noise_profile=args.noise_profile,
         )
-        created = client.create_experiment(body_json(body))
-        experiment_id = int(created["id"])
+        experiment_id = client.create_experiment(body_json(body)).id
         started = time.monotonic()
         with (out / "workers.log").open("wb") as wlog:
             worker = subprocess.Popen(
@@ -96,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
             )  # fmt: skip
         stack.processes.append(worker)
         while True:
-            e = client.get_experiment(experiment_id)
+            e = client.request("GET", f"/experiments/{experiment_id}").json()
             if e["status"] == "done":
                 break
             time.sleep(1.0)

@@ -226,19 +226,22 @@ class ServiceClient:
 
     # -- experiments ----------------------------------------------------------------------------
 
-    def create_experiment(self, body: Mapping[str, Any]) -> JsonDict:
-        return self._json("POST", "/experiments", json=dict(body))
+    def create_experiment(self, body: Body) -> c.ExperimentOut:
+        """POST /experiments: an ExperimentIn (kind, model, params, seed)."""
+        return self._call("POST", "/experiments", c.ExperimentOut, body, c.ExperimentIn)
 
-    def get_experiment(self, experiment_id: int) -> JsonDict:
-        return self._json("GET", f"/experiments/{experiment_id}")
+    def get_experiment(self, experiment_id: int) -> c.ExperimentOut:
+        """The experiment with its progress and, once done, its typed summary."""
+        return self._call("GET", f"/experiments/{experiment_id}", c.ExperimentOut)
 
-    def list_experiments(self, limit: int = 50, offset: int = 0) -> JsonDict:
-        """One page of experiments: `{"items": [Experiment], "total"}`."""
-        return self._json("GET", "/experiments", params={"limit": limit, "offset": offset})
+    def list_experiments(self, limit: int = 50, offset: int = 0) -> c.ExperimentList:
+        """One page of experiments (without their summaries)."""
+        params = {"limit": limit, "offset": offset}
+        return self._call("GET", "/experiments", c.ExperimentList, params=params)
 
-    def get_experiment_cases(self, experiment_id: int) -> JsonDict:
-        """`{"items": [case], "total"}`: every case of the experiment with its trial's outcome."""
-        return self._json("GET", f"/experiments/{experiment_id}/cases")
+    def get_experiment_cases(self, experiment_id: int) -> c.CaseList:
+        """Every case of the experiment with its trial's outcome."""
+        return self._call("GET", f"/experiments/{experiment_id}/cases", c.CaseList)
 
     def get_experiment_plot(self, experiment_id: int, name: str) -> bytes:
         """One of the experiment's figures (PNG bytes), by its name in `plots`."""
