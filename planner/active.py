@@ -33,6 +33,7 @@ import scipy.sparse as sp
 
 from planner.belief import Belief, Joint, Models, joint
 from planner.cache import cached
+from planner.deadline import Deadline, DeadlineExceeded
 from planner.errors import InvalidValue
 from planner.model import check_probability
 
@@ -44,6 +45,11 @@ CHUNK_VALUES = 4_000_000
 # Scores closer than this count as equal; the first action in name order wins the tie.
 TIE_BITS = 1e-12
 
+# Why a deadline-bound search stopped short of its horizon: out of time, or the next depth's
+# children would not fit in MAX_BATCH_VALUES numbers.
+CUT_DEADLINE = "deadline"
+CUT_SIZE = "size"
+
 Sensor = Literal["per-view", "per-look"]
 SENSORS: tuple[Sensor, ...] = ("per-view", "per-look")
 DEFAULT_SENSOR: Sensor = "per-view"
@@ -51,11 +57,25 @@ DEFAULT_SENSOR: Sensor = "per-view"
 
 @dataclass(frozen=True, slots=True)
 class ActionChoice:
-    """The chosen action, its expected model entropy (bits), and every action's score (bits)."""
+    """The chosen action, its expected model entropy (bits), and every action's score (bits).
+
+    horizon: the look-ahead the scores are for; truncated: why it is less than the horizon
+    asked for (CUT_DEADLINE or CUT_SIZE), None when the search went the whole way.
+    """
 
     action: str
     expected_entropy_bits: float
     candidates: Mapping[str, float]
+    horizon: int = 1
+    truncated: str | None = None
+
+
+class _Cut(Exception):
+    """A deadline-bound search stops: out of time or too large (reason: CUT_*)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
 
 
 def _xlog2x(q: np.ndarray) -> np.ndarray:
@@ -147,9 +167,17 @@ def _structure(j: Joint) -> _Structure:
 
 @dataclass(frozen=True, slots=True)
 class _Search:
+    """deadline: None searches to the end whatever it costs (the planner's own callers)."""
+
     s: _Structure
     hit: float
     other: float
+    deadline: Deadline | None = None
+
+
+def _check_deadline(s: _Search) -> None:
+    if s.deadline is not None and s.deadline.passed():
+        raise _Cut(CUT_DEADLINE)
 
 
 def _seen_after(rows: np.ndarray, seen: np.ndarray, st: _Structure) -> np.ndarray:
@@ -170,6 +198,7 @@ def _values(beliefs: np.ndarray, seen: np.ndarray | None, s: _Search, depth: int
         return _scores(beliefs, seen, s, depth).min(axis=0)
     out = np.empty(b)
     for lo in range(0, b, step):
+        _check_deadline(s)
         part = None if seen is None else seen[lo : lo + step]
         out[lo : lo + step] = _scores(beliefs[lo : lo + step], part, s, depth).min(axis=0)
     return out
@@ -189,6 +218,7 @@ def _scores(beliefs: np.ndarray, seen: np.ndarray | None, s: _Search, depth: int
     the mass every label gets, same the fresh mass whose stored label is z. Only the (label,
     model) cells some hypothesis has can differ from base, so sums over q run over the cells.
     """
+    _check_deadline(s)
     st = s.s
     b, n = beliefs.shape
     a_n, k = st.n_actions, st.n_labels
@@ -215,17 +245,20 @@ def _scores(beliefs: np.ndarray, seen: np.ndarray | None, s: _Search, depth: int
         return np.maximum(sum_p - sum_q, 0.0).reshape(a_n, b)
     carried = by_label > 0.0
     lr, lz = np.nonzero(carried & (p_label > 0.0))
-    p_lab = p_label[lr, lz]
-    labelled = base[lr] + c * fresh[lr] * (st.label_of[None, :] == lz[:, None])
     # Every label no fresh mass carries gives the same posterior: expanded once, weighted by count.
     n_rest = k - carried.sum(axis=1)
     rest = np.nonzero((n_rest > 0) & (p_base > 0.0))[0]
+    p_repeat = None if repeat is None else repeat.sum(axis=1)
+    again = None if p_repeat is None else np.nonzero(p_repeat > 0.0)[0]
+    n_children = len(lr) + len(rest) + (0 if again is None else len(again))
+    if s.deadline is not None and n_children * n > MAX_BATCH_VALUES:
+        raise _Cut(CUT_SIZE)
+    p_lab = p_label[lr, lz]
+    labelled = base[lr] + c * fresh[lr] * (st.label_of[None, :] == lz[:, None])
     rows = [labelled / p_lab[:, None], base[rest] / p_base[rest][:, None]]
     owners = [lr, rest]
     weights = [p_lab, n_rest[rest] * p_base[rest]]
-    if repeat is not None:
-        p_repeat = repeat.sum(axis=1)
-        again = np.nonzero(p_repeat > 0.0)[0]
+    if repeat is not None and p_repeat is not None and again is not None:
         rows.append(repeat[again] / p_repeat[again][:, None])
         owners.append(again)
         weights.append(p_repeat[again])
@@ -268,19 +301,48 @@ def search_scores(
     delta: float,
     sensor: Sensor = DEFAULT_SENSOR,
     history: Sequence[Belief] = (),
+    deadline: Deadline | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(A,) every action's expected model entropy `horizon` steps ahead, and (A,) the probability
-    that its outcome shows a new view (1 under the per-look sensor), in joint action order."""
+    that its outcome shows a new view (1 under the per-look sensor), in joint action order.
+
+    With a deadline, raises _Cut between batches once it has passed, or before a batch of
+    children larger than MAX_BATCH_VALUES numbers (next_action then keeps a shallower horizon).
+    """
     j = joint(belief, models)
     st = cached("lookahead", (j,), lambda: _structure(j))
     k = st.n_labels
     hit, other = (1.0 - delta, delta / (k - 1)) if k > 1 else (1.0, 0.0)
-    s = _Search(st, hit, other)
+    s = _Search(st, hit, other, deadline)
     root = belief.probabilities[None, :]
     seen = _seen_from(belief, history, st)[None, :] if sensor == "per-view" else None
     predicted = np.asarray(st.stacked_t @ root.T).reshape(st.n_actions, -1, 1).transpose(0, 2, 1)
     fresh, _ = _split(predicted, root, seen, st)
     return _scores(root, seen, s, horizon)[:, 0], fresh.sum(axis=1)
+
+
+def _deepening(
+    belief: Belief,
+    models: Models,
+    horizon: int,
+    delta: float,
+    sensor: Sensor,
+    history: Sequence[Belief],
+    deadline: Deadline,
+) -> tuple[np.ndarray, np.ndarray, int, str | None]:
+    """Scores of the deepest horizon up to `horizon` that finishes before the deadline (and
+    fits), searched 1, 2, ... deep: (scores, new_view, horizon reached, why it stopped short).
+    Each depth's scores are exactly those search_scores gives without a deadline."""
+    best: tuple[np.ndarray, np.ndarray] | None = None
+    for h in range(1, horizon + 1):
+        try:
+            best = search_scores(belief, models, h, delta, sensor, history, deadline)
+        except _Cut as cut:
+            if best is None:
+                raise DeadlineExceeded("the entropy look-ahead", deadline.limit_s) from None
+            return best[0], best[1], h - 1, cut.reason
+    assert best is not None  # horizon >= 1
+    return best[0], best[1], horizon, None
 
 
 def next_action(
@@ -290,6 +352,7 @@ def next_action(
     delta: float = 0.1,
     sensor: Sensor = DEFAULT_SENSOR,
     history: Sequence[Belief] = (),
+    deadline: Deadline | None = None,
 ) -> ActionChoice:
     """The action minimising the expected entropy over model identity `horizon` steps ahead.
 
@@ -298,6 +361,9 @@ def next_action(
         fresh δ-model label); see the module's docstring.
     history: earlier beliefs over the same hypotheses (e.g. after each update so far); with the
         per-view sensor they say which views were probably observed already.
+    deadline: None searches the whole horizon. With one, horizons 1, 2, ... are searched in
+        turn and the deepest that finished in time (and whose children fit in MAX_BATCH_VALUES
+        numbers) is used, marked in `truncated`; DeadlineExceeded when not even horizon 1 did.
     A horizon whose K^(horizon-1) beliefs of N hypotheses (K labels) would need more than
     MAX_BATCH_VALUES numbers is refused.
     """
@@ -316,7 +382,13 @@ def next_action(
         raise InvalidValue(
             "horizon", horizon, f"at most {feasible} for {n} hypotheses and {k} labels"
         )
-    scores, new_view = search_scores(belief, models, horizon, delta, sensor, history)
+    reached, truncated = horizon, None
+    if deadline is None:
+        scores, new_view = search_scores(belief, models, horizon, delta, sensor, history)
+    else:
+        scores, new_view, reached, truncated = _deepening(
+            belief, models, horizon, delta, sensor, history, deadline
+        )
     tied = scores <= scores.min() + TIE_BITS
     # Among equals, the likeliest new view; then the first in name order.
     best = int(np.argmax(tied & (new_view >= new_view[tied].max() - TIE_BITS)))
@@ -324,6 +396,8 @@ def next_action(
         action=j.actions[best],
         expected_entropy_bits=float(scores[best]),
         candidates=MappingProxyType({a: float(s) for a, s in zip(j.actions, scores, strict=True)}),
+        horizon=reached,
+        truncated=truncated,
     )
 
 

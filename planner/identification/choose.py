@@ -18,8 +18,9 @@ from types import MappingProxyType
 
 import numpy as np
 
-from planner.active import DEFAULT_SENSOR, Sensor, next_action
+from planner.active import CUT_DEADLINE, DEFAULT_SENSOR, Sensor, next_action
 from planner.belief import Belief, Models, joint, model_entropy_bits
+from planner.deadline import Deadline
 from planner.enums import Policy
 from planner.errors import InvalidValue
 from planner.identification.budget import PouctBudget
@@ -49,6 +50,9 @@ class Decision:
     model_entropy_bits: the belief's model entropy now; stop: it is below stop_entropy_bits.
     decision_ms: wall time of the choice, milliseconds.
     simulations: POUCT's simulations in this search (0 for the other policies).
+    horizon: the entropy policy's look-ahead that was searched (None for the others).
+    truncated: why the search stopped short under its deadline ("deadline", or "size" when the
+        next horizon would not fit), None when it went the whole way.
     """
 
     policy: Policy
@@ -59,6 +63,8 @@ class Decision:
     stop: bool
     decision_ms: float
     simulations: int = 0
+    horizon: int | None = None
+    truncated: str | None = None
 
 
 def check_stop_entropy_bits(stop_entropy_bits: float) -> float:
@@ -93,6 +99,7 @@ def choose_action(
     stop_entropy_bits: float = STOP_ENTROPY_BITS,
     sensor: Sensor = DEFAULT_SENSOR,
     history: Sequence[Belief] = (),
+    deadline: Deadline | None = None,
 ) -> Decision:
     """The next action under `policy`, its scores, the stop test and the decision's wall time.
 
@@ -103,6 +110,9 @@ def choose_action(
     pouct: POUCT's budget (PouctBudget() when None).
     sensor, history: the entropy policy's sensor model and the earlier beliefs that say which
         views were seen (planner.active.next_action).
+    deadline: a bound on the entropy and pouct searches (checked between batches); past it they
+        return the best action found so far, marked in `truncated` (DeadlineExceeded when there
+        is none). None: no bound.
     """
     policy = check_policy(policy)
     delta = check_probability("delta", delta)
@@ -116,16 +126,25 @@ def choose_action(
     rng = np.random.default_rng(seed)
     expected: float | None = None
     simulations = 0
+    searched: int | None = None
+    truncated: str | None = None
     t0 = time.perf_counter()
     if policy == "entropy":
         choice = next_action(
-            belief, models, horizon=horizon, delta=delta, sensor=sensor, history=history
+            belief,
+            models,
+            horizon=horizon,
+            delta=delta,
+            sensor=sensor,
+            history=history,
+            deadline=deadline,
         )
         action, candidates, expected = (
             choice.action,
             dict(choice.candidates),
             choice.expected_entropy_bits,
         )
+        searched, truncated = choice.horizon, choice.truncated
     elif policy == "random":
         action = j.actions[int(rng.integers(len(j.actions)))]
         candidates = {a: 1.0 / len(j.actions) for a in j.actions}
@@ -133,9 +152,10 @@ def choose_action(
         # Imported here: pomdp_py takes most of a second to import, and only this policy uses it.
         from planner.identification.pouct import pouct_scores
 
-        candidates, simulations = pouct_scores(
-            belief, j, delta, budget, int(rng.integers(2**63 - 1))
+        candidates, simulations, cut = pouct_scores(
+            belief, j, delta, budget, int(rng.integers(2**63 - 1)), deadline
         )
+        truncated = CUT_DEADLINE if cut else None
         # Highest Q-value; the first action in name order wins a tie.
         action = max(j.actions, key=lambda a: candidates.get(a, -math.inf))
     decision_ms = (time.perf_counter() - t0) * 1e3
@@ -149,4 +169,6 @@ def choose_action(
         stop=h_m < stop_bits,
         decision_ms=decision_ms,
         simulations=simulations,
+        horizon=searched,
+        truncated=truncated,
     )

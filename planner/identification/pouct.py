@@ -25,6 +25,7 @@ import scipy.sparse as sp
 from planner.active import SensorTables, sensor_tables
 from planner.belief import Belief, Joint
 from planner.cache import cached
+from planner.deadline import Deadline
 from planner.identification.budget import PouctBudget
 
 TERMINAL = -1
@@ -74,26 +75,16 @@ class Obs(pomdp_py.Observation):
 
 @dataclass(frozen=True, slots=True)
 class _Outcomes:
-    """Per action: for each source hypothesis, its targets and their cumulative probabilities."""
+    """Per action, T^T in CSC form: column x lists where hypothesis x goes (indices) and with
+    what probability (data). The per-column cumulative sums are taken when a column is sampled:
+    materialising them for every (action, hypothesis) held A*N small arrays (gigabytes on a
+    model at the size limits)."""
 
-    targets: Mapping[str, tuple[np.ndarray, ...]]
-    cumulative: Mapping[str, tuple[np.ndarray, ...]]
+    columns: Mapping[str, sp.csc_matrix]
 
 
 def _outcomes(j: Joint) -> _Outcomes:
-    targets: dict[str, tuple[np.ndarray, ...]] = {}
-    cumulative: dict[str, tuple[np.ndarray, ...]] = {}
-    for action, t_t in j.transitions_t.items():
-        # Column x of T^T is the distribution of where x goes.
-        csc = sp.csc_matrix(t_t)
-        ts, cs = [], []
-        for x in range(csc.shape[1]):
-            lo, hi = csc.indptr[x], csc.indptr[x + 1]
-            ts.append(csc.indices[lo:hi].copy())
-            cs.append(np.cumsum(csc.data[lo:hi]))
-        targets[action] = tuple(ts)
-        cumulative[action] = tuple(cs)
-    return _Outcomes(targets, cumulative)
+    return _Outcomes({a: sp.csc_matrix(t_t) for a, t_t in j.transitions_t.items()})
 
 
 class _Transition(pomdp_py.TransitionModel):
@@ -104,8 +95,10 @@ class _Transition(pomdp_py.TransitionModel):
     def sample(self, state: State, action: Act) -> State:
         if state.index == TERMINAL or action.declare >= 0:
             return State(TERMINAL)
-        targets = self.outcomes.targets[action.name][state.index]
-        cum = self.outcomes.cumulative[action.name][state.index]
+        csc = self.outcomes.columns[action.name]
+        lo, hi = csc.indptr[state.index], csc.indptr[state.index + 1]
+        targets = csc.indices[lo:hi]
+        cum = np.cumsum(csc.data[lo:hi])
         k = int(np.searchsorted(cum, self.rng.random() * cum[-1], side="right"))
         return State(int(targets[min(k, len(targets) - 1)]))
 
@@ -178,9 +171,15 @@ def _seeded_global_random(seed: int) -> Iterator[None]:
 
 
 def pouct_scores(
-    belief: Belief, j: Joint, delta: float, budget: PouctBudget, seed: int
-) -> tuple[dict[str, float], int]:
-    """Root Q-values of the shared actions after one seeded POUCT search, and its simulations.
+    belief: Belief,
+    j: Joint,
+    delta: float,
+    budget: PouctBudget,
+    seed: int,
+    deadline: Deadline | None = None,
+) -> tuple[dict[str, float], int, bool]:
+    """Root Q-values of the shared actions after one seeded POUCT search, its simulations, and
+    whether the deadline cut it short of budget.num_sims (checked every CHUNK_SIMS simulations).
 
     j: the joint of the belief over the models (planner.belief.joint).
     """
@@ -199,6 +198,7 @@ def pouct_scores(
         _Reward(j.model_of, budget.declare_reward),
     )
     done = 0
+    cut = False
     started = time.perf_counter()
     with _seeded_global_random(seed):
         # pomdp_py ignores planning_time when num_sims is set; searching in chunks on the same
@@ -215,6 +215,9 @@ def pouct_scores(
             done += sims
             if budget.max_time_s is not None and time.perf_counter() - started >= budget.max_time_s:
                 break
+            if deadline is not None and done < budget.num_sims and deadline.passed():
+                cut = True
+                break
     root = agent.tree
     scores = {a.name: float(root[a].value) for a in shared if root[a] is not None}
-    return scores, done
+    return scores, done, cut
