@@ -96,12 +96,17 @@ class IdentifyStop(StrEnum):
 
 
 class TrialStatus(StrEnum):
-    """Where a trial is in the lease queue; `done` and `dead` are final."""
+    """Where a trial is in the lease queue; `done`, `dead` and `cancelled` are final.
+
+    `cancelled`: taken off the queue while queued (DELETE /trials/{id}, or its experiment's
+    cancel); no claim hands it out.
+    """
 
     QUEUED = "queued"
     LEASED = "leased"
     DONE = "done"
     DEAD = "dead"
+    CANCELLED = "cancelled"
 
 
 class ExperimentKind(StrEnum):

@@ -59,6 +59,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             # asyncio's own loop and the pure-Python h11 parser.
             loop="auto",
             http="auto",
+            # SIGTERM cancels what is still running after this long. A sync route's thread
+            # cannot be cancelled, so every computation is bounded too (ATG_DECISION_DEADLINE_S
+            # for decisions, the ModelIn limits for the rest).
+            timeout_graceful_shutdown=settings.shutdown_grace_s,
         )
         return 0
     except (DbError, OSError, ValueError) as exc:

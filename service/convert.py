@@ -7,6 +7,7 @@ rows -> planner type (for planning), rows / planner results -> API schema (respo
 from __future__ import annotations
 
 import base64
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from typing import Any
 
@@ -203,9 +204,15 @@ def action_out(a: ActionRow) -> s.ActionOut:
 
 
 def edge_out(row: ModelRow, e: EdgeRow) -> s.EdgeOut:
+    """One edge (builds the model's name maps: use edges_out for a list)."""
+    return edges_out(row, [e])[0]
+
+
+def edges_out(row: ModelRow, edges: Sequence[EdgeRow]) -> list[s.EdgeOut]:
+    """The edges of one model, the name maps built once (per edge made listing quadratic)."""
     names = {a.id: a.name for a in row.aspects}
     actions = {a.id: a.name for a in row.actions}
-    return _edge_out(e, names, actions)
+    return [_edge_out(e, names, actions) for e in edges]
 
 
 def _edge_out(e: EdgeRow, names: dict[int, str], actions: dict[int, str]) -> s.EdgeOut:
@@ -374,6 +381,37 @@ def stored_result(r: s.TrialResultIn) -> dict[str, Any]:
     data = r.model_dump(mode="json", exclude={"images"})
     data["images"] = sorted(r.images)
     return data
+
+
+def trial_summary(t: TrialRow, outcome: str | None) -> s.TrialSummary:
+    """A listed trial (its plan and result columns need not be loaded)."""
+    return s.TrialSummary(
+        id=t.id,
+        kind=t.kind,  # type: ignore[arg-type]  # a TrialKind: only those are stored
+        model_id=t.model_id,
+        models=None if t.candidate_model_ids is None else [int(i) for i in t.candidate_model_ids],
+        scene_object=t.scene_object,
+        policy=t.policy,  # type: ignore[arg-type]  # a Policy or null, as stored
+        max_actions=t.max_actions,
+        stop_entropy_bits=t.stop_entropy_bits,
+        horizon=t.horizon,
+        belief_id=t.belief_id,
+        start=t.start,
+        goal=t.goal,
+        structure=Structure(t.structure),
+        servo_mode=ServoMode(t.servo_mode),
+        noise=t.noise,
+        max_iterations=t.max_iterations,
+        replan=t.replan,
+        seed=t.seed,
+        status=TrialStatus(t.status),
+        attempts=t.attempts,
+        max_attempts=t.max_attempts,
+        outcome=outcome,
+        dead_reason=t.dead_reason,
+        created_at=utc(t.created_at),
+        updated_at=utc(t.updated_at),
+    )
 
 
 def trial_out(t: TrialRow) -> s.TrialOut:

@@ -20,6 +20,12 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(default=16 * MIB, ge=1)
     migrate_on_start: bool = True
     model_cache_size: int = Field(default=256, ge=1)
+    # Wall-time bound of one next-action decision (entropy look-ahead, POUCT), seconds, from the
+    # start of the request: past it the best action so far is returned, marked `truncated`.
+    # It also bounds how long a shutdown waits on a decision.
+    decision_deadline_s: float = Field(default=3.0, gt=0.0, le=600.0)
+    # How long SIGTERM waits for requests in flight before cancelling them, seconds.
+    shutdown_grace_s: int = Field(default=5, ge=1, le=60)
 
 
 @lru_cache(maxsize=1)

@@ -8,12 +8,11 @@ IMMEDIATE serialises writers instead).
 from __future__ import annotations
 
 import secrets
-from collections.abc import Sequence
 from datetime import datetime, timedelta
 from typing import Any
 
 from sqlalchemy import Update, and_, func, or_, select, update
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, defer
 
 from db.errors import Conflict, LeaseLost, NotFound
 from db.tables import (
@@ -27,6 +26,10 @@ LEASE_LOST = "lease lost: trial {trial_id} is {status} and the token is not its 
 RESULT_CONFLICT = "trial {trial_id} already has a different result"
 TRIAL_DEAD = "trial {trial_id} is dead: {reason}"
 DEAD_REASON = "lease expired on all {attempts} of max_attempts={max_attempts} attempts"
+NOT_CANCELLABLE = (
+    "trial {trial_id} is {status}: only a queued trial can be cancelled (a leased one finishes "
+    "or is abandoned by its lease)"
+)
 
 ACTIVE = (TrialStatus.QUEUED, TrialStatus.LEASED)
 
@@ -47,17 +50,50 @@ def trial_of_belief(session: Session, belief_id: int) -> int | None:
 
 def list_trials(
     session: Session, status: str | None, limit: int, offset: int
-) -> tuple[Sequence[TrialRow], int]:
+) -> tuple[list[tuple[TrialRow, str | None]], int]:
+    """A page of trials with their result's outcome; the plan and result columns (megabytes
+    per trial) are not loaded."""
     where = [] if status is None else [TrialRow.status == status]
     total = session.execute(select(func.count(TrialRow.id)).where(*where)).scalar_one()
-    rows = (
-        session.execute(
-            select(TrialRow).where(*where).order_by(TrialRow.id).limit(limit).offset(offset)
-        )
-        .scalars()
-        .all()
-    )
-    return rows, total
+    rows = session.execute(
+        select(TrialRow, TrialRow.result["outcome"].as_string())
+        .options(defer(TrialRow.plan), defer(TrialRow.result))
+        .where(*where)
+        .order_by(TrialRow.id)
+        .limit(limit)
+        .offset(offset)
+    ).all()
+    return [(t, outcome) for t, outcome in rows], total
+
+
+def cancel(session: Session, trial_id: int, now: datetime) -> TrialRow:
+    """Take a queued trial off the queue (Conflict naming its status otherwise)."""
+    trial = session.execute(
+        select(TrialRow).where(TrialRow.id == trial_id).with_for_update()
+    ).scalar_one_or_none()
+    if trial is None:
+        raise NotFound("trial", trial_id)
+    if trial.status != TrialStatus.QUEUED:
+        raise Conflict(NOT_CANCELLABLE.format(trial_id=trial_id, status=trial.status), "status")
+    trial.status = TrialStatus.CANCELLED
+    trial.updated_at = now
+    session.flush()
+    return trial
+
+
+def cancel_queued(session: Session, trial_ids: Any, now: datetime) -> int:
+    """Cancel every queued trial among trial_ids (a select of ids) in one statement: how many.
+
+    The status test is in the UPDATE itself, so a trial claimed meanwhile stays leased."""
+    ids = session.scalars(
+        update(TrialRow)
+        .where(TrialRow.id.in_(trial_ids), TrialRow.status == TrialStatus.QUEUED)
+        .values(status=TrialStatus.CANCELLED, updated_at=now)
+        .returning(TrialRow.id)
+        .execution_options(synchronize_session=False)
+    ).all()
+    session.expire_all()
+    return len(ids)
 
 
 def bury_exhausted(session: Session, now: datetime) -> int:

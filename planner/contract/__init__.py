@@ -95,6 +95,7 @@ from planner.contract.trials import (
     TrialOut,
     TrialResultIn,
     TrialResultOut,
+    TrialSummary,
 )
 
 __all__ = [
@@ -180,4 +181,5 @@ __all__ = [
     "TrialOut",
     "TrialResultIn",
     "TrialResultOut",
+    "TrialSummary",
 ]

@@ -10,6 +10,12 @@ from pydantic import BaseModel, Field
 from planner.contract.common import MAX_INT, Id, Label, Name, PolicyField, Probability, Strict
 from planner.enums import Policy
 
+#: A belief's (model, aspect) pairs at most: four models at the aspect limit (ModelIn).
+MAX_HYPOTHESES = 20_000
+#: Hypotheses x actions of one next-action decision at most: the first depth of the look-ahead
+#: holds a few arrays of that many floats (160 MB each); a model at the size limits has 5 M.
+MAX_DECISION_VALUES = 20_000_000
+
 
 class Hypothesis(Strict):
     model_id: Id
@@ -93,6 +99,12 @@ class NextActionOut(BaseModel):
     stop_entropy_bits: float
     decision_ms: float
     simulations: int
+    #: The service's decision deadline (ATG_DECISION_DEADLINE_S) cut the search short: the
+    #: action is the best one found in time; truncated_reason says what was cut.
+    truncated: bool = False
+    truncated_reason: str | None = None
+    #: entropy: the look-ahead actually searched (less than `horizon` when truncated).
+    searched_horizon: int | None = None
 
 
 class BeliefStepOut(BaseModel):

@@ -162,7 +162,8 @@ class Progress(BaseModel):
     leased: int
     done: int
     dead: int
-    finished: int  # done + dead
+    cancelled: int = 0
+    finished: int  # done + dead + cancelled
 
 
 class ExperimentOut(BaseModel):

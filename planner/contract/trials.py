@@ -300,14 +300,49 @@ class TrialOut(BaseModel):
     updated_at: datetime
 
 
+class TrialSummary(BaseModel):
+    """A trial in a list: no plan and no result (a result can hold megabytes of steps and
+    images' names); `outcome` is the result's, null until it has one. GET /trials/{id} has all."""
+
+    id: int
+    kind: TrialKind = TrialKind.MANIPULATE
+    model_id: int
+    models: list[int] | None = None
+    scene_object: str | None = None
+    policy: Policy | None = None
+    max_actions: int | None = None
+    stop_entropy_bits: float | None = None
+    horizon: int | None = None
+    belief_id: int | None = None
+    start: str
+    goal: str
+    structure: Structure
+    servo_mode: ServoMode
+    noise: dict[str, Any]
+    max_iterations: int
+    replan: bool = True
+    seed: int
+    status: TrialStatus
+    attempts: int
+    max_attempts: int
+    outcome: str | None = None
+    dead_reason: str | None
+    created_at: datetime
+    updated_at: datetime
+
+
 class TrialList(BaseModel):
-    items: list[TrialOut]
+    items: list[TrialSummary]
     total: int
+
+
+#: The shortest lease a claim may ask for, seconds: a worker heartbeats well within it.
+MIN_LEASE_S = 1.0
 
 
 class ClaimIn(Strict):
     worker_id: Label
-    lease_s: Annotated[float, Field(gt=0.0, le=86_400.0)] = 30.0
+    lease_s: Annotated[float, Field(ge=MIN_LEASE_S, le=86_400.0)] = 30.0
 
 
 class ClaimedTrialOut(TrialOut):

@@ -482,14 +482,15 @@ def summarise(
 
 def progress(session: Session, row: ExperimentRow) -> Progress:
     c = xrepo.status_counts(session, row.id)
-    done, dead = c[TrialStatus.DONE], c[TrialStatus.DEAD]
+    done, dead, cancelled = c[TrialStatus.DONE], c[TrialStatus.DEAD], c[TrialStatus.CANCELLED]
     return Progress(
         total=row.cases_total,
         queued=c[TrialStatus.QUEUED],
         leased=c[TrialStatus.LEASED],
         done=done,
         dead=dead,
-        finished=done + dead,
+        cancelled=cancelled,
+        finished=done + dead + cancelled,
     )
 
 
@@ -517,12 +518,19 @@ def _write_back(session: Session, row: ExperimentRow, radius_m: float, now: date
 
 
 def complete_if_finished(session: Session, row: ExperimentRow, now: datetime) -> bool:
-    """Store the summary (and write the radius back) once every trial is done or dead."""
+    """Store the summary (and write the radius back) once every trial is done, dead or
+    cancelled."""
     if row.status != ExperimentStatus.RUNNING:
         return False
     if progress(session, row).finished < row.cases_total:
         return False
-    summary = summarise(session, row, xrepo.cases_with_trials(session, row.id))
+    # Cancelled trials never ran: the summary is over the ones that finished.
+    pairs = [
+        (c, t)
+        for c, t in xrepo.cases_with_trials(session, row.id)
+        if t.status != TrialStatus.CANCELLED
+    ]
+    summary = summarise(session, row, pairs)
     if row.kind == ExperimentKind.ROA:
         # The certified radius must be a pose region: the accurate one (<= the visual one).
         summary["write_back"] = _write_back(session, row, float(summary["accurate_radius_m"]), now)

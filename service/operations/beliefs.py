@@ -18,7 +18,14 @@ from db import Conflict, repo
 from db.repo import beliefs as belief_repo
 from db.tables import BeliefRow
 from planner import contract as s
-from planner.contract.beliefs import BeliefHistoryOut, BeliefStepOut
+from planner.active import CUT_DEADLINE, CUT_SIZE
+from planner.contract.beliefs import (
+    MAX_DECISION_VALUES,
+    MAX_HYPOTHESES,
+    BeliefHistoryOut,
+    BeliefStepOut,
+)
+from planner.deadline import Deadline, DeadlineExceeded
 from planner.identification import SCORES
 from service import convert
 from service.cache import ModelCache
@@ -26,9 +33,28 @@ from service.errors import (
     MODEL_NOT_IN_BELIEF,
     UNKNOWN_ASPECT,
     InvalidInput,
+    ServiceError,
     known_names,
 )
 from service.operations.models import domain_model
+
+TOO_MANY_HYPOTHESES = (
+    "the models have {n} aspects in all; a belief holds at most {limit} (model, aspect) pairs"
+)
+DECISION_TOO_LARGE = (
+    "{n} hypotheses x {a} actions = {values} exceeds the {limit} one decision may search"
+)
+DEADLINE_EXCEEDED = (
+    "no action found within the decision deadline of {limit_s:g} s (ATG_DECISION_DEADLINE_S)"
+)
+CUT_REASONS = {
+    CUT_DEADLINE: "deadline: the search stopped at ATG_DECISION_DEADLINE_S = {limit_s:g} s",
+    CUT_SIZE: "size: a deeper look-ahead needs more than {limit} numbers for these models",
+}
+
+
+class DecisionTimeout(ServiceError):
+    status_code = 503
 
 
 class BeliefContext:
@@ -46,6 +72,9 @@ def _context(
     if len(set(model_ids)) != len(model_ids):
         raise InvalidInput("models", "list each model once")
     models = [domain_model(session, cache, mid, store=store) for mid in model_ids]
+    n = sum(len(m.aspects) for m in models)
+    if n > MAX_HYPOTHESES:
+        raise InvalidInput("models", TOO_MANY_HYPOTHESES.format(n=n, limit=MAX_HYPOTHESES))
     return BeliefContext(models, model_ids)
 
 
@@ -206,10 +235,25 @@ def history(session: Session, belief_id: int) -> BeliefHistoryOut:
     return BeliefHistoryOut(belief_id=belief_id, steps=steps)
 
 
+def _check_decision_size(b: planner.Belief, models: Sequence[planner.ObjectModel]) -> None:
+    n_actions = len({a.name for m in models for a in m.actions})
+    values = len(b.hypotheses) * n_actions
+    if values > MAX_DECISION_VALUES:
+        raise InvalidInput(
+            "models",
+            DECISION_TOO_LARGE.format(
+                n=len(b.hypotheses), a=n_actions, values=values, limit=MAX_DECISION_VALUES
+            ),
+        )
+
+
 def next_action(
-    session: Session, cache: ModelCache, belief_id: int, body: s.NextActionIn
+    session: Session, cache: ModelCache, belief_id: int, body: s.NextActionIn, deadline_s: float
 ) -> s.NextActionOut:
+    """The next action on the belief; the search stops deadline_s after this call started."""
+    deadline = Deadline.after(deadline_s)
     _row, b, ctx = load_belief(session, cache, belief_id, store=True)
+    _check_decision_size(b, ctx.models)
     # The beliefs after each observation so far say which views were seen (the entropy policy's
     # per-view sensor); predictions saw nothing.
     history = tuple(
@@ -222,17 +266,21 @@ def next_action(
         max_depth=body.pouct_depth,
         max_time_s=None if body.max_decision_ms is None else body.max_decision_ms / 1e3,
     )
-    d = planner.choose_action(
-        b,
-        ctx.models,
-        body.policy,
-        horizon=body.horizon,
-        delta=body.delta,
-        seed=body.seed,
-        pouct=budget,
-        stop_entropy_bits=body.stop_entropy_bits,
-        history=history,
-    )
+    try:
+        d = planner.choose_action(
+            b,
+            ctx.models,
+            body.policy,
+            horizon=body.horizon,
+            delta=body.delta,
+            seed=body.seed,
+            pouct=budget,
+            stop_entropy_bits=body.stop_entropy_bits,
+            history=history,
+            deadline=deadline,
+        )
+    except DeadlineExceeded:
+        raise DecisionTimeout("deadline", DEADLINE_EXCEEDED.format(limit_s=deadline_s)) from None
     return s.NextActionOut(
         policy=d.policy,
         action=d.action,
@@ -244,4 +292,9 @@ def next_action(
         stop_entropy_bits=body.stop_entropy_bits,
         decision_ms=d.decision_ms,
         simulations=d.simulations,
+        truncated=d.truncated is not None,
+        truncated_reason=None
+        if d.truncated is None
+        else CUT_REASONS[d.truncated].format(limit_s=deadline_s, limit=MAX_DECISION_VALUES),
+        searched_horizon=d.horizon,
     )

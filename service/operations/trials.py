@@ -509,7 +509,7 @@ def update_trial_belief(
 
 
 def next_trial_action(
-    session: Session, cache: ModelCache, trial_id: int, body: s.LeaseIn
+    session: Session, cache: ModelCache, trial_id: int, body: s.LeaseIn, deadline_s: float
 ) -> s.NextActionOut:
     """The next action of an identify trial, chosen on its belief by its own policy, horizon and
     stop test, under its lease; the seed is the trial's plus the belief's steps so far, so a
@@ -528,4 +528,4 @@ def next_trial_action(
             else trial.stop_entropy_bits
         ),
     )
-    return next_action(session, cache, trial.belief_id, choice)
+    return next_action(session, cache, trial.belief_id, choice, deadline_s)

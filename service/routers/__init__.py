@@ -16,7 +16,7 @@ DESCRIPTIONS = {
     409: "Conflict with the stored state",
     413: "Body over ATG_MAX_BODY_BYTES",
     422: "Invalid input (names the field and the valid choices)",
-    503: "Database busy",
+    503: "Database busy, or no answer within a deadline (ATG_DECISION_DEADLINE_S)",
 }
 
 

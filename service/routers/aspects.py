@@ -123,7 +123,7 @@ def create_edge(model_id: ModelId, body: EdgeIn, session: SessionDep, now: NowDe
 )
 def list_edges(model_id: ModelId, session: ReadSessionDep) -> list[EdgeOut]:
     row = repo.get_model(session, model_id)
-    return [convert.edge_out(row, e) for e in row.edges]
+    return convert.edges_out(row, row.edges)
 
 
 @router.get(

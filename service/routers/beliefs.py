@@ -29,6 +29,7 @@ from service.deps import (
     ReadSessionDep,
     SessionDep,
     SessionsDep,
+    SettingsDep,
     WriteAuth,
     write_gate,
 )
@@ -121,10 +122,16 @@ def _write(
 @router.post(
     "/{belief_id}/next-action",
     response_model=NextActionOut,
-    responses=errors(*READ, 400, 413),
+    responses=errors(*READ, 400, 413, 503),
     dependencies=[ReadAuth],
 )
 def next_action(
-    belief_id: BeliefId, body: NextActionIn, session: ReadSessionDep, cache: CacheDep
+    belief_id: BeliefId,
+    body: NextActionIn,
+    session: ReadSessionDep,
+    cache: CacheDep,
+    settings: SettingsDep,
 ) -> NextActionOut:
-    return ops.next_action(session, cache, belief_id, body)
+    """Bounded by ATG_DECISION_DEADLINE_S: past it, the best action found so far, marked
+    `truncated` (503 when there is none yet)."""
+    return ops.next_action(session, cache, belief_id, body, settings.decision_deadline_s)

@@ -10,6 +10,7 @@ from db.repo import experiments as xrepo
 from planner.contract import MAX_INT
 from planner.contract.experiments import CaseList, ExperimentIn, ExperimentList, ExperimentOut
 from service.deps import NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
+from service.experiments import cancel as xcancel
 from service.experiments import operations as xops
 from service.routers import PNG_RESPONSE, READ, WRITE, errors
 
@@ -34,7 +35,22 @@ def plot_cache(request: Request) -> xops.PlotCache:
     dependencies=[WriteAuth],
 )
 def create_experiment(body: ExperimentIn, session: SessionDep, now: NowDep) -> ExperimentOut:
+    xcancel.check_case_cap(body)
     return xops.experiment_out(session, xops.create_experiment(session, body, now))
+
+
+@router.post(
+    "/{experiment_id}/cancel",
+    response_model=ExperimentOut,
+    responses=errors(*WRITE),
+    dependencies=[WriteAuth],
+)
+def cancel_experiment(
+    experiment_id: ExperimentId, session: SessionDep, now: NowDep
+) -> ExperimentOut:
+    """Cancel the queued trials; leased ones finish (or are abandoned by the lease rules). The
+    experiment completes, its summary over what finished, once none is left running."""
+    return xops.experiment_out(session, xcancel.cancel_experiment(session, experiment_id, now))
 
 
 @router.get("", response_model=ExperimentList, responses=errors(*READ), dependencies=[ReadAuth])

@@ -25,7 +25,16 @@ from planner.contract.trials import ClaimedTrialOut, TrialPredictIn, TrialUpdate
 from planner.enums import TrialStatus
 from service import convert
 from service import operations as ops
-from service.deps import CacheDep, NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
+from service.deps import (
+    CacheDep,
+    NowDep,
+    ReadAuth,
+    ReadSessionDep,
+    SessionDep,
+    SettingsDep,
+    WriteAuth,
+)
+from service.experiments import cancel as xcancel
 from service.operations import trials as ops_trials
 from service.routers import PNG_RESPONSE, READ, WRITE, errors
 
@@ -52,14 +61,27 @@ def list_trials(
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=MAX_INT)] = 0,
 ) -> TrialList:
+    """Summaries (no plan, no result): GET /trials/{id} has the whole trial."""
     rows, total = repo.list_trials(session, status, limit, offset)
-    return TrialList(items=[convert.trial_out(t) for t in rows], total=total)
+    return TrialList(items=[convert.trial_summary(t, o) for t, o in rows], total=total)
 
 
 @router.get(
     "/trials/{trial_id}", response_model=TrialOut, responses=errors(*READ), dependencies=[ReadAuth]
 )
 def get_trial(trial_id: TrialId, session: ReadSessionDep) -> TrialOut:
+    return ops_trials.trial_detail(session, trial_id)
+
+
+@router.delete(
+    "/trials/{trial_id}",
+    response_model=TrialOut,
+    responses=errors(*WRITE),
+    dependencies=[WriteAuth],
+)
+def cancel_trial(trial_id: TrialId, session: SessionDep, now: NowDep) -> TrialOut:
+    """Cancel a queued trial (it stays listed, as `cancelled`); 409 naming any other status."""
+    xcancel.cancel_trial(session, trial_id, now)
     return ops_trials.trial_detail(session, trial_id)
 
 
@@ -165,6 +187,8 @@ def update_trial_belief(
     tags=["workers"],
 )
 def next_trial_action(
-    trial_id: TrialId, body: LeaseIn, session: SessionDep, cache: CacheDep
+    trial_id: TrialId, body: LeaseIn, session: SessionDep, cache: CacheDep, settings: SettingsDep
 ) -> NextActionOut:
-    return ops_trials.next_trial_action(session, cache, trial_id, body)
+    return ops_trials.next_trial_action(
+        session, cache, trial_id, body, settings.decision_deadline_s
+    )

@@ -149,6 +149,7 @@ def test_a_finished_roa_experiment_summarises_and_writes_the_radius_back_once(
         "leased": 0,
         "done": 9,
         "dead": 0,
+        "cancelled": 0,
         "finished": 9,
     }
     s = done["summary"]
@@ -381,7 +382,8 @@ def test_a_post_slide_grid_pushes_the_slide_from_the_aspects_predecessor(
         ("hand-beside-tool", "pregrasp", "funnel-slide-funnel")
     }
     # (The worker opens with a funnel into the predecessor, which has a region of attraction.)
-    assert [s["kind"] for s in trials[0]["plan"]["steps"]] == ["slide", "funnel"]
+    plan = client.get(f"/trials/{trials[0]['id']}").json()["plan"]  # lists carry no plan
+    assert [s["kind"] for s in plan["steps"]] == ["slide", "funnel"]
     offsets = sorted(tuple(t["noise"]["slide_offsets_m"]["slide-to-pregrasp"]) for t in trials)
     assert offsets == [(-0.01, -0.01), (-0.01, 0.01), (0.01, -0.01), (0.01, 0.01)]
     for t in trials:
@@ -578,7 +580,8 @@ def test_a_trial_whose_start_could_not_be_set_up_is_left_out_of_the_region(
     assert s["excluded_cases"] == 1
     assert s["excluded_cells"] == [{"row": 1, "col": 2, "reason": unreachable["reason"]}]
     assert s["radius_m"] == pytest.approx(0.015)
-    trials = client.get("/trials", params={"limit": 100}).json()["items"]
+    listed = client.get("/trials", params={"limit": 100}).json()["items"]
+    trials = [client.get(f"/trials/{t['id']}").json() for t in listed]  # lists carry no result
     assert sum(1 for t in trials if (t["result"] or {}).get("start_unreachable")) == 1
 
 

@@ -465,7 +465,7 @@ def test_a_manipulate_trial_gets_one_belief_at_certainty_on_its_start(
     assert probs[(mid, "tool-in-view")] == 1.0
     assert sum(probs.values()) == 1.0 and created["entropy_bits"] == 0.0
     listed = client.get("/trials").json()["items"][0]
-    assert listed["belief_id"] == t["belief_id"] and listed["belief_history"] is None
+    assert listed["belief_id"] == t["belief_id"] and "belief_history" not in listed
 
 
 def test_an_identify_trial_is_uniform_over_its_candidates_at_the_start_with_default_settings(
