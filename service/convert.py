@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 import planner
+from db.repo.graph import Graph
 from db.tables import (
     ActionRow,
     AspectRow,
@@ -147,6 +148,37 @@ def edge_key(row: EdgeRow, names: dict[int, str], actions: dict[int, str]) -> st
     return f"{names[row.source_id]}->{names[row.target_id]}:{actions[row.action_id]}"
 
 
+def graph_to_domain(g: Graph) -> planner.ObjectModel:
+    """The planner model of db.repo.graph.model_graph's rows (equal to row_to_domain's)."""
+    return planner.ObjectModel(
+        g.name,
+        tuple(
+            planner.Aspect(name, epsilon_radius_m, roa_radius_m, appearance)
+            for _id, name, epsilon_radius_m, roa_radius_m, appearance in g.aspects
+        ),
+        tuple(
+            planner.Action(
+                name,
+                planner.ActionKind(kind),
+                controller,
+                dict(parameters),
+                tuple(motor_resources),
+            )
+            for name, kind, controller, parameters, motor_resources in g.actions
+        ),
+        tuple(
+            planner.ActionEdge(
+                source,
+                target,
+                action,
+                error_bound_m,
+                planner.OutcomeStats(successes, failures, tuple(errors_m)),
+            )
+            for _id, source, target, action, error_bound_m, successes, failures, errors_m in g.edges
+        ),
+    )
+
+
 def row_to_domain(row: ModelRow) -> planner.ObjectModel:
     names = {a.id: a.name for a in row.aspects}
     actions = {a.id: a.name for a in row.actions}
@@ -225,6 +257,21 @@ def _edge_out(e: EdgeRow, names: dict[int, str], actions: dict[int, str]) -> s.E
         successes=e.successes,
         failures=e.failures,
         errors_m=list(e.errors_m),
+    )
+
+
+def edge_row_out(e: tuple[Any, ...]) -> s.EdgeOut:
+    """An edge from db.repo.graph.edge_rows (its names already joined in)."""
+    eid, source, target, action, error_bound_m, successes, failures, errors_m = e
+    return s.EdgeOut(
+        id=eid,
+        source=source,
+        target=target,
+        action=action,
+        error_bound_m=error_bound_m,
+        successes=successes,
+        failures=failures,
+        errors_m=list(errors_m),
     )
 
 

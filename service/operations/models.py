@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session
 
 import planner
 from db import repo
+from db.repo import graph
 from db.tables import EdgeRow, ModelRow
 from planner import contract as s
 from planner.objects import SpecError, object_from_wire, object_to_wire
@@ -29,7 +30,7 @@ def domain_model(
     version = repo.model_version(session, model_id)
     model = cache.get(model_id, version)
     if model is None:
-        model = convert.row_to_domain(repo.get_model(session, model_id))
+        model = convert.graph_to_domain(graph.model_graph(session, model_id))
         if store:
             cache.put(model_id, version, model)
     return model

@@ -5,8 +5,11 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Response, status
+from sqlalchemy.orm import Session
 
 from db import repo
+from db.repo import graph
+from db.tables import AspectRow
 from planner.contract import (
     MAX_INT,
     NAME_PATTERN,
@@ -34,9 +37,13 @@ EdgeId = Annotated[int, Path(ge=1, le=MAX_INT)]
 AspectName = Annotated[str, Path(pattern=NAME_PATTERN, max_length=128)]
 
 
-def _aspect_out(session: ReadSessionDep, model_id: int, name: str) -> AspectOut:
-    row = repo.get_model(session, model_id)
-    aspect = repo.get_aspect(row, name)
+def _aspect_row(session: Session, model_id: int, name: str) -> AspectRow:
+    """One aspect, without loading the model's graph (seconds at the size limits)."""
+    return graph.aspect_rows(session, model_id, name)[0]
+
+
+def _aspect_out(session: Session, model_id: int, name: str) -> AspectOut:
+    aspect = _aspect_row(session, model_id, name)
     return convert.aspect_out(
         aspect,
         aspect.id in repo.observed_aspect_ids(session, model_id),
@@ -63,10 +70,10 @@ def create_aspect(model_id: ModelId, body: AspectIn, session: SessionDep, now: N
     "/aspects", response_model=list[AspectOut], responses=errors(*READ), dependencies=[ReadAuth]
 )
 def list_aspects(model_id: ModelId, session: ReadSessionDep) -> list[AspectOut]:
-    row = repo.get_model(session, model_id)
+    rows = graph.aspect_rows(session, model_id)
     observed = repo.observed_aspect_ids(session, model_id)
     calibrated = repo.calibrated_aspect_ids(session, model_id)
-    return [convert.aspect_out(a, a.id in observed, a.id in calibrated) for a in row.aspects]
+    return [convert.aspect_out(a, a.id in observed, a.id in calibrated) for a in rows]
 
 
 @router.get(
@@ -122,16 +129,15 @@ def create_edge(model_id: ModelId, body: EdgeIn, session: SessionDep, now: NowDe
     "/edges", response_model=list[EdgeOut], responses=errors(*READ), dependencies=[ReadAuth]
 )
 def list_edges(model_id: ModelId, session: ReadSessionDep) -> list[EdgeOut]:
-    row = repo.get_model(session, model_id)
-    return convert.edges_out(row, row.edges)
+    """Linear in the edges: plain rows with their names joined in, no ORM graph."""
+    return [convert.edge_row_out(e) for e in graph.edge_rows(session, model_id)]
 
 
 @router.get(
     "/edges/{edge_id}", response_model=EdgeOut, responses=errors(*READ), dependencies=[ReadAuth]
 )
 def get_edge(model_id: ModelId, edge_id: EdgeId, session: ReadSessionDep) -> EdgeOut:
-    row = repo.get_model(session, model_id)
-    return convert.edge_out(row, repo.get_edge(row, edge_id))
+    return convert.edge_row_out(graph.edge_rows(session, model_id, edge_id)[0])
 
 
 @router.patch(
@@ -180,7 +186,7 @@ def put_observation(
 def get_observation(
     model_id: ModelId, aspect: AspectName, session: ReadSessionDep
 ) -> ObservationOut:
-    row = repo.get_aspect(repo.get_model(session, model_id), aspect)
+    row = _aspect_row(session, model_id, aspect)
     return convert.observation_out(repo.get_observation(session, row))
 
 
@@ -191,7 +197,7 @@ def get_observation(
     dependencies=[ReadAuth],
 )
 def get_image(model_id: ModelId, aspect: AspectName, session: ReadSessionDep) -> Response:
-    row = repo.get_aspect(repo.get_model(session, model_id), aspect)
+    row = _aspect_row(session, model_id, aspect)
     return Response(repo.get_observation(session, row).rgb_png, media_type="image/png")
 
 
@@ -214,7 +220,7 @@ def put_jacobian(
     dependencies=[ReadAuth],
 )
 def get_jacobian(model_id: ModelId, aspect: AspectName, session: ReadSessionDep) -> JacobianOut:
-    row = repo.get_aspect(repo.get_model(session, model_id), aspect)
+    row = _aspect_row(session, model_id, aspect)
     return convert.jacobian_out(repo.get_jacobian(session, row))
 
 
@@ -239,5 +245,5 @@ def put_calibration(
 def get_calibration(
     model_id: ModelId, aspect: AspectName, session: ReadSessionDep
 ) -> CalibrationOut:
-    row = repo.get_aspect(repo.get_model(session, model_id), aspect)
+    row = _aspect_row(session, model_id, aspect)
     return convert.calibration_out(row.name, repo.get_calibration(session, row))
