@@ -140,7 +140,14 @@ def peak_rss_mb(pid: int) -> float:
     raise RuntimeError(f"no VmHWM for pid {pid}")
 
 
-def timed(http: httpx.Client, method: str, path: str, body: Any = None) -> dict[str, Any]:
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    raise RuntimeError(f"no VmRSS for pid {pid}")
+
+
+def timed(http: httpx.Client, pid: int, method: str, path: str, body: Any = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     r = http.request(method, path, json=body)
     seconds = time.perf_counter() - t0
@@ -149,6 +156,8 @@ def timed(http: httpx.Client, method: str, path: str, body: Any = None) -> dict[
         "status": r.status_code,
         "s": round(seconds, 3),
         "bytes": len(r.content),
+        "rss_mb": round(rss_mb(pid)),
+        "peak_mb": round(peak_rss_mb(pid)),
     }
     if r.headers.get("content-type", "").startswith("application/json") and path.endswith(
         ("next-action", "plan")
@@ -161,14 +170,15 @@ def timed(http: httpx.Client, method: str, path: str, body: Any = None) -> dict[
     return row
 
 
-def seed(http: httpx.Client) -> tuple[int, int, int]:
+def seed(http: httpx.Client, pid: int) -> tuple[int, int, int]:
     """(model id, belief id, trial id) on a fresh service."""
     t0 = time.perf_counter()
     r = http.post("/models", json=limits_model())
     r.raise_for_status()
     mid = int(r.json()["id"])
     print(json.dumps({"route": "POST /models", "status": r.status_code,
-                      "s": round(time.perf_counter() - t0, 3)}), flush=True)  # fmt: skip
+                      "s": round(time.perf_counter() - t0, 3),
+                      "peak_mb": round(peak_rss_mb(pid))}), flush=True)  # fmt: skip
     belief = http.post("/beliefs", json={"models": [mid]})
     belief.raise_for_status()
     trial = http.post(
@@ -218,15 +228,15 @@ DECISIONS: list[tuple[str, dict[str, Any]]] = [
 ]  # fmt: skip
 
 
-def run(url: str) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+def run(url: str, pid: int) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     with httpx.Client(base_url=url, timeout=600) as http:
-        mid, bid, tid = seed(http)
+        mid, bid, tid = seed(http, pid)
         # A fresh database: the first edge's id is 1.
-        gets = [timed(http, "GET", p) for _ in range(2) for p in get_paths(mid, bid, tid, 1)]
+        gets = [timed(http, pid, "GET", p) for _ in range(2) for p in get_paths(mid, bid, tid, 1)]
         decisions = []
         for kind, body in DECISIONS:
             path = f"/beliefs/{bid}/next-action" if kind == "next-action" else f"/models/{mid}/plan"
-            decisions.append({**timed(http, "POST", path, body), "body": body})
+            decisions.append({**timed(http, pid, "POST", path, body), "body": body})
     return gets, decisions
 
 
@@ -242,7 +252,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         {"ATG_DECISION_DEADLINE_S": str(args.deadline_s)},
     )
     try:
-        gets, decisions = run(url)
+        gets, decisions = run(url, proc.pid)
         rss = peak_rss_mb(proc.pid)
     finally:
         proc.terminate()

@@ -317,8 +317,10 @@ def search_scores(
     root = belief.probabilities[None, :]
     seen = _seen_from(belief, history, st)[None, :] if sensor == "per-view" else None
     predicted = np.asarray(st.stacked_t @ root.T).reshape(st.n_actions, -1, 1).transpose(0, 2, 1)
-    fresh, _ = _split(predicted, root, seen, st)
-    return _scores(root, seen, s, horizon)[:, 0], fresh.sum(axis=1)
+    # The (A, N) root arrays are dropped before the search makes its own (peak memory).
+    new_view = _split(predicted, root, seen, st)[0].sum(axis=1)
+    del predicted
+    return _scores(root, seen, s, horizon)[:, 0], new_view
 
 
 def _deepening(

@@ -27,6 +27,8 @@ from db.tables import (
     TrialRow,
 )
 from planner import contract as s
+from planner.belief import _trusted as trusted_belief
+from planner.belief import canonical_hypotheses
 from planner.enums import TrialStatus
 from planner.model import ServoMode, Structure
 
@@ -275,6 +277,40 @@ def edge_row_out(e: tuple[Any, ...]) -> s.EdgeOut:
     )
 
 
+def graph_model_out(g: Graph, observed: set[int], calibrated: set[int]) -> s.ModelOut:
+    """model_out of db.repo.graph.model_graph's rows (the same body, without the ORM graph)."""
+    model_id, name, description, obj, created_at = g.header
+    return s.ModelOut(
+        id=model_id,
+        name=name,
+        description=description,
+        aspects=[
+            s.AspectOut(
+                name=a_name,
+                epsilon_radius_m=eps,
+                roa_radius_m=roa,
+                appearance=appearance,
+                has_observation=aid in observed,
+                has_calibration=aid in calibrated,
+            )
+            for aid, a_name, eps, roa, appearance in g.aspects
+        ],
+        actions=[
+            s.ActionOut(
+                name=a_name,
+                kind=kind,
+                controller=controller,
+                parameters=dict(parameters),
+                motor_resources=list(motor_resources),
+            )
+            for a_name, kind, controller, parameters, motor_resources in g.actions
+        ],
+        edges=[edge_row_out(e) for e in g.edges],
+        object=obj,
+        created_at=utc(created_at),
+    )
+
+
 def model_out(row: ModelRow, observed: set[int], calibrated: set[int]) -> s.ModelOut:
     names = {a.id: a.name for a in row.aspects}
     actions = {a.id: a.name for a in row.actions}
@@ -396,9 +432,21 @@ def calibration_out(aspect: str, r: CalibrationRow) -> s.CalibrationOut:
 # --- beliefs ----------------------------------------------------------------------------------
 
 
-def belief_to_domain(row: BeliefRow, names: dict[int, str]) -> planner.Belief:
+def belief_to_domain(
+    row: BeliefRow, names: dict[int, str], models: Sequence[planner.ObjectModel] = ()
+) -> planner.Belief:
+    """models: the belief's models; when its hypotheses are theirs in canonical order (as
+    every belief the service makes), the canonical tuple itself is used, so the planner's
+    identity-keyed caches (the joint: seconds and ~150 MB at the size limits) hit instead of
+    compiling again for every request."""
     hyps = tuple((names[int(mid)], str(aspect)) for mid, aspect in row.hypotheses)
-    return planner.Belief(hyps, np.asarray(row.probabilities, dtype=float))
+    b = planner.Belief(hyps, np.asarray(row.probabilities, dtype=float))
+    if models:
+        canonical = canonical_hypotheses(tuple(models))
+        if canonical == b.hypotheses:
+            # The validated belief, holding the canonical tuple (Belief() copies its argument).
+            return trusted_belief(canonical, b.probabilities)
+    return b
 
 
 def belief_to_row(b: planner.Belief, row: BeliefRow, ids: dict[str, int], now: datetime) -> None:

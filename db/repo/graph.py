@@ -19,13 +19,18 @@ from db.tables import ActionRow, AspectRow, EdgeRow, ModelRow
 
 @dataclass(frozen=True, slots=True)
 class Graph:
-    """name; aspects: (id, name, epsilon_radius_m, roa_radius_m, appearance); actions: (name,
-    kind, controller, parameters, motor_resources); edges: see edge_rows."""
+    """header: (id, name, description, object, created_at); aspects: (id, name,
+    epsilon_radius_m, roa_radius_m, appearance); actions: (name, kind, controller, parameters,
+    motor_resources); edges: see edge_rows."""
 
-    name: str
+    header: tuple[Any, ...]
     aspects: list[tuple[Any, ...]]
     actions: list[tuple[Any, ...]]
     edges: list[tuple[Any, ...]]
+
+    @property
+    def name(self) -> str:
+        return str(self.header[1])
 
 
 def _check_model(session: Session, model_id: int) -> str:
@@ -80,7 +85,13 @@ def aspect_rows(session: Session, model_id: int, name: str | None = None) -> lis
 
 
 def model_graph(session: Session, model_id: int) -> Graph:
-    name = _check_model(session, model_id)
+    header = session.execute(
+        select(
+            ModelRow.id, ModelRow.name, ModelRow.description, ModelRow.object, ModelRow.created_at
+        ).where(ModelRow.id == model_id)
+    ).first()
+    if header is None:
+        raise NotFound("model", model_id)
     aspects = session.execute(
         select(
             AspectRow.id,
@@ -104,5 +115,8 @@ def model_graph(session: Session, model_id: int) -> Graph:
         .order_by(ActionRow.id)
     ).all()
     return Graph(
-        name, [tuple(r) for r in aspects], [tuple(r) for r in actions], edge_rows(session, model_id)
+        tuple(header),
+        [tuple(r) for r in aspects],
+        [tuple(r) for r in actions],
+        edge_rows(session, model_id),
     )

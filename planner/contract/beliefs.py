@@ -13,8 +13,11 @@ from planner.enums import Policy
 #: A belief's (model, aspect) pairs at most: four models at the aspect limit (ModelIn).
 MAX_HYPOTHESES = 20_000
 #: Hypotheses x actions of one next-action decision at most: the first depth of the look-ahead
-#: holds a few arrays of that many floats (160 MB each); a model at the size limits has 5 M.
-MAX_DECISION_VALUES = 20_000_000
+#: holds several arrays of that many floats (40 MB each). A model at the size limits has 5 M.
+MAX_DECISION_VALUES = 5_000_000
+#: POUCT's simulations x actions at most: every node of its tree holds one child per action
+#: (about 250 bytes each), so pouct_sims is capped at this over the models' actions.
+MAX_POUCT_NODES = 250_000
 
 
 class Hypothesis(Strict):

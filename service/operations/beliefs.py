@@ -22,10 +22,12 @@ from planner.active import CUT_DEADLINE, CUT_SIZE
 from planner.contract.beliefs import (
     MAX_DECISION_VALUES,
     MAX_HYPOTHESES,
+    MAX_POUCT_NODES,
     BeliefHistoryOut,
     BeliefStepOut,
 )
 from planner.deadline import Deadline, DeadlineExceeded
+from planner.enums import Policy
 from planner.identification import SCORES
 from service import convert
 from service.cache import ModelCache
@@ -51,6 +53,7 @@ CUT_REASONS = {
     CUT_DEADLINE: "deadline: the search stopped at ATG_DECISION_DEADLINE_S = {limit_s:g} s",
     CUT_SIZE: "size: a deeper look-ahead needs more than {limit} numbers for these models",
 }
+SIMS_CAPPED = "size: pouct_sims capped at {sims} for {actions} actions (MAX_POUCT_NODES {limit})"
 
 
 class DecisionTimeout(ServiceError):
@@ -107,7 +110,7 @@ def load_belief(
 ) -> tuple[BeliefRow, planner.Belief, BeliefContext]:
     row = repo.get_belief(session, belief_id)
     ctx = _context(session, cache, [int(i) for i in row.model_ids], store=store)
-    return row, convert.belief_to_domain(row, ctx.names), ctx
+    return row, convert.belief_to_domain(row, ctx.names, ctx.models), ctx
 
 
 def refuse_trial_belief(session: Session, belief_id: int) -> None:
@@ -235,7 +238,8 @@ def history(session: Session, belief_id: int) -> BeliefHistoryOut:
     return BeliefHistoryOut(belief_id=belief_id, steps=steps)
 
 
-def _check_decision_size(b: planner.Belief, models: Sequence[planner.ObjectModel]) -> None:
+def _check_decision_size(b: planner.Belief, models: Sequence[planner.ObjectModel]) -> int:
+    """The models' shared actions; 422 when a decision over them would be too large."""
     n_actions = len({a.name for m in models for a in m.actions})
     values = len(b.hypotheses) * n_actions
     if values > MAX_DECISION_VALUES:
@@ -245,6 +249,7 @@ def _check_decision_size(b: planner.Belief, models: Sequence[planner.ObjectModel
                 n=len(b.hypotheses), a=n_actions, values=values, limit=MAX_DECISION_VALUES
             ),
         )
+    return n_actions
 
 
 def next_action(
@@ -253,7 +258,8 @@ def next_action(
     """The next action on the belief; the search stops deadline_s after this call started."""
     deadline = Deadline.after(deadline_s)
     _row, b, ctx = load_belief(session, cache, belief_id, store=True)
-    _check_decision_size(b, ctx.models)
+    n_actions = _check_decision_size(b, ctx.models)
+    sims = min(body.pouct_sims, max(1, MAX_POUCT_NODES // max(1, n_actions)))
     # The beliefs after each observation so far say which views were seen (the entropy policy's
     # per-view sensor); predictions saw nothing.
     history = tuple(
@@ -262,7 +268,7 @@ def next_action(
         if step.kind == "update"
     )
     budget = planner.PouctBudget(
-        num_sims=body.pouct_sims,
+        num_sims=sims,
         max_depth=body.pouct_depth,
         max_time_s=None if body.max_decision_ms is None else body.max_decision_ms / 1e3,
     )
@@ -281,6 +287,13 @@ def next_action(
         )
     except DeadlineExceeded:
         raise DecisionTimeout("deadline", DEADLINE_EXCEEDED.format(limit_s=deadline_s)) from None
+    reason = (
+        None
+        if d.truncated is None
+        else CUT_REASONS[d.truncated].format(limit_s=deadline_s, limit=MAX_DECISION_VALUES)
+    )
+    if reason is None and d.policy == Policy.POUCT and sims < body.pouct_sims:
+        reason = SIMS_CAPPED.format(sims=sims, actions=n_actions, limit=MAX_POUCT_NODES)
     return s.NextActionOut(
         policy=d.policy,
         action=d.action,
@@ -292,9 +305,7 @@ def next_action(
         stop_entropy_bits=body.stop_entropy_bits,
         decision_ms=d.decision_ms,
         simulations=d.simulations,
-        truncated=d.truncated is not None,
-        truncated_reason=None
-        if d.truncated is None
-        else CUT_REASONS[d.truncated].format(limit_s=deadline_s, limit=MAX_DECISION_VALUES),
+        truncated=reason is not None,
+        truncated_reason=reason,
         searched_horizon=d.horizon,
     )

@@ -50,7 +50,12 @@ def model_json(session: Session, cache: ModelJsonCache, model_id: int) -> bytes:
     version = repo.model_version(session, model_id)
     body = cache.get(model_id, version)
     if body is None:
-        body = model_out(session, repo.get_model(session, model_id)).model_dump_json().encode()
+        out = convert.graph_model_out(
+            graph.model_graph(session, model_id),
+            repo.observed_aspect_ids(session, model_id),
+            repo.calibrated_aspect_ids(session, model_id),
+        )
+        body = out.model_dump_json().encode()
         cache.put(model_id, version, body)
     return body
 

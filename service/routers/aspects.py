@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Response, status
+from pydantic import TypeAdapter
 from sqlalchemy.orm import Session
 
 from db import repo
@@ -29,12 +30,13 @@ from planner.contract import (
 from service import convert
 from service import operations as ops
 from service.deps import NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
-from service.routers import PNG_RESPONSE, READ, WRITE, errors
+from service.routers import PNG_RESPONSE, READ, WRITE, errors, json_response
 
 router = APIRouter(prefix="/models/{model_id}", tags=["aspects and edges"])
 ModelId = Annotated[int, Path(ge=1, le=MAX_INT)]
 EdgeId = Annotated[int, Path(ge=1, le=MAX_INT)]
 AspectName = Annotated[str, Path(pattern=NAME_PATTERN, max_length=128)]
+EDGE_LIST = TypeAdapter(list[EdgeOut])
 
 
 def _aspect_row(session: Session, model_id: int, name: str) -> AspectRow:
@@ -128,9 +130,11 @@ def create_edge(model_id: ModelId, body: EdgeIn, session: SessionDep, now: NowDe
 @router.get(
     "/edges", response_model=list[EdgeOut], responses=errors(*READ), dependencies=[ReadAuth]
 )
-def list_edges(model_id: ModelId, session: ReadSessionDep) -> list[EdgeOut]:
-    """Linear in the edges: plain rows with their names joined in, no ORM graph."""
-    return [convert.edge_row_out(e) for e in graph.edge_rows(session, model_id)]
+def list_edges(model_id: ModelId, session: ReadSessionDep) -> Response:
+    """Linear in the edges: plain rows with their names joined in, no ORM graph, serialised
+    once (FastAPI would validate the 50,000 edges of a model at the limits again)."""
+    edges = [convert.edge_row_out(e) for e in graph.edge_rows(session, model_id)]
+    return json_response(EDGE_LIST.dump_json(edges))
 
 
 @router.get(
