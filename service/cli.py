@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import sys
+import threading
 from collections.abc import Sequence
+from types import FrameType
 
 from db import DbError, upgrade
 from service.settings import Settings
@@ -24,6 +27,36 @@ def _parser() -> argparse.ArgumentParser:
     up = db_sub.add_parser("upgrade", help="apply the migrations up to head")
     up.add_argument("--database-url", default=None, help="overrides ATG_DATABASE_URL")
     return p
+
+
+#: After SIGTERM's grace period, this much longer before the process exits regardless.
+HARD_STOP_MARGIN_S = 2.0
+
+
+def _hard_stop() -> None:
+    print("atg-service: still busy after the shutdown grace period; exiting", file=sys.stderr)
+    os._exit(1)
+
+
+def _server_class() -> type:
+    import uvicorn
+
+    class Server(uvicorn.Server):
+        """uvicorn's server with a bound on shutdown. Cancelling a sync route's task does not
+        stop its thread (it runs to completion, and the interpreter waits for it at exit), so
+        a timer ends the process once the grace period and HARD_STOP_MARGIN_S have passed.
+        Decisions stop sooner by their own deadline (ATG_DECISION_DEADLINE_S); an abandoned
+        SQLite transaction is rolled back as after a crash."""
+
+        def handle_exit(self, sig: int, frame: FrameType | None) -> None:
+            if not self.should_exit:
+                grace_s = float(self.config.timeout_graceful_shutdown or 0)
+                timer = threading.Timer(grace_s + HARD_STOP_MARGIN_S, _hard_stop)
+                timer.daemon = True  # a clean exit does not wait for it
+                timer.start()
+            super().handle_exit(sig, frame)
+
+    return Server
 
 
 def _settings(database_url: str | None) -> Settings:
@@ -45,11 +78,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         from service.app import create_app
 
+        BoundedShutdownServer = _server_class()
+
         app = create_app(settings)
         # The imported libraries and the app are long-lived: keep them out of the collector's
         # full passes, which otherwise stall requests under load.
         gc.freeze()
-        uvicorn.run(
+        config = uvicorn.Config(
             app,
             host=args.host,
             port=args.port,
@@ -59,11 +94,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             # asyncio's own loop and the pure-Python h11 parser.
             loop="auto",
             http="auto",
-            # SIGTERM cancels what is still running after this long. A sync route's thread
-            # cannot be cancelled, so every computation is bounded too (ATG_DECISION_DEADLINE_S
-            # for decisions, the ModelIn limits for the rest).
+            # SIGTERM cancels what still runs after this long (ATG_SHUTDOWN_GRACE_S).
             timeout_graceful_shutdown=settings.shutdown_grace_s,
         )
+        BoundedShutdownServer(config).run()
         return 0
     except (DbError, OSError, ValueError) as exc:
         print(f"atg-service: {exc}", file=sys.stderr)

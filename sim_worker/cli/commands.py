@@ -121,7 +121,9 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--service", required=True, help="service base URL, e.g. http://127.0.0.1:8000")
     p.add_argument(
-        "--token", default=os.environ.get("ATG_API_TOKEN"), help="default: $ATG_API_TOKEN"
+        "--token",
+        default=os.environ.get("ATG_API_TOKEN"),
+        help="API token (default: $ATG_API_TOKEN; prefer the variable: argv shows in ps)",
     )
     p.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
     p.add_argument("--worker-id", default=None, help="default: HOST-PID")

@@ -432,7 +432,11 @@ def _identification_parser(kinds: argparse._SubParsersAction) -> None:
         action="store_true",
         help="start a service, build every library object's model, run --workers workers",
     )
-    p.add_argument("--token", default=os.environ.get("ATG_API_TOKEN"), help="($ATG_API_TOKEN)")
+    p.add_argument(
+        "--token",
+        default=os.environ.get("ATG_API_TOKEN"),
+        help="API token (default: $ATG_API_TOKEN; prefer the variable: argv shows in ps)",
+    )
     p.add_argument("--retry-s", type=float, default=10.0, help="retry an unreachable service, s")
     p.add_argument("--out", default="atg-output/identification", help="figures, CSV, database")
     p.add_argument("--docs", default=None, help="replace the identification section of results.md")
@@ -479,7 +483,11 @@ def grid_size(text: str) -> int:
 
 def _common(p: argparse.ArgumentParser, out: str) -> None:
     p.add_argument("--service", required=True, help="service base URL, e.g. http://127.0.0.1:8000")
-    p.add_argument("--token", default=os.environ.get("ATG_API_TOKEN"), help="($ATG_API_TOKEN)")
+    p.add_argument(
+        "--token",
+        default=os.environ.get("ATG_API_TOKEN"),
+        help="API token (default: $ATG_API_TOKEN; prefer the variable: argv shows in ps)",
+    )
     p.add_argument("--retry-s", type=float, default=10.0, help="retry an unreachable service, s")
     p.add_argument("--out", default=out, help=f"figures and CSV go here (default: {out})")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

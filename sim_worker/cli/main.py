@@ -87,7 +87,7 @@ def _add_demo_build(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--token",
         default=os.environ.get("ATG_API_TOKEN"),
-        help="API token (default: $ATG_API_TOKEN)",
+        help="API token (default: $ATG_API_TOKEN; prefer the variable: argv shows in ps)",
     )
     p.add_argument(
         "--object",
