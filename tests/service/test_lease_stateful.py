@@ -154,11 +154,11 @@ class LeaseProtocol(RuleBasedStateMachine):
         for t in listed:
             assert t["status"] in ("queued", "leased", "done", "dead")
             assert 0 <= t["attempts"] <= t["max_attempts"]
+            # Lists carry the result's outcome only (GET /trials/{id} has the result).
             if t["status"] == "done":
-                assert t["result"] is not None
-                assert t["result"]["outcome"] == self.trials[t["id"]].outcome
+                assert t["outcome"] == self.trials[t["id"]].outcome
             else:
-                assert t["result"] is None
+                assert t["outcome"] is None
             assert (t["dead_reason"] is not None) == (t["status"] == "dead")
             expected = self.trials[t["id"]]
             if expected.status == "dead":
