@@ -130,21 +130,13 @@ def choose_action(
     truncated: str | None = None
     t0 = time.perf_counter()
     if policy == "entropy":
-        choice = next_action(
-            belief,
-            models,
-            horizon=horizon,
-            delta=delta,
-            sensor=sensor,
-            history=history,
-            deadline=deadline,
-        )
-        action, candidates, expected = (
-            choice.action,
-            dict(choice.candidates),
+        choice = next_action(belief, models, horizon, delta, sensor, history, deadline)
+        action, candidates, expected = choice.action, dict(choice.candidates), None
+        expected, searched, truncated = (
             choice.expected_entropy_bits,
+            choice.horizon,
+            choice.truncated,
         )
-        searched, truncated = choice.horizon, choice.truncated
     elif policy == "random":
         action = j.actions[int(rng.integers(len(j.actions)))]
         candidates = {a: 1.0 / len(j.actions) for a in j.actions}
