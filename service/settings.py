@@ -26,6 +26,12 @@ class Settings(BaseSettings):
     decision_deadline_s: float = Field(default=3.0, gt=0.0, le=600.0)
     # How long SIGTERM waits for requests in flight before cancelling them, seconds.
     shutdown_grace_s: int = Field(default=5, ge=1, le=60)
+    # Host headers the service answers (Starlette's TrustedHostMiddleware; others get 400): a
+    # DNS-rebinding page cannot reach a service bound to loopback. A JSON list, e.g.
+    # ATG_TRUSTED_HOSTS='["localhost", "127.0.0.1", "[::1]", "atg.example.org"]'; "*" allows any.
+    trusted_hosts: list[str] = Field(
+        default_factory=lambda: ["localhost", "127.0.0.1", "[::1]"], min_length=1
+    )
 
 
 @lru_cache(maxsize=1)

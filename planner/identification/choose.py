@@ -129,15 +129,15 @@ def choose_action(
     searched: int | None = None
     truncated: str | None = None
     t0 = time.perf_counter()
-    if policy == "entropy":
+    if policy == Policy.ENTROPY:
         choice = next_action(belief, models, horizon, delta, sensor, history, deadline)
-        action, candidates, expected = choice.action, dict(choice.candidates), None
+        action, candidates = choice.action, dict(choice.candidates)
         expected, searched, truncated = (
             choice.expected_entropy_bits,
             choice.horizon,
             choice.truncated,
         )
-    elif policy == "random":
+    elif policy == Policy.RANDOM:
         action = j.actions[int(rng.integers(len(j.actions)))]
         candidates = {a: 1.0 / len(j.actions) for a in j.actions}
     else:
