@@ -188,9 +188,9 @@ def test_a_late_result_on_an_expired_and_retaken_lease_is_refused_over_http(
 ) -> None:
     with service.client() as late, service.client() as taker:
         (tid,) = post_trials(late, demo_db.model_id, [{**QUICK, "seed": 5}])
-        a = late.post("/workers/claim", json={"worker_id": "late", "lease_s": 0.5}).json()
+        a = late.post("/workers/claim", json={"worker_id": "late", "lease_s": 1.0}).json()
         assert a["trial"]["id"] == tid
-        time.sleep(1.0)  # the lease can only have expired: the sleep is the lower bound
+        time.sleep(1.5)  # the lease can only have expired: the sleep is the lower bound
         hb = late.post(f"/trials/{tid}/heartbeat", json={"lease_token": a["lease_token"]})
         assert hb.status_code == 409  # expired
         b = taker.post("/workers/claim", json={"worker_id": "taker", "lease_s": 60}).json()
@@ -234,8 +234,8 @@ def test_an_expired_lease_nobody_took_over_still_accepts_its_result(
 ) -> None:
     with httpx.Client(base_url=service.url, timeout=30) as http:
         (tid,) = post_trials(http, demo_db.model_id, [{**QUICK, "seed": 6}])
-        a = http.post("/workers/claim", json={"worker_id": "slow", "lease_s": 0.3}).json()
-        time.sleep(0.6)  # the lease can only have expired: the sleep is the lower bound
+        a = http.post("/workers/claim", json={"worker_id": "slow", "lease_s": 1.0}).json()
+        time.sleep(1.5)  # the lease can only have expired: the sleep is the lower bound
         hb = http.post(f"/trials/{tid}/heartbeat", json={"lease_token": a["lease_token"]})
         assert hb.status_code == 409  # expired, and nobody took it over
         r = http.post(

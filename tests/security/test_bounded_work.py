@@ -191,3 +191,24 @@ def test_a_lease_shorter_than_a_second_is_refused(client: TestClient, lease_s: f
     """Before: lease_s 1e-300 was accepted (a lease that expires as it is granted)."""
     r = client.post("/workers/claim", json={"worker_id": "w", "lease_s": lease_s})
     assert r.status_code == 422 and r.json()["field"] == "body.lease_s"
+
+
+def test_beliefs_and_decisions_are_capped_by_the_models_size(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Before: a belief could hold 64 models at the aspect limit (320,000 hypotheses), and a
+    decision over them would hold arrays of hypotheses x actions floats (gigabytes). The caps
+    are lowered here so that the screwdriver (3 aspects, 3 actions) meets them."""
+    from service.operations import beliefs as belief_ops
+
+    mid = client.post("/models", json=screwdriver()).json()["id"]
+    bid = client.post("/beliefs", json={"models": [mid]}).json()["id"]
+    monkeypatch.setattr(belief_ops, "MAX_DECISION_VALUES", 8)
+    r = client.post(f"/beliefs/{bid}/next-action", json={})
+    assert r.status_code == 422 and r.json()["field"] == "models"
+    assert r.json()["detail"].endswith(belief_ops.DECISION_TOO_LARGE.format(
+        n=3, a=3, values=9, limit=8))  # fmt: skip
+    monkeypatch.setattr(belief_ops, "MAX_HYPOTHESES", 2)
+    r = client.post("/beliefs", json={"models": [mid]})
+    assert r.status_code == 422 and r.json()["field"] == "models"
+    assert "at most 2 (model, aspect) pairs" in r.json()["detail"]

@@ -105,13 +105,13 @@ def test_a_lease_taken_over_by_another_worker_is_noticed_and_its_result_refused(
         ServiceClient(secured.url, token=TOKEN) as second,
     ):
         trial_id = _queue_trial(first)
-        mine = first.claim("first", lease_s=0.3)
+        mine = first.claim("first", lease_s=1.0)  # the shortest lease a claim may ask for
         assert mine is not None and mine.trial.id == trial_id
-        time.sleep(0.6)  # the lease expires on the server's clock
+        time.sleep(1.5)  # the lease expires on the server's clock
         theirs = second.claim("second", lease_s=30)
         assert theirs is not None and theirs.trial.id == trial_id
 
-        with Lease(first, trial_id, mine.lease_token, lease_s=0.3) as lease:
+        with Lease(first, trial_id, mine.lease_token, lease_s=1.0) as lease:
             assert lease.lost.wait(timeout=5.0)
         assert "lease lost" in lease.lost_reason
 
@@ -130,10 +130,10 @@ def test_a_lease_taken_over_by_another_worker_is_noticed_and_its_result_refused(
 def test_heartbeats_keep_a_short_lease_alive(secured: LiveServer) -> None:
     with ServiceClient(secured.url, token=TOKEN) as client:
         trial_id = _queue_trial(client)
-        claimed = client.claim("w", lease_s=0.6)
+        claimed = client.claim("w", lease_s=1.0)  # the shortest lease a claim may ask for
         assert claimed is not None
-        with Lease(client, trial_id, claimed.lease_token, lease_s=0.6) as lease:
-            time.sleep(2.0)  # three lease lengths
+        with Lease(client, trial_id, claimed.lease_token, lease_s=1.0) as lease:
+            time.sleep(3.0)  # three lease lengths
             assert not lease.lost.is_set()
             assert client.claim("thief", lease_s=10) is None
 
