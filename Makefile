@@ -18,7 +18,7 @@ export MUJOCO_GL ?= egl
 # process of a fresh clone recompiles fastapi, sqlalchemy, scipy... from source on import.
 export UV_COMPILE_BYTECODE := 1
 
-.PHONY: install lock demo test test-slow lint bench experiments clean
+.PHONY: install lock demo test test-fast test-cpu test-slow screenshots lint bench experiments clean
 
 $(UV):
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -44,8 +44,46 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# The whole suite (everything but -m slow), then the recorded values again under another CPU's
+# kernels (test-cpu): a test that would fail on another machine fails here.
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -m "not slow" -q
+	$(MAKE) --no-print-directory test-cpu
+
+# Values recorded on another machine (-m recorded) under OpenBLAS's Prescott kernels, which
+# round differently from this CPU's own (the README's "Tests" section).
+test-cpu: $(STAMP)
+	OPENBLAS_CORETYPE=Prescott $(BIN)/python -m pytest -m recorded -q
+
+# Under 2 minutes on 2 cores: the pure, db, service and UI-page tests and representative sim
+# tests (servo maths and loop, sensor, scene, IK, vision, slides, the demonstration, trials in
+# the scene). Left out, by measured duration: the crash/chaos/load runs, end-to-end worker
+# processes, fuzzing, the browser and docs page, schemathesis, the worker protocol and the sim
+# files that run the object library, experiments, identification, calibration, replanning,
+# the slide retry, start set-ups, pushes and topples; the dependency, CI-skip and compose
+# checks; live-server, stateful-lease and log-scanning runs.
+FAST_LEAVES_OUT := tests/reliability tests/e2e tests/fuzz tests/service/ui/test_browser.py \
+  tests/service/test_app.py tests/service/test_schemathesis.py \
+  tests/service/operations/test_trials.py tests/service/test_cli.py \
+  tests/sim_worker/remote/test_worker.py tests/sim_worker/cli/test_experiment.py \
+  tests/sim_worker/trial/test_identify.py tests/sim_worker/trial/test_calibration_body.py \
+  tests/e2e/test_objects.py tests/sim_worker/trial/test_execute_replan.py \
+  tests/sim_worker/actions/test_topple.py tests/sim_worker/sim/test_object_mjcf.py \
+  tests/sim_worker/trial/test_slides_guard_retry.py tests/sim_worker/trial/test_filters.py \
+  tests/sim_worker/objects/test_lookalike.py tests/sim_worker/actions/test_push.py \
+  tests/sim_worker/trial/test_start_setup.py tests/test_dependencies.py tests/test_ci_skips.py \
+  tests/test_compose.py
+FAST_DESELECTS := \
+  tests/security/test_api_security.py::test_the_token_never_appears_in_the_service_or_worker_logs
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "not slow" -q $(addprefix --ignore=,$(FAST_LEAVES_OUT)) \
+	  $(addprefix --deselect=,$(FAST_DESELECTS))
+
+# Regenerates the committed screenshots (docs/images/ui/*.png, docs/images/docs-page.png);
+# every other run of these tests writes them into a tmp folder.
+screenshots: $(STAMP)
+	ATG_TEST_SCREENSHOTS=docs/images $(BIN)/python -m pytest -q \
+	  tests/service/ui/test_browser.py tests/service/test_app.py
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q
