@@ -24,7 +24,7 @@ from db.repo.trials import NOT_CANCELLABLE
 from service.experiments.identification import MAX_CASES
 from tests.conftest import start_server, stop_server
 from tests.service.factories import result, row_counts, screwdriver, trial
-from tests.service.test_experiments import _funnel_result, _model, _roa
+from tests.service.routers.test_experiments import _funnel_result, _model, _roa
 
 SLOW = {"n_aspects": 800, "n_actions": 200, "n_edges": 4000, "labels": 20}
 
