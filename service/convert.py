@@ -7,12 +7,14 @@ rows -> planner type (for planning), rows / planner results -> API schema (respo
 from __future__ import annotations
 
 import base64
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
 
 import planner
+from db.repo.graph import Graph
 from db.tables import (
     ActionRow,
     AspectRow,
@@ -25,6 +27,8 @@ from db.tables import (
     TrialRow,
 )
 from planner import contract as s
+from planner.belief import _trusted as trusted_belief
+from planner.belief import canonical_hypotheses
 from planner.enums import TrialStatus
 from planner.model import ActionKind, ServoMode, Structure
 
@@ -146,6 +150,37 @@ def edge_key(row: EdgeRow, names: dict[int, str], actions: dict[int, str]) -> st
     return f"{names[row.source_id]}->{names[row.target_id]}:{actions[row.action_id]}"
 
 
+def graph_to_domain(g: Graph) -> planner.ObjectModel:
+    """The planner model of db.repo.graph.model_graph's rows (equal to row_to_domain's)."""
+    return planner.ObjectModel(
+        g.name,
+        tuple(
+            planner.Aspect(name, epsilon_radius_m, roa_radius_m, appearance)
+            for _id, name, epsilon_radius_m, roa_radius_m, appearance in g.aspects
+        ),
+        tuple(
+            planner.Action(
+                name,
+                planner.ActionKind(kind),
+                controller,
+                dict(parameters),
+                tuple(motor_resources),
+            )
+            for name, kind, controller, parameters, motor_resources in g.actions
+        ),
+        tuple(
+            planner.ActionEdge(
+                source,
+                target,
+                action,
+                error_bound_m,
+                planner.OutcomeStats(successes, failures, tuple(errors_m)),
+            )
+            for _id, source, target, action, error_bound_m, successes, failures, errors_m in g.edges
+        ),
+    )
+
+
 def row_to_domain(row: ModelRow) -> planner.ObjectModel:
     names = {a.id: a.name for a in row.aspects}
     actions = {a.id: a.name for a in row.actions}
@@ -203,9 +238,15 @@ def action_out(a: ActionRow) -> s.ActionOut:
 
 
 def edge_out(row: ModelRow, e: EdgeRow) -> s.EdgeOut:
+    """One edge (builds the model's name maps: use edges_out for a list)."""
+    return edges_out(row, [e])[0]
+
+
+def edges_out(row: ModelRow, edges: Sequence[EdgeRow]) -> list[s.EdgeOut]:
+    """The edges of one model, the name maps built once (per edge made listing quadratic)."""
     names = {a.id: a.name for a in row.aspects}
     actions = {a.id: a.name for a in row.actions}
-    return _edge_out(e, names, actions)
+    return [_edge_out(e, names, actions) for e in edges]
 
 
 def _edge_out(e: EdgeRow, names: dict[int, str], actions: dict[int, str]) -> s.EdgeOut:
@@ -218,6 +259,55 @@ def _edge_out(e: EdgeRow, names: dict[int, str], actions: dict[int, str]) -> s.E
         successes=e.successes,
         failures=e.failures,
         errors_m=list(e.errors_m),
+    )
+
+
+def edge_row_out(e: tuple[Any, ...]) -> s.EdgeOut:
+    """An edge from db.repo.graph.edge_rows (its names already joined in)."""
+    eid, source, target, action, error_bound_m, successes, failures, errors_m = e
+    return s.EdgeOut(
+        id=eid,
+        source=source,
+        target=target,
+        action=action,
+        error_bound_m=error_bound_m,
+        successes=successes,
+        failures=failures,
+        errors_m=list(errors_m),
+    )
+
+
+def graph_model_out(g: Graph, observed: set[int], calibrated: set[int]) -> s.ModelOut:
+    """model_out of db.repo.graph.model_graph's rows (the same body, without the ORM graph)."""
+    model_id, name, description, obj, created_at = g.header
+    return s.ModelOut(
+        id=model_id,
+        name=name,
+        description=description,
+        aspects=[
+            s.AspectOut(
+                name=a_name,
+                epsilon_radius_m=eps,
+                roa_radius_m=roa,
+                appearance=appearance,
+                has_observation=aid in observed,
+                has_calibration=aid in calibrated,
+            )
+            for aid, a_name, eps, roa, appearance in g.aspects
+        ],
+        actions=[
+            s.ActionOut(
+                name=a_name,
+                kind=kind,
+                controller=controller,
+                parameters=dict(parameters),
+                motor_resources=list(motor_resources),
+            )
+            for a_name, kind, controller, parameters, motor_resources in g.actions
+        ],
+        edges=[edge_row_out(e) for e in g.edges],
+        object=obj,
+        created_at=utc(created_at),
     )
 
 
@@ -342,9 +432,21 @@ def calibration_out(aspect: str, r: CalibrationRow) -> s.CalibrationOut:
 # --- beliefs ----------------------------------------------------------------------------------
 
 
-def belief_to_domain(row: BeliefRow, names: dict[int, str]) -> planner.Belief:
+def belief_to_domain(
+    row: BeliefRow, names: dict[int, str], models: Sequence[planner.ObjectModel] = ()
+) -> planner.Belief:
+    """models: the belief's models; when its hypotheses are theirs in canonical order (as
+    every belief the service makes), the canonical tuple itself is used, so the planner's
+    identity-keyed caches (the joint: seconds and ~150 MB at the size limits) hit instead of
+    compiling again for every request."""
     hyps = tuple((names[int(mid)], str(aspect)) for mid, aspect in row.hypotheses)
-    return planner.Belief(hyps, np.asarray(row.probabilities, dtype=float))
+    b = planner.Belief(hyps, np.asarray(row.probabilities, dtype=float))
+    if models:
+        canonical = canonical_hypotheses(tuple(models))
+        if canonical == b.hypotheses:
+            # The validated belief, holding the canonical tuple (Belief() copies its argument).
+            return trusted_belief(canonical, b.probabilities)
+    return b
 
 
 def belief_to_row(b: planner.Belief, row: BeliefRow, ids: dict[str, int], now: datetime) -> None:
@@ -374,6 +476,37 @@ def stored_result(r: s.TrialResultIn) -> dict[str, Any]:
     data = r.model_dump(mode="json", exclude={"images"})
     data["images"] = sorted(r.images)
     return data
+
+
+def trial_summary(t: TrialRow, outcome: str | None) -> s.TrialSummary:
+    """A listed trial (its plan and result columns need not be loaded)."""
+    return s.TrialSummary(
+        id=t.id,
+        kind=t.kind,  # type: ignore[arg-type]  # a TrialKind: only those are stored
+        model_id=t.model_id,
+        models=None if t.candidate_model_ids is None else [int(i) for i in t.candidate_model_ids],
+        scene_object=t.scene_object,
+        policy=t.policy,  # type: ignore[arg-type]  # a Policy or null, as stored
+        max_actions=t.max_actions,
+        stop_entropy_bits=t.stop_entropy_bits,
+        horizon=t.horizon,
+        belief_id=t.belief_id,
+        start=t.start,
+        goal=t.goal,
+        structure=Structure(t.structure),
+        servo_mode=ServoMode(t.servo_mode),
+        noise=t.noise,
+        max_iterations=t.max_iterations,
+        replan=t.replan,
+        seed=t.seed,
+        status=TrialStatus(t.status),
+        attempts=t.attempts,
+        max_attempts=t.max_attempts,
+        outcome=outcome,
+        dead_reason=t.dead_reason,
+        created_at=utc(t.created_at),
+        updated_at=utc(t.updated_at),
+    )
 
 
 def trial_out(t: TrialRow) -> s.TrialOut:

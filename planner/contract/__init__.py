@@ -166,6 +166,7 @@ from planner.contract.trials import (
     TrialPredictIn,
     TrialResultIn,
     TrialResultOut,
+    TrialSummary,
     TrialUpdateIn,
 )
 
@@ -312,6 +313,7 @@ __all__ = [
     "TrialPredictIn",
     "TrialResultIn",
     "TrialResultOut",
+    "TrialSummary",
     "TrialUpdateIn",
     "parse_summary",
 ]

@@ -5,8 +5,12 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Response, status
+from pydantic import TypeAdapter
+from sqlalchemy.orm import Session
 
 from db import repo
+from db.repo import graph
+from db.tables import AspectRow
 from planner.contract import (
     MAX_INT,
     NAME_PATTERN,
@@ -26,17 +30,22 @@ from service import convert
 from service import operations as ops
 from service.deps import NowDep, ReadAuth, ReadSessionDep, SessionDep, WriteAuth
 from service.media import CheckedObservationDep
-from service.routers import PNG_RESPONSE, READ, WRITE, errors
+from service.routers import PNG_RESPONSE, READ, WRITE, errors, json_response
 
 router = APIRouter(prefix="/models/{model_id}", tags=["aspects and edges"])
 ModelId = Annotated[int, Path(ge=1, le=MAX_INT)]
 EdgeId = Annotated[int, Path(ge=1, le=MAX_INT)]
 AspectName = Annotated[str, Path(pattern=NAME_PATTERN, max_length=128)]
+EDGE_LIST = TypeAdapter(list[EdgeOut])
 
 
-def _aspect_out(session: ReadSessionDep, model_id: int, name: str) -> AspectOut:
-    row = repo.get_model(session, model_id)
-    aspect = repo.get_aspect(row, name)
+def _aspect_row(session: Session, model_id: int, name: str) -> AspectRow:
+    """One aspect, without loading the model's graph (seconds at the size limits)."""
+    return graph.aspect_rows(session, model_id, name)[0]
+
+
+def _aspect_out(session: Session, model_id: int, name: str) -> AspectOut:
+    aspect = _aspect_row(session, model_id, name)
     return convert.aspect_out(
         aspect,
         aspect.id in repo.observed_aspect_ids(session, model_id),
@@ -63,10 +72,10 @@ def create_aspect(model_id: ModelId, body: AspectIn, session: SessionDep, now: N
     "/aspects", response_model=list[AspectOut], responses=errors(*READ), dependencies=[ReadAuth]
 )
 def list_aspects(model_id: ModelId, session: ReadSessionDep) -> list[AspectOut]:
-    row = repo.get_model(session, model_id)
+    rows = graph.aspect_rows(session, model_id)
     observed = repo.observed_aspect_ids(session, model_id)
     calibrated = repo.calibrated_aspect_ids(session, model_id)
-    return [convert.aspect_out(a, a.id in observed, a.id in calibrated) for a in row.aspects]
+    return [convert.aspect_out(a, a.id in observed, a.id in calibrated) for a in rows]
 
 
 @router.get(
@@ -121,17 +130,18 @@ def create_edge(model_id: ModelId, body: EdgeIn, session: SessionDep, now: NowDe
 @router.get(
     "/edges", response_model=list[EdgeOut], responses=errors(*READ), dependencies=[ReadAuth]
 )
-def list_edges(model_id: ModelId, session: ReadSessionDep) -> list[EdgeOut]:
-    row = repo.get_model(session, model_id)
-    return [convert.edge_out(row, e) for e in row.edges]
+def list_edges(model_id: ModelId, session: ReadSessionDep) -> Response:
+    """Linear in the edges: plain rows with their names joined in, no ORM graph, serialised
+    once (FastAPI would validate the 50,000 edges of a model at the limits again)."""
+    edges = [convert.edge_row_out(e) for e in graph.edge_rows(session, model_id)]
+    return json_response(EDGE_LIST.dump_json(edges))
 
 
 @router.get(
     "/edges/{edge_id}", response_model=EdgeOut, responses=errors(*READ), dependencies=[ReadAuth]
 )
 def get_edge(model_id: ModelId, edge_id: EdgeId, session: ReadSessionDep) -> EdgeOut:
-    row = repo.get_model(session, model_id)
-    return convert.edge_out(row, repo.get_edge(row, edge_id))
+    return convert.edge_row_out(graph.edge_rows(session, model_id, edge_id)[0])
 
 
 @router.patch(
@@ -184,7 +194,7 @@ def put_observation(
 def get_observation(
     model_id: ModelId, aspect: AspectName, session: ReadSessionDep
 ) -> ObservationOut:
-    row = repo.get_aspect(repo.get_model(session, model_id), aspect)
+    row = _aspect_row(session, model_id, aspect)
     return convert.observation_out(repo.get_observation(session, row))
 
 
@@ -195,7 +205,7 @@ def get_observation(
     dependencies=[ReadAuth],
 )
 def get_image(model_id: ModelId, aspect: AspectName, session: ReadSessionDep) -> Response:
-    row = repo.get_aspect(repo.get_model(session, model_id), aspect)
+    row = _aspect_row(session, model_id, aspect)
     return Response(repo.get_observation(session, row).rgb_png, media_type="image/png")
 
 
@@ -218,7 +228,7 @@ def put_jacobian(
     dependencies=[ReadAuth],
 )
 def get_jacobian(model_id: ModelId, aspect: AspectName, session: ReadSessionDep) -> JacobianOut:
-    row = repo.get_aspect(repo.get_model(session, model_id), aspect)
+    row = _aspect_row(session, model_id, aspect)
     return convert.jacobian_out(repo.get_jacobian(session, row))
 
 
@@ -243,5 +253,5 @@ def put_calibration(
 def get_calibration(
     model_id: ModelId, aspect: AspectName, session: ReadSessionDep
 ) -> CalibrationOut:
-    row = repo.get_aspect(repo.get_model(session, model_id), aspect)
+    row = _aspect_row(session, model_id, aspect)
     return convert.calibration_out(row.name, repo.get_calibration(session, row))
