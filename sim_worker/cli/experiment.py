@@ -21,7 +21,6 @@ Every experiment runs under one noise profile (`--noise-profile`, default realis
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import subprocess
 import sys
@@ -31,9 +30,9 @@ from pathlib import Path
 
 from planner import ServoMode
 from planner.contract.experiments import ExperimentIn, ExperimentOut
-from planner.enums import ProfileName
 from planner.paper import PAPER_GRID_SIZE
 from sim_worker.cli.commands import add_servo_mode_flag
+from sim_worker.cli.experiment_args import grid_sizes_for, parse_half_ranges, parse_modes
 from sim_worker.errors import InvalidArgument, SimError
 from sim_worker.experiments.naming import experiment_slug
 from sim_worker.experiments.report import (
@@ -47,7 +46,6 @@ from sim_worker.experiments.submit import (
     IDENTIFY_TRIAL_KINDS,
     NOISE_PROFILES,
     POLICIES,
-    POST_SLIDE,
     ROA_ASPECTS,
     ROA_NOISE_KINDS,
     claim_priority,
@@ -119,58 +117,6 @@ def _report(args: argparse.Namespace) -> int:
         )
     print(f"wrote {path}")
     return 0
-
-
-def parse_half_ranges(items: Sequence[str] | None) -> dict[str, float]:
-    """['hand-beside-tool=0.12', 'pregrasp/object=0.04'] ->
-    {'hand-beside-tool': 0.12, 'pregrasp/object': 0.04}."""
-    out: dict[str, float] = {}
-    for item in items or []:
-        key, sep, value = item.partition("=")
-        aspect, slash, noise = key.partition("/")
-        try:
-            if not sep or aspect not in ROA_ASPECTS or (slash and noise not in ROA_NOISE_KINDS):
-                raise ValueError
-            metres = float(value)
-            if not (math.isfinite(metres) and metres > 0.0):
-                raise ValueError
-            out[key] = metres
-        except ValueError:
-            raise InvalidArgument(
-                "--half-range",
-                item,
-                "ASPECT[/NOISE]=METRES (> 0) with ASPECT one of "
-                + ", ".join(ROA_ASPECTS)
-                + " and NOISE one of "
-                + ", ".join(ROA_NOISE_KINDS),
-            ) from None
-    return out
-
-
-def parse_modes(text: str) -> list[ServoMode]:
-    """'probe-gn,paper' -> [ServoMode.PROBE_GN, ServoMode.PAPER]."""
-    modes = []
-    for m in (m for m in text.split(",") if m):
-        try:
-            modes.append(ServoMode(m))
-        except ValueError:
-            raise InvalidArgument(
-                "--modes", m, "a comma-separated list of " + ", ".join(s.value for s in ServoMode)
-            ) from None
-    return modes
-
-
-def grid_sizes_for(
-    profile: str, realistic_grid_size: int, post_slide_grid_size: int
-) -> dict[str, int]:
-    """Cells per side per noise kind of a probe-gn profile's grids, where they differ from
-    --grid-size: every realistic grid, and the post-slide grids of every profile (the smaller
-    of the two when both apply)."""
-    sizes: dict[str, int] = {POST_SLIDE: post_slide_grid_size}
-    if profile == ProfileName.REALISTIC:
-        sizes = {noise: realistic_grid_size for noise in ROA_NOISE_KINDS}
-        sizes[POST_SLIDE] = min(realistic_grid_size, post_slide_grid_size)
-    return sizes
 
 
 def _build_model(url: str, env: dict[str, str], name: str, out: Path, profile: str) -> int:

@@ -190,7 +190,7 @@ def test_a_2x2_grid_runs_through_a_real_worker_and_writes_the_radius_back(
 
 def test_half_ranges_apply_per_aspect_and_noise_and_bad_ones_name_the_choices() -> None:
     from planner import ServoMode
-    from sim_worker.cli.experiment import parse_half_ranges
+    from sim_worker.cli.experiment_args import parse_half_ranges
     from sim_worker.errors import InvalidArgument
     from sim_worker.experiments.submit import experiment_bodies
 
@@ -513,7 +513,7 @@ def test_an_unknown_noise_profile_is_refused_naming_the_valid_ones(
 
 def test_every_profile_gets_every_experiment_and_the_smaller_grids_where_asked() -> None:
     from planner import ServoMode
-    from sim_worker.cli.experiment import grid_sizes_for
+    from sim_worker.cli.experiment_args import grid_sizes_for
     from sim_worker.experiments.submit import experiment_bodies
 
     assert grid_sizes_for("ideal", 11, 9) == {"post-slide": 9}
