@@ -478,63 +478,46 @@ def stored_result(r: s.TrialResultIn) -> dict[str, Any]:
     return data
 
 
+def _trial_fields(t: TrialRow) -> dict[str, Any]:
+    """The fields every view of a trial shares (planner.contract.TrialFields)."""
+    return {
+        "id": t.id,
+        "kind": t.kind,  # a TrialKind: only those are stored
+        "model_id": t.model_id,
+        "models": None
+        if t.candidate_model_ids is None
+        else [int(i) for i in t.candidate_model_ids],
+        "scene_object": t.scene_object,
+        "policy": t.policy,  # a Policy or null, as stored
+        "max_actions": t.max_actions,
+        "stop_entropy_bits": t.stop_entropy_bits,
+        "horizon": t.horizon,
+        "belief_id": t.belief_id,
+        "start": t.start,
+        "goal": t.goal,
+        "structure": Structure(t.structure),
+        "servo_mode": ServoMode(t.servo_mode),
+        "noise": t.noise,
+        "max_iterations": t.max_iterations,
+        "replan": t.replan,
+        "seed": t.seed,
+        "status": TrialStatus(t.status),
+        "attempts": t.attempts,
+        "max_attempts": t.max_attempts,
+        "dead_reason": t.dead_reason,
+        "created_at": utc(t.created_at),
+        "updated_at": utc(t.updated_at),
+    }
+
+
 def trial_summary(t: TrialRow, outcome: str | None) -> s.TrialSummary:
     """A listed trial (its plan and result columns need not be loaded)."""
-    return s.TrialSummary(
-        id=t.id,
-        kind=t.kind,  # type: ignore[arg-type]  # a TrialKind: only those are stored
-        model_id=t.model_id,
-        models=None if t.candidate_model_ids is None else [int(i) for i in t.candidate_model_ids],
-        scene_object=t.scene_object,
-        policy=t.policy,  # type: ignore[arg-type]  # a Policy or null, as stored
-        max_actions=t.max_actions,
-        stop_entropy_bits=t.stop_entropy_bits,
-        horizon=t.horizon,
-        belief_id=t.belief_id,
-        start=t.start,
-        goal=t.goal,
-        structure=Structure(t.structure),
-        servo_mode=ServoMode(t.servo_mode),
-        noise=t.noise,
-        max_iterations=t.max_iterations,
-        replan=t.replan,
-        seed=t.seed,
-        status=TrialStatus(t.status),
-        attempts=t.attempts,
-        max_attempts=t.max_attempts,
-        outcome=outcome,
-        dead_reason=t.dead_reason,
-        created_at=utc(t.created_at),
-        updated_at=utc(t.updated_at),
-    )
+    return s.TrialSummary(**_trial_fields(t), outcome=outcome)
 
 
 def trial_out(t: TrialRow) -> s.TrialOut:
     return s.TrialOut(
-        id=t.id,
-        kind=t.kind,  # type: ignore[arg-type]  # a TrialKind: only those are stored
-        model_id=t.model_id,
-        models=None if t.candidate_model_ids is None else [int(i) for i in t.candidate_model_ids],
-        scene_object=t.scene_object,
-        policy=t.policy,  # type: ignore[arg-type]  # a Policy or null, as stored
-        max_actions=t.max_actions,
-        stop_entropy_bits=t.stop_entropy_bits,
-        horizon=t.horizon,
-        belief_id=t.belief_id,
-        start=t.start,
-        goal=t.goal,
-        structure=Structure(t.structure),
-        servo_mode=ServoMode(t.servo_mode),
-        noise=t.noise,
-        max_iterations=t.max_iterations,
-        replan=t.replan,
-        seed=t.seed,
-        status=TrialStatus(t.status),
-        attempts=t.attempts,
-        max_attempts=t.max_attempts,
+        **_trial_fields(t),
         plan=s.PlanOut.model_validate(t.plan),
         result=None if t.result is None else s.TrialResultOut.model_validate(t.result),
-        dead_reason=t.dead_reason,
-        created_at=utc(t.created_at),
-        updated_at=utc(t.updated_at),
     )

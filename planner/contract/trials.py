@@ -303,68 +303,49 @@ class TrialResultOut(TrialResultIn):
     replans: ReplansOut | None = None
 
 
-class TrialOut(BaseModel):
+class TrialFields(BaseModel):
+    """What every view of a trial shows: its request as stored and where it is in the queue."""
+
+    id: int
+    kind: TrialKind = TrialKind.MANIPULATE
+    model_id: int
+    models: list[int] | None = None
+    scene_object: str | None = None
+    policy: Policy | None = None
+    max_actions: int | None = None
+    stop_entropy_bits: float | None = None
+    horizon: int | None = None
+    belief_id: int | None = None
+    start: str
+    goal: str
+    structure: Structure
+    servo_mode: ServoMode
+    noise: dict[str, Any]
+    max_iterations: int
+    replan: bool = True
+    seed: int
+    status: TrialStatus
+    attempts: int
+    max_attempts: int
+    dead_reason: str | None
+    created_at: datetime
+    updated_at: datetime
+
+
+class TrialOut(TrialFields):
     """A trial. `belief_history` (the trial belief's steps) is filled by GET /trials/{id} and is
     null in lists and claims."""
 
-    id: int
-    kind: TrialKind = TrialKind.MANIPULATE
-    model_id: int
-    models: list[int] | None = None
-    scene_object: str | None = None
-    policy: Policy | None = None
-    max_actions: int | None = None
-    stop_entropy_bits: float | None = None
-    horizon: int | None = None
-    belief_id: int | None = None
     belief_history: list[dict[str, Any]] | None = None
-    start: str
-    goal: str
-    structure: Structure
-    servo_mode: ServoMode
-    noise: dict[str, Any]
-    max_iterations: int
-    replan: bool = True
-    seed: int
-    status: TrialStatus
-    attempts: int
-    max_attempts: int
     plan: PlanOut
     result: TrialResultOut | None
-    dead_reason: str | None
-    created_at: datetime
-    updated_at: datetime
 
 
-class TrialSummary(BaseModel):
+class TrialSummary(TrialFields):
     """A trial in a list: no plan and no result (a result can hold megabytes of steps and
     images' names); `outcome` is the result's, null until it has one. GET /trials/{id} has all."""
 
-    id: int
-    kind: TrialKind = TrialKind.MANIPULATE
-    model_id: int
-    models: list[int] | None = None
-    scene_object: str | None = None
-    policy: Policy | None = None
-    max_actions: int | None = None
-    stop_entropy_bits: float | None = None
-    horizon: int | None = None
-    belief_id: int | None = None
-    start: str
-    goal: str
-    structure: Structure
-    servo_mode: ServoMode
-    noise: dict[str, Any]
-    max_iterations: int
-    replan: bool = True
-    seed: int
-    status: TrialStatus
-    attempts: int
-    max_attempts: int
     outcome: str | None = None
-    dead_reason: str | None
-    created_at: datetime
-    updated_at: datetime
 
 
 class TrialList(BaseModel):
