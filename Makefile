@@ -89,7 +89,7 @@ test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q
 
 # Each benchmark prints one JSON line last. `make bench` runs them all (about 15 minutes).
-BENCHMARKS := planner identify scene sensor cloud_centre servo false_convergence service roa load
+BENCHMARKS := planner identify scene sensor cloud_centre servo false_convergence service roa load routes
 bench: $(STAMP)
 	@set -e; for b in $(BENCHMARKS); do echo "== benchmarks.$$b"; $(BIN)/python -m benchmarks.$$b; done
 
