@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from planner.contract import ClaimOut
+from planner.contract import ClaimOut, TrialResultIn
 from planner.contract.trials import IDENTIFY_KINDS
 from planner.enums import Outcome
 from sim_worker.errors import LeaseLost, ServiceRejected, ServiceUnavailable
@@ -103,35 +103,57 @@ def _run_one(
 ) -> bool:
     trial_id = claimed.trial.id
     token = claimed.lease_token
-    # The executor reads the claimed trial as the JSON the service sent, validated above.
-    trial = claimed.trial.model_dump(mode="json")
     log(f"[{worker_id}] trial {trial_id}: claimed (attempt {claimed.trial.attempts})")
-    from sim_worker.trial.execute import TrialAbandoned  # loaded with the executor already
-
-    with Lease(client, trial_id, token, config.lease_s) as lease:
-        try:
-            if claimed.trial.kind in IDENTIFY_KINDS:
-                from sim_worker.trial.identify import execute_identify
-
-                result = execute_identify(executor, trial, stop=lease.lost)
-            else:
-                result = executor.run(trial, stop=lease.lost)
-        except TrialAbandoned as exc:
-            # A lost lease noticed between steps (the trial is someone else's now), or the
-            # service gone mid-trial (the lease will expire and the trial run again).
-            result = None
-            if not lease.lost.is_set():
-                lease.lost_reason = str(exc)
-        except KeyboardInterrupt:
+    posted = False
+    try:
+        with Lease(client, trial_id, token, config.lease_s) as lease:
+            result = _execute(executor, claimed, lease)
+        if lease.lost.is_set() or result is None:
+            log(f"[{worker_id}] trial {trial_id}: abandoned: {lease.lost_reason}")
+            return False
+        posted = _post_result(client, trial_id, token, result, config, worker_id, log)
+        return posted
+    except KeyboardInterrupt:
+        # Interrupted while running the trial or before its result was accepted: the trial
+        # goes back to the queue now rather than when the lease expires.
+        if not posted:
             log(f"[{worker_id}] trial {trial_id}: interrupted, giving the lease back")
             try:
                 client.release(trial_id, token)
             except (LeaseLost, ServiceUnavailable) as exc:
                 log(f"[{worker_id}] trial {trial_id}: release failed: {exc}")
-            raise
-    if lease.lost.is_set() or result is None:
-        log(f"[{worker_id}] trial {trial_id}: abandoned: {lease.lost_reason}")
-        return False
+        raise
+
+
+def _execute(executor: TrialExecutor, claimed: ClaimOut, lease: Lease) -> TrialResultIn | None:
+    """The claimed trial's result body; None when the trial was abandoned (a lost lease noticed
+    between steps, or the service gone mid-trial: the lease expires and the trial runs again)."""
+    from sim_worker.trial.execute import TrialAbandoned  # loaded with the executor already
+
+    # The executor reads the claimed trial as the JSON the service sent, validated above.
+    trial = claimed.trial.model_dump(mode="json")
+    try:
+        if claimed.trial.kind in IDENTIFY_KINDS:
+            from sim_worker.trial.identify import execute_identify
+
+            return execute_identify(executor, trial, stop=lease.lost)
+        return executor.run(trial, stop=lease.lost)
+    except TrialAbandoned as exc:
+        if not lease.lost.is_set():
+            lease.lost_reason = str(exc)
+        return None
+
+
+def _post_result(
+    client: ServiceClient,
+    trial_id: int,
+    token: str,
+    result: TrialResultIn,
+    config: WorkerConfig,
+    worker_id: str,
+    log: Log,
+) -> bool:
+    """Post the result until the service takes it; whether it did."""
     deadline = time.monotonic() + max(config.lease_s, 60.0)
     while True:
         try:

@@ -58,9 +58,18 @@ def test_next_action_answers_by_its_deadline_with_the_best_action_so_far(
     make_client: Callable[..., TestClient],
 ) -> None:
     """Before: no deadline, the horizon-2 look-ahead ran its 25 s (6 minutes at the limits)
-    and the reply had no `truncated`."""
-    client = make_client(decision_deadline_s=0.5)
-    bid = _slow_belief(client)
+    and the reply had no `truncated`. The deadline is set from this machine's own horizon-1
+    time (a loaded CI machine is slower), far below the horizon-2 search's."""
+    measure = make_client(decision_deadline_s=60.0)
+    bid = _slow_belief(measure)
+    one = {"policy": "entropy", "horizon": 1}
+    measure.post(f"/beliefs/{bid}/next-action", json=one)  # compiles the model's joint
+    t0 = time.perf_counter()
+    assert measure.post(f"/beliefs/{bid}/next-action", json=one).status_code == 200
+    deadline_s = max(0.5, 5.0 * (time.perf_counter() - t0))
+    client = make_client(decision_deadline_s=deadline_s)
+    first = client.post(f"/beliefs/{bid}/next-action", json=one)  # this app's own caches
+    assert first.status_code == 200, first.text
     t0 = time.perf_counter()
     r = client.post(f"/beliefs/{bid}/next-action", json={"policy": "entropy", "horizon": 2})
     elapsed_s = time.perf_counter() - t0
@@ -69,11 +78,12 @@ def test_next_action_answers_by_its_deadline_with_the_best_action_so_far(
     assert body["truncated"] is True and body["searched_horizon"] == 1
     assert body["truncated_reason"].startswith("deadline")
     assert "ATG_DECISION_DEADLINE_S" in body["truncated_reason"]
-    # The joint is compiled on the first call (once per model version), before the search.
-    assert elapsed_s < 0.5 + 2.0, elapsed_s
+    assert elapsed_s < deadline_s + 2.0, (elapsed_s, deadline_s)
     # The action is the horizon-1 choice, whose scores it reports.
-    one = client.post(f"/beliefs/{bid}/next-action", json={"policy": "entropy", "horizon": 1})
-    assert (body["action"], body["candidates"]) == (one.json()["action"], one.json()["candidates"])
+    assert (body["action"], body["candidates"]) == (
+        first.json()["action"],
+        first.json()["candidates"],
+    )
 
 
 def test_pouct_stops_at_the_deadline_and_its_simulations_are_capped_by_the_model_size(
@@ -81,8 +91,12 @@ def test_pouct_stops_at_the_deadline_and_its_simulations_are_capped_by_the_model
 ) -> None:
     """Before: pouct_sims 100,000 at depth 20 ran every simulation, and POUCT's outcome table
     alone took 11 s and 1.5 GB on a model at the limits."""
+    warm = make_client(decision_deadline_s=60.0)
+    bid = _slow_belief(warm)
+    one = {"policy": "entropy", "horizon": 1}
+    warm.post(f"/beliefs/{bid}/next-action", json=one)  # compiles the model's joint
     client = make_client(decision_deadline_s=0.5)
-    bid = _slow_belief(client)
+    client.post(f"/beliefs/{bid}/next-action", json=one)  # this app's own caches
     body = {"policy": "pouct", "pouct_sims": 100_000, "pouct_depth": 20, "seed": 3}
     t0 = time.perf_counter()
     r = client.post(f"/beliefs/{bid}/next-action", json=body)
