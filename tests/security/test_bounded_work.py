@@ -46,10 +46,15 @@ def test_listing_edges_is_linear_in_the_edges(client: TestClient) -> None:
         body = limits_model(name, n_aspects=n_aspects, n_actions=100, n_edges=2000)
         mid = client.post("/models", json=body).json()["id"]
         client.get(f"/models/{mid}/edges")  # warm
-        t0 = time.perf_counter()
-        r = client.get(f"/models/{mid}/edges")
-        times.append(time.perf_counter() - t0)
-        assert r.status_code == 200 and len(r.json()) == 2000
+        # The fastest of five: one pause of the machine (a GC, a WAL checkpoint, a neighbour)
+        # is not the route's work.
+        runs = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            r = client.get(f"/models/{mid}/edges")
+            runs.append(time.perf_counter() - t0)
+            assert r.status_code == 200 and len(r.json()) == 2000
+        times.append(min(runs))
     few_s, many_s = times
     assert many_s <= 3.0 * few_s + 0.3, (few_s, many_s)
 
