@@ -7,7 +7,7 @@ import os
 import signal
 import subprocess
 import sys
-import time
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -176,37 +176,50 @@ def test_a_funnel_into_an_aspect_without_an_observation_fails_with_a_reason(
 
 def test_ctrl_c_gives_the_lease_back(live_server: LiveServer, tmp_path: Path) -> None:
     model_id = _demo_build(live_server, tmp_path / "aspects")
-    # Several trials back to back, so the interrupt lands inside one whichever is running: a
-    # single funnel may now end early by its divergence test.
     trials = [_trial(live_server, model_id, servo_mode="paper", seed=s) for s in range(6)]
     worker = subprocess.Popen(
         [WORKER, "run", "--service", live_server.url, "--out", str(tmp_path)],
-        stdout=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
         env=_env(),
         # As in a terminal: a suite started in the background inherits SIGINT ignored.
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
+    lines: list[str] = []
+    inside = threading.Event()
+
+    def read() -> None:
+        assert worker.stderr is not None
+        for line in worker.stderr:
+            lines.append(line)
+            # The first slide has run and the funnel after it is starting: the interrupt lands
+            # inside a trial (a wait of fixed length could land between two trials, with no
+            # lease to give back).
+            if "step 0: slide" in line:
+                inside.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
 
     def statuses() -> list[str]:
         return [httpx.get(f"{live_server.url}/trials/{t['id']}").json()["status"] for t in trials]
 
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and "leased" not in statuses():
-        time.sleep(0.2)
-    assert "leased" in statuses()
-    time.sleep(0.5)  # inside a trial: each runs slides and funnels for seconds
-    worker.send_signal(signal.SIGINT)
     try:
-        _, err = worker.communicate(timeout=60)
+        assert inside.wait(timeout=120), "".join(lines)
+        worker.send_signal(signal.SIGINT)
+        worker.wait(timeout=60)
     finally:
         if worker.poll() is None:  # never left running past the test, nor its pipes open
             worker.kill()
-            worker.communicate()
+            worker.wait()
+    reader.join(timeout=10)
+    assert worker.stderr is not None
+    worker.stderr.close()
+    err = "".join(lines)
     assert worker.returncode == 130, err
     assert "Traceback" not in err
-    assert "giving the lease back" in err
+    assert "giving the lease back" in err, err
     after = statuses()
     assert "leased" not in after  # the interrupted trial was given back, not left to expire
     assert "queued" in after
