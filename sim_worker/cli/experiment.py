@@ -30,6 +30,7 @@ from pathlib import Path
 
 from planner import ServoMode
 from planner.contract.experiments import ExperimentIn, ExperimentOut
+from planner.enums import RoaNoise, TrialKind
 from planner.paper import PAPER_GRID_SIZE
 from sim_worker.cli.commands import add_servo_mode_flag
 from sim_worker.cli.experiment_args import grid_sizes_for, parse_half_ranges, parse_modes
@@ -215,7 +216,7 @@ def _all(args: argparse.Namespace) -> int:
                     roa=not (paper and args.paper_grid_size == 0),
                     seed=args.seed,
                     half_ranges_m=paper_halves if paper else halves,
-                    noise_kinds=("relative",) if paper else ROA_NOISE_KINDS,
+                    noise_kinds=(RoaNoise.RELATIVE,) if paper else ROA_NOISE_KINDS,
                     noise_profile=profile,
                     grid_sizes=None
                     if paper
@@ -400,7 +401,7 @@ def _identification_parser(kinds: argparse._SubParsersAction) -> None:
     p.add_argument("--policies", default=",".join(POLICIES), help="comma-separated")
     p.add_argument(
         "--trial-kind",
-        default="identify",
+        default=TrialKind.IDENTIFY.value,
         help="comma-separated, one experiment each: " + ", ".join(IDENTIFY_TRIAL_KINDS),
     )
     p.add_argument(
