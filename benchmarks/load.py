@@ -67,10 +67,13 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def start_service(db_url: str, log: Path) -> tuple[subprocess.Popen[bytes], str]:
-    """`atg-service serve` (one uvicorn process) on a free loopback port, once /healthz answers."""
+def start_service(
+    db_url: str, log: Path, env_extra: dict[str, str] | None = None
+) -> tuple[subprocess.Popen[bytes], str]:
+    """`atg-service serve` (one uvicorn process) on a free loopback port, once /healthz answers;
+    env_extra: ATG_ settings for it (the caller's own ATG_ variables are left out)."""
     port = free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("ATG_")}
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ATG_")} | (env_extra or {})
     cmd = [sys.executable, "-m", "service.cli", "serve", "--host", "127.0.0.1"]
     with log.open("wb") as out:
         proc = subprocess.Popen(

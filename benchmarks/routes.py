@@ -15,10 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import random
-import socket
-import subprocess
 import sys
 import tempfile
 import time
@@ -28,6 +25,7 @@ from typing import Any
 
 import httpx
 
+from benchmarks.load import rss_mb, start_service
 from planner.contract.models import ModelIn
 
 N_ASPECTS = ModelIn.model_fields["aspects"].metadata[-1].max_length
@@ -97,54 +95,12 @@ def limits_model(
     }  # fmt: skip
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def start_service(
-    db_url: str, log: Path, env_extra: dict[str, str]
-) -> tuple[subprocess.Popen[bytes], str]:
-    """`atg-service serve` on a free loopback port, once /healthz answers."""
-    port = free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("ATG_")} | env_extra
-    cmd = [sys.executable, "-m", "service.cli", "serve", "--port", str(port)]
-    with log.open("wb") as out:
-        proc = subprocess.Popen(
-            [*cmd, "--database-url", db_url, "--log-level", "warning"],
-            stdout=out,
-            stderr=subprocess.STDOUT,
-            env=env,
-        )
-    url = f"http://127.0.0.1:{port}"
-    until = time.monotonic() + 60
-    while time.monotonic() < until:
-        if proc.poll() is not None:
-            raise RuntimeError(f"the service exited with {proc.returncode}: {log.read_text()}")
-        try:
-            if httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
-                return proc, url
-        except httpx.TransportError:
-            pass
-        time.sleep(0.1)
-    proc.kill()
-    raise RuntimeError(f"the service did not answer on {url}: {log.read_text()}")
-
-
 def peak_rss_mb(pid: int) -> float:
     """The process's peak resident set size so far (VmHWM), MiB."""
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmHWM:"):
             return int(line.split()[1]) / 1024.0
     raise RuntimeError(f"no VmHWM for pid {pid}")
-
-
-def rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024.0
-    raise RuntimeError(f"no VmRSS for pid {pid}")
 
 
 def timed(http: httpx.Client, pid: int, method: str, path: str, body: Any = None) -> dict[str, Any]:

@@ -40,8 +40,8 @@ MAX_FILE_BYTES = 2 * 1024 * 1024
 #: Its base64 text, chars (checked before decoding it).
 MAX_FILE_B64_CHARS = 4 * (MAX_FILE_BYTES // 3 + 1)
 #: The texture pixels of one object, all its images together: a worker holds each as a cube map
-#: (six faces) in each world, about 36 bytes a pixel (2048^2 pixels measured +176 MB, 4096^2
-#: +606 MB), and its peak RSS stays under 1 GB only below this.
+#: (six faces) in each world, so its peak RSS stays under 1 GB only below this
+#: (docs/decisions/0040-bounded-work-per-request.md has the measurements).
 MAX_TEXTURE_PIXELS = 2 * 2048 * 2048
 #: The longest free-text description of an object, chars.
 MAX_DESCRIPTION_CHARS = 10_000
