@@ -6,16 +6,20 @@ label seen afterwards. With horizon k the score is the expectimin over k actions
 observations, enumerated exactly: V_0(b) = H_M(b), V_k(b) = min_a E_z[V_{k-1}(b_{a,z})].
 
 Two sensor models (SENSORS):
-- "per-look": every look draws a fresh label under the δ model (1 - δ the stored label, δ/(K-1)
-  each other), so looking again at the same aspect is new evidence.
-- "per-view" (the default): the label is a function of the view, and its error belongs to the
-  view (the same frame looks the same again), so a view already observed tells nothing new.
-  An outcome that leaves the aspect where it was, or that lands in an aspect already seen,
-  yields one more observation, "repeat", which every such hypothesis shows with probability 1;
-  only a new view yields a δ-model label. "Already seen" is a probability per hypothesis: the
-  largest P(aspect | model) of the belief, of the `history` given and of the look-ahead's own
-  beliefs. When several actions expect the same entropy, the one most likely to show a new view
-  is taken.
+- "per-look" (the default): every look draws a fresh label under the δ model (1 - δ the stored
+  label, δ/(K-1) each other), so looking again at the same aspect is new evidence. It is the
+  predictive of the filter the project runs (planner.update_appearance, and the service's
+  likelihood updates, count every look), so its expected entropies are the filter's.
+- "per-view" (opt-in, decision 0028): the label is a function of the view, and its error
+  belongs to the view, so a view already observed tells nothing new. An outcome that leaves
+  the aspect where it was, or that lands in an aspect already seen, yields one more
+  observation, "repeat", which every such hypothesis shows with probability 1; only a new view
+  yields a δ-model label. "Already seen" is a probability per hypothesis: the largest
+  P(aspect | model) of the belief, of the `history` given and of the look-ahead's own beliefs.
+  When several actions expect the same entropy, the one most likely to show a new view is
+  taken. Decision 0045 says why it is no longer the default: no sensor reports "repeat" (a
+  repeated view shows a label), so when the chance of a repeat differs between models the
+  "repeat" tells them apart in the look-ahead and in no real outcome.
 
 Every action of one depth is scored in one batch, and the labels that no new view's mass
 carries all give the same posterior, so they are expanded once (weighted by their count).
@@ -23,7 +27,8 @@ carries all give the same posterior, so they are expanded once (weighted by thei
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import math
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Literal
@@ -44,6 +49,8 @@ MAX_BATCH_VALUES = 20_000_000
 CHUNK_VALUES = 4_000_000
 # Scores closer than this count as equal; the first action in name order wins the tie.
 TIE_BITS = 1e-12
+# Seconds an action costs when the costs given do not name it.
+DEFAULT_COST_S = 1.0
 
 # Why a deadline-bound search stopped short of its horizon: out of time, or the next depth's
 # children would not fit in MAX_BATCH_VALUES numbers.
@@ -52,7 +59,7 @@ CUT_SIZE = "size"
 
 Sensor = Literal["per-view", "per-look"]
 SENSORS: tuple[Sensor, ...] = ("per-view", "per-look")
-DEFAULT_SENSOR: Sensor = "per-view"
+DEFAULT_SENSOR: Sensor = "per-look"
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,6 +68,9 @@ class ActionChoice:
 
     horizon: the look-ahead the scores are for; truncated: why it is less than the horizon
     asked for (CUT_DEADLINE or CUT_SIZE), None when the search went the whole way.
+    gain_rates_bits_per_s: cost-aware only, each action's expected entropy removed per second
+    of its look-ahead path (the score it was chosen by); expected_cost_s: the chosen path's
+    expected seconds. Both None when cost-blind.
     """
 
     action: str
@@ -68,6 +78,8 @@ class ActionChoice:
     candidates: Mapping[str, float]
     horizon: int = 1
     truncated: str | None = None
+    gain_rates_bits_per_s: Mapping[str, float] | None = None
+    expected_cost_s: float | None = None
 
 
 class _Cut(Exception):
@@ -173,6 +185,7 @@ class _Search:
     hit: float
     other: float
     deadline: Deadline | None = None
+    cost_s: np.ndarray | None = None  # (A,) seconds per action: the search is cost-aware
 
 
 def _check_deadline(s: _Search) -> None:
@@ -187,21 +200,54 @@ def _seen_after(rows: np.ndarray, seen: np.ndarray, st: _Structure) -> np.ndarra
     return np.maximum(seen, given)
 
 
-def _values(beliefs: np.ndarray, seen: np.ndarray | None, s: _Search, depth: int) -> np.ndarray:
-    """(B,) V_depth of each row, in chunks of rows that keep each batch under CHUNK_VALUES."""
+Scored = tuple[np.ndarray, np.ndarray | None]
+
+
+def model_entropies_bits(rows: np.ndarray, model_onehot: np.ndarray) -> np.ndarray:
+    """(B,) entropy of each row's model marginal, bits; rows (B, N), model_onehot (N, M)."""
+    return np.maximum(-_xlog2x(rows @ model_onehot).sum(axis=1), 0.0)
+
+
+def gain_rates(entropy_bits: np.ndarray, values: np.ndarray, cost_s: np.ndarray) -> np.ndarray:
+    """Expected entropy removed per second, bits/s: (entropy_bits - values) / cost_s, the gain
+    clipped at 0 (a posterior's expected entropy never exceeds its prior's, up to rounding)."""
+    return np.maximum(entropy_bits - values, 0.0) / cost_s
+
+
+def _best(beliefs: np.ndarray, scored: Scored, s: _Search) -> Scored:
+    """(B,) value of each row under its best action, and (B,) that action's expected path cost.
+
+    Cost-blind: the least expected entropy. Cost-aware: the largest gain per second, where the
+    gain and the seconds are those of the whole look-ahead path (decision 0045)."""
+    values, costs = scored
+    if costs is None:
+        return values.min(axis=0), None
+    rates = gain_rates(model_entropies_bits(beliefs, s.s.model_onehot)[None, :], values, costs)
+    pick = rates.argmax(axis=0)[None, :]
+    return np.take_along_axis(values, pick, 0)[0], np.take_along_axis(costs, pick, 0)[0]
+
+
+def _values(beliefs: np.ndarray, seen: np.ndarray | None, s: _Search, depth: int) -> Scored:
+    """(B,) V_depth of each row and (B,) its expected path cost in seconds (None when the search
+    is cost-blind), in chunks of rows that keep each batch under CHUNK_VALUES."""
     b, n = beliefs.shape
     st = s.s
     # A batch holds (A, B, N) masses and, below depth 1, up to A*(K+2) children per row.
     width = st.n_actions * n * (st.n_labels + 2 if depth > 1 else 1)
     step = max(1, CHUNK_VALUES // width)
     if b <= step:
-        return _scores(beliefs, seen, s, depth).min(axis=0)
+        return _best(beliefs, _scores(beliefs, seen, s, depth), s)
     out = np.empty(b)
+    cost = None if s.cost_s is None else np.empty(b)
     for lo in range(0, b, step):
         _check_deadline(s)
         part = None if seen is None else seen[lo : lo + step]
-        out[lo : lo + step] = _scores(beliefs[lo : lo + step], part, s, depth).min(axis=0)
-    return out
+        rows = beliefs[lo : lo + step]
+        value, path = _best(rows, _scores(rows, part, s, depth), s)
+        out[lo : lo + step] = value
+        if cost is not None and path is not None:
+            cost[lo : lo + step] = path
+    return out, cost
 
 
 def _per_row(m_t: sp.csr_matrix, rows: np.ndarray) -> np.ndarray:
@@ -209,8 +255,9 @@ def _per_row(m_t: sp.csr_matrix, rows: np.ndarray) -> np.ndarray:
     return np.asarray(m_t @ rows.T).T
 
 
-def _scores(beliefs: np.ndarray, seen: np.ndarray | None, s: _Search, depth: int) -> np.ndarray:
-    """(A, B) expected model entropy (bits) after taking each action first, then acting well.
+def _scores(beliefs: np.ndarray, seen: np.ndarray | None, s: _Search, depth: int) -> Scored:
+    """(A, B) expected model entropy (bits) after taking each action first, then acting well,
+    and (A, B) the expected seconds of that path (None when the search is cost-blind).
 
     beliefs: (B, N) rows that sum to 1; seen: (B, N) P(each hypothesis' view was observed), or
     None for the per-look sensor (every look fresh).
@@ -242,7 +289,8 @@ def _scores(beliefs: np.ndarray, seen: np.ndarray | None, s: _Search, depth: int
         if repeat is not None:
             sum_q += _xlog2x(repeat @ st.model_onehot).sum(axis=1)
             sum_p += _xlog2x(repeat.sum(axis=1))
-        return np.maximum(sum_p - sum_q, 0.0).reshape(a_n, b)
+        first = None if s.cost_s is None else np.repeat(s.cost_s[:, None], b, axis=1)
+        return np.maximum(sum_p - sum_q, 0.0).reshape(a_n, b), first
     carried = by_label > 0.0
     lr, lz = np.nonzero(carried & (p_label > 0.0))
     # Every label no fresh mass carries gives the same posterior: expanded once, weighted by count.
@@ -264,9 +312,13 @@ def _scores(beliefs: np.ndarray, seen: np.ndarray | None, s: _Search, depth: int
         weights.append(p_repeat[again])
     children, owner = np.concatenate(rows), np.concatenate(owners)
     child_seen = None if seen is None else _seen_after(children, seen[owner % b], st)
-    values = _values(children, child_seen, s, depth - 1)
-    out = np.bincount(owner, weights=np.concatenate(weights) * values, minlength=r_n)
-    return np.maximum(out.reshape(a_n, b), 0.0)
+    values, paths = _values(children, child_seen, s, depth - 1)
+    w = np.concatenate(weights)
+    out = np.bincount(owner, weights=w * values, minlength=r_n)
+    if s.cost_s is None or paths is None:
+        return np.maximum(out.reshape(a_n, b), 0.0), None
+    then = np.bincount(owner, weights=w * paths, minlength=r_n).reshape(a_n, b)
+    return np.maximum(out.reshape(a_n, b), 0.0), s.cost_s[:, None] + then
 
 
 def _split(
@@ -282,16 +334,34 @@ def _split(
     return fresh.reshape(a_n * b, n), (predicted - fresh).reshape(a_n * b, n)
 
 
-def _seen_from(belief: Belief, history: Sequence[Belief], st: _Structure) -> np.ndarray:
-    rows = [belief.probabilities]
+def check_history(belief: Belief, history: Sequence[Belief]) -> tuple[Belief, ...]:
+    """The history as a tuple; every entry must be a belief over the belief's own hypotheses."""
     for i, earlier in enumerate(history):
         if not isinstance(earlier, Belief) or earlier.hypotheses != belief.hypotheses:
             raise InvalidValue(
                 f"history[{i}]", "other hypotheses", "beliefs over the belief's own hypotheses"
             )
-        rows.append(earlier.probabilities)
+    return tuple(history)
+
+
+def _seen_from(belief: Belief, history: Sequence[Belief], st: _Structure) -> np.ndarray:
+    rows = [belief.probabilities, *(b.probabilities for b in check_history(belief, history))]
     stacked = np.stack(rows)
     return _seen_after(stacked, np.zeros_like(stacked), st).max(axis=0)
+
+
+@dataclass(frozen=True, slots=True)
+class RootScores:
+    """Every action's scores at the root, in joint action order.
+
+    values: (A,) expected model entropy `horizon` steps ahead, bits; new_view: (A,) probability
+    that the outcome shows a new view (1 under the per-look sensor); cost_s: (A,) expected
+    seconds of the look-ahead path that starts with the action (None when cost-blind).
+    """
+
+    values: np.ndarray
+    new_view: np.ndarray
+    cost_s: np.ndarray | None = None
 
 
 def search_scores(
@@ -302,9 +372,10 @@ def search_scores(
     sensor: Sensor = DEFAULT_SENSOR,
     history: Sequence[Belief] = (),
     deadline: Deadline | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(A,) every action's expected model entropy `horizon` steps ahead, and (A,) the probability
-    that its outcome shows a new view (1 under the per-look sensor), in joint action order.
+    cost_s: np.ndarray | None = None,
+) -> RootScores:
+    """Every action's expected model entropy `horizon` steps ahead (and, given (A,) cost_s in
+    joint action order, seconds: every depth then picks by gain per second).
 
     With a deadline, raises _Cut between batches once it has passed, or before a batch of
     children larger than MAX_BATCH_VALUES numbers (next_action then keeps a shallower horizon).
@@ -313,14 +384,15 @@ def search_scores(
     st = cached("lookahead", (j,), lambda: _structure(j))
     k = st.n_labels
     hit, other = (1.0 - delta, delta / (k - 1)) if k > 1 else (1.0, 0.0)
-    s = _Search(st, hit, other, deadline)
+    s = _Search(st, hit, other, deadline, cost_s)
     root = belief.probabilities[None, :]
     seen = _seen_from(belief, history, st)[None, :] if sensor == "per-view" else None
     predicted = np.asarray(st.stacked_t @ root.T).reshape(st.n_actions, -1, 1).transpose(0, 2, 1)
     # The (A, N) root arrays are dropped before the search makes its own (peak memory).
     new_view = _split(predicted, root, seen, st)[0].sum(axis=1)
     del predicted
-    return _scores(root, seen, s, horizon)[:, 0], new_view
+    values, paths = _scores(root, seen, s, horizon)
+    return RootScores(values[:, 0], new_view, None if paths is None else paths[:, 0])
 
 
 def _deepening(
@@ -331,20 +403,64 @@ def _deepening(
     sensor: Sensor,
     history: Sequence[Belief],
     deadline: Deadline,
-) -> tuple[np.ndarray, np.ndarray, int, str | None]:
+    cost_s: np.ndarray | None,
+) -> tuple[RootScores, int, str | None]:
     """Scores of the deepest horizon up to `horizon` that finishes before the deadline (and
-    fits), searched 1, 2, ... deep: (scores, new_view, horizon reached, why it stopped short).
+    fits), searched 1, 2, ... deep: (scores, horizon reached, why it stopped short).
     Each depth's scores are exactly those search_scores gives without a deadline."""
-    best: tuple[np.ndarray, np.ndarray] | None = None
+    best: RootScores | None = None
     for h in range(1, horizon + 1):
         try:
-            best = search_scores(belief, models, h, delta, sensor, history, deadline)
+            best = search_scores(belief, models, h, delta, sensor, history, deadline, cost_s)
         except _Cut as cut:
             if best is None:
                 raise DeadlineExceeded("the entropy look-ahead", deadline.limit_s) from None
-            return best[0], best[1], h - 1, cut.reason
+            return best, h - 1, cut.reason
     assert best is not None  # horizon >= 1
-    return best[0], best[1], horizon, None
+    return best, horizon, None
+
+
+def check_costs_s(costs_s: Mapping[str, float], actions: Sequence[str]) -> np.ndarray:
+    """(A,) seconds per action in `actions` order: costs_s's, DEFAULT_COST_S for one it lacks.
+    Every cost must be a finite number of seconds > 0 (a free action would have an infinite
+    gain per second), and every name an action of the models."""
+    if not isinstance(costs_s, Mapping):
+        raise InvalidValue("costs_s", type(costs_s).__name__, "a mapping of action name to seconds")
+    for name, cost in costs_s.items():
+        if name not in actions:
+            raise InvalidValue(f"costs_s[{name}]", name, "one of " + ", ".join(actions))
+        ok = isinstance(cost, int | float) and not isinstance(cost, bool)
+        if not (ok and math.isfinite(cost) and cost > 0.0):
+            raise InvalidValue(f"costs_s[{name}]", cost, "a finite number of seconds > 0")
+    return np.array([float(costs_s.get(a, DEFAULT_COST_S)) for a in actions])
+
+
+def _check_only(only: Collection[str] | None, actions: Sequence[str]) -> np.ndarray:
+    """(A,) bool: the actions next_action may propose (all of them when only is None)."""
+    if only is None:
+        return np.ones(len(actions), dtype=bool)
+    unknown = sorted(set(only) - set(actions))
+    if unknown:
+        raise InvalidValue("only", unknown[0], "actions of the models: " + ", ".join(actions))
+    if not only:
+        raise InvalidValue("only", [], "at least one action of the models")
+    return np.array([a in only for a in actions])
+
+
+def _pick(scores: RootScores, entropy_bits: float, allowed: np.ndarray) -> tuple[int, np.ndarray]:
+    """The chosen action's index and (A,) the scores it was chosen by: the expected entropy
+    (least wins) or, cost-aware, the gain per second (largest wins); only `allowed` compete.
+    Among equals, the likeliest new view; then the first in name order."""
+    if scores.cost_s is None:
+        ranked = np.where(allowed, scores.values, np.inf)
+        tied = ranked <= ranked.min() + TIE_BITS
+        by = scores.values
+    else:
+        by = gain_rates(np.array(entropy_bits), scores.values, scores.cost_s)
+        ranked = np.where(allowed, by, -np.inf)
+        tied = ranked >= ranked.max() - TIE_BITS
+    new_view = scores.new_view
+    return int(np.argmax(tied & (new_view >= new_view[tied].max() - TIE_BITS))), by
 
 
 def next_action(
@@ -355,17 +471,26 @@ def next_action(
     sensor: Sensor = DEFAULT_SENSOR,
     history: Sequence[Belief] = (),
     deadline: Deadline | None = None,
+    costs_s: Mapping[str, float] | None = None,
+    only: Collection[str] | None = None,
 ) -> ActionChoice:
-    """The action minimising the expected entropy over model identity `horizon` steps ahead.
+    """The action minimising the expected entropy over model identity `horizon` steps ahead or,
+    given costs_s, removing the most expected entropy per second over the look-ahead's path.
 
     Actions are shared by name across models; one undefined at an aspect leaves it in place.
-    sensor: "per-view" (a view already observed tells nothing new) or "per-look" (every look a
-        fresh δ-model label); see the module's docstring.
+    sensor: "per-look" (every look a fresh δ-model label, the default) or "per-view" (a view
+        already observed tells nothing new); see the module's docstring.
     history: earlier beliefs over the same hypotheses (e.g. after each update so far); with the
         per-view sensor they say which views were probably observed already.
     deadline: None searches the whole horizon. With one, horizons 1, 2, ... are searched in
         turn and the deepest that finished in time (and whose children fit in MAX_BATCH_VALUES
         numbers) is used, marked in `truncated`; DeadlineExceeded when not even horizon 1 did.
+    costs_s: action name -> seconds (DEFAULT_COST_S for one it lacks); None is cost-blind.
+        Cost-aware, every depth of the look-ahead takes the action of largest
+        (H_M(b) - E[H_M after the path]) / E[seconds of the path] (decision 0045).
+    only: the action names that may be chosen (e.g. those that can run from the believed
+        aspect, planner.identification.runnable); None: all. The look-ahead past the first
+        action still ranges over every action; candidates hold only these.
     A horizon whose K^(horizon-1) beliefs of N hypotheses (K labels) would need more than
     MAX_BATCH_VALUES numbers is refused.
     """
@@ -373,9 +498,12 @@ def next_action(
         raise InvalidValue("horizon", horizon, f"a whole number from 1 to {MAX_HORIZON}")
     delta = check_probability("delta", delta)
     sensor = check_sensor(sensor)
+    history = check_history(belief, history)
     j = joint(belief, models)
     if not j.actions:
         raise InvalidValue("models", "no actions", "models with at least one action")
+    cost = None if costs_s is None else check_costs_s(costs_s, j.actions)
+    allowed = _check_only(only, j.actions)
     n, k = len(j.hypotheses), len(j.labels)
     if k ** (horizon - 1) * n > MAX_BATCH_VALUES:
         feasible = 1
@@ -386,21 +514,31 @@ def next_action(
         )
     reached, truncated = horizon, None
     if deadline is None:
-        scores, new_view = search_scores(belief, models, horizon, delta, sensor, history)
+        scores = search_scores(belief, models, horizon, delta, sensor, history, None, cost)
     else:
-        scores, new_view, reached, truncated = _deepening(
-            belief, models, horizon, delta, sensor, history, deadline
+        scores, reached, truncated = _deepening(
+            belief, models, horizon, delta, sensor, history, deadline, cost
         )
-    tied = scores <= scores.min() + TIE_BITS
-    # Among equals, the likeliest new view; then the first in name order.
-    best = int(np.argmax(tied & (new_view >= new_view[tied].max() - TIE_BITS)))
+    entropy_bits = float(model_entropies_bits(belief.probabilities[None, :], _onehot(j))[0])
+    best, by = _pick(scores, entropy_bits, allowed)
+    kept = [i for i in range(len(j.actions)) if allowed[i]]
     return ActionChoice(
         action=j.actions[best],
-        expected_entropy_bits=float(scores[best]),
-        candidates=MappingProxyType({a: float(s) for a, s in zip(j.actions, scores, strict=True)}),
+        expected_entropy_bits=float(scores.values[best]),
+        candidates=MappingProxyType({j.actions[i]: float(scores.values[i]) for i in kept}),
         horizon=reached,
         truncated=truncated,
+        gain_rates_bits_per_s=None
+        if scores.cost_s is None
+        else MappingProxyType({j.actions[i]: float(by[i]) for i in kept}),
+        expected_cost_s=None if scores.cost_s is None else float(scores.cost_s[best]),
     )
+
+
+def _onehot(j: Joint) -> np.ndarray:
+    out = np.zeros((len(j.hypotheses), len(j.model_names)))
+    out[np.arange(len(j.hypotheses)), j.model_of] = 1.0
+    return out
 
 
 def random_action(belief: Belief, models: Models, rng: np.random.Generator) -> str:

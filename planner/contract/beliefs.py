@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, Field
 
+from planner.active import DEFAULT_SENSOR, Sensor
 from planner.contract.common import MAX_INT, Id, Label, Name, PolicyField, Probability, Strict
 from planner.enums import Policy
 
@@ -75,6 +76,9 @@ class NextActionIn(Strict):
     horizon: Annotated[int, Field(ge=1, le=3)] = 2
     # entropy and pouct: the sensor's chance of reporting a wrong appearance label.
     delta: Probability = 0.1
+    # entropy: the look-ahead's sensor model, "per-look" (every look new evidence, as the filter
+    # counts it) or "per-view" (a view already seen tells nothing new); decision 0045.
+    sensor: Sensor = DEFAULT_SENSOR
     # random and pouct: the seed of the choice (null: fresh entropy).
     seed: Annotated[int, Field(ge=0, le=MAX_INT)] | None = None
     # pouct: simulations per decision, tree depth, and a wall-time bound on the search.

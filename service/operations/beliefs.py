@@ -261,7 +261,7 @@ def next_action(
     n_actions = _check_decision_size(b, ctx.models)
     sims = min(body.pouct_sims, max(1, MAX_POUCT_NODES // max(1, n_actions)))
     # The beliefs after each observation so far say which views were seen (the entropy policy's
-    # per-view sensor); predictions saw nothing.
+    # per-view sensor, when asked for); predictions saw nothing.
     history = tuple(
         planner.Belief(b.hypotheses, np.asarray(step.probabilities, dtype=float))
         for step in belief_repo.history(session, belief_id)
@@ -282,6 +282,7 @@ def next_action(
             seed=body.seed,
             pouct=budget,
             stop_entropy_bits=body.stop_entropy_bits,
+            sensor=body.sensor,
             history=history,
             deadline=deadline,
         )

@@ -393,3 +393,44 @@ def test_the_per_look_policy_repeats_a_telling_view() -> None:
     """The failure the per-view sensor removes: each repeat scores as a new label."""
     taken, _, _ = _run(_view_twins(("above", "left")), "per-look", 2, 4, 0.3)
     assert len(set(taken)) < len(taken)
+
+
+def _phantom_pair() -> list[ObjectModel]:
+    """Two models alike but for u (green in A, blue in B); s and t are red in both.
+
+    swap trades s and t, so every outcome is red under both models: it cannot tell them apart.
+    probe takes t to u, the one view that differs (from s and u it is undefined: it stays)."""
+    stats = OutcomeStats(successes=8)
+    edges = (
+        ActionEdge("s", "t", "swap", 0.001, stats),
+        ActionEdge("t", "s", "swap", 0.001, stats),
+        ActionEdge("t", "u", "probe", 0.001, stats),
+    )
+    actions = (Action("probe", ActionKind.SLIDE), Action("swap", ActionKind.SLIDE))
+    out = []
+    for name, u in (("A", "green"), ("B", "blue")):
+        aspects = tuple(Aspect(a, 0.001, 0.0, lab) for a, lab in (("s", "red"), ("t", "red")))
+        out.append(ObjectModel(name, (*aspects, Aspect("u", 0.001, 0.0, u)), actions, edges))
+    return out
+
+
+def test_the_per_view_repeat_tells_models_apart_that_no_label_can() -> None:
+    """The per-view model's flaw (decision 0045): "repeat" is scored as an observation, but a
+    sensor shows a label. A was at s before and is there now; B was at t and is now at s or t.
+    swap sends B's mass back to views it has seen (a "repeat") and A's to a new one, so per view
+    the repeat says B; yet both models show red after a swap, and no outcome moves the belief."""
+    models = _phantom_pair()
+    belief = belief_from(models, {("A", "s"): 0.5, ("B", "s"): 0.25, ("B", "t"): 0.25})
+    history = (belief_from(models, {("A", "s"): 0.5, ("B", "t"): 0.5}),)
+    labels = sorted({a.appearance for m in models for a in m.aspects})
+    # Under the filter's own update (and in a per-view world: s and t were seen red) a swap
+    # leaves the model entropy at its 1 bit; probe can show u's colour.
+    truth = {a: _brute_score(belief, models, a, 1, 0.1, labels) for a in ("probe", "swap")}
+    assert truth["swap"] == pytest.approx(1.0, abs=1e-9)
+    assert truth["probe"] < 0.85
+    view = next_action(belief, models, horizon=1, delta=0.1, sensor="per-view", history=history)
+    assert view.candidates["swap"] < 0.6  # 0.4 bits promised that no label delivers
+    assert view.action == "swap"
+    look = next_action(belief, models, horizon=1, delta=0.1, history=history)
+    assert look.candidates == pytest.approx(truth, abs=1e-12)
+    assert look.action == "probe"

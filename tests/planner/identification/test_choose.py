@@ -70,14 +70,18 @@ def test_the_entropy_policy_takes_the_action_that_separates_the_twins(horizon: i
 def test_only_a_two_step_look_ahead_sees_that_opening_first_pays() -> None:
     models = _hidden_twins()
     belief = _at_rest(models)
-    one = choose_action(belief, models, "entropy", horizon=1)
+    one = choose_action(belief, models, "entropy", horizon=1, only_runnable=False)
     # One step ahead every action leaves a full bit: nothing to choose between.
     assert dict(one.candidates) == pytest.approx({"nudge": 1.0, "open": 1.0, "probe": 1.0})
-    two = choose_action(belief, models, "entropy")  # the default horizon is 2
+    two = choose_action(belief, models, "entropy", only_runnable=False)  # default horizon 2
     assert two.action == "open"
     assert two.candidates["open"] < 0.9
     assert two.candidates["nudge"] == pytest.approx(1.0)
     assert two.candidates["probe"] == pytest.approx(1.0)
+    # probe has no edge out of rest, so by default it is not even a candidate.
+    runnable = choose_action(belief, models, "entropy")
+    assert runnable.action == "open"
+    assert set(runnable.candidates) == {"nudge", "open"}
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -255,8 +255,9 @@ def _viewer(name: str, colour: str) -> dict[str, Any]:
 
 
 def test_next_action_counts_the_views_the_beliefs_history_has_seen(client: TestClient) -> None:
-    """An ambiguous look at view-a, then home: the entropy policy's per-view sensor knows view-a
-    was seen, because the service passes the belief's updates as its history."""
+    """An ambiguous look at view-a, then home: the entropy policy's per-view sensor (asked for:
+    per-look is the default) knows view-a was seen, because the service passes the belief's
+    updates as its history."""
     ids = [
         client.post("/models", json=_viewer(n, c)).json()["id"]
         for n, c in (("A", "red"), ("B", "blue"))
@@ -271,7 +272,8 @@ def test_next_action_counts_the_views_the_beliefs_history_has_seen(client: TestC
     for action in ("look-a", "home"):
         assert client.post(f"/beliefs/{bid}/predict", json={"action": action}).status_code == 200
         assert client.post(f"/beliefs/{bid}/update", json={"likelihoods": flat}).status_code == 200
-    got = client.post(f"/beliefs/{bid}/next-action", json={"horizon": 1}).json()
+    asked = {"horizon": 1, "sensor": "per-view"}
+    got = client.post(f"/beliefs/{bid}/next-action", json=asked).json()
 
     bodies = {m: client.get(f"/models/{m}").json() for m in ids}
     names = {m: body["name"] for m, body in bodies.items()}
@@ -284,8 +286,10 @@ def test_next_action_counts_the_views_the_beliefs_history_has_seen(client: TestC
 
     updates = tuple(belief(st) for st in steps if st["kind"] == "update")
     assert len(updates) == 2
-    with_history = planner.choose_action(updates[-1], models, horizon=1, history=updates)
-    without = planner.choose_action(updates[-1], models, horizon=1)
+    with_history = planner.choose_action(
+        updates[-1], models, horizon=1, sensor="per-view", history=updates
+    )
+    without = planner.choose_action(updates[-1], models, horizon=1, sensor="per-view")
     assert got["candidates"] == pytest.approx(dict(with_history.candidates), abs=1e-12)
     # Without the history look-a would promise to tell red from blue; with it, it is a repeat.
     assert without.action == "look-a"
