@@ -79,6 +79,11 @@ class NextActionIn(Strict):
     # entropy: the look-ahead's sensor model, "per-look" (every look new evidence, as the filter
     # counts it) or "per-view" (a view already seen tells nothing new); decision 0045.
     sensor: Sensor = DEFAULT_SENSOR
+    # entropy: take the action that removes the most expected entropy per second of robot time
+    # (each action's cost from its model), not the most entropy; decision 0045.
+    cost_aware: bool = False
+    # Every policy: propose only actions that can run from the believed aspect (false: any).
+    only_runnable: bool = True
     # random and pouct: the seed of the choice (null: fresh entropy).
     seed: Annotated[int, Field(ge=0, le=MAX_INT)] | None = None
     # pouct: simulations per decision, tree depth, and a wall-time bound on the search.
@@ -94,13 +99,18 @@ class NextActionOut(BaseModel):
 
     expected_entropy_bits: the expected model entropy after the chosen action (entropy policy
     only; null for random and pouct, which do not compute it).
+    candidates: only the actions that can run from the believed aspect
+    (planner.identification.runnable); the others are not proposed.
+    expected_cost_s: cost-aware entropy only, the expected seconds of the chosen look-ahead path.
     """
 
     policy: Policy
     action: str
     expected_entropy_bits: float | None
     candidates: dict[str, float]
-    score: Literal["expected_model_entropy_bits", "probability", "q_value"]
+    score: Literal[
+        "expected_model_entropy_bits", "probability", "q_value", "entropy_gain_bits_per_s"
+    ]
     model_entropy_bits: float
     stop: bool
     stop_entropy_bits: float
@@ -112,6 +122,7 @@ class NextActionOut(BaseModel):
     truncated_reason: str | None = None
     #: entropy: the look-ahead actually searched (less than `horizon` when truncated).
     searched_horizon: int | None = None
+    expected_cost_s: float | None = None
 
 
 class BeliefStepOut(BaseModel):

@@ -22,7 +22,7 @@ from types import MappingProxyType
 import numpy as np
 
 from planner.active import CUT_DEADLINE, DEFAULT_SENSOR, ActionChoice, Sensor, next_action
-from planner.belief import Belief, Models, joint, model_entropy_bits
+from planner.belief import Belief, Joint, Models, joint, model_entropy_bits
 from planner.deadline import Deadline
 from planner.enums import Policy
 from planner.errors import InvalidValue
@@ -160,21 +160,8 @@ def choose_action(
         candidates = {a: 1.0 / len(may) for a in may}
         chosen = _Chosen(may[int(rng.integers(len(may)))], candidates, SCORES[policy])
     else:
-        # Imported here: pomdp_py takes most of a second to import, and only this policy uses it.
-        from planner.identification.pouct import pouct_scores
-
-        q, simulations, cut = pouct_scores(
-            belief, j, delta, budget, int(rng.integers(2**63 - 1)), deadline
-        )
-        candidates = {a: v for a, v in q.items() if a in may}
-        # Highest Q-value; the first action in name order wins a tie.
-        action = max(may, key=lambda a: candidates.get(a, -math.inf))
-        chosen = _Chosen(
-            action,
-            candidates,
-            SCORES[policy],
-            simulations=simulations,
-            truncated=CUT_DEADLINE if cut else None,
+        chosen = _pouct_choice(
+            belief, j, delta, budget, int(rng.integers(2**63 - 1)), deadline, may
         )
     decision_ms = (time.perf_counter() - t0) * 1e3
     h_m = model_entropy_bits(belief)
@@ -206,6 +193,28 @@ class _Chosen:
     simulations: int = 0
     horizon: int | None = None
     truncated: str | None = None
+
+
+def _pouct_choice(
+    belief: Belief,
+    j: Joint,
+    delta: float,
+    budget: PouctBudget,
+    seed: int,
+    deadline: Deadline | None,
+    may: Sequence[str],
+) -> _Chosen:
+    # Imported here: pomdp_py takes most of a second to import, and only this policy uses it.
+    from planner.identification.pouct import pouct_scores
+
+    q, simulations, cut = pouct_scores(belief, j, delta, budget, seed, deadline)
+    candidates = {a: v for a, v in q.items() if a in may}
+    # Highest Q-value; the first action in name order wins a tie.
+    action = max(may, key=lambda a: candidates.get(a, -math.inf))
+    truncated = CUT_DEADLINE if cut else None
+    return _Chosen(
+        action, candidates, SCORES[Policy.POUCT], simulations=simulations, truncated=truncated
+    )
 
 
 def _entropy_choice(choice: ActionChoice) -> _Chosen:

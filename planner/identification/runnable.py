@@ -2,11 +2,13 @@
 
 An action runs from an aspect when the model has an edge by it out of that aspect; elsewhere the
 belief predicts that it leaves the object where it is, and the worker does not run it (decision
-0029), so proposing it spends a decision on nothing. An action is runnable when it has an edge
-out of the most likely aspect of every model that holds at least `min_model_p` of the belief
-(the most likely model always counts: that is the worker's own test). When no action passes,
-the most likely model's test alone decides; when even that passes none, every action is returned
-(nothing can run, and the belief will say so).
+0029), so proposing it spends a decision on nothing. An action is runnable when the most likely
+model has an edge by it out of that model's most likely aspect: the worker's own test, so every
+proposed action runs. With min_model_p, every other model holding at least that much of the
+belief must have one out of its own most likely aspect too (stricter; measured in decision 0045
+to cost actions, so not the default). When no action passes, the most likely model's test alone
+decides; when even that passes none, every action is returned (nothing can run: the worker ends
+the identification there).
 """
 
 from __future__ import annotations
@@ -18,9 +20,6 @@ import numpy as np
 from planner.belief import Belief, Models, as_models, joint
 from planner.errors import InvalidValue
 from planner.model import ObjectModel
-
-#: A model holding less of the belief than this is not asked whether an action can run.
-RUNNABLE_MODEL_P = 0.05
 
 
 def most_likely_aspects(belief: Belief, models: Models) -> dict[str, tuple[str, float]]:
@@ -41,11 +40,16 @@ def _defined(model: ObjectModel, aspect: str) -> set[str]:
 
 
 def runnable_actions(
-    belief: Belief, models: Models, min_model_p: float = RUNNABLE_MODEL_P
+    belief: Belief, models: Models, min_model_p: float | None = None
 ) -> tuple[str, ...]:
-    """The action names (sorted, as in the joint) that can run from the believed aspect."""
-    if not (isinstance(min_model_p, int | float) and 0.0 <= min_model_p <= 1.0):
-        raise InvalidValue("min_model_p", min_model_p, "a probability in [0, 1]")
+    """The action names (sorted, as in the joint) that can run from the believed aspect.
+
+    min_model_p: None asks only the most likely model (the worker's test); a probability also
+    asks every model holding at least that much of the belief."""
+    if min_model_p is not None and not (
+        isinstance(min_model_p, int | float) and 0.0 <= min_model_p <= 1.0
+    ):
+        raise InvalidValue("min_model_p", min_model_p, "a probability in [0, 1], or None")
     by_name = {m.name: m for m in as_models(models)}
     actions: Sequence[str] = joint(belief, models).actions
     where = most_likely_aspects(belief, models)
@@ -53,7 +57,7 @@ def runnable_actions(
     own = _defined(by_name[top], where[top][0])
     every = set(own)
     for name, (aspect, mass) in where.items():
-        if mass >= min_model_p:
+        if min_model_p is not None and mass >= min_model_p:
             every &= _defined(by_name[name], aspect)
     for chosen in (every, own):
         if chosen:

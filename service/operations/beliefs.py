@@ -28,7 +28,6 @@ from planner.contract.beliefs import (
 )
 from planner.deadline import Deadline, DeadlineExceeded
 from planner.enums import Policy
-from planner.identification import SCORES
 from service import convert
 from service.cache import ModelCache
 from service.errors import (
@@ -285,6 +284,8 @@ def next_action(
             sensor=body.sensor,
             history=history,
             deadline=deadline,
+            cost_aware=body.cost_aware,
+            only_runnable=body.only_runnable,
         )
     except DeadlineExceeded:
         raise DecisionTimeout("deadline", DEADLINE_EXCEEDED.format(limit_s=deadline_s)) from None
@@ -300,7 +301,7 @@ def next_action(
         action=d.action,
         expected_entropy_bits=d.expected_entropy_bits,
         candidates={str(k): float(v) for k, v in d.candidates.items()},
-        score=SCORES[d.policy],  # type: ignore[arg-type]
+        score=d.score,  # type: ignore[arg-type]
         model_entropy_bits=d.model_entropy_bits,
         stop=d.stop,
         stop_entropy_bits=body.stop_entropy_bits,
@@ -309,4 +310,5 @@ def next_action(
         truncated=reason is not None,
         truncated_reason=reason,
         searched_horizon=d.horizon,
+        expected_cost_s=d.expected_cost_s,
     )

@@ -218,16 +218,18 @@ def identify(
             owner = next(
                 m for m, a in assets.items() if any(x.name == action for x in a.model.actions)
             )
+        where = most_likely_aspect(belief, owner)
+        if not defined_at(assets[owner], action, where):
+            # The models say such an action leaves the object where it is; run from elsewhere a
+            # slide or a look would go where no model predicts (a second relative slide, say).
+            # It is neither run nor counted, nor predicted (decision 0045); the service proposes
+            # only runnable actions, so none can run from here and the identification ends.
+            say(f"  {action}: not run, {assets[owner].model.name} has no such edge from {where}")
+            break
         head = assets[owner].model.action(action).controller == HEAD_VIEWPOINT
         belief_filter.slip = HEAD_SLIP if head else SLIDE_SLIP
         belief_filter.predict(action, spec.start)
-        where = most_likely_aspect(belief, owner)
-        if defined_at(assets[owner], action, where):
-            runner.run(assets[owner], action, belief, owner)
-        else:
-            # The models say such an action leaves the object where it is; run from elsewhere a
-            # slide or a look would go where no model predicts (a second relative slide, say).
-            say(f"  {action}: not run, {assets[owner].model.name} has no such edge from {where}")
+        runner.run(assets[owner], action, belief, owner)
         belief = belief_filter.update(likelihood_rows(robot, assets))
         steps.append(
             IdentifyStep(

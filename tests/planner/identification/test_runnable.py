@@ -77,7 +77,7 @@ def test_when_the_likely_models_share_no_action_the_most_likely_decides() -> Non
     # chisel has no slide-to-pregrasp out of beside: no action runs in both, so the awl's.
     b = _belief(models, {("awl", "beside"): 0.8, ("chisel", "beside"): 0.2})
     assert most_likely_aspects(b, models)["awl"] == ("beside", pytest.approx(0.8))
-    assert runnable_actions(b, models) == ("slide-to-pregrasp",)
+    assert runnable_actions(b, models, min_model_p=0.05) == ("slide-to-pregrasp",)
     flipped = _belief(models, {("awl", "beside"): 0.2, ("chisel", "beside"): 0.8})
     assert runnable_actions(flipped, models) == (
         "look-left",
@@ -87,12 +87,15 @@ def test_when_the_likely_models_share_no_action_the_most_likely_decides() -> Non
     )
 
 
-def test_a_look_another_likely_model_cannot_run_is_dropped() -> None:
+def test_the_most_likely_model_decides_unless_others_are_asked_too() -> None:
     models = _tools()
     # awl believed parked (looks run), screwdriver believed at left (no look runs from there).
     b = _belief(models, {("awl", "parked"): 0.6, ("screwdriver", "left"): 0.4})
-    assert runnable_actions(b, models) == ("slide-to-beside",)
-    # Under min_model_p the screwdriver is not asked, and the awl's looks come back.
+    # The worker asks the awl only: its looks run.
+    assert runnable_actions(b, models) == ("look-left", "look-right", "slide-to-beside")
+    # Asking every model with at least 5 %, a look the screwdriver cannot run is dropped.
+    assert runnable_actions(b, models, min_model_p=0.05) == ("slide-to-beside",)
+    # Over 40 % the screwdriver is not asked, and the awl's looks come back.
     assert runnable_actions(b, models, min_model_p=0.5) == (
         "look-left",
         "look-right",

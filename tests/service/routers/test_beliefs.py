@@ -10,6 +10,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 import planner
+from planner.active import DEFAULT_COST_S
 from planner.wire import model_from_body
 from service.errors import MODEL_NOT_IN_BELIEF
 from tests.service.factories import screwdriver, table_dump
@@ -111,7 +112,8 @@ def test_the_entropy_policy_picks_the_action_that_tells_the_look_alikes_apart(
     client: TestClient, mid: int, horizon: int
 ) -> None:
     bid = _twins_at_rest(client, mid)
-    r = client.post(f"/beliefs/{bid}/next-action", json={"horizon": horizon})
+    body = {"horizon": horizon, "only_runnable": False}  # score the two that cannot run too
+    r = client.post(f"/beliefs/{bid}/next-action", json=body)
     assert r.status_code == 200
     c = r.json()
     assert c["policy"] == "entropy" and c["score"] == "expected_model_entropy_bits"
@@ -143,10 +145,11 @@ def test_the_default_horizon_is_two(client: TestClient, mid: int) -> None:
 def test_random_and_pouct_are_seeded(client: TestClient, mid: int) -> None:
     bid = _twins_at_rest(client, mid)
     url = f"/beliefs/{bid}/next-action"
-    draws = [client.post(url, json={"policy": "random", "seed": s}).json() for s in range(12)]
+    anywhere = {"policy": "random", "only_runnable": False}
+    draws = [client.post(url, json={**anywhere, "seed": s}).json() for s in range(12)]
     assert {d["action"] for d in draws} == {"servo", "slide-to-beside", "slide-to-pregrasp"}
     assert draws[3] == {
-        **client.post(url, json={"policy": "random", "seed": 3}).json(),
+        **client.post(url, json={**anywhere, "seed": 3}).json(),
         "decision_ms": draws[3]["decision_ms"],
     }
     assert draws[0]["score"] == "probability" and draws[0]["expected_entropy_bits"] is None
@@ -155,6 +158,36 @@ def test_random_and_pouct_are_seeded(client: TestClient, mid: int) -> None:
     a, b = client.post(url, json=body).json(), client.post(url, json=body).json()
     assert a["candidates"] == b["candidates"] and a["action"] == b["action"]
     assert a["score"] == "q_value" and a["simulations"] == 300
+
+
+def test_only_actions_that_can_run_from_the_believed_aspect_are_proposed(
+    client: TestClient, mid: int
+) -> None:
+    """At tool-in-view only slide-to-beside has an edge: the servo and slide-to-pregrasp would
+    be "not run", so no policy proposes them."""
+    bid = _twins_at_rest(client, mid)
+    url = f"/beliefs/{bid}/next-action"
+    for body in ({}, {"policy": "random", "seed": 1}, {"policy": "pouct", "pouct_sims": 50}):
+        c = client.post(url, json=body).json()
+        assert c["action"] == "slide-to-beside"
+        assert set(c["candidates"]) == {"slide-to-beside"}
+    every = client.post(url, json={"only_runnable": False}).json()
+    assert set(every["candidates"]) == {"servo", "slide-to-beside", "slide-to-pregrasp"}
+
+
+def test_a_cost_aware_decision_scores_entropy_per_second(client: TestClient, mid: int) -> None:
+    """The models' actions carry no costs of their own here: each costs DEFAULT_COST_S, so the
+    choice is the cost-blind one and each score is its gain over its path's seconds."""
+    bid = _twins_at_rest(client, mid)
+    url = f"/beliefs/{bid}/next-action"
+    body = {"horizon": 1, "only_runnable": False}
+    blind = client.post(url, json=body).json()
+    aware = client.post(url, json={**body, "cost_aware": True}).json()
+    assert aware["score"] == "entropy_gain_bits_per_s" and blind["expected_cost_s"] is None
+    assert aware["action"] == blind["action"] == "slide-to-beside"
+    assert aware["expected_cost_s"] == pytest.approx(DEFAULT_COST_S)
+    gain = {a: (1.0 - bits) / DEFAULT_COST_S for a, bits in blind["candidates"].items()}
+    assert aware["candidates"] == pytest.approx(gain, abs=1e-9)
 
 
 def test_pouct_stops_at_the_decision_time_bound(client: TestClient, mid: int) -> None:
@@ -185,6 +218,15 @@ def test_bad_next_action_requests(client: TestClient, mid: int, db_url: str) -> 
     assert all(p in msg for p in ("'entropy'", "'random'", "'pouct'"))
     for bad in ({"horizon": 0}, {"pouct_sims": 0}, {"max_decision_ms": 0}, {"seed": -1}):
         assert client.post(f"/beliefs/{bid}/next-action", json=bad).status_code == 422
+    for name, bad, says in (
+        ("sensor", "per-frame", ("'per-view'", "'per-look'")),
+        ("cost_aware", "yes", ("boolean",)),
+        ("only_runnable", 2, ("boolean",)),
+    ):
+        r = client.post(f"/beliefs/{bid}/next-action", json={name: bad})
+        assert r.status_code == 422
+        assert r.json()["field"] == f"body.{name}"
+        assert all(word in r.json()["detail"][0]["msg"] for word in says)
     assert client.post("/beliefs/999/next-action", json={}).status_code == 404
     assert table_dump(db_url) == before
 
