@@ -28,7 +28,7 @@ carries all give the same posterior, so they are expanded once (weighted by thei
 from __future__ import annotations
 
 import math
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Literal
@@ -36,7 +36,7 @@ from typing import Literal
 import numpy as np
 import scipy.sparse as sp
 
-from planner.belief import Belief, Joint, Models, joint
+from planner.belief import Belief, Joint, Models, as_models, joint
 from planner.cache import cached
 from planner.deadline import Deadline, DeadlineExceeded
 from planner.errors import InvalidValue
@@ -186,6 +186,7 @@ class _Search:
     other: float
     deadline: Deadline | None = None
     cost_s: np.ndarray | None = None  # (A,) seconds per action: the search is cost-aware
+    defined: np.ndarray | None = None  # (A, N) bool: only runnable actions (runnable_rows)
 
 
 def _check_deadline(s: _Search) -> None:
@@ -214,17 +215,52 @@ def gain_rates(entropy_bits: np.ndarray, values: np.ndarray, cost_s: np.ndarray)
     return np.maximum(entropy_bits - values, 0.0) / cost_s
 
 
+def defined_actions(j: Joint, models: Models) -> np.ndarray:
+    """(A, N) bool: hypothesis n's model has an edge by action a out of n's aspect."""
+    col = {a: i for i, a in enumerate(j.actions)}
+    pos = {h: i for i, h in enumerate(j.hypotheses)}
+    out = np.zeros((len(j.actions), len(j.hypotheses)), dtype=bool)
+    for m in as_models(models):
+        for e in m.edges:
+            i = pos.get((m.name, e.source))
+            if i is not None and e.action in col:
+                out[col[e.action], i] = True
+    return out
+
+
+def runnable_rows(rows: np.ndarray, defined: np.ndarray, model_onehot: np.ndarray) -> np.ndarray:
+    """(B, A) bool: the actions the worker would run from each row (B, N) of beliefs, those the
+    most likely model has an edge for out of its most likely aspect (ties: the first).
+    defined: (A, N) from defined_actions; model_onehot: (N, M)."""
+    top = (rows @ model_onehot).argmax(axis=1)
+    own = np.where(model_onehot[:, top].T > 0.0, rows, -1.0)
+    return defined[:, own.argmax(axis=1)].T
+
+
 def _best(beliefs: np.ndarray, scored: Scored, s: _Search) -> Scored:
     """(B,) value of each row under its best action, and (B,) that action's expected path cost.
 
     Cost-blind: the least expected entropy. Cost-aware: the largest gain per second, where the
-    gain and the seconds are those of the whole look-ahead path (decision 0045)."""
+    gain and the seconds are those of the whole look-ahead path (decision 0045). With s.defined
+    only runnable actions compete, and a row where none can run ends the identification: its
+    value is its own entropy, at no further cost."""
     values, costs = scored
-    if costs is None:
+    ok = None if s.defined is None else runnable_rows(beliefs, s.defined, s.s.model_onehot).T
+    if costs is None and ok is None:
         return values.min(axis=0), None
-    rates = gain_rates(model_entropies_bits(beliefs, s.s.model_onehot)[None, :], values, costs)
+    h = model_entropies_bits(beliefs, s.s.model_onehot)
+    if costs is None:
+        assert ok is not None
+        return np.where(ok.any(axis=0), np.where(ok, values, np.inf).min(axis=0), h), None
+    rates = gain_rates(h[None, :], values, costs)
+    if ok is not None:
+        rates = np.where(ok, rates, -np.inf)
     pick = rates.argmax(axis=0)[None, :]
-    return np.take_along_axis(values, pick, 0)[0], np.take_along_axis(costs, pick, 0)[0]
+    value, cost = np.take_along_axis(values, pick, 0)[0], np.take_along_axis(costs, pick, 0)[0]
+    if ok is None:
+        return value, cost
+    stuck = ~ok.any(axis=0)
+    return np.where(stuck, h, value), np.where(stuck, 0.0, cost)
 
 
 def _values(beliefs: np.ndarray, seen: np.ndarray | None, s: _Search, depth: int) -> Scored:
@@ -373,6 +409,7 @@ def search_scores(
     history: Sequence[Belief] = (),
     deadline: Deadline | None = None,
     cost_s: np.ndarray | None = None,
+    only_runnable: bool = False,
 ) -> RootScores:
     """Every action's expected model entropy `horizon` steps ahead (and, given (A,) cost_s in
     joint action order, seconds: every depth then picks by gain per second).
@@ -384,7 +421,8 @@ def search_scores(
     st = cached("lookahead", (j,), lambda: _structure(j))
     k = st.n_labels
     hit, other = (1.0 - delta, delta / (k - 1)) if k > 1 else (1.0, 0.0)
-    s = _Search(st, hit, other, deadline, cost_s)
+    defined = cached("defined", (j,), lambda: defined_actions(j, models)) if only_runnable else None
+    s = _Search(st, hit, other, deadline, cost_s, defined)
     root = belief.probabilities[None, :]
     seen = _seen_from(belief, history, st)[None, :] if sensor == "per-view" else None
     predicted = np.asarray(st.stacked_t @ root.T).reshape(st.n_actions, -1, 1).transpose(0, 2, 1)
@@ -404,6 +442,7 @@ def _deepening(
     history: Sequence[Belief],
     deadline: Deadline,
     cost_s: np.ndarray | None,
+    only_runnable: bool,
 ) -> tuple[RootScores, int, str | None]:
     """Scores of the deepest horizon up to `horizon` that finishes before the deadline (and
     fits), searched 1, 2, ... deep: (scores, horizon reached, why it stopped short).
@@ -411,7 +450,9 @@ def _deepening(
     best: RootScores | None = None
     for h in range(1, horizon + 1):
         try:
-            best = search_scores(belief, models, h, delta, sensor, history, deadline, cost_s)
+            best = search_scores(
+                belief, models, h, delta, sensor, history, deadline, cost_s, only_runnable
+            )
         except _Cut as cut:
             if best is None:
                 raise DeadlineExceeded("the entropy look-ahead", deadline.limit_s) from None
@@ -433,18 +474,6 @@ def check_costs_s(costs_s: Mapping[str, float], actions: Sequence[str]) -> np.nd
         if not (ok and math.isfinite(cost) and cost > 0.0):
             raise InvalidValue(f"costs_s[{name}]", cost, "a finite number of seconds > 0")
     return np.array([float(costs_s.get(a, DEFAULT_COST_S)) for a in actions])
-
-
-def _check_only(only: Collection[str] | None, actions: Sequence[str]) -> np.ndarray:
-    """(A,) bool: the actions next_action may propose (all of them when only is None)."""
-    if only is None:
-        return np.ones(len(actions), dtype=bool)
-    unknown = sorted(set(only) - set(actions))
-    if unknown:
-        raise InvalidValue("only", unknown[0], "actions of the models: " + ", ".join(actions))
-    if not only:
-        raise InvalidValue("only", [], "at least one action of the models")
-    return np.array([a in only for a in actions])
 
 
 def _pick(scores: RootScores, entropy_bits: float, allowed: np.ndarray) -> tuple[int, np.ndarray]:
@@ -472,7 +501,7 @@ def next_action(
     history: Sequence[Belief] = (),
     deadline: Deadline | None = None,
     costs_s: Mapping[str, float] | None = None,
-    only: Collection[str] | None = None,
+    only_runnable: bool = False,
 ) -> ActionChoice:
     """The action minimising the expected entropy over model identity `horizon` steps ahead or,
     given costs_s, removing the most expected entropy per second over the look-ahead's path.
@@ -488,9 +517,10 @@ def next_action(
     costs_s: action name -> seconds (DEFAULT_COST_S for one it lacks); None is cost-blind.
         Cost-aware, every depth of the look-ahead takes the action of largest
         (H_M(b) - E[H_M after the path]) / E[seconds of the path] (decision 0045).
-    only: the action names that may be chosen (e.g. those that can run from the believed
-        aspect, planner.identification.runnable); None: all. The look-ahead past the first
-        action still ranges over every action; candidates hold only these.
+    only_runnable: every depth, the root included, weighs only the actions the worker would run
+        (runnable_rows), and a belief from which none runs ends the identification (its value
+        is its entropy); candidates hold only the root's (all actions when none runs there).
+        False: every action everywhere, one undefined at an aspect leaving it in place.
     A horizon whose K^(horizon-1) beliefs of N hypotheses (K labels) would need more than
     MAX_BATCH_VALUES numbers is refused.
     """
@@ -503,7 +533,6 @@ def next_action(
     if not j.actions:
         raise InvalidValue("models", "no actions", "models with at least one action")
     cost = None if costs_s is None else check_costs_s(costs_s, j.actions)
-    allowed = _check_only(only, j.actions)
     n, k = len(j.hypotheses), len(j.labels)
     if k ** (horizon - 1) * n > MAX_BATCH_VALUES:
         feasible = 1
@@ -514,11 +543,14 @@ def next_action(
         )
     reached, truncated = horizon, None
     if deadline is None:
-        scores = search_scores(belief, models, horizon, delta, sensor, history, None, cost)
+        scores = search_scores(
+            belief, models, horizon, delta, sensor, history, None, cost, only_runnable
+        )
     else:
         scores, reached, truncated = _deepening(
-            belief, models, horizon, delta, sensor, history, deadline, cost
+            belief, models, horizon, delta, sensor, history, deadline, cost, only_runnable
         )
+    allowed = root_runnable(belief, models) if only_runnable else np.ones(len(j.actions), bool)
     entropy_bits = float(model_entropies_bits(belief.probabilities[None, :], _onehot(j))[0])
     best, by = _pick(scores, entropy_bits, allowed)
     kept = [i for i in range(len(j.actions)) if allowed[i]]
@@ -533,6 +565,21 @@ def next_action(
         else MappingProxyType({j.actions[i]: float(by[i]) for i in kept}),
         expected_cost_s=None if scores.cost_s is None else float(scores.cost_s[best]),
     )
+
+
+def root_runnable(belief: Belief, models: Models) -> np.ndarray:
+    """(A,) bool in joint action order: the actions the worker would run from the belief, or
+    every action when it would run none (then nothing can run, and the worker says so)."""
+    j = joint(belief, models)
+    defined = cached("defined", (j,), lambda: defined_actions(j, models))
+    p = belief.probabilities
+    owns = [np.nonzero(j.model_of == i)[0] for i in range(len(j.model_names))]
+    # Summed in hypothesis order, as the worker sums the belief it is sent: the same float, so
+    # the same most likely model even where two models tie.
+    masses = [float(np.cumsum(p[own])[-1]) for own in owns]
+    own = owns[masses.index(max(masses))]
+    ok = defined[:, own[int(np.argmax(p[own]))]]
+    return ok if ok.any() else np.ones(len(j.actions), dtype=bool)
 
 
 def _onehot(j: Joint) -> np.ndarray:

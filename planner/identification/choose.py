@@ -135,8 +135,8 @@ def choose_action(
     cost_aware: the entropy policy maximises expected entropy removed per second of its
         look-ahead path (ignored by the other policies); costs_s: action name -> seconds, None
         for the models' own (planner.identification.costs.action_costs_s).
-    only_runnable: propose only actions that can run from the believed aspect (runnable_actions);
-        False: any action of the models.
+    only_runnable: propose only actions that can run from the believed aspect (runnable_actions;
+        the entropy look-ahead also plans with only those, next_action); False: any action.
     """
     policy = check_policy(policy)
     delta = check_probability("delta", delta)
@@ -154,7 +154,9 @@ def choose_action(
     may = runnable_actions(belief, models) if only_runnable else j.actions
     if policy == Policy.ENTROPY:
         costs = (action_costs_s(models) if costs_s is None else costs_s) if cost_aware else None
-        choice = next_action(belief, models, horizon, delta, sensor, history, deadline, costs, may)
+        choice = next_action(
+            belief, models, horizon, delta, sensor, history, deadline, costs, only_runnable
+        )
         chosen = _entropy_choice(choice)
     elif policy == Policy.RANDOM:
         candidates = {a: 1.0 / len(may) for a in may}

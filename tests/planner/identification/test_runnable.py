@@ -6,6 +6,7 @@ slides from their own sources, so at pregrasp a look would be "not run".
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from planner import (
@@ -14,12 +15,14 @@ from planner import (
     ActionKind,
     Aspect,
     Belief,
-    InvalidValue,
     ObjectModel,
     PouctBudget,
     belief_from,
     choose_action,
+    next_action,
 )
+from planner.belief import Joint, joint
+from planner.examples import random_model
 from planner.identification.runnable import most_likely_aspects, runnable_actions
 
 LOOKS = ("look-left", "look-right")
@@ -72,12 +75,13 @@ def test_at_pregrasp_no_look_is_proposed() -> None:
     )
 
 
-def test_when_the_likely_models_share_no_action_the_most_likely_decides() -> None:
+def test_the_most_likely_model_decides_as_the_worker_does() -> None:
     models = _tools()
-    # chisel has no slide-to-pregrasp out of beside: no action runs in both, so the awl's.
+    # awl believed beside (slide-to-pregrasp runs), chisel too (it has no such edge).
     b = _belief(models, {("awl", "beside"): 0.8, ("chisel", "beside"): 0.2})
     assert most_likely_aspects(b, models)["awl"] == ("beside", pytest.approx(0.8))
-    assert runnable_actions(b, models, min_model_p=0.05) == ("slide-to-pregrasp",)
+    assert runnable_actions(b, models) == ("slide-to-pregrasp",)
+    # The chisel most likely: nothing runs from its beside, so every action comes back.
     flipped = _belief(models, {("awl", "beside"): 0.2, ("chisel", "beside"): 0.8})
     assert runnable_actions(flipped, models) == (
         "look-left",
@@ -85,22 +89,9 @@ def test_when_the_likely_models_share_no_action_the_most_likely_decides() -> Non
         "slide-to-beside",
         "slide-to-pregrasp",
     )
-
-
-def test_the_most_likely_model_decides_unless_others_are_asked_too() -> None:
-    models = _tools()
-    # awl believed parked (looks run), screwdriver believed at left (no look runs from there).
-    b = _belief(models, {("awl", "parked"): 0.6, ("screwdriver", "left"): 0.4})
-    # The worker asks the awl only: its looks run.
-    assert runnable_actions(b, models) == ("look-left", "look-right", "slide-to-beside")
-    # Asking every model with at least 5 %, a look the screwdriver cannot run is dropped.
-    assert runnable_actions(b, models, min_model_p=0.05) == ("slide-to-beside",)
-    # Over 40 % the screwdriver is not asked, and the awl's looks come back.
-    assert runnable_actions(b, models, min_model_p=0.5) == (
-        "look-left",
-        "look-right",
-        "slide-to-beside",
-    )
+    # awl believed parked (looks run), screwdriver at left (no look would run from there).
+    split = _belief(models, {("awl", "parked"): 0.6, ("screwdriver", "left"): 0.4})
+    assert runnable_actions(split, models) == ("look-left", "look-right", "slide-to-beside")
 
 
 @pytest.mark.parametrize("policy", ["entropy", "random", "pouct"])
@@ -117,8 +108,61 @@ def test_no_policy_proposes_an_action_that_cannot_run(policy: str) -> None:
     assert len(anything) > 1
 
 
-def test_a_bad_min_model_p_names_the_field() -> None:
-    models = _tools()
-    with pytest.raises(InvalidValue) as e:
-        runnable_actions(_belief(models, {("awl", "parked"): 1.0}), models, min_model_p=2.0)
-    assert e.value.field == "min_model_p"
+def _entropy_bits(p: np.ndarray, model_of: np.ndarray) -> float:
+    m = np.bincount(model_of, weights=p)
+    m = m[m > 0.0]
+    return float(max(-(m * np.log2(m)).sum(), 0.0))
+
+
+def _ref_runnable(p: np.ndarray, j: Joint, defined: dict[str, set[int]]) -> list[str]:
+    """The worker's test at belief p: actions with an edge out of the most likely model's most
+    likely aspect (first on ties)."""
+    masses = np.bincount(j.model_of, weights=p, minlength=len(j.model_names))
+    own = [i for i in range(len(p)) if j.model_of[i] == int(np.argmax(masses))]
+    at = max(own, key=lambda i: (p[i], -i))
+    return [a for a in j.actions if at in defined[a]]
+
+
+def _ref_value(p, j, defined, hit, other, depth):  # type: ignore[no-untyped-def]
+    if depth == 0:
+        return _entropy_bits(p, j.model_of)
+    ok = _ref_runnable(p, j, defined)
+    if not ok:  # nothing runs: the identification ends here
+        return _entropy_bits(p, j.model_of)
+    return min(_ref_score(p, j, a, defined, hit, other, depth) for a in ok)
+
+
+def _ref_score(p, j, action, defined, hit, other, depth):  # type: ignore[no-untyped-def]
+    predicted = j.transitions_t[action].toarray() @ p
+    total = 0.0
+    for z in range(len(j.labels)):
+        joint_z = predicted * np.where(j.label_of == z, hit, other)
+        p_z = float(joint_z.sum())
+        if p_z > 0.0:
+            total += p_z * _ref_value(joint_z / p_z, j, defined, hit, other, depth - 1)
+    return total
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("horizon", [1, 2, 3])
+def test_the_look_ahead_plans_with_runnable_actions_only(seed: int, horizon: int) -> None:
+    """Against a reference that, at every depth, weighs only the actions the worker would run
+    and ends where none would (the value is then the entropy there)."""
+    rng = np.random.default_rng(500 + seed)
+    models = [random_model(rng, f"m{i}", 4, 7, 3, labels=["r", "g", "b"]) for i in range(3)]
+    hyps = [(m.name, a.name) for m in models for a in m.aspects]
+    belief = belief_from(models, dict(zip(hyps, rng.random(len(hyps)) + 0.01, strict=True)))
+    j = joint(belief, models)
+    pos = {h: i for i, h in enumerate(j.hypotheses)}
+    defined = {a: {pos[(m.name, e.source)] for m in models for e in m.edges if e.action == a}
+               for a in j.actions}  # fmt: skip
+    choice = next_action(belief, models, horizon, 0.1, only_runnable=True)
+    root = _ref_runnable(belief.probabilities, j, defined) or list(j.actions)
+    assert set(choice.candidates) == set(root)
+    other = 0.1 / (len(j.labels) - 1)
+    for a in root:
+        ref = _ref_score(belief.probabilities, j, a, defined, 0.9, other, horizon)
+        assert choice.candidates[a] == pytest.approx(ref, abs=1e-10), a
+    # Without the rule, undefined actions are scored as staying put (a free look) at every depth.
+    free = next_action(belief, models, horizon, 0.1)
+    assert set(free.candidates) == set(j.actions)
