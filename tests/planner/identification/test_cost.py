@@ -30,6 +30,7 @@ from planner.belief import joint
 from planner.enums import Policy
 from planner.examples import random_model
 from planner.identification import choose_action
+from planner.identification.costs import action_costs_s
 
 
 def _entropy_bits(p: np.ndarray, model_of: np.ndarray) -> float:
@@ -176,3 +177,24 @@ def test_an_action_the_costs_do_not_name_costs_the_default() -> None:
     one = next_action(belief, models, costs_s={"glance": DEFAULT_COST_S})
     assert one.expected_cost_s == DEFAULT_COST_S
     assert next_action(belief, models, costs_s={}).action == one.action
+
+
+class _Timed(Action):
+    """An action that carries its own time cost, as the models' actions will (time_cost_s)."""
+
+    @property
+    def time_cost_s(self) -> float:
+        return 4.0 if self.name == "inspect" else 0.5
+
+
+def test_the_models_own_costs_are_used_and_the_largest_wins() -> None:
+    plain = _cheap_and_dear()
+    assert action_costs_s(plain) == {"glance": DEFAULT_COST_S, "inspect": DEFAULT_COST_S}
+    timed = ObjectModel(
+        "D",
+        plain[0].aspects,
+        tuple(_Timed(a.name, a.kind) for a in plain[0].actions),
+        plain[0].edges,
+    )
+    assert action_costs_s([*plain[1:], timed]) == {"glance": 1.0, "inspect": 4.0}
+    assert action_costs_s([timed]) == {"glance": 0.5, "inspect": 4.0}
