@@ -14,16 +14,21 @@ import math
 
 import numpy as np
 
-from sim_worker.errors import InvalidArgument
+from sim_worker.errors import InvalidArgument, SceneError
+from sim_worker.robots import TORSO_ROBOT, library_robot
 from sim_worker.sim.camera import Intrinsics, intrinsics_from_fovy
 
+# The torso's head, as its robot spec (sim_worker/robots/library/torso/robot.yaml) gives it.
+_TORSO_HEAD = library_robot(TORSO_ROBOT).spec.head
+if _TORSO_HEAD.pivot_m is None:
+    raise SceneError("the torso's robot spec has no head.pivot_m (its head has no joints)")
 #: The neck pivot (world m): the centre of the head sphere in tool_stand.xml.
-HEAD_PIVOT_M = np.array([0.1, 0.0, 1.33])
+HEAD_PIVOT_M = np.array(_TORSO_HEAD.pivot_m)
 #: Joint ranges (rad) of pan (left positive) and tilt (down positive).
-PAN_RANGE_RAD = (-0.6, 0.6)
-TILT_RANGE_RAD = (-0.4, 0.4)
+PAN_RANGE_RAD = (_TORSO_HEAD.pan_range_rad[0], _TORSO_HEAD.pan_range_rad[1])
+TILT_RANGE_RAD = (_TORSO_HEAD.tilt_range_rad[0], _TORSO_HEAD.tilt_range_rad[1])
 #: The lens's zoom range: focal-length multiples of the scene file's camera (1 = its fovy).
-ZOOM_RANGE = (1.0, 20.0)
+ZOOM_RANGE = (_TORSO_HEAD.zoom_range[0], _TORSO_HEAD.zoom_range[1])
 HEAD_PIVOT_M.setflags(write=False)
 
 

@@ -4,18 +4,26 @@ A `RobotDescription` names the robot's parts in the MJCF and gives its named arm
 `RobotBody` resolves one against an MjModel (indices, joint limits, the head camera's rest
 frame, the wrist's mass). Together they are the seam where another robot plugs in: nothing else
 in sim_worker/sim spells the robot's names. Today's robot is `TORSO`, the arm-and-head torso of
-tool_stand.xml. World frame: X forward, Y left, Z up, metres.
+tool_stand.xml, made from its robot spec (sim_worker/robots/library/torso/robot.yaml);
+`scene_description` turns a loaded spec into the description a Scene can build, or says what is
+missing. World frame: X forward, Y left, Z up, metres.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from sim_worker.errors import InvalidArgument, SceneError
+from sim_worker.robots import TORSO_ROBOT, LoadedRobot, RobotUnsupported, SceneMode, library_robot
 from sim_worker.sim.lookup import SCENE_XML, object_id
+
+#: The scene file the Scene builds (assembly.py), the torso's MJCF.
+TORSO_MJCF = Path(str(resources.files("sim_worker.sim.assets").joinpath(SCENE_XML)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -40,6 +48,7 @@ class RobotDescription:
     wrist_body: the body beyond the forearm's load cell (wrist, hand and fingers).
     park_q, ready_q, lift_q: named arm poses (n,) rad (see TORSO).
     grasp_rotation: world orientation (3, 3) of the hand frame at pregrasp.
+    loaded: the robot spec it was made from (from_robot), None for one written in code.
     """
 
     name: str
@@ -55,6 +64,28 @@ class RobotDescription:
     ready_q: np.ndarray
     lift_q: np.ndarray
     grasp_rotation: np.ndarray
+    loaded: LoadedRobot | None = None
+
+    @classmethod
+    def from_robot(cls, robot: LoadedRobot) -> RobotDescription:
+        """The description of a loaded robot spec (its arm, hand, head camera and poses)."""
+        arm = robot.spec.arm
+        return cls(
+            name=robot.name,
+            arm_joints=tuple(arm.joints),
+            arm_actuators=tuple(a.name for a in arm.actuators),
+            servos=tuple(JointServo(a.kp, a.kv, a.max_torque_nm) for a in arm.actuators),
+            arm_bodies=tuple(arm.bodies),
+            collision_geoms=tuple(arm.collision_geoms),
+            hand_site=arm.hand_site,
+            head_camera=robot.spec.head.camera,
+            wrist_body=arm.wrist_body,
+            park_q=np.array(arm.park_q_rad),
+            ready_q=np.array(arm.ready_q_rad),
+            lift_q=np.array(arm.lift_q_rad),
+            grasp_rotation=np.array(arm.grasp_rotation),
+            loaded=robot,
+        )
 
     def __post_init__(self) -> None:
         n = len(self.arm_joints)
@@ -75,49 +106,29 @@ class RobotDescription:
         self.grasp_rotation.setflags(write=False)
 
 
-_TORSO_ARM_JOINTS = (
-    "shoulder_pitch",
-    "shoulder_roll",
-    "shoulder_yaw",
-    "elbow",
-    "wrist_yaw",
-    "wrist_pitch",
-    "wrist_roll",
-)
+TORSO = RobotDescription.from_robot(library_robot(TORSO_ROBOT))
 
-TORSO = RobotDescription(
-    name="torso",
-    arm_joints=_TORSO_ARM_JOINTS,
-    arm_actuators=_TORSO_ARM_JOINTS,
-    # Shoulder and elbow carry the arm's weight; the wrist only the hand.
-    servos=(
-        JointServo(2000.0, 80.0, 60.0),  # shoulder_pitch
-        JointServo(2000.0, 80.0, 60.0),  # shoulder_roll
-        JointServo(1500.0, 50.0, 40.0),  # shoulder_yaw
-        JointServo(1500.0, 50.0, 40.0),  # elbow
-        JointServo(300.0, 6.0, 10.0),  # wrist_yaw
-        JointServo(300.0, 6.0, 10.0),  # wrist_pitch
-        JointServo(300.0, 6.0, 10.0),  # wrist_roll
-    ),
-    arm_bodies=("shoulder", "forearm", "wrist", "hand", "thumb", "index", "middle"),
-    collision_geoms=("upper_arm", "forearm", "wrist_ball", "palm", "thumb", "index", "middle"),
-    hand_site="grasp",
-    head_camera="head",
-    wrist_body="wrist",
-    # The arm hanging at the robot's side, elbow slightly bent: nothing of the robot is in the
-    # head camera's view (aspect 1, "tool-in-view").
-    park_q=np.array([0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0]),
-    # The hand about 7 cm right of the handle at the grasp orientation; an IK seed for moves
-    # that start far away (from the park pose).
-    ready_q=np.array([0.501, 0.185, 0.115, 1.201, 0.107, 0.151, -0.174]),
-    # A folded arm, hand raised beside the head, clear of the table: contact-world moves whose
-    # straight joint path would sweep the hand through the table (from the park pose, whose hand
-    # hangs below the table top) go through it.
-    lift_q=np.array([-0.95, 0.0, 0.0, 2.2, 0.0, -1.2, 0.0]),
-    # Hand x forward, palm normal (hand y) to the robot's left (towards the handle, which the
-    # hand approaches from the right), hand z up.
-    grasp_rotation=np.eye(3),
-)
+
+def scene_description(robot: LoadedRobot) -> RobotDescription:
+    """The description a Scene builds `robot` from, or RobotUnsupported naming what is missing.
+
+    Today the Scene builds only atg's own scene file (tool_stand.xml, assembly.py): a robot runs
+    when its spec is a self-contained scene over that same file (the torso, or a copy of its
+    spec with other gains or poses)."""
+    spec = robot.spec
+    if spec.scene != SceneMode.SELF:
+        raise RobotUnsupported(
+            robot.name,
+            f"the scene cannot attach a robot-only MJCF ({robot.file}: scene: {spec.scene}) into "
+            f"atg's world yet; the Scene builds only {SCENE_XML} (robot {TORSO_ROBOT!r})",
+        )
+    if robot.mjcf_path.resolve() != TORSO_MJCF.resolve():
+        raise RobotUnsupported(
+            robot.name,
+            f"a self-contained scene other than {SCENE_XML} ({robot.mjcf_path}) has no tool stand "
+            "or table the Scene can use",
+        )
+    return RobotDescription.from_robot(robot)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
