@@ -10,6 +10,7 @@ from pathlib import Path
 from planner import ServoMode, Structure
 from planner.enums import Outcome
 from planner.noise_profile import PROFILES, TOOLS_PROFILE
+from sim_worker.cli.robots import add_robot_flag, scene_robot
 from sim_worker.errors import InvalidArgument
 
 #: The CLIs' noise profile when --noise-profile is not given (the API's default is "ideal").
@@ -158,7 +159,8 @@ def _trial(args: argparse.Namespace) -> int:
     world = world_for(profile)
     if args.build_seed < 0:
         raise InvalidArgument("--build-seed", args.build_seed, "a whole number >= 0")
-    with Scene(world=world) as scene:
+    robot = scene_robot(args.robot)
+    with Scene(world=world, robot=robot) as scene:
         # Build time: the model is demonstrated in the trial's world, sensed by the robot of
         # the build's errors; the trial then resets the scene and draws its own.
         demo = build_demonstration(scene, profile=profile, seed=args.build_seed)
@@ -228,5 +230,6 @@ def add_trial(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-iterations", type=int, default=1000)
     p.add_argument("--out", default="atg-output/trial", help="where the pictures go")
     add_noise_profile_flag(p)
+    add_robot_flag(p, what="that runs the trial")
     _add_noise_flags(p)
     p.set_defaults(command=_trial)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from planner import ActionKind, ServoMode, Structure
 from planner.contract import Noise, PlanOut, TrialIn, TrialOut
@@ -18,9 +19,13 @@ from planner.enums import ProfileName, TrialKind
 from planner.noise_profile import TOOLS_PROFILE
 from planner.paper import PAPER_REDUCTION_PCT, PAPER_TABLE1_CM
 from sim_worker.cli.commands import add_noise_profile_flag, add_servo_mode_flag
+from sim_worker.cli.robots import add_robot_flag, scene_robot
 from sim_worker.errors import SimError
 from sim_worker.remote.client import ServiceClient
 from sim_worker.remote.local import LocalStack
+
+if TYPE_CHECKING:
+    from sim_worker.sim.robot_body import RobotDescription
 
 # The paper's protocol magnitudes (section 5): 0.5-1.5 cm on slide 1, 0.1-0.3 cm on slide 2.
 DEMO_NOISE_M = {"slide-to-beside": [0.007, -0.007], "slide-to-pregrasp": [0.002, 0.0]}
@@ -104,13 +109,19 @@ def _run_worker(stack: LocalStack, out_dir: Path, trials: int) -> None:
 
 
 def _build_and_post(
-    client: ServiceClient, out_dir: Path, noise_profile: str, object_name: str | None = None
+    client: ServiceClient,
+    out_dir: Path,
+    noise_profile: str,
+    object_name: str | None = None,
+    robot: RobotDescription | None = None,
 ) -> tuple[int, list[Path]]:
     """Build a library object's model by demonstration (the robot's own sensors, in the world
-    its trials run in), post it, and save its aspect images when out_dir is given."""
+    its trials run in; default robot: the torso), post it, and save its aspect images when
+    out_dir is given."""
     from planner.noise_profile import PROFILES
     from planner.objects import load_object
     from sim_worker.sim.robot import world_for
+    from sim_worker.sim.robot_body import TORSO
     from sim_worker.sim.scene import Scene
     from sim_worker.trial.demonstration import (
         build_demonstration,
@@ -120,7 +131,8 @@ def _build_and_post(
 
     profile = PROFILES[noise_profile]
     obj = None if object_name is None else load_object(object_name)
-    with Scene(world=world_for(profile), object_spec=obj) as scene:
+    robot = TORSO if robot is None else robot
+    with Scene(world=world_for(profile), object_spec=obj, robot=robot) as scene:
         demo = build_demonstration(scene, profile=profile)
     images = list(save_aspect_images(demo, out_dir / "aspects")) if object_name is None else []
     return post_demonstration(client, demo, description="built by atg-worker demo"), images
@@ -174,7 +186,11 @@ def _print_reduction(finals: dict[str, float | None]) -> None:
 
 
 def run_demo(
-    out_dir: Path, servo_mode: ServoMode, port: int | None, noise_profile: str = TOOLS_PROFILE
+    out_dir: Path,
+    servo_mode: ServoMode,
+    port: int | None,
+    noise_profile: str = TOOLS_PROFILE,
+    robot: RobotDescription | None = None,
 ) -> int:
     started = time.monotonic()
     with LocalStack(out_dir, port, stop_timeout_s=10.0) as stack:
@@ -182,7 +198,7 @@ def run_demo(
         url = stack.url
         print(f"service: {url} on SQLite {stack.db_path} (log: {stack.log_path})")
         print("demonstration: parked -> hand beside the screwdriver -> pregrasp ...")
-        model_id, pictures = _build_and_post(client, out_dir, noise_profile)
+        model_id, pictures = _build_and_post(client, out_dir, noise_profile, robot=robot)
         model = client.get_model(model_id)
         print(
             f"model {model_id} '{model.name}': {len(model.aspects)} aspects "
@@ -200,7 +216,7 @@ def run_demo(
             finals[trial.structure] = trial.result.final_error_xy_cm if trial.result else None
             pictures += _save_images(client, trial, out_dir)
         _print_reduction(finals)
-        run_identify_demo(stack, client, model_id, out_dir, noise_profile, servo_mode)
+        run_identify_demo(stack, client, model_id, out_dir, noise_profile, servo_mode, robot)
         print(f"\npictures: {out_dir}/ ({len(pictures)} PNG: aspects, servo match pairs)")
         print(f"docs page (while the service runs): {url}/docs")
         print(f"browser view (while the service runs): {url}/ui/models/{model_id}")
@@ -227,13 +243,14 @@ def run_identify_demo(
     out_dir: Path,
     noise_profile: str,
     servo_mode: ServoMode,
+    robot: RobotDescription | None = None,
 ) -> TrialOut:
     """Build the other candidates, queue one identify-then-manipulate trial with the look-alike
     on the stand, run a worker for it and print its actions, model entropies, the identified
     object and the final pregrasp error. Returns the trial."""
     ids = [screwdriver_id]
     for name in IDENTIFY_OTHERS:
-        ids.append(_build_and_post(client, out_dir, noise_profile, name)[0])
+        ids.append(_build_and_post(client, out_dir, noise_profile, name, robot)[0])
     names = ", ".join(
         f"{n} (model {i})" for n, i in zip(("screwdriver", *IDENTIFY_OTHERS), ids, strict=True)
     )
@@ -294,7 +311,11 @@ def _profile_text(name: str) -> str:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    return run_demo(Path(args.out), ServoMode(args.servo_mode), args.port, args.noise_profile)
+    # Checked before the service starts: a bad or unsupported robot costs nothing.
+    robot = scene_robot(args.robot)
+    return run_demo(
+        Path(args.out), ServoMode(args.servo_mode), args.port, args.noise_profile, robot
+    )
 
 
 def add_demo(sub: argparse._SubParsersAction) -> None:
@@ -306,5 +327,6 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="atg-output/demo", help="output directory")
     add_servo_mode_flag(p)
     add_noise_profile_flag(p)
+    add_robot_flag(p, what="of the demonstrations (the worker's trials run the torso)")
     p.add_argument("--port", type=int, default=None, help="service port (default: a free one)")
     p.set_defaults(command=_demo)

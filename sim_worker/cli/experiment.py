@@ -34,6 +34,7 @@ from planner.enums import RoaNoise, TrialKind
 from planner.paper import PAPER_GRID_SIZE
 from sim_worker.cli.commands import add_servo_mode_flag
 from sim_worker.cli.experiment_args import grid_sizes_for, parse_half_ranges, parse_modes
+from sim_worker.cli.robots import add_robot_flag, robot_argument, scene_robot
 from sim_worker.errors import InvalidArgument, SimError
 from sim_worker.experiments.naming import experiment_slug
 from sim_worker.experiments.report import (
@@ -120,10 +121,12 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _build_model(url: str, env: dict[str, str], name: str, out: Path, profile: str) -> int:
+def _build_model(
+    url: str, env: dict[str, str], name: str, out: Path, profile: str, robot: str
+) -> int:
     built = subprocess.run(
         [console_script("atg-worker"), "demo-build", "--service", url, "--name", name,
-         "--out", str(out), "--noise-profile", profile],
+         "--out", str(out), "--noise-profile", profile, "--robot", robot],
         env=env, capture_output=True, text=True, check=False,
     )  # fmt: skip
     if built.returncode != 0:
@@ -194,6 +197,8 @@ def _all(args: argparse.Namespace) -> int:
     profiles = parse_profiles(args.profiles)
     halves = parse_half_ranges(args.half_range)
     paper_halves = parse_half_ranges(args.paper_half_range)
+    scene_robot(args.robot)  # a bad or unsupported robot fails before anything starts
+    robot = robot_argument(args.robot)
     with LocalStack(out, args.port) as stack:
         client = stack.start_service()
         print(f"service: {stack.url} on SQLite {stack.db_path} (log: {stack.log_path})")
@@ -205,7 +210,7 @@ def _all(args: argparse.Namespace) -> int:
                 # in one must not reach another.
                 model_id = _build_model(
                     stack.url, stack.env, f"screwdriver-{mode}-{profile}",
-                    out / f"aspects-{mode}-{profile}", profile,
+                    out / f"aspects-{mode}-{profile}", profile, robot,
                 )  # fmt: skip
                 bodies += experiment_bodies(
                     model_id,
@@ -335,11 +340,15 @@ def _identification(args: argparse.Namespace) -> int:
         if args.objects is None
         else parse_names(args.objects, "--objects", library_names())
     )
+    scene_robot(args.robot)  # a bad or unsupported robot fails before anything starts
+    robot = robot_argument(args.robot)
     with LocalStack(out, args.port) as stack:
         client = stack.start_service()
         print(f"service: {stack.url} on SQLite {stack.db_path} (log: {stack.log_path})")
         for name in objects:
-            model_id = _build_object_model(stack.url, stack.env, name, out, args.noise_profile)
+            model_id = _build_object_model(
+                stack.url, stack.env, name, out, args.noise_profile, robot
+            )
             print(f"model {model_id}: {name}")
         created = _create_identification(client, bodies)
         log_path = _start_workers(stack, args.workers, out, "workers.log")
@@ -359,11 +368,13 @@ def _create_identification(
     return created
 
 
-def _build_object_model(url: str, env: dict[str, str], obj: str, out: Path, profile: str) -> int:
+def _build_object_model(
+    url: str, env: dict[str, str], obj: str, out: Path, profile: str, robot: str
+) -> int:
     built = subprocess.run(
         [console_script("atg-worker"), "demo-build", "--service", url, "--object", obj,
          "--name", f"{obj}-{profile}", "--out", str(out / f"aspects-{obj}"),
-         "--noise-profile", profile],
+         "--noise-profile", profile, "--robot", robot],
         env=env, capture_output=True, text=True, check=False,
     )  # fmt: skip
     if built.returncode != 0:
@@ -417,6 +428,7 @@ def _identification_parser(kinds: argparse._SubParsersAction) -> None:
     add_servo_mode_flag(p)
     p.add_argument("--workers", type=int, default=2, help="--local: worker processes")
     p.add_argument("--port", type=int, default=None, help="--local: the service's port")
+    add_robot_flag(p, what="that demonstrates every model (--local)")
     p.set_defaults(command=_identification)
 
 
@@ -549,4 +561,5 @@ def _all_parser(kinds: argparse._SubParsersAction) -> None:
     everything.add_argument("--seed", type=int, default=0)
     everything.add_argument("--port", type=int, default=None)
     everything.add_argument("--quiet", action="store_true")
+    add_robot_flag(everything, what="that demonstrates every model")
     everything.set_defaults(command=_all)

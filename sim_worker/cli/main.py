@@ -17,6 +17,7 @@ from sim_worker.cli.commands import add_noise_profile_flag, add_run, add_trial
 from sim_worker.cli.demo import add_demo
 from sim_worker.cli.experiment import add_experiment
 from sim_worker.cli.objects import add_object_targets, add_objects
+from sim_worker.cli.robots import add_robot_flag, add_robots, scene_robot
 from sim_worker.errors import InvalidArgument, SimError
 
 Command = Callable[[argparse.Namespace], int]
@@ -40,6 +41,7 @@ def _demo_build(args: argparse.Namespace) -> int:
         raise InvalidArgument("--seed", args.seed, "a whole number >= 0")
     profile = PROFILES[args.noise_profile]
     # A bad spec fails here, naming its file and field, before anything is built or posted.
+    robot = scene_robot(args.robot)
     obj, demo_spec = load_pair(args.object, args.demo)
     demo_source = args.demo or f"the demonstration of {args.object}"
     with ServiceClient(args.service, token=args.token, retry_s=args.retry_s) as client:
@@ -47,7 +49,12 @@ def _demo_build(args: argparse.Namespace) -> int:
         client.health()
         world = world_for(profile)
         with Scene(
-            width_px=args.width, height_px=args.height, physics=True, world=world, object_spec=obj
+            width_px=args.width,
+            height_px=args.height,
+            physics=True,
+            world=world,
+            object_spec=obj,
+            robot=robot,
         ) as scene:
             # The demonstration ends by calibrating its funnel aspects: build time.
             demo = build_demonstration(
@@ -112,6 +119,7 @@ def _add_demo_build(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--width", type=int, default=320, help="image width, px")
     p.add_argument("--height", type=int, default=240, help="image height, px")
     add_noise_profile_flag(p, what="the model is built in")
+    add_robot_flag(p, what="that demonstrates")
     p.add_argument(
         "--seed",
         type=int,
@@ -137,6 +145,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     add_experiment,
     add_objects,
     add_object_targets,
+    add_robots,
 )
 
 

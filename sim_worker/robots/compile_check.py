@@ -122,13 +122,14 @@ def _names(model: mujoco.MjModel, kind: mujoco.mjtObj, count: int) -> list[str]:
     return [mujoco.mj_id2name(model, kind, i) or f"#{i}" for i in range(count)]
 
 
-_KINDS: dict[str, tuple[mujoco.mjtObj, str]] = {
-    "joint": (mujoco.mjtObj.mjOBJ_JOINT, "njnt"),
-    "actuator": (mujoco.mjtObj.mjOBJ_ACTUATOR, "nu"),
-    "site": (mujoco.mjtObj.mjOBJ_SITE, "nsite"),
-    "body": (mujoco.mjtObj.mjOBJ_BODY, "nbody"),
-    "geom": (mujoco.mjtObj.mjOBJ_GEOM, "ngeom"),
-    "camera": (mujoco.mjtObj.mjOBJ_CAMERA, "ncam"),
+# kind -> (MuJoCo's object type, the model's count of them, the plural in messages)
+_KINDS: dict[str, tuple[mujoco.mjtObj, str, str]] = {
+    "joint": (mujoco.mjtObj.mjOBJ_JOINT, "njnt", "joints"),
+    "actuator": (mujoco.mjtObj.mjOBJ_ACTUATOR, "nu", "actuators"),
+    "site": (mujoco.mjtObj.mjOBJ_SITE, "nsite", "sites"),
+    "body": (mujoco.mjtObj.mjOBJ_BODY, "nbody", "bodies"),
+    "geom": (mujoco.mjtObj.mjOBJ_GEOM, "ngeom", "geoms"),
+    "camera": (mujoco.mjtObj.mjOBJ_CAMERA, "ncam", "cameras"),
 }
 
 
@@ -164,17 +165,14 @@ def _named_parts(spec: RobotSpec) -> Iterator[tuple[str, str, str]]:
 def check_names(robot: LoadedRobot, model: mujoco.MjModel) -> None:
     """RobotSpecError at the first part the spec names that the compiled model lacks."""
     for field, kind, name in _named_parts(robot.spec):
-        obj, count = _KINDS[kind]
+        obj, count, plural = _KINDS[kind]
         if mujoco.mj_name2id(model, obj, name) < 0:
             known = _names(model, obj, getattr(model, count))
-            listed = ", ".join(known[:MAX_LISTED_NAMES]) + (
-                " ..." if len(known) > MAX_LISTED_NAMES else ""
-            )
-            raise _fail(
-                robot,
-                field,
-                f"{robot.mjcf_path.name} has no {kind} {name!r}; its {kind}s: {listed or '(none)'}",
-            )
+            listed = ", ".join(known[:MAX_LISTED_NAMES]) or "(none)"
+            if len(known) > MAX_LISTED_NAMES:
+                listed += " ..."
+            mjcf = robot.mjcf_path.name
+            raise _fail(robot, field, f"{mjcf} has no {kind} {name!r}; its {plural}: {listed}")
 
 
 def _joint(model: mujoco.MjModel, name: str) -> int:
@@ -254,7 +252,9 @@ def _in_range(
     low, high = (float(v) for v in model.jnt_range[j])
     if not low <= value <= high:
         raise _fail(
-            robot, field, f"{value} is outside joint {joint!r}'s range [{low:.6g}, {high:.6g}]"
+            robot,
+            field,
+            f"{value} is outside the range of joint {joint!r}: [{low:.6g}, {high:.6g}]",
         )
 
 

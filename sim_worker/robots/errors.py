@@ -62,7 +62,7 @@ def _one(error: Any) -> tuple[str, str]:
     message = str(error["msg"]).removeprefix("Value error, ")
     if error["type"] == "missing":
         return field_path(loc), "missing required key"
-    if "input" in error:
+    if "input" in error and error["type"] != "value_error":  # our own messages say it
         message += f", got {_shown(error['input'])}"
     return field_path(loc), excerpt(message, 320)
 
