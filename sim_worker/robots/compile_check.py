@@ -51,12 +51,20 @@ def parse_mjcf(robot: LoadedRobot) -> mujoco.MjSpec:
         raise _fail(robot, "mjcf", message) from None
 
 
+def _has_range(joint: mujoco.MjsJoint) -> bool:
+    """Whether the joint will compile limited (explicitly, or by autolimits from its range)."""
+    if joint.limited == mujoco.mjtLimited.mjLIMITED_AUTO:
+        return bool(joint.range[0] < joint.range[1])
+    return joint.limited == mujoco.mjtLimited.mjLIMITED_TRUE
+
+
 def _add_position(
     mjspec: mujoco.MjSpec, name: str, joint: str, kp: float, kv: float, force_n: float | None
 ) -> None:
     actuator = mjspec.add_actuator(name=name, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
     actuator.set_to_position(kp=kp, kv=kv)
-    actuator.inheritrange = 1.0  # ctrlrange = the joint's range
+    if _has_range(mjspec.joint(joint)):
+        actuator.inheritrange = 1.0  # ctrlrange = the joint's range; a roll joint has none
     if force_n is not None:
         actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         actuator.forcerange = [-force_n, force_n]

@@ -12,6 +12,7 @@ from pydantic import ValidationError
 
 from planner.objects.spec_errors import excerpt
 from sim_worker.errors import SimError
+from sim_worker.robots.spec import SpecProblem
 
 #: At most this many further validation errors are listed after the first.
 MAX_OTHER_ERRORS = 3
@@ -54,11 +55,11 @@ def _shown(value: Any) -> str:
 def _one(error: Any) -> tuple[str, str]:
     """(field path, message) of one of pydantic's errors."""
     loc = tuple(error["loc"])
-    ctx = error.get("ctx") or {}
-    if error["type"] == "robot_spec":
+    problem = (error.get("ctx") or {}).get("error")
+    if isinstance(problem, SpecProblem):
         # Our own checks name the field inside the model they ran on.
-        loc += tuple(str(ctx["field"]).split("."))
-        return field_path(loc), str(ctx["detail"])
+        loc += tuple(problem.field.split("."))
+        return field_path(loc), problem.detail
     message = str(error["msg"]).removeprefix("Value error, ")
     if error["type"] == "missing":
         return field_path(loc), "missing required key"

@@ -15,7 +15,6 @@ from enum import StrEnum
 from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator, model_validator
-from pydantic_core import PydanticCustomError
 
 #: A robot's name: its library folder's name.
 ROBOT_NAME_PATTERN = r"^[a-z0-9][a-z0-9-]{0,62}$"
@@ -63,10 +62,14 @@ class DepthModel(StrEnum):
     AXIAL_QUADRATIC = "axial-quadratic"
 
 
-def spec_problem(field: str, detail: str) -> PydanticCustomError:
+class SpecProblem(ValueError):
     """A validation error about one field of the model being validated: the loader appends
-    `field` to the error's path (a model validator's own path is the model's)."""
-    return PydanticCustomError("robot_spec", "{detail}", {"field": field, "detail": detail})
+    `field` (dotted) to the error's path, since a model validator's own path is the model's."""
+
+    def __init__(self, field: str, detail: str) -> None:
+        super().__init__(detail)
+        self.field = field
+        self.detail = detail
 
 
 class _Strict(BaseModel):
@@ -80,7 +83,7 @@ class _Strict(BaseModel):
             for key in data:
                 if key not in cls.model_fields:
                     known = ", ".join(cls.model_fields)
-                    raise spec_problem(str(key), f"unknown key; known: {known}")
+                    raise SpecProblem(str(key), f"unknown key; known: {known}")
         return data
 
 
@@ -119,9 +122,9 @@ class AddedActuator(_Strict):
     @model_validator(mode="after")
     def _gains(self) -> AddedActuator:
         if self.create and self.kp is None:
-            raise spec_problem("kp", "an actuator atg creates needs kp")
+            raise SpecProblem("kp", "an actuator atg creates needs kp")
         if not self.create and (self.kp is not None or self.max_force_n is not None):
-            raise spec_problem("create", "kp and max_force_n are for an actuator atg creates")
+            raise SpecProblem("create", "kp and max_force_n are for an actuator atg creates")
         return self
 
 
@@ -156,20 +159,20 @@ class ArmSpec(_Strict):
         for field in ("actuators", "park_q_rad", "ready_q_rad", "lift_q_rad"):
             size = len(getattr(self, field))
             if size != n:
-                raise spec_problem(field, f"has {size} entries; arm.joints has {n}")
+                raise SpecProblem(field, f"has {size} entries; arm.joints has {n}")
         r = self.grasp_rotation
         for i in range(3):
             for j in range(3):
                 dot = sum(r[i][k] * r[j][k] for k in range(3))
                 if abs(dot - (1.0 if i == j else 0.0)) > ROTATION_TOLERANCE:
-                    raise spec_problem("grasp_rotation", "must be orthonormal (R Rᵀ = I)")
+                    raise SpecProblem("grasp_rotation", "must be orthonormal (R Rᵀ = I)")
         det = (
             r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
             - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
             + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0])
         )
         if abs(det - 1.0) > ROTATION_TOLERANCE:
-            raise spec_problem("grasp_rotation", f"must be a rotation (det +1), det is {det:.6g}")
+            raise SpecProblem("grasp_rotation", f"must be a rotation (det +1), det is {det:.6g}")
         return self
 
 
@@ -212,11 +215,9 @@ class GripperSpec(_Strict):
     @model_validator(mode="after")
     def _fingers(self) -> GripperSpec:
         if self.open_m == self.closed_m:
-            raise spec_problem(
-                "open_m", f"equals closed_m ({self.closed_m}): the gripper must move"
-            )
+            raise SpecProblem("open_m", f"equals closed_m ({self.closed_m}): the gripper must move")
         if any(a.create for a in self.actuators) and len(self.actuators) != len(self.joints):
-            raise spec_problem(
+            raise SpecProblem(
                 "actuators",
                 f"has {len(self.actuators)} entries; a gripper whose actuators atg creates needs "
                 f"one per finger joint ({len(self.joints)})",
@@ -227,9 +228,9 @@ class GripperSpec(_Strict):
 def _check_range(field: str, pair: list[float], low_bound: float | None = None) -> None:
     low, high = pair
     if low > high:
-        raise spec_problem(field, f"[{low}, {high}] is not ordered low, high")
+        raise SpecProblem(field, f"[{low}, {high}] is not ordered low, high")
     if low_bound is not None and low < low_bound:
-        raise spec_problem(field, f"starts below {low_bound}: got {low}")
+        raise SpecProblem(field, f"starts below {low_bound}: got {low}")
 
 
 class HeadSpec(_Strict):
@@ -250,11 +251,11 @@ class HeadSpec(_Strict):
     def _turning(self) -> HeadSpec:
         jointed = (self.pan_joint is not None, self.tilt_joint is not None)
         if jointed[0] != jointed[1]:
-            raise spec_problem("tilt_joint", "give both pan_joint and tilt_joint, or neither")
+            raise SpecProblem("tilt_joint", "give both pan_joint and tilt_joint, or neither")
         if not jointed[0] and self.pivot_m is None:
-            raise spec_problem("pivot_m", "a head without pan/tilt joints needs its pivot_m")
+            raise SpecProblem("pivot_m", "a head without pan/tilt joints needs its pivot_m")
         if jointed[0] and self.pivot_m is not None:
-            raise spec_problem("pivot_m", "is for a kinematic head (its joints give the pivot)")
+            raise SpecProblem("pivot_m", "is for a kinematic head (its joints give the pivot)")
         _check_range("pan_range_rad", self.pan_range_rad)
         _check_range("tilt_range_rad", self.tilt_range_rad)
         _check_range("zoom_range", self.zoom_range, low_bound=1.0)
@@ -330,11 +331,11 @@ class RobotSpec(_Strict):
     @model_validator(mode="after")
     def _consistent(self) -> RobotSpec:
         if self.scene == SceneMode.ATTACH and self.base is None:
-            raise spec_problem("base", "an attached robot needs its base pose")
+            raise SpecProblem("base", "an attached robot needs its base pose")
         if self.scene == SceneMode.SELF and self.base is not None:
-            raise spec_problem("base", "a self-contained scene places its robot itself")
+            raise SpecProblem("base", "a self-contained scene places its robot itself")
         if self.sensors.finger_positions and self.gripper is None:
-            raise spec_problem("sensors.finger_positions", "needs a gripper")
+            raise SpecProblem("sensors.finger_positions", "needs a gripper")
         return self
 
     @property

@@ -42,7 +42,9 @@ def test_the_spec_creates_the_arm_actuators_an_mjcf_lacks(tmp_path: Path) -> Non
     robot = spec()
     for a in robot["arm"]["actuators"]:
         a["create"] = True
-    loaded = load_robot(write_robot(tmp_path, robot, arm_mjcf(arm_actuators=False)))
+    # The wrist roll turns without limits, as the Fetch's roll joints do.
+    mjcf = arm_mjcf(arm_actuators=False).replace('"j7" axis="0 0 1" range="-2.9 2.9"', '"j7"')
+    loaded = load_robot(write_robot(tmp_path, robot, mjcf))
     model = check_robot(loaded)
     a3 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "a3")
     j3 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "j3")
@@ -51,6 +53,9 @@ def test_the_spec_creates_the_arm_actuators_an_mjcf_lacks(tmp_path: Path) -> Non
     assert model.actuator_biasprm[a3, 2] == -10.0  # kv
     np.testing.assert_array_equal(model.actuator_forcerange[a3], [-50.0, 50.0])
     np.testing.assert_array_equal(model.actuator_ctrlrange[a3], model.jnt_range[j3])
+    a7 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "a7")
+    assert not model.jnt_limited[model.actuator_trnid[a7, 0]]
+    assert not model.actuator_ctrllimited[a7]
 
 
 def test_a_gripper_the_spec_creates_gets_the_force_limit(tmp_path: Path) -> None:
