@@ -13,7 +13,13 @@ import pytest
 import yaml
 
 from sim_worker.cli.main import EXIT_ERROR, main
+from sim_worker.errors import SimError
+from sim_worker.robots.library import library_root
+from sim_worker.sim.robot_body import TORSO, RobotDescription
+from tests.conftest import LiveServer
 from tests.sim_worker.robots.user_robot import spec, write_robot
+
+TORSO_YAML = library_root() / "torso" / "robot.yaml"
 
 #: A port nothing listens on: a command that got past the robot would fail on the service.
 DEAD_SERVICE = "http://127.0.0.1:9"
@@ -100,3 +106,45 @@ def test_the_console_script_prints_no_traceback_for_a_bad_robot(tmp_path: Path) 
     assert done.returncode == EXIT_ERROR
     assert "Traceback" not in done.stderr
     assert done.stderr.startswith("atg-worker robots: ")
+
+
+class _SceneReached(SimError):
+    """Raised by the stand-in Scene: the command got as far as building its scene."""
+
+
+def _capture_scene(monkeypatch: pytest.MonkeyPatch) -> list[RobotDescription]:
+    """Replace the Scene by one that records the robot it is given and stops the command."""
+    import sim_worker.sim.scene as scene_module
+
+    given: list[RobotDescription] = []
+
+    def scene(*args: object, robot: RobotDescription, **kwargs: object) -> None:
+        given.append(robot)
+        raise _SceneReached("stopped at the scene")
+
+    monkeypatch.setattr(scene_module, "Scene", scene)
+    return given
+
+
+def test_trial_builds_its_scene_with_the_robot_it_was_given(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    robot = yaml.safe_load(TORSO_YAML.read_text())
+    robot["name"] = "stiff-torso"
+    robot["arm"]["actuators"][0]["kp"] = 2500.0
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump(robot))
+    given = _capture_scene(monkeypatch)
+    assert main(["trial", "--robot", str(tmp_path / "robot.yaml")]) == EXIT_ERROR
+    assert given[0].name == "stiff-torso" and given[0].servos[0].kp == 2500.0
+    assert main(["trial"]) == EXIT_ERROR
+    assert given[1].name == "torso" and given[1].servos == TORSO.servos
+
+
+def test_demo_build_builds_its_scene_with_the_robot_it_was_given(
+    live_server: LiveServer, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    given = _capture_scene(monkeypatch)
+    code = main(["demo-build", "--service", live_server.url, "--robot", "torso"])
+    assert code == EXIT_ERROR
+    assert [r.name for r in given] == ["torso"]
+    assert given[0].loaded is not None and given[0].loaded.file.endswith("torso/robot.yaml")
