@@ -38,6 +38,10 @@ from planner.paper import DEFAULT_MAX_ITERATIONS
 
 XY = Annotated[list[Offset], Field(min_length=2, max_length=2)]
 MaxIterations = Annotated[int, Field(ge=1, le=100_000)]
+#: The largest trial video the service stores, bytes (decoded): the worker drops frames to fit.
+VIDEO_MAX_BYTES = 1024 * 1024
+#: The one container a trial video may be (decision 0044), and the type it is served with.
+VIDEO_MEDIA_TYPE = "video/webm"
 
 IDENTIFY_KINDS: tuple[TrialKind, ...] = tuple(k for k in TrialKind if k.identifies)
 # The identify kinds' settings a body may leave out, and what they become.
@@ -248,6 +252,9 @@ class TrialResultIn(Strict):
     # The start state could not be set up (an experiment's judgement, with ground truth): the
     # trial is no case of its funnel, and the experiment's summaries leave it out.
     start_unreachable: bool | None = None
+    # The head-camera video of the trial: WebM (VIDEO_MEDIA_TYPE) in base64, at most
+    # VIDEO_MAX_BYTES decoded (413 over it); served by GET /trials/{id}/video.
+    video: B64 | None = None
 
 
 #: A stored body read back: what the database holds was validated when it was posted, so it is
@@ -301,6 +308,9 @@ class TrialResultOut(TrialResultIn):
     images: list[str] = []  # type: ignore[assignment]  # names for GET /trials/{id}/images/
     identification: IdentificationOut | None = None
     replans: ReplansOut | None = None
+    # The video's media type (VIDEO_MEDIA_TYPE), null without one: the bytes are
+    # GET /trials/{id}/video.
+    video: str | None = None
 
 
 class TrialFields(BaseModel):

@@ -61,6 +61,7 @@ from sim_worker.trial.slides import SlideFailed
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_of
 from sim_worker.trial.start_setup import reset_to_start, set_up_start
 from sim_worker.trial.steps import funnel_step, slide_step
+from sim_worker.trial.video import FrameRecorder, trial_robot, with_video
 from sim_worker.vision.likelihood import observation_likelihoods
 from sim_worker.vision.observation import Observation, observe
 from sim_worker.vision.target import as_target
@@ -121,11 +122,13 @@ def execute_plan(
     replan: Replanner,
     stop: threading.Event | None = None,
     log: Log | None = None,
+    recorder: FrameRecorder | None = None,
 ) -> TrialRecord:
     """Run the plan in the scene, step by step, replanning where a slide lands elsewhere.
 
     The scene must be of the world the spec's noise profile names. The trial's errors are drawn
     from its seed; the robot senses and acts through a Robot; the scene is guarded throughout.
+    recorder: offered every frame the robot senses (the trial's video), when given.
     """
     profile = spec.noise_profile
     world = world_for(profile)
@@ -138,7 +141,7 @@ def execute_plan(
     unreachable = reset_to_start(scene, assets, spec, errors)
     if unreachable is not None:
         return unreachable
-    robot = Robot(scene, profile, errors)
+    robot = trial_robot(scene, profile, errors, recorder)
     with scene.guarded():
         return run_steps(robot, assets, spec, aspect_filter, replan, stop, log)
 
@@ -397,9 +400,15 @@ class TrialExecutor:
             if body is not None:
                 assets.jacobians[aspect] = np.asarray(body.values, float)
 
-    def execute(self, trial: Mapping[str, Any], stop: threading.Event | None = None) -> TrialRecord:
-        """Run a claimed trial body; errors that are the trial's outcome become a failed record,
-        a lost lease or a service gone mid-trial raise TrialAbandoned."""
+    def execute(
+        self,
+        trial: Mapping[str, Any],
+        stop: threading.Event | None = None,
+        recorder: FrameRecorder | None = None,
+    ) -> TrialRecord:
+        """Run a claimed trial body (filming it into recorder, when given); errors that are the
+        trial's outcome become a failed record, a lost lease or a service gone mid-trial raise
+        TrialAbandoned."""
         trial_id = int(trial["id"])
         model_id = int(trial["model_id"])
         try:
@@ -422,6 +431,7 @@ class TrialExecutor:
                 replan,
                 stop=stop,
                 log=self.log,
+                recorder=recorder,
             )
         except TrialAbandoned:
             raise
@@ -441,5 +451,6 @@ class TrialExecutor:
             return TrialRecord.failed(f"internal error in the worker: {type(exc).__name__}: {exc}")
 
     def run(self, trial: Mapping[str, Any], stop: threading.Event | None = None) -> TrialResultIn:
-        """The result body of a claimed trial (what the worker posts)."""
-        return result_body(self.execute(trial, stop))
+        """The result body of a claimed trial (what the worker posts), with its video."""
+        recorder = FrameRecorder()
+        return with_video(result_body(self.execute(trial, stop, recorder)), recorder, self.log)

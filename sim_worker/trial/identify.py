@@ -53,6 +53,7 @@ from sim_worker.trial.result import TrialRecord, failed_body, result_body
 from sim_worker.trial.self_filter import SelfFilter
 from sim_worker.trial.slides import SlideFailed, execute_slide
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_of
+from sim_worker.trial.video import FrameRecorder, trial_robot, with_video
 from sim_worker.vision.likelihood import observation_likelihoods
 from sim_worker.vision.observation import observe
 from sim_worker.vision.target import as_target
@@ -254,8 +255,10 @@ def run_identify_trial(
     spec: TrialSpec,
     stop: threading.Event | None = None,
     log: Log | None = None,
+    recorder: FrameRecorder | None = None,
 ) -> TrialResultIn:
-    """The result body of a claimed identify trial run in `scene` (holding its scene object)."""
+    """The result body of a claimed identify trial run in `scene` (holding its scene object);
+    recorder is offered every frame the robot senses (the trial's video), when given."""
     say = log or (lambda _line: None)
     kind = str(trial.get("kind"))
     if kind not in IDENTIFY_KINDS:
@@ -271,7 +274,7 @@ def run_identify_trial(
         stand_jitter_m=errors.tool_xy_jitter_m,
         stand_yaw_rad=errors.tool_yaw_jitter_rad,
     )
-    robot = Robot(scene, profile, errors)
+    robot = trial_robot(scene, profile, errors, recorder)
     with scene.guarded():
         found, belief_filter, runner = identify(client, trial, robot, assets, spec, stop, say)
         if kind == TrialKind.IDENTIFY:
@@ -380,10 +383,19 @@ def execute_identify(
     executor: TrialExecutor, trial: Mapping[str, Any], stop: threading.Event | None = None
 ) -> TrialResultIn:
     """The result body of a claimed identify trial, run with the executor's scenes and model
-    cache; errors that are the trial's outcome become a failed result (without an
-    identification, which a failed identify result may omit), a lost lease or a service gone
+    cache, with its video; errors that are the trial's outcome become a failed result (without
+    an identification, which a failed identify result may omit), a lost lease or a service gone
     mid-trial raise TrialAbandoned."""
+    recorder = FrameRecorder()
+    return with_video(_identify_body(executor, trial, stop, recorder), recorder, executor.log)
 
+
+def _identify_body(
+    executor: TrialExecutor,
+    trial: Mapping[str, Any],
+    stop: threading.Event | None,
+    recorder: FrameRecorder,
+) -> TrialResultIn:
     trial_id = int(trial["id"])
     try:
         spec = TrialSpec.from_trial(trial)
@@ -403,7 +415,9 @@ def execute_identify(
             f"trial {trial_id}: {trial.get('kind')} among {len(ids)} models "
             f"({obj.name} in the scene)"
         )
-        return run_identify_trial(executor.client, trial, scene, assets, spec, stop, executor.log)
+        return run_identify_trial(
+            executor.client, trial, scene, assets, spec, stop, executor.log, recorder
+        )
     except TrialAbandoned:
         raise
     except LeaseLost as exc:
