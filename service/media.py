@@ -1,4 +1,5 @@
-"""Validation of the binary payloads in observations and results (base64, PNG, raw buffers)."""
+"""Validation of the binary payloads in observations and results (base64, PNG, raw buffers,
+the trial video's WebM)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from fastapi import Depends
 from PIL import Image
 
 from planner.contract import ObservationIn, ResultIn
+from planner.contract.trials import VIDEO_MAX_BYTES, VIDEO_MEDIA_TYPE
 from planner.objects.png import MAX_PIXELS, PngRefused, check_header
 from service.errors import (
     BAD_BASE64,
@@ -24,6 +26,7 @@ from service.errors import (
     NOT_PNG,
     PNG_SIZE,
     InvalidInput,
+    ServiceError,
 )
 
 __all__ = [
@@ -33,10 +36,25 @@ __all__ = [
     "check_depth",
     "check_descriptors",
     "check_png",
+    "check_webm",
     "decode_b64",
 ]
 
 DESCRIPTOR_ROW_BYTES = {"orb": 32, "sift": 128 * 4}
+
+NOT_WEBM = "is not a WebM video ({reason}); a trial video is WebM/VP9 (decision 0044)"
+VIDEO_TOO_LARGE = "is {got} bytes decoded; a trial video may be at most {limit} bytes"
+#: An EBML document starts with its header element's ID; a WebM one names its DocType "webm".
+EBML_MAGIC = b"\x1a\x45\xdf\xa3"
+DOCTYPE_ID = b"\x42\x82"
+#: Where the DocType must be: the EBML header is a few dozen bytes.
+EBML_HEADER_BYTES = 64
+
+
+class PayloadTooLarge(ServiceError):
+    """A decoded payload over its own cap (the body as a whole is capped by BodyLimit)."""
+
+    status_code = 413
 
 
 def decode_b64(field: str, text: str) -> bytes:
@@ -101,6 +119,32 @@ def check_descriptors(field: str, data: bytes, kind: str, n: int) -> None:
         raise InvalidInput(field, DESCRIPTOR_VALUES)
 
 
+def check_webm(field: str, data: bytes) -> None:
+    """A trial video: at most VIDEO_MAX_BYTES (413), and a WebM file by its EBML header (422).
+    The frames are not decoded here: the browser does, sandboxed."""
+    if len(data) > VIDEO_MAX_BYTES:
+        raise PayloadTooLarge(field, VIDEO_TOO_LARGE.format(got=len(data), limit=VIDEO_MAX_BYTES))
+    if not data.startswith(EBML_MAGIC):
+        raise InvalidInput(field, NOT_WEBM.format(reason="no EBML header"))
+    doctype = _ebml_doctype(data[:EBML_HEADER_BYTES])
+    if doctype != b"webm":
+        raise InvalidInput(field, NOT_WEBM.format(reason=f"DocType {doctype!r}"))
+
+
+def _ebml_doctype(header: bytes) -> bytes | None:
+    """The DocType string of an EBML header (its first bytes), None when it names none."""
+    at = header.find(DOCTYPE_ID, len(EBML_MAGIC))
+    if at < 0 or at + 2 >= len(header):
+        return None
+    first = header[at + 2]
+    width = 9 - first.bit_length() if first else 9  # an EBML variable-size integer's bytes
+    if width > 8 or at + 2 + width > len(header):
+        return None
+    size = int.from_bytes(header[at + 2 : at + 2 + width], "big") & ((1 << (7 * width)) - 1)
+    start = at + 2 + width
+    return header[start : start + size]
+
+
 # --- checked before the write gate ------------------------------------------------------------
 # A route takes one of these dependencies before its SessionDep: FastAPI solves dependencies in
 # the order of the parameters, so the decoding (seconds for 40 large images) runs in the thread
@@ -111,16 +155,23 @@ def check_descriptors(field: str, data: bytes, kind: str, n: int) -> None:
 class CheckedResult:
     body: ResultIn
     images: dict[str, bytes]  # name -> PNG bytes, each checked
+    video: tuple[str, bytes] | None = None  # (media type, checked WebM bytes)
 
 
 def checked_result(body: ResultIn) -> CheckedResult:
-    """A posted result with its images decoded from base64 and checked (check_png)."""
+    """A posted result with its images and video decoded from base64 and checked (check_png,
+    check_webm)."""
     images: dict[str, bytes] = {}
     for name, text in body.result.images.items():
         data = decode_b64(f"result.images.{name}", text)
         check_png(f"result.images.{name}", data)
         images[name] = data
-    return CheckedResult(body, images)
+    video = None
+    if body.result.video is not None:
+        data = decode_b64("result.video", body.result.video)
+        check_webm("result.video", data)
+        video = (VIDEO_MEDIA_TYPE, data)
+    return CheckedResult(body, images, video)
 
 
 @dataclass(frozen=True, slots=True)

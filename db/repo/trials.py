@@ -18,6 +18,7 @@ from db.errors import Conflict, LeaseLost, NotFound
 from db.tables import (
     TrialImageRow,
     TrialRow,
+    TrialVideoRow,
 )
 from planner.enums import TrialStatus
 
@@ -252,7 +253,10 @@ def finish(
     digest: str,
     images: dict[str, bytes],
     now: datetime,
+    video: tuple[str, bytes] | None = None,
 ) -> TrialRow:
+    """Mark the trial done with its result, its images (name -> PNG) and its video (media
+    type, bytes), in the caller's transaction."""
     trial.status = TrialStatus.DONE
     trial.result = result
     trial.result_sha256 = digest
@@ -260,6 +264,8 @@ def finish(
     trial.updated_at = now
     for name, png in images.items():
         session.add(TrialImageRow(trial_id=trial.id, name=name, png=png))
+    if video is not None:
+        session.add(TrialVideoRow(trial_id=trial.id, media_type=video[0], data=video[1]))
     session.flush()
     return trial
 
@@ -274,3 +280,16 @@ def get_trial_image(session: Session, trial_id: int, name: str) -> bytes:
     if png is None:
         raise NotFound("image", name)
     return png
+
+
+def get_trial_video(session: Session, trial_id: int) -> tuple[str, bytes]:
+    """The trial's video as (media type, bytes); NotFound for no trial or no video."""
+    get_trial(session, trial_id)
+    row = session.execute(
+        select(TrialVideoRow.media_type, TrialVideoRow.data).where(
+            TrialVideoRow.trial_id == trial_id
+        )
+    ).one_or_none()
+    if row is None:
+        raise NotFound("video of trial", trial_id, field="video")
+    return str(row[0]), bytes(row[1])

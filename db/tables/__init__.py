@@ -16,7 +16,7 @@ from db.tables.models import (
     ModelRow,
     ObservationRow,
 )
-from db.tables.trials import TrialImageRow, TrialRow
+from db.tables.trials import TrialImageRow, TrialRow, TrialVideoRow
 
 __all__ = [
     "NAME_LEN",
@@ -34,4 +34,5 @@ __all__ = [
     "ObservationRow",
     "TrialImageRow",
     "TrialRow",
+    "TrialVideoRow",
 ]

@@ -1,4 +1,4 @@
-"""Trial rows (the lease queue) and the images a trial's result carries."""
+"""Trial rows (the lease queue) and the images and video a trial's result carries."""
 
 from __future__ import annotations
 
@@ -91,3 +91,15 @@ class TrialImageRow(Base):
     png: Mapped[bytes] = mapped_column(LargeBinary)
 
     trial: Mapped[TrialRow] = relationship(back_populates="images")
+
+
+class TrialVideoRow(Base):
+    """A trial's head-camera video (at most one; deleted with its trial by the foreign key)."""
+
+    __tablename__ = "trial_videos"
+
+    trial_id: Mapped[int] = mapped_column(
+        ForeignKey("trials.id", ondelete="CASCADE"), primary_key=True
+    )
+    media_type: Mapped[str] = mapped_column(String(32))
+    data: Mapped[bytes] = mapped_column(LargeBinary)

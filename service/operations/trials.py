@@ -407,10 +407,16 @@ def result_digest(result: s.TrialResultIn) -> str:
 
 
 def accept_result(
-    session: Session, trial_id: int, body: s.ResultIn, now: datetime, images: dict[str, bytes]
+    session: Session,
+    trial_id: int,
+    body: s.ResultIn,
+    now: datetime,
+    images: dict[str, bytes],
+    video: tuple[str, bytes] | None = None,
 ) -> TrialRow:
     """Store a result, book each slide where it landed and store the Jacobians (one tx).
-    images: the result's PNGs, decoded and checked by service.media before the write gate."""
+    images: the result's PNGs, video: its (media type, WebM bytes), both decoded and checked by
+    service.media before the write gate; the stored result names the video's media type."""
     result = body.result
     digest = result_digest(result)
     trial, is_new = repo.begin_completion(session, trial_id, body.lease_token, digest)
@@ -438,7 +444,8 @@ def accept_result(
         repo.put_jacobian(session, aspect.id, j.rows, j.cols, j.values, None, now)
     stored = convert.stored_result(result)
     stored["identification"] = identification
-    finished = repo.finish(session, trial, stored, digest, images, now)
+    stored["video"] = None if video is None else video[0]
+    finished = repo.finish(session, trial, stored, digest, images, now, video)
     if experiment is not None:
         xops.complete_if_finished(session, experiment, now)  # if this was its last case
     return finished

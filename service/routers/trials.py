@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import timedelta
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Query, Response, status
 
@@ -20,7 +20,12 @@ from planner.contract import (
     TrialOut,
 )
 from planner.contract.beliefs import BeliefOut, NextActionOut
-from planner.contract.trials import ClaimedTrialOut, TrialPredictIn, TrialUpdateIn
+from planner.contract.trials import (
+    VIDEO_MEDIA_TYPE,
+    ClaimedTrialOut,
+    TrialPredictIn,
+    TrialUpdateIn,
+)
 from planner.enums import TrialStatus
 from service import convert
 from service import operations as ops
@@ -37,6 +42,10 @@ from service.experiments import cancel as xcancel
 from service.media import CheckedResultDep
 from service.operations import trials as ops_trials
 from service.routers import PNG_RESPONSE, READ, WRITE, errors
+
+VIDEO_RESPONSE: dict[int | str, dict[str, Any]] = {
+    200: {"content": {VIDEO_MEDIA_TYPE: {}}, "description": "A WebM/VP9 video"}
+}
 
 router = APIRouter(tags=["trials"])
 TrialId = Annotated[int, Path(ge=1, le=MAX_INT)]
@@ -93,6 +102,18 @@ def cancel_trial(trial_id: TrialId, session: SessionDep, now: NowDep) -> TrialOu
 )
 def get_trial_image(trial_id: TrialId, name: ImageName, session: ReadSessionDep) -> Response:
     return Response(repo.get_trial_image(session, trial_id, name), media_type="image/png")
+
+
+@router.get(
+    "/trials/{trial_id}/video",
+    response_class=Response,
+    responses=errors(*READ, extra=VIDEO_RESPONSE),
+    dependencies=[ReadAuth],
+)
+def get_trial_video(trial_id: TrialId, session: ReadSessionDep) -> Response:
+    """The trial's head-camera video (WebM/VP9); 404 when the trial has none."""
+    media_type, data = repo.get_trial_video(session, trial_id)
+    return Response(data, media_type=media_type)
 
 
 # --- the worker protocol ----------------------------------------------------------------------
@@ -152,7 +173,7 @@ def post_result(
 ) -> TrialOut:
     # checked before session: its images are decoded outside the write gate.
     return convert.trial_out(
-        ops.accept_result(session, trial_id, checked.body, now, checked.images)
+        ops.accept_result(session, trial_id, checked.body, now, checked.images, checked.video)
     )
 
 

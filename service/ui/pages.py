@@ -384,8 +384,11 @@ async def aspect_image(request: Request, model_id: str, aspect: str) -> Response
     return await _read(request, build)
 
 
+PRIVATE_CACHE = "private, max-age=60"
+
+
 def _png(data: bytes) -> Response:
-    return Response(data, media_type="image/png", headers={"Cache-Control": "private, max-age=60"})
+    return Response(data, media_type="image/png", headers={"Cache-Control": PRIVATE_CACHE})
 
 
 # --- trials -----------------------------------------------------------------------------------
@@ -432,6 +435,16 @@ async def trial_image(request: Request, trial_id: str, name: str) -> Response:
     def build(_who: Viewer) -> Response:
         tid = _id("trial", trial_id)
         return _png(_in_read(request, lambda s: bytes(repo.get_trial_image(s, tid, name))))
+
+    return await _read(request, build)
+
+
+@router.get("/trials/{trial_id}/video")
+async def trial_video(request: Request, trial_id: str) -> Response:
+    def build(_who: Viewer) -> Response:
+        tid = _id("trial", trial_id)
+        media_type, data = _in_read(request, lambda s: repo.get_trial_video(s, tid))
+        return Response(data, media_type=media_type, headers={"Cache-Control": PRIVATE_CACHE})
 
     return await _read(request, build)
 

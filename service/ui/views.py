@@ -172,6 +172,7 @@ class TrialView:
     model_belief_svg: str | None
     belief_source: str
     experiment_id: int | None
+    video_url: str | None = None  # the head-camera video, when the result has one
 
 
 def _step_label(kind: str, action: str | None, observation: str | None) -> str:
@@ -268,6 +269,7 @@ def trial_view(session: Session, trial_id: int) -> TrialView:
         model_belief_svg=charts.belief_chart(belief.model_points) if belief.model_points else None,
         belief_source=belief.source,
         experiment_id=None if experiment is None else experiment.id,
+        video_url=f"/ui/trials/{trial_id}/video" if (result or {}).get("video") else None,
     )
 
 

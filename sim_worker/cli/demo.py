@@ -3,7 +3,8 @@
 It starts the service on embedded SQLite, builds the screwdriver model by demonstration and
 posts it over HTTP, prints the certified plan, queues trials under the paper's kinematic noise,
 starts a worker process that claims and executes them in MuJoCo, prints each step's outcome and
-the final errors, saves the pictures, and stops everything it started.
+the final errors, saves the pictures and each trial's head-camera video (trial-<id>.webm), and
+stops everything it started.
 """
 
 from __future__ import annotations
@@ -90,6 +91,15 @@ def _save_images(client: ServiceClient, trial: TrialOut, out: Path) -> list[Path
         path.write_bytes(client.get_trial_image(trial.id, name))
         saved.append(path)
     return saved
+
+
+def _save_video(client: ServiceClient, trial: TrialOut, out: Path) -> Path | None:
+    """The trial's head-camera video as out/trial-<id>.webm, when its result has one."""
+    if trial.result is None or trial.result.video is None:
+        return None
+    path = out / f"trial-{trial.id}.webm"
+    path.write_bytes(client.get_trial_video(trial.id))
+    return path
 
 
 def _run_worker(stack: LocalStack, out_dir: Path, trials: int) -> None:
@@ -194,14 +204,19 @@ def run_demo(
         trial_ids = _queue_manipulations(client, model_id, servo_mode, noise_profile)
         _run_worker(stack, out_dir, len(trial_ids))
         finals: dict[str, float | None] = {}
+        videos: list[Path | None] = []
         for trial_id in trial_ids:
             trial = client.get_trial(trial_id)
             _print_trial(trial)
             finals[trial.structure] = trial.result.final_error_xy_cm if trial.result else None
             pictures += _save_images(client, trial, out_dir)
+            videos.append(_save_video(client, trial, out_dir))
         _print_reduction(finals)
-        run_identify_demo(stack, client, model_id, out_dir, noise_profile, servo_mode)
+        identify = run_identify_demo(stack, client, model_id, out_dir, noise_profile, servo_mode)
+        videos.append(_save_video(client, identify, out_dir))
         print(f"\npictures: {out_dir}/ ({len(pictures)} PNG: aspects, servo match pairs)")
+        for video in (v for v in videos if v is not None):
+            print(f"head-camera video: {video}")
         print(f"docs page (while the service runs): {url}/docs")
         print(f"browser view (while the service runs): {url}/ui/models/{model_id}")
         print(

@@ -264,6 +264,10 @@ class ServiceClient:
         """A picture a trial's result carried (PNG bytes), by its name in `result.images`."""
         return self.request("GET", f"/trials/{trial_id}/images/{name}.png").content
 
+    def get_trial_video(self, trial_id: int) -> bytes:
+        """A trial's head-camera video (WebM bytes); ServiceRejected 404 when it has none."""
+        return self.request("GET", f"/trials/{trial_id}/video").content
+
     def claim(self, worker_id: str, lease_s: float) -> c.ClaimOut | None:
         """A leased trial with its token, or None when nothing is queued."""
         body = _payload({"worker_id": worker_id, "lease_s": lease_s}, c.ClaimIn)

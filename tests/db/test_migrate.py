@@ -25,7 +25,7 @@ def test_upgrade_builds_the_orm_schema(tmp_path: Path) -> None:
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
         assert diff == []
         version = conn.execute(text("SELECT version_num FROM alembic_version")).scalar_one()
-        assert version == "0007"
+        assert version == "0009"
     engine.dispose()
 
 

@@ -5,6 +5,7 @@ without the other side fails here."""
 
 from __future__ import annotations
 
+import base64
 from collections.abc import Callable
 from typing import Any
 
@@ -15,8 +16,8 @@ from pydantic import BaseModel
 from planner import contract
 from tests.service import factories as f
 
-# Routes that answer with bytes (PNG images), or with a page of HTML (the browser view).
-NOT_JSON = (".png", "/ui", "/docs", "/redoc", "/openapi")
+# Routes that answer with bytes (PNG images, WebM videos), or with a page of HTML (the browser view).
+NOT_JSON = (".png", "/video", "/ui", "/docs", "/redoc", "/openapi")
 
 
 def _contract_model(name: str) -> type[BaseModel] | None:
@@ -113,6 +114,7 @@ def _full_result() -> dict[str, Any]:
         start_unreachable=False,
         reason="a reason",
         final_error_xy_cm=0.1,
+        video=f.b64(f.webm_bytes()),
     )
     return body
 
@@ -135,6 +137,9 @@ def test_a_result_with_every_field_set_comes_back_as_posted(
                 assert {k: got[k] for k in sent} == sent, key
         elif key == "images":
             assert stored[key] == sorted(value)  # names: the bytes are GET .../images/{name}.png
+        elif key == "video":
+            assert stored[key] == "video/webm"  # its type: the bytes are GET .../video
+            assert client.get(f"/trials/{trial}/video").content == base64.b64decode(value)
         else:
             assert stored[key] == value, key
 
