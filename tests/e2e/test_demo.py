@@ -16,6 +16,15 @@ pytestmark = pytest.mark.sim
 WORKER = str(Path(sys.executable).with_name("atg-worker"))
 
 
+def _frames(path: Path) -> int:
+    """The video frames PyAV decodes from path (a VP9 stream in WebM)."""
+    import av
+
+    with av.open(str(path)) as container:
+        assert container.streams.video[0].codec_context.name == "vp9"
+        return sum(1 for _ in container.decode(video=0))
+
+
 def test_the_demo_runs_the_whole_job_and_stops_what_it_started(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if not k.startswith("ATG_")}
     env["MUJOCO_GL"] = "egl"
@@ -53,6 +62,12 @@ def test_the_demo_runs_the_whole_job_and_stops_what_it_started(tmp_path: Path) -
     assert re.search(ui_line, text), text
     pngs = sorted(p.name for p in out.rglob("*.png"))
     assert len(pngs) >= 7, pngs  # 3 aspects + the figure + 2 funnels x (start, converged)
+    # Each trial's head-camera video, printed and written beside the pictures, plays back.
+    videos = [Path(v) for v in re.findall(r"head-camera video: (\S+)", text)]
+    assert len(videos) == 3, text  # both manipulations and the identify-then-manipulate trial
+    for video in videos:
+        assert video.parent == out and re.fullmatch(r"trial-\d+\.webm", video.name)
+        assert _frames(video) >= 2
     # Everything it started is gone: the service's port no longer answers.
     port = re.search(r"service: http://127\.0\.0\.1:(\d+)", text)
     assert port is not None

@@ -145,6 +145,11 @@ def test_a_certified_plan_runs_through_service_and_worker_and_the_model_learns(
     name = next(iter(result["images"]))
     png = httpx.get(f"{live_server.url}/trials/{funnel['id']}/images/{name}.png")
     assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    # The worker filmed the trial: its head-camera video is served as WebM.
+    assert result["video"] == "video/webm"
+    video = httpx.get(f"{live_server.url}/trials/{funnel['id']}/video")
+    assert video.status_code == 200 and video.headers["content-type"] == "video/webm"
+    assert video.content[:4] == b"\x1a\x45\xdf\xa3"
 
 
 def test_a_funnel_into_an_aspect_without_an_observation_fails_with_a_reason(

@@ -52,20 +52,27 @@ def png_bytes(width: int, height: int, seed: int = 0) -> bytes:
     return buf.getvalue()
 
 
-def webm_bytes(frames: int = 8, width: int = 64, height: int = 48, seed: int = 0) -> bytes:
-    """A real WebM/VP9 file (PyAV, as the worker makes one) of random frames at 4 fps."""
+def webm_of(frames: list[np.ndarray], fps: int = 4) -> bytes:
+    """A real WebM/VP9 file of frames (H, W, 3) uint8, written with PyAV as the worker does."""
     import av
 
-    rng = np.random.default_rng(seed)
+    height, width = frames[0].shape[:2]
     buf = io.BytesIO()
     with av.open(buf, "w", format="webm") as container:
-        stream = container.add_stream("libvpx-vp9", rate=4, options={"deadline": "realtime"})
+        stream = container.add_stream("libvpx-vp9", rate=fps, options={"deadline": "realtime"})
         stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
-        for _ in range(frames):
-            rgb = rng.integers(0, 255, size=(height, width, 3), dtype=np.uint8)
+        for rgb in frames:
+            rgb = np.ascontiguousarray(rgb)
             container.mux(stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")))
         container.mux(stream.encode(None))
     return buf.getvalue()
+
+
+def webm_bytes(frames: int = 8, width: int = 64, height: int = 48, seed: int = 0) -> bytes:
+    """A WebM/VP9 file of random frames at 4 fps."""
+    rng = np.random.default_rng(seed)
+    shape = (height, width, 3)
+    return webm_of([rng.integers(0, 255, size=shape, dtype=np.uint8) for _ in range(frames)])
 
 
 def b64(data: bytes) -> str:

@@ -16,7 +16,7 @@ from pydantic import BaseModel
 from planner import contract
 from tests.service import factories as f
 
-# Routes that answer with bytes (PNG images, WebM videos), or with a page of HTML (the browser view).
+# Routes that answer with bytes (PNG images, WebM videos), or a page of HTML (the browser view).
 NOT_JSON = (".png", "/video", "/ui", "/docs", "/redoc", "/openapi")
 
 

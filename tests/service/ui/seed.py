@@ -17,7 +17,7 @@ from fastapi.testclient import TestClient
 from PIL import Image
 
 from tests.conftest import ROOT
-from tests.service.factories import b64, observation, screwdriver, trial
+from tests.service.factories import b64, observation, screwdriver, trial, webm_of
 
 ASPECTS = ("tool-in-view", "hand-beside-tool", "pregrasp")
 DESCRIPTION = '<script>document.title = "pwned"</script> a <b>screwdriver</b> & its stand'
@@ -47,6 +47,15 @@ def pair_png(target: int, current: int) -> bytes:
 @lru_cache(maxsize=3)
 def tile_png(index: int) -> bytes:
     return png(tiles()[index])
+
+
+#: The seeded trial's head-camera video: each aspect's view for a second at 4 fps.
+VIDEO_FRAMES_PER_VIEW = 4
+
+
+@lru_cache(maxsize=1)
+def trial_video() -> bytes:
+    return webm_of([t for t in tiles() for _ in range(VIDEO_FRAMES_PER_VIEW)])
 
 
 def png(rgb: np.ndarray) -> bytes:
@@ -122,6 +131,7 @@ def trial_result() -> dict[str, Any]:
         },
         "noise_profile": "ideal",
         "tool_out_of_stand": False,
+        "video": b64(trial_video()),
     }
 
 

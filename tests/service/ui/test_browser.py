@@ -285,6 +285,36 @@ def test_the_trial_page_shows_each_step_with_its_images_and_the_belief(
     shot(page, "trial")
 
 
+def test_the_trial_page_plays_the_trials_head_camera_video(
+    page: Page, api: httpx.Client, seeded: seed.Seeded
+) -> None:
+    """Chromium itself decodes the stored WebM/VP9: its metadata (size, duration) and frames
+    that it actually renders when played."""
+    assert api.get(f"/trials/{seeded.trial_id}").json()["result"]["video"] == "video/webm"
+    page.goto(f"/ui/trials/{seeded.trial_id}")
+    video = page.locator("video#trial-video")
+    assert video.count() == 1 and video.get_attribute("controls") is not None
+    page.wait_for_function(
+        "() => { const v = document.querySelector('#trial-video');"
+        " return v.readyState >= 1 || v.error !== null; }",
+        timeout=10_000,
+    )
+    facts = video.evaluate(
+        "v => ({ready: v.readyState, error: v.error && v.error.message, duration: v.duration,"
+        " width: v.videoWidth, height: v.videoHeight})"
+    )
+    assert facts["error"] is None, facts
+    assert (facts["width"], facts["height"]) == (seed.TILE_W, seed.TILE_H)
+    frames = 3 * seed.VIDEO_FRAMES_PER_VIEW
+    assert facts["duration"] == pytest.approx(frames / 4, abs=0.3)  # 4 frames per second
+    played = video.evaluate(
+        "async v => { v.muted = true; await v.play();"
+        " await new Promise(r => setTimeout(r, 1000)); v.pause();"
+        " return {time: v.currentTime, shown: v.getVideoPlaybackQuality().totalVideoFrames}; }"
+    )
+    assert played["time"] > 0.5 and played["shown"] >= 2, played
+
+
 def test_an_identify_trial_page_shows_the_identification_and_the_belief_over_models(
     page: Page, api: httpx.Client, seeded: seed.Seeded, shot: Shot
 ) -> None:

@@ -65,6 +65,20 @@ def test_a_worker_reason_with_markup_is_escaped_on_the_trial_page(open_client: T
     assert "&lt;img src=x onerror=&#34;alert(1)&#34;&gt;" in html
     # Its worker never stepped the trial's belief: the chart falls back to the steps' reports.
     assert "this trial has no belief history" in html
+    # It posted no video: no player, and the page's video route is a 404.
+    assert "<video" not in html
+    assert open_client.get(f"/ui/trials/{tid}/video").status_code == 404
+
+
+def test_the_trial_page_has_a_player_for_the_trials_video(
+    open_client: TestClient, seeded: seed.Seeded
+) -> None:
+    html = open_client.get(f"/ui/trials/{seeded.trial_id}").text
+    src = f"/ui/trials/{seeded.trial_id}/video"
+    assert f'<video id="trial-video" controls preload="metadata" src="{src}">' in html
+    served = open_client.get(src)
+    assert served.status_code == 200 and served.headers["content-type"] == "video/webm"
+    assert served.content == seed.trial_video()
 
 
 def test_the_belief_chart_is_the_trials_belief_history(
