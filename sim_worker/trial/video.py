@@ -105,7 +105,7 @@ def trial_robot(
 
 
 def encode_webm(frames: Sequence[np.ndarray], fps: int = VIDEO_FPS) -> bytes:
-    """A WebM/VP9 file of frames, each (H, W, 3) uint8 of one size (even H and W), at fps."""
+    """A WebM/VP9 file of frames, each (H, W, 3) uint8 of one size, at fps."""
     if not frames:
         raise ValueError("no frames to encode")
     import av  # imported here: only a worker that finishes a trial needs FFmpeg loaded
