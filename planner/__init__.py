@@ -22,6 +22,7 @@ from planner.errors import (
     CrossModelEdge,
     DuplicateName,
     InvalidValue,
+    NotExecutable,
     PlannerError,
     UnexplainedObservation,
     UnknownAction,
@@ -36,12 +37,16 @@ from planner.errors import (
 from planner.examples import screwdriver_model
 from planner.learning import record_outcome
 from planner.model import (
+    DEFAULT_COST_S,
+    GRIPPER_KINDS,
+    TORSO,
     Action,
     ActionEdge,
     ActionKind,
     Aspect,
     ObjectModel,
     OutcomeStats,
+    Robot,
     ServoMode,
     Structure,
 )
@@ -55,13 +60,16 @@ from planner.noise_profile import (
 )
 from planner.plan import BrokenStep, Plan, PlanStep, plan
 from planner.transition import outcome_distribution
-from planner.wire import model_from_body, model_to_body
+from planner.wire import model_from_body, model_to_body, robot_from_body, robot_to_body
 
 __all__ = [
+    "DEFAULT_COST_S",
     "DEFAULT_PROFILE",
+    "GRIPPER_KINDS",
     "IDEAL",
     "PROFILES",
     "REALISTIC",
+    "TORSO",
     "Action",
     "ActionChoice",
     "ActionEdge",
@@ -74,11 +82,13 @@ __all__ = [
     "DuplicateName",
     "InvalidValue",
     "NoiseProfile",
+    "NotExecutable",
     "ObjectModel",
     "OutcomeStats",
     "Plan",
     "PlanStep",
     "PlannerError",
+    "Robot",
     "ServoMode",
     "Structure",
     "UnexplainedObservation",
@@ -106,6 +116,8 @@ __all__ = [
     "profile_from_body",
     "random_action",
     "record_outcome",
+    "robot_from_body",
+    "robot_to_body",
     "screwdriver_model",
     "uniform_belief",
     "update_appearance",

@@ -11,15 +11,18 @@ from enum import StrEnum
 
 class TrialKind(StrEnum):
     """What a trial does: run the plan on its model, identify the object among candidate
-    models, or identify it and then manipulate the identified model."""
+    models, identify it and then manipulate the identified model, or grasp: run a plan on its
+    model that passes a grasp edge (pregrasp, grasp, lift, hold, place: decision 0043) and
+    report the grasp's result."""
 
     MANIPULATE = "manipulate"
     IDENTIFY = "identify"
     IDENTIFY_THEN_MANIPULATE = "identify-then-manipulate"
+    GRASP = "grasp"
 
     @property
     def identifies(self) -> bool:
-        return self is not TrialKind.MANIPULATE
+        return self in (TrialKind.IDENTIFY, TrialKind.IDENTIFY_THEN_MANIPULATE)
 
 
 class Policy(StrEnum):

@@ -83,6 +83,14 @@ class CrossModelEdge(PlannerError):
         super().__init__(f"{field}: {message}")
 
 
+class NotExecutable(PlannerError):
+    """An action (or a plan's step) of a kind the model's robot cannot execute."""
+
+    def __init__(self, field: str, message: str) -> None:
+        self.field = field
+        super().__init__(f"{field}: {message}")
+
+
 class UnreachableGoal(PlannerError):
     """No path of the requested structure leads from the start to the goal."""
 

@@ -14,14 +14,51 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from types import MappingProxyType
 
-from planner.errors import DuplicateName, InvalidValue, UnknownAction, UnknownAspect
+from planner.errors import (
+    DuplicateName,
+    InvalidValue,
+    NotExecutable,
+    UnknownAction,
+    UnknownAspect,
+)
 
 
 class ActionKind(StrEnum):
-    """A slide is an open-loop move between aspects; a funnel converges into one aspect."""
+    """A slide is an open-loop move between aspects; a funnel converges into one aspect. The
+    gripper's actions (decision 0043): `grasp` closes on the object (pregrasp -> grasped),
+    `lift` raises it by a height, `inspect` turns the lifted object before the head camera
+    (lifted -> an inspect view), `place` sets it back (-> placed)."""
 
     SLIDE = "slide"
     FUNNEL = "funnel"
+    GRASP = "grasp"
+    LIFT = "lift"
+    INSPECT = "inspect"
+    PLACE = "place"
+
+    @property
+    def needs_gripper(self) -> bool:
+        return self in GRIPPER_KINDS
+
+
+#: The kinds only a robot with a gripper can execute; a plan certifies them by their learned
+#: outcome statistics, not by a region of attraction (planner.plan).
+GRIPPER_KINDS = frozenset({ActionKind.GRASP, ActionKind.LIFT, ActionKind.INSPECT, ActionKind.PLACE})
+
+#: What an action of each kind costs in robot time when its action names no `cost_s`, seconds:
+#: the identification policy may weigh information against it (planner.identification).
+#: Rough durations of the controllers at their usual settings (a slide's IK move, a funnel of a
+#: few hundred servo iterations, the lift's 10 cm and 3 s hold, the place's guarded lowering).
+DEFAULT_COST_S: Mapping[ActionKind, float] = MappingProxyType(
+    {
+        ActionKind.SLIDE: 2.0,
+        ActionKind.FUNNEL: 5.0,
+        ActionKind.GRASP: 3.0,
+        ActionKind.LIFT: 5.0,
+        ActionKind.INSPECT: 4.0,
+        ActionKind.PLACE: 8.0,
+    }
+)
 
 
 class ServoMode(StrEnum):
@@ -75,6 +112,14 @@ def check_name(field_name: str, value: str) -> str:
     return value
 
 
+def _unique(field_name: str, names: list[str]) -> None:
+    seen: set[str] = set()
+    for n in names:
+        if n in seen:
+            raise DuplicateName(field_name, n)
+        seen.add(n)
+
+
 @dataclass(frozen=True, slots=True)
 class Aspect:
     """A stored observation.
@@ -105,6 +150,7 @@ class Action:
         "relative_to_hand", "visual_servo"); the worker maps it to code.
     parameters: σ̃, the memorised controller parameters (for example a target offset in metres).
     motor_resources: τ, the joints or effectors it drives.
+    cost_s: its time cost in seconds; None for its kind's DEFAULT_COST_S (see time_cost_s).
     """
 
     name: str
@@ -112,24 +158,68 @@ class Action:
     controller: str = ""
     parameters: Mapping[str, float] = field(default_factory=dict)
     motor_resources: tuple[str, ...] = ()
+    cost_s: float | None = None
 
     def __post_init__(self) -> None:
         check_name("action.name", self.name)
         if not isinstance(self.kind, ActionKind):
-            try:
-                object.__setattr__(self, "kind", ActionKind(self.kind))
-            except ValueError:
-                raise InvalidValue(
-                    f"actions[{self.name}].kind",
-                    self.kind,
-                    "one of " + ", ".join(k.value for k in ActionKind),
-                ) from None
+            object.__setattr__(self, "kind", _kind(f"actions[{self.name}].kind", self.kind))
         params = {
             str(k): check_finite(f"actions[{self.name}].parameters.{k}", v)
             for k, v in dict(self.parameters).items()
         }
         object.__setattr__(self, "parameters", MappingProxyType(params))
         object.__setattr__(self, "motor_resources", tuple(self.motor_resources))
+        if self.cost_s is not None:
+            object.__setattr__(
+                self, "cost_s", check_nonnegative(f"actions[{self.name}].cost_s", self.cost_s)
+            )
+
+    @property
+    def time_cost_s(self) -> float:
+        """What running the action costs in robot time, seconds (its own or its kind's)."""
+        return DEFAULT_COST_S[self.kind] if self.cost_s is None else self.cost_s
+
+
+def _kind(field_name: str, value: object) -> ActionKind:
+    try:
+        return ActionKind(value)
+    except ValueError:
+        raise InvalidValue(field_name, value, "one of " + ", ".join(ActionKind)) from None
+
+
+@dataclass(frozen=True, slots=True)
+class Robot:
+    """The robot a model was built for: its name and the action kinds it can execute (a robot
+    without a gripper can slide and funnel only). Kinds are kept in ActionKind's order."""
+
+    name: str
+    actions: tuple[ActionKind, ...]
+
+    def __post_init__(self) -> None:
+        check_name("robot.name", self.name)
+        kinds = [_kind(f"robot.actions[{i}]", k) for i, k in enumerate(self.actions)]
+        if not kinds:
+            raise InvalidValue("robot.actions", [], "at least one action kind")
+        _unique("robot.actions", [k.value for k in kinds])
+        object.__setattr__(self, "actions", tuple(k for k in ActionKind if k in kinds))
+
+    def can(self, kind: ActionKind) -> bool:
+        return kind in self.actions
+
+    @property
+    def has_gripper(self) -> bool:
+        return any(k.needs_gripper for k in self.actions)
+
+    def refusal(self, kind: ActionKind) -> str:
+        """Why this robot cannot execute `kind`, naming what it can do."""
+        why = "needs a gripper" if kind.needs_gripper else "is not among its actions"
+        return f"{kind.value} {why}; robot {self.name} can do " + ", ".join(self.actions)
+
+
+#: Today's robot (sim_worker/sim/assets/tool_stand.xml): rigid fingers, so pregrasp is as far
+#: as it goes. Models that record no robot were built for it.
+TORSO = Robot("torso", (ActionKind.SLIDE, ActionKind.FUNNEL))
 
 
 @dataclass(frozen=True, slots=True)
@@ -193,12 +283,16 @@ class ActionEdge:
 
 @dataclass(frozen=True, slots=True)
 class ObjectModel:
-    """A directed multigraph of aspects and action edges. Validated on construction."""
+    """A directed multigraph of aspects and action edges. Validated on construction.
+
+    robot: the robot the model was built for; every action is of a kind it can execute.
+    """
 
     name: str
     aspects: tuple[Aspect, ...]
     actions: tuple[Action, ...]
     edges: tuple[ActionEdge, ...]
+    robot: Robot = TORSO
 
     def __post_init__(self) -> None:
         check_name("model.name", self.name)
@@ -210,6 +304,11 @@ class ObjectModel:
         _unique("aspects", [a.name for a in self.aspects])
         _unique("actions", [a.name for a in self.actions])
         _unique("edges", [e.key for e in self.edges])
+        if not isinstance(self.robot, Robot):
+            raise InvalidValue("robot", self.robot, "a Robot")
+        for action in self.actions:
+            if not self.robot.can(action.kind):
+                raise NotExecutable(f"actions[{action.name}].kind", self.robot.refusal(action.kind))
         aspect_names = {a.name for a in self.aspects}
         action_names = {a.name for a in self.actions}
         for i, edge in enumerate(self.edges):
@@ -238,11 +337,3 @@ class ObjectModel:
 
     def edges_from(self, source: str) -> tuple[ActionEdge, ...]:
         return tuple(e for e in self.edges if e.source == source)
-
-
-def _unique(field_name: str, names: list[str]) -> None:
-    seen: set[str] = set()
-    for n in names:
-        if n in seen:
-            raise DuplicateName(field_name, n)
-        seen.add(n)

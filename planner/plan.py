@@ -10,6 +10,13 @@ compiled graph is cached per model. Certificates follow the paper (section 3, Co
 - slide-slide: open loop, errors add up; certified when the sum of ε_u along the chain is
   within the goal's ε-region.
 
+The gripper's edges (grasp, lift, inspect, place: decision 0043) have no region of attraction to
+land in: such a step is certified by its learned outcome statistics, P(target | source, a) at
+least MIN_CERTIFIED_P, and by its precondition, that the hand is where the step starts: the step
+before it is certified (funnel-slide-funnel: the funnel into its source converged) or the
+summed ε_u so far is within its source's ε-region (slide-slide). No funnel follows one. Every
+step must be of a kind the model's robot executes (NotExecutable naming the action otherwise).
+
 Starting from a belief instead of an aspect: the start is the aspect x of this model that
 maximises b(x) * P_success(x -> goal), i.e. the hypothesis under which committing to one
 open-loop chain most probably ends at the goal (one reverse Dijkstra from the goal gives
@@ -29,7 +36,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from planner.belief import Belief
 from planner.cache import cached
-from planner.errors import InvalidValue, UnknownAspect, UnreachableGoal
+from planner.errors import InvalidValue, NotExecutable, UnknownAspect, UnreachableGoal
 from planner.model import ActionEdge, ActionKind, Aspect, ObjectModel, Structure, check_probability
 from planner.transition import DEFAULT_ALPHA, outcome_probabilities
 
@@ -37,13 +44,17 @@ from planner.transition import DEFAULT_ALPHA, outcome_probabilities
 # above float rounding of sums of a few hundred weights.
 STEP_TIE_BREAK = 1e-9
 DEFAULT_FUNNEL_ACTION = "servo"
+#: The learned success probability a gripper step needs to be certified: its Dirichlet mean
+#: (planner.transition) reaches it after 3 successes and no failure (MIN_OBSERVATIONS).
+MIN_CERTIFIED_P = 0.9
 
 
 @dataclass(frozen=True, slots=True)
 class PlanStep:
     """One controller of a plan.
 
-    kind: "slide" or "funnel". For a funnel, source == target == the aspect it converges to and
+    kind: "slide" or "funnel", or a gripper kind (grasp, lift, inspect, place) for an edge of
+        such an action. For a funnel, source == target == the aspect it converges to and
         error_bound_m is that aspect's ε-radius.
     error_bound_m: ε_u of the slide (metres).
     target_roa_radius_m: region of attraction of the target aspect (metres).
@@ -92,6 +103,7 @@ class PlanGraph:
     weights: (n, n) CSR, -log P(target | source, a) + STEP_TIE_BREAK.
     best_edge: (source row, target row) -> index into model.edges.
     edge_probability: (E,) P(target | source, a) of every edge.
+    action_kinds: action name -> its kind.
     """
 
     model: ObjectModel
@@ -100,6 +112,7 @@ class PlanGraph:
     weights_reversed: sp.csr_matrix
     best_edge: Mapping[tuple[int, int], int]
     edge_probability: np.ndarray
+    action_kinds: Mapping[str, ActionKind]
 
 
 def _build_graph(model: ObjectModel) -> PlanGraph:
@@ -128,6 +141,7 @@ def _build_graph(model: ObjectModel) -> PlanGraph:
         weights_reversed=weights.T.tocsr(),
         best_edge=best,
         edge_probability=probs,
+        action_kinds={a.name: a.kind for a in model.actions},
     )
 
 
@@ -195,16 +209,50 @@ def _funnel_action(model: ObjectModel) -> str:
     return DEFAULT_FUNNEL_ACTION
 
 
+def _gripper_step(
+    g: PlanGraph, i: int, e: ActionEdge, p: float, reached: bool
+) -> tuple[PlanStep, list[BrokenStep]]:
+    """A grasp, lift, inspect or place step: certified by its learned statistics when the
+    hand is where it starts (`reached`)."""
+    target = _aspect(g.model, e.target)
+    ok = p >= MIN_CERTIFIED_P and reached
+    kind = g.action_kinds[e.action]
+    step = PlanStep(
+        i, kind.value, e.action, e.source, e.target, e.error_bound_m, target.roa_radius_m, ok
+    )
+    broken: list[BrokenStep] = []
+    if p < MIN_CERTIFIED_P:
+        broken.append(
+            BrokenStep(
+                i,
+                f"{e.action}: {kind.value} has learned success probability {p:.3g}, below "
+                f"{MIN_CERTIFIED_P:g} ({e.stats.successes} successes, {e.stats.failures} "
+                "failures)",
+            )
+        )
+    if not reached:
+        broken.append(BrokenStep(i, f"{e.action}: the hand is not certified to be at {e.source}"))
+    return step, broken
+
+
 def _steps_funnel_slide_funnel(
-    model: ObjectModel, edges: list[ActionEdge]
+    g: PlanGraph, edges: list[ActionEdge], probs: list[float]
 ) -> tuple[list[PlanStep], list[BrokenStep]]:
+    model = g.model
     funnel = _funnel_action(model)
     steps: list[PlanStep] = []
     broken: list[BrokenStep] = []
-    for e in edges:
+    for e, p in zip(edges, probs, strict=True):
+        i = len(steps)
+        if g.action_kinds[e.action].needs_gripper:
+            # Its precondition: the funnel (or gripper step) before it converged; the start
+            # aspect is taken as reached, as for any plan.
+            step, why = _gripper_step(g, i, e, p, reached=not steps or steps[-1].certified)
+            steps.append(step)
+            broken.extend(why)
+            continue
         target = _aspect(model, e.target)
         ok = e.error_bound_m <= target.roa_radius_m
-        i = len(steps)
         steps.append(
             PlanStep(
                 i, "slide", e.action, e.source, e.target, e.error_bound_m, target.roa_radius_m, ok
@@ -235,14 +283,24 @@ def _steps_funnel_slide_funnel(
 
 
 def _steps_slide_slide(
-    model: ObjectModel, edges: list[ActionEdge], goal: str
+    g: PlanGraph, edges: list[ActionEdge], probs: list[float], goal: str
 ) -> tuple[list[PlanStep], list[BrokenStep]]:
+    model = g.model
     eps_goal = _aspect(model, goal).epsilon_radius_m
     total = math.fsum(e.error_bound_m for e in edges)
     steps: list[PlanStep] = []
+    gripper_broken: list[BrokenStep] = []
     first_bad: int | None = None
     running = 0.0
-    for i, e in enumerate(edges):
+    for i, (e, p) in enumerate(zip(edges, probs, strict=True)):
+        if g.action_kinds[e.action].needs_gripper:
+            # Open loop: it starts where the summed errors so far leave the hand.
+            reached = running <= _aspect(model, e.source).epsilon_radius_m
+            step, why = _gripper_step(g, i, e, p, reached)
+            steps.append(step)
+            gripper_broken.extend(why)
+            running += e.error_bound_m
+            continue
         running += e.error_bound_m
         # Open loop: after step i the hand can be off by the sum so far; it must stay within
         # the goal's ε-region for the chain to be certified.
@@ -271,7 +329,22 @@ def _steps_slide_slide(
                 f"{goal} ({eps_goal:g} m)",
             )
         )
+    broken.extend(gripper_broken)
+    broken.sort(key=lambda b: b.index)
     return steps, broken
+
+
+def _check_robot(model: ObjectModel, structure: Structure, steps: list[PlanStep]) -> None:
+    """Every step is of a kind the model's robot executes (its actions are, by construction;
+    the funnels that funnel-slide-funnel adds may not be)."""
+    for step in steps:
+        kind = ActionKind(step.kind)
+        if not model.robot.can(kind):
+            raise NotExecutable(
+                "structure",
+                f"{structure.value} needs {kind.value} {step.action} (step {step.index}): "
+                + model.robot.refusal(kind),
+            )
 
 
 def plan(
@@ -308,9 +381,11 @@ def plan(
     if chain is None:
         raise UnreachableGoal(start, goal, s.value)
     edges = [model.edges[k] for k in chain]
-    p = math.prod(float(g.edge_probability[k]) for k in chain)
+    probs = [float(g.edge_probability[k]) for k in chain]
+    p = math.prod(probs)
     if s is Structure.FUNNEL_SLIDE_FUNNEL:
-        steps, broken = _steps_funnel_slide_funnel(model, edges)
+        steps, broken = _steps_funnel_slide_funnel(g, edges, probs)
     else:
-        steps, broken = _steps_slide_slide(model, edges, goal)
+        steps, broken = _steps_slide_slide(g, edges, probs, goal)
+    _check_robot(model, s, steps)
     return Plan(s.value, start, goal, tuple(steps), p, not broken, tuple(broken))

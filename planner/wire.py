@@ -11,7 +11,41 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from planner.model import Action, ActionEdge, ActionKind, Aspect, ObjectModel, OutcomeStats
+from planner.model import (
+    TORSO,
+    Action,
+    ActionEdge,
+    ActionKind,
+    Aspect,
+    ObjectModel,
+    OutcomeStats,
+    Robot,
+)
+
+
+def robot_to_body(robot: Robot) -> dict[str, Any]:
+    """A model's `robot` as JSON: {"name", "actions": [kind, ...]}."""
+    return {"name": robot.name, "actions": [k.value for k in robot.actions]}
+
+
+def robot_from_body(body: Mapping[str, Any] | None) -> Robot:
+    """The robot of a `robot` body; None (a body without one) is the torso."""
+    if body is None:
+        return TORSO
+    return Robot(str(body["name"]), tuple(body["actions"]))
+
+
+def _action_body(a: Action) -> dict[str, Any]:
+    body: dict[str, Any] = {
+        "name": a.name,
+        "kind": a.kind.value,
+        "controller": a.controller,
+        "parameters": dict(a.parameters),
+        "motor_resources": list(a.motor_resources),
+    }
+    if a.cost_s is not None:  # absent: the kind's default
+        body["cost_s"] = a.cost_s
+    return body
 
 
 def model_to_body(model: ObjectModel, description: str = "") -> dict[str, Any]:
@@ -19,6 +53,7 @@ def model_to_body(model: ObjectModel, description: str = "") -> dict[str, Any]:
     return {
         "name": model.name,
         "description": description,
+        "robot": robot_to_body(model.robot),
         "aspects": [
             {
                 "name": a.name,
@@ -28,16 +63,7 @@ def model_to_body(model: ObjectModel, description: str = "") -> dict[str, Any]:
             }
             for a in model.aspects
         ],
-        "actions": [
-            {
-                "name": a.name,
-                "kind": a.kind.value,
-                "controller": a.controller,
-                "parameters": dict(a.parameters),
-                "motor_resources": list(a.motor_resources),
-            }
-            for a in model.actions
-        ],
+        "actions": [_action_body(a) for a in model.actions],
         "edges": [
             {
                 "source": e.source,
@@ -56,7 +82,8 @@ def model_from_body(body: Mapping[str, Any] | BaseModel) -> ObjectModel:
     """A model from a `POST /models` body or a `GET /models/{id}` response, as JSON or as the
     contract's ModelIn / ModelOut (extra keys ignored).
 
-    Construction validates, so a malformed body raises a PlannerError naming the field.
+    Construction validates, so a malformed body raises a PlannerError naming the field. A body
+    without `robot` is the torso's.
     """
     if isinstance(body, BaseModel):
         body = body.model_dump(mode="json")
@@ -78,6 +105,7 @@ def model_from_body(body: Mapping[str, Any] | BaseModel) -> ObjectModel:
                 controller=a.get("controller", ""),
                 parameters=a.get("parameters", {}),
                 motor_resources=tuple(a.get("motor_resources", ())),
+                cost_s=a.get("cost_s"),
             )
             for a in body["actions"]
         ),
@@ -95,4 +123,5 @@ def model_from_body(body: Mapping[str, Any] | BaseModel) -> ObjectModel:
             )
             for e in body["edges"]
         ),
+        robot=robot_from_body(body.get("robot")),
     )

@@ -58,7 +58,12 @@ def action_to_domain(a: s.ActionIn) -> planner.Action:
         a.controller,
         dict(a.parameters),
         tuple(a.motor_resources),
+        a.cost_s,
     )
+
+
+def robot_to_domain(r: s.RobotIn) -> planner.Robot:
+    return planner.Robot(r.name, tuple(r.actions))
 
 
 def edge_to_domain(e: s.EdgeIn) -> planner.ActionEdge:
@@ -72,12 +77,14 @@ def edge_to_domain(e: s.EdgeIn) -> planner.ActionEdge:
 
 
 def model_to_domain(m: s.ModelIn) -> planner.ObjectModel:
-    """Validates the whole graph (duplicates, unknown aspects and actions in edges)."""
+    """Validates the whole graph (duplicates, unknown aspects and actions in edges, actions
+    the robot cannot execute)."""
     return planner.ObjectModel(
         m.name,
         tuple(aspect_to_domain(a) for a in m.aspects),
         tuple(action_to_domain(a) for a in m.actions),
         tuple(edge_to_domain(e) for e in m.edges),
+        robot_to_domain(m.robot),
     )
 
 
@@ -86,7 +93,12 @@ def model_to_domain(m: s.ModelIn) -> planner.ObjectModel:
 
 def model_to_row(model: planner.ObjectModel, description: str, now: datetime) -> ModelRow:
     row = ModelRow(
-        name=model.name, description=description, revision=1, created_at=now, updated_at=now
+        name=model.name,
+        description=description,
+        revision=1,
+        robot=planner.robot_to_body(model.robot),
+        created_at=now,
+        updated_at=now,
     )
     aspects = {a.name: aspect_row(a) for a in model.aspects}
     actions = {a.name: action_row(a) for a in model.actions}
@@ -119,6 +131,7 @@ def action_row(a: planner.Action) -> ActionRow:
         controller=a.controller,
         parameters=dict(a.parameters),
         motor_resources=list(a.motor_resources),
+        cost_s=a.cost_s,
     )
 
 
@@ -165,8 +178,9 @@ def graph_to_domain(g: Graph) -> planner.ObjectModel:
                 controller,
                 dict(parameters),
                 tuple(motor_resources),
+                cost_s,
             )
-            for name, kind, controller, parameters, motor_resources in g.actions
+            for name, kind, controller, parameters, motor_resources, cost_s in g.actions
         ),
         tuple(
             planner.ActionEdge(
@@ -178,6 +192,7 @@ def graph_to_domain(g: Graph) -> planner.ObjectModel:
             )
             for _id, source, target, action, error_bound_m, successes, failures, errors_m in g.edges
         ),
+        planner.robot_from_body(g.header[5]),
     )
 
 
@@ -197,6 +212,7 @@ def row_to_domain(row: ModelRow) -> planner.ObjectModel:
                 a.controller,
                 dict(a.parameters),
                 tuple(a.motor_resources),
+                a.cost_s,
             )
             for a in row.actions
         ),
@@ -210,6 +226,7 @@ def row_to_domain(row: ModelRow) -> planner.ObjectModel:
             )
             for e in row.edges
         ),
+        planner.robot_from_body(row.robot),
     )
 
 
@@ -227,6 +244,10 @@ def aspect_out(a: AspectRow, has_observation: bool, has_calibration: bool) -> s.
     )
 
 
+def _time_cost_s(kind: str, cost_s: float | None) -> float:
+    return planner.DEFAULT_COST_S[ActionKind(kind)] if cost_s is None else cost_s
+
+
 def action_out(a: ActionRow) -> s.ActionOut:
     return s.ActionOut(
         name=a.name,
@@ -234,7 +255,15 @@ def action_out(a: ActionRow) -> s.ActionOut:
         controller=a.controller,
         parameters=dict(a.parameters),
         motor_resources=list(a.motor_resources),
+        cost_s=a.cost_s,
+        time_cost_s=_time_cost_s(a.kind, a.cost_s),
     )
+
+
+def robot_out(robot: dict[str, Any] | None) -> s.RobotOut:
+    """The stored robot JSON (None: the torso) as the response's robot."""
+    r = planner.robot_from_body(robot)
+    return s.RobotOut(name=r.name, actions=list(r.actions))
 
 
 def edge_out(row: ModelRow, e: EdgeRow) -> s.EdgeOut:
@@ -279,11 +308,12 @@ def edge_row_out(e: tuple[Any, ...]) -> s.EdgeOut:
 
 def graph_model_out(g: Graph, observed: set[int], calibrated: set[int]) -> s.ModelOut:
     """model_out of db.repo.graph.model_graph's rows (the same body, without the ORM graph)."""
-    model_id, name, description, obj, created_at = g.header
+    model_id, name, description, obj, created_at, robot = g.header
     return s.ModelOut(
         id=model_id,
         name=name,
         description=description,
+        robot=robot_out(robot),
         aspects=[
             s.AspectOut(
                 name=a_name,
@@ -302,8 +332,10 @@ def graph_model_out(g: Graph, observed: set[int], calibrated: set[int]) -> s.Mod
                 controller=controller,
                 parameters=dict(parameters),
                 motor_resources=list(motor_resources),
+                cost_s=cost_s,
+                time_cost_s=_time_cost_s(kind, cost_s),
             )
-            for a_name, kind, controller, parameters, motor_resources in g.actions
+            for a_name, kind, controller, parameters, motor_resources, cost_s in g.actions
         ],
         edges=[edge_row_out(e) for e in g.edges],
         object=obj,
@@ -318,6 +350,7 @@ def model_out(row: ModelRow, observed: set[int], calibrated: set[int]) -> s.Mode
         id=row.id,
         name=row.name,
         description=row.description,
+        robot=robot_out(row.robot),
         aspects=[aspect_out(a, a.id in observed, a.id in calibrated) for a in row.aspects],
         actions=[action_out(a) for a in row.actions],
         edges=[_edge_out(e, names, actions) for e in row.edges],

@@ -19,9 +19,9 @@ from db.tables import ActionRow, AspectRow, EdgeRow, ModelRow
 
 @dataclass(frozen=True, slots=True)
 class Graph:
-    """header: (id, name, description, object, created_at); aspects: (id, name,
+    """header: (id, name, description, object, created_at, robot); aspects: (id, name,
     epsilon_radius_m, roa_radius_m, appearance); actions: (name, kind, controller, parameters,
-    motor_resources); edges: see edge_rows."""
+    motor_resources, cost_s); edges: see edge_rows."""
 
     header: tuple[Any, ...]
     aspects: list[tuple[Any, ...]]
@@ -87,7 +87,12 @@ def aspect_rows(session: Session, model_id: int, name: str | None = None) -> lis
 def model_graph(session: Session, model_id: int) -> Graph:
     header = session.execute(
         select(
-            ModelRow.id, ModelRow.name, ModelRow.description, ModelRow.object, ModelRow.created_at
+            ModelRow.id,
+            ModelRow.name,
+            ModelRow.description,
+            ModelRow.object,
+            ModelRow.created_at,
+            ModelRow.robot,
         ).where(ModelRow.id == model_id)
     ).first()
     if header is None:
@@ -110,6 +115,7 @@ def model_graph(session: Session, model_id: int) -> Graph:
             ActionRow.controller,
             ActionRow.parameters,
             ActionRow.motor_resources,
+            ActionRow.cost_s,
         )
         .where(ActionRow.model_id == model_id)
         .order_by(ActionRow.id)

@@ -22,10 +22,15 @@ from sqlalchemy import (
     String,
     Text,
     UniqueConstraint,
+    text,
 )
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from db.tables.base import NAME_LEN, Base
+
+#: The robot of a model that names none (and of every model before migration 0008): the torso,
+#: which can slide and funnel. JSON text, so one server default serves SQLite and PostgreSQL.
+TORSO_ROBOT_JSON = '{"name": "torso", "actions": ["slide", "funnel"]}'
 
 
 class ModelRow(Base):
@@ -37,6 +42,10 @@ class ModelRow(Base):
     revision: Mapped[int] = mapped_column(Integer, default=1)
     # The object spec's self-contained wire form (planner.objects); null for models without one.
     object: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    # {"name": str, "actions": [action kind, ...]}: the robot the model was built for.
+    robot: Mapped[dict[str, Any]] = mapped_column(
+        JSON, server_default=text(f"'{TORSO_ROBOT_JSON}'")
+    )
     created_at: Mapped[datetime] = mapped_column(DateTime)
     updated_at: Mapped[datetime] = mapped_column(DateTime)
 
@@ -166,6 +175,8 @@ class ActionRow(Base):
     controller: Mapped[str] = mapped_column(String(NAME_LEN), default="")
     parameters: Mapped[dict[str, Any]] = mapped_column(JSON)
     motor_resources: Mapped[list[Any]] = mapped_column(JSON)
+    # Its time cost in seconds; null: its kind's default (planner.model.DEFAULT_COST_S).
+    cost_s: Mapped[float | None] = mapped_column(Float, nullable=True)
 
     model: Mapped[ModelRow] = relationship(back_populates="actions")
 

@@ -23,7 +23,32 @@ from planner.contract.common import (
     Text,
 )
 from planner.examples import screwdriver_model
-from planner.wire import model_to_body
+from planner.model import DEFAULT_COST_S, TORSO, ActionKind
+from planner.wire import model_to_body, robot_to_body
+
+#: An action's time cost, seconds (a day at most).
+CostS = Annotated[float, Field(ge=0.0, le=86_400.0)]
+COST_DESCRIPTION = (
+    "Its time cost in robot seconds, which the identification policy may weigh; null or "
+    "absent: its kind's default ("
+    + ", ".join(f"{k.value} {v:g} s" for k, v in DEFAULT_COST_S.items())
+    + ")."
+)
+ROBOT_DESCRIPTION = (
+    "The robot the model was built for: its name and the action kinds it can execute (a robot "
+    "without a gripper: slide and funnel). Every action of the model must be of one of these "
+    f"kinds. Absent: the torso, {robot_to_body(TORSO)}."
+)
+
+
+class RobotIn(Strict):
+    name: Name
+    actions: Annotated[list[ActionKindField], Field(min_length=1, max_length=len(ActionKind))]
+
+
+class RobotOut(Out):
+    name: str
+    actions: list[ActionKind]
 
 
 class ActionIn(Strict):
@@ -32,14 +57,19 @@ class ActionIn(Strict):
     controller: ShortText = ""
     parameters: Annotated[dict[Name, Finite], Field(max_length=64)] = {}
     motor_resources: Annotated[list[Name], Field(max_length=64)] = []
+    cost_s: Annotated[CostS | None, Field(description=COST_DESCRIPTION)] = None
 
 
 class ActionOut(Out):
+    """`cost_s` as posted (null: the kind's default); `time_cost_s` what it costs, seconds."""
+
     name: str
     kind: str
     controller: str
     parameters: dict[str, float]
     motor_resources: list[str]
+    cost_s: float | None = None
+    time_cost_s: float
 
 
 class EdgeIn(Strict):
@@ -87,9 +117,14 @@ class EdgeOut(Out):
 SCREWDRIVER_EXAMPLE: dict[str, Any] = model_to_body(screwdriver_model(), "the paper's screwdriver")
 
 
+def _torso() -> RobotIn:
+    return RobotIn.model_validate(robot_to_body(TORSO), strict=False)
+
+
 class ModelIn(Strict):
     name: Name
     description: Text = ""
+    robot: Annotated[RobotIn, Field(default_factory=_torso, description=ROBOT_DESCRIPTION)]
     aspects: Annotated[list[AspectIn], Field(min_length=1, max_length=5000)]
     actions: Annotated[list[ActionIn], Field(max_length=1000)] = []
     edges: Annotated[list[EdgeIn], Field(max_length=50_000)] = []
@@ -104,6 +139,7 @@ class ModelOut(Out):
     id: int
     name: str
     description: str
+    robot: Annotated[RobotOut, Field(description=ROBOT_DESCRIPTION)]
     aspects: list[AspectOut]
     actions: list[ActionOut]
     edges: list[EdgeOut]

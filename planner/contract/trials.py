@@ -67,7 +67,9 @@ class Noise(Strict):
 
 
 class TrialIn(Strict):
-    """A trial. `kind` "manipulate" (default) runs the plan on `model_id`; the identify kinds
+    """A trial. `kind` "manipulate" (default) runs the plan on `model_id`; "grasp" does too,
+    with a plan that must pass a grasp edge (its robot needs a gripper), and reports `grasp`
+    in its result; the identify kinds
     take the candidate set `models` (two or more; `model_id`, if given, is one of them, else
     the first) and the settings `policy`, `max_actions`, `stop_entropy_bits` and `horizon`,
     which a manipulate trial may not carry. `scene_object` is the library object placed in the
@@ -226,6 +228,43 @@ class ReplansIn(Strict):
     max: Annotated[int, Field(ge=0, le=1000)]
 
 
+Cm = Annotated[float, Field(ge=0.0, le=1e5)]
+Degrees = Annotated[float, Field(ge=0.0, le=180.0)]
+Newtons = Annotated[float, Field(ge=0.0, le=1e5)]
+
+
+class RobotVerdict(Strict):
+    """What the robot's own sensing decided (finger encoders, the wrist force-torque reading,
+    the depth image; never ground truth): the tool in hand (`grasped`: the fingers stopped
+    short of closed and the force held), risen with the hand (`lifted`: the wrist load rose by
+    its weight and the depth image shows it rose), set down in the socket (`placed`; null when
+    no place ran), and why it judged a step failed (`reason`)."""
+
+    grasped: bool
+    lifted: bool | None = None
+    placed: bool | None = None
+    wrist_load_rise_n: Annotated[float, Field(ge=-1e5, le=1e5)] | None = None
+    reason: Text | None = None
+
+
+class GraspResult(Strict):
+    """A grasp trial's grasp, lift, hold and place judged by ground truth (evaluation only),
+    with the robot's own verdict beside it. `lift_height_cm`: how far the tool rose;
+    `slip_cm`: how far it moved in the hand during the hold; `place_tilt_deg`: its tilt from
+    upright once placed; `dropped`: it left the hand before the place; `max_grip_force_n`:
+    the largest finger force. A lift, hold or place that did not run reports 0 and false."""
+
+    grasped: bool
+    lifted: bool
+    lift_height_cm: Cm
+    slip_cm: Cm
+    placed: bool
+    place_tilt_deg: Degrees
+    dropped: bool
+    max_grip_force_n: Newtons
+    robot_verdict: RobotVerdict
+
+
 class TrialResultIn(Strict):
     """A trial's result. The identify kinds add `identification`; identify-then-manipulate
     reports the manipulation of the identified model in the manipulate fields (outcome, steps,
@@ -248,6 +287,8 @@ class TrialResultIn(Strict):
     # The start state could not be set up (an experiment's judgement, with ground truth): the
     # trial is no case of its funnel, and the experiment's summaries leave it out.
     start_unreachable: bool | None = None
+    # A trial that grasps (its plan passes a grasp edge): the grasp's result; null otherwise.
+    grasp: GraspResult | None = None
 
 
 #: A stored body read back: what the database holds was validated when it was posted, so it is
@@ -284,6 +325,16 @@ class ReplansOut(ReplansIn):
     model_config = STORED
 
 
+class RobotVerdictOut(RobotVerdict):
+    model_config = STORED
+
+
+class GraspResultOut(GraspResult):
+    model_config = STORED
+
+    robot_verdict: RobotVerdictOut
+
+
 class JacobianValuesOut(JacobianValues):
     model_config = STORED
 
@@ -301,6 +352,7 @@ class TrialResultOut(TrialResultIn):
     images: list[str] = []  # type: ignore[assignment]  # names for GET /trials/{id}/images/
     identification: IdentificationOut | None = None
     replans: ReplansOut | None = None
+    grasp: GraspResultOut | None = None
 
 
 class TrialFields(BaseModel):

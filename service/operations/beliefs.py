@@ -43,6 +43,10 @@ from service.operations.models import domain_model
 TOO_MANY_HYPOTHESES = (
     "the models have {n} aspects in all; a belief holds at most {limit} (model, aspect) pairs"
 )
+DIFFERENT_ROBOTS = (
+    "the models were built for different robots: {listed}; the candidate models of a belief "
+    "(and of an identify trial) share one robot"
+)
 DECISION_TOO_LARGE = (
     "{n} hypotheses x {a} actions = {values} exceeds the {limit} one decision may search"
 )
@@ -81,10 +85,22 @@ def _context(
     return BeliefContext(models, model_ids)
 
 
+def check_one_robot(models: Sequence[planner.ObjectModel], ids: Sequence[int]) -> None:
+    """The candidate models share one robot: an identification's actions run on one robot."""
+    robots = {m.robot for m in models}
+    if len(robots) > 1:
+        listed = ", ".join(
+            f"model {i} ({m.name}) robot {m.robot.name} [{', '.join(m.robot.actions)}]"
+            for m, i in zip(models, ids, strict=True)
+        )
+        raise InvalidInput("models", DIFFERENT_ROBOTS.format(listed=listed))
+
+
 def create_belief(
     session: Session, cache: ModelCache, body: s.BeliefIn, now: datetime
 ) -> tuple[BeliefRow, planner.Belief, BeliefContext]:
     ctx = _context(session, cache, body.models, store=False)
+    check_one_robot(ctx.models, body.models)
     if body.prior is None:
         b = planner.uniform_belief(ctx.models)
     else:

@@ -88,7 +88,9 @@ def add_edge(session: Session, model_id: int, body: s.EdgeIn, now: datetime) -> 
     domain = convert.row_to_domain(row)
     new = convert.edge_to_domain(body)
     # Constructing the model validates the edge: unknown aspects / actions, duplicate key.
-    planner.ObjectModel(domain.name, domain.aspects, domain.actions, (*domain.edges, new))
+    planner.ObjectModel(
+        domain.name, domain.aspects, domain.actions, (*domain.edges, new), domain.robot
+    )
     source = repo.get_aspect(row, body.source)
     target = repo.get_aspect(row, body.target)
     action = repo.find_action(row, body.action)

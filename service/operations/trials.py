@@ -56,9 +56,9 @@ from service.operations.models import domain_model
 MAX_NUMBER = 10**15
 
 # Messages as constants: tests assert on them.
-MODEL_ID_REQUIRED = "a manipulate trial needs model_id"
+MODEL_ID_REQUIRED = "a {kind} trial needs model_id"
 MODELS_REQUIRED = "a {kind} trial needs models: the candidate set of two or more model ids"
-ONLY_IDENTIFY = "only the identify kinds ({kinds}) take {field}; kind is manipulate"
+ONLY_IDENTIFY = "only the identify kinds ({kinds}) take {field}; kind is {kind}"
 MODELS_DISTINCT = "list each candidate model once; {model_id} appears more than once"
 MODEL_NOT_CANDIDATE = "model_id {model_id} is not one of the candidate models {models}"
 MODEL_NOT_OF_TRIAL = "model {model_id} is not the trial's model or one of its candidates {models}"
@@ -81,6 +81,13 @@ ACTION_NOT_PREDICTED = (
     "action {i} ({action!r}) is not the trial belief's prediction {i} ({got!r}): the belief is "
     "predicted with each executed action, in order"
 )
+GRASP_NEEDS_GRIPPER = "a grasp trial grasps, and model {model_id} ({name}) cannot: {refusal}"
+GRASP_PLAN_NEEDED = (
+    "a grasp trial's plan must pass a grasp edge; the plan from {start} to {goal} has none "
+    "(steps: {steps}): name a goal beyond the grasp"
+)
+GRASP_FORBIDDEN = "trial {trial_id} ({kind}) does not grasp: its plan has no grasp step"
+GRASP_REQUIRED = "a grasp trial's succeeded result needs grasp"
 # Marginals this close to the largest count as tied for most likely.
 MARGINAL_TIE = 1e-9
 
@@ -91,9 +98,11 @@ def _candidates(body: s.TrialIn) -> tuple[int, list[int] | None]:
         for field in ("models", *IDENTIFY_DEFAULTS):
             if getattr(body, field) is not None:
                 kinds = ", ".join(IDENTIFY_KINDS)
-                raise InvalidInput(field, ONLY_IDENTIFY.format(kinds=kinds, field=field))
+                raise InvalidInput(
+                    field, ONLY_IDENTIFY.format(kinds=kinds, field=field, kind=body.kind)
+                )
         if body.model_id is None:
-            raise InvalidInput("model_id", MODEL_ID_REQUIRED)
+            raise InvalidInput("model_id", MODEL_ID_REQUIRED.format(kind=body.kind))
         return body.model_id, None
     if body.models is None:
         raise InvalidInput("models", MODELS_REQUIRED.format(kind=body.kind))
@@ -140,6 +149,19 @@ def check_candidate_aspects(
                 )
 
 
+def _check_grasp_plan(model_id: int, model: planner.ObjectModel, p: planner.Plan) -> None:
+    """A grasp trial's plan passes a grasp edge (which its robot can execute)."""
+    if any(st.kind == planner.ActionKind.GRASP for st in p.steps):
+        return
+    if not model.robot.can(planner.ActionKind.GRASP):
+        refusal = model.robot.refusal(planner.ActionKind.GRASP)
+        raise InvalidInput(
+            "kind", GRASP_NEEDS_GRIPPER.format(model_id=model_id, name=model.name, refusal=refusal)
+        )
+    steps = ", ".join(st.kind for st in p.steps) or "none"
+    raise InvalidInput("goal", GRASP_PLAN_NEEDED.format(start=p.start, goal=p.goal, steps=steps))
+
+
 def _trial_belief(
     session: Session,
     cache: ModelCache,
@@ -178,6 +200,8 @@ def create_trial(session: Session, cache: ModelCache, body: s.TrialIn, now: date
             raise InvalidInput(f"noise.{key}", NOISE_NUMBER.format(value=value, bound=MAX_NUMBER))
     profile = planner.profile_from_body(noise, other_keys=s.NOISE_OFFSET_KEYS)
     p = planner.plan(model, body.goal, body.structure, start=body.start)
+    if body.kind == TrialKind.GRASP:
+        _check_grasp_plan(model_id, model, p)
     identify: dict[str, Any] = {}
     if candidates is not None:
         identify = {
@@ -401,6 +425,23 @@ def _identification(
     }
 
 
+def _check_grasp(trial: TrialRow, result: s.TrialResultIn) -> None:
+    """A result carries `grasp` exactly when its trial grasps: a grasp trial (which may fail
+    before it grasps), a manipulate trial whose plan has a grasp step, or an
+    identify-then-manipulate trial (its manipulation's plan is the worker's)."""
+    if result.grasp is None:
+        if trial.kind == TrialKind.GRASP and result.outcome == Outcome.SUCCEEDED:
+            raise InvalidInput("result.grasp", GRASP_REQUIRED)
+        return
+    if trial.kind in (TrialKind.GRASP, TrialKind.IDENTIFY_THEN_MANIPULATE):
+        return
+    steps = (trial.plan or {}).get("steps", [])
+    if not any(st.get("kind") == planner.ActionKind.GRASP for st in steps):
+        raise InvalidInput(
+            "result.grasp", GRASP_FORBIDDEN.format(trial_id=trial.id, kind=trial.kind)
+        )
+
+
 def result_digest(result: s.TrialResultIn) -> str:
     canonical = json.dumps(result.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canonical.encode()).hexdigest()
@@ -417,6 +458,7 @@ def accept_result(
     if not is_new:
         return trial
     identification = _identification(session, trial, result)
+    _check_grasp(trial, result)
     row = repo.get_model(session, trial.model_id)
     names = {a.id: a.name for a in row.aspects}
     landings = _belief_landings(session, trial)

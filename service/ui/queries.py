@@ -157,6 +157,7 @@ def model_graph(session: Session, model_id: int, name: str) -> ModelGraph:
     """Column reads on the session's connection (Core rows, no ORM loading): a 10,000-edge model
     compiles in a fraction of the time."""
     conn = session.connection()
+    robot = conn.execute(select(ModelRow.robot).where(ModelRow.id == model_id)).scalar_one()
     aspects = conn.execute(
         select(
             AspectRow.id, AspectRow.name, AspectRow.epsilon_radius_m, AspectRow.roa_radius_m,
@@ -168,7 +169,7 @@ def model_graph(session: Session, model_id: int, name: str) -> ModelGraph:
     actions = conn.execute(
         select(
             ActionRow.id, ActionRow.name, ActionRow.kind, ActionRow.controller,
-            ActionRow.parameters, ActionRow.motor_resources,
+            ActionRow.parameters, ActionRow.motor_resources, ActionRow.cost_s,
         )
         .where(ActionRow.model_id == model_id)
         .order_by(ActionRow.id)
@@ -197,9 +198,10 @@ def model_graph(session: Session, model_id: int, name: str) -> ModelGraph:
         name,
         tuple(planner.Aspect(a[1], a[2], a[3], a[4]) for a in aspects),
         tuple(
-            planner.Action(a[1], planner.ActionKind(a[2]), a[3], dict(a[4]), tuple(a[5]))
+            planner.Action(a[1], planner.ActionKind(a[2]), a[3], dict(a[4]), tuple(a[5]), a[6])
             for a in actions
         ),
         tuple(domain_edges),
+        planner.robot_from_body(robot),
     )
     return ModelGraph(model, [int(e[0]) for e in edges], observed_aspect_names(session, model_id))

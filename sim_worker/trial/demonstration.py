@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner import ObjectModel, model_to_body
+from planner import TORSO, ObjectModel, Robot, model_to_body, robot_to_body
 from planner.enums import Controller
 from planner.noise_profile import IDEAL, NoiseProfile
 from planner.objects import (
@@ -447,15 +447,23 @@ def save_aspect_images(demo: Demonstration, out_dir: Path) -> list[Path]:
     return paths
 
 
+def model_robot() -> Robot:
+    """The robot a demonstrated model is posted with (its `robot`): the torso, the robot every
+    demonstration runs on today. The one place to choose it (a `--robot` spec later)."""
+    return TORSO
+
+
 def post_demonstration(client: ServiceClient, demo: Demonstration, description: str = "") -> int:
-    """POST the model (with its object spec's wire form as `object`), PUT each aspect's
-    observation, then each funnel aspect's calibration (an observation PUT deletes the aspect's
-    calibration, so calibrations go last); returns the model id.
+    """POST the model (with its object spec's wire form as `object`, and model_robot() as
+    `robot`), PUT each aspect's observation, then each funnel aspect's calibration (an
+    observation PUT deletes the aspect's calibration, so calibrations go last); returns the
+    model id.
 
     A failure after the model exists deletes it again, so no half-built model is left behind,
     and raises DemonstrationError saying so.
     """
     body = model_to_body(demo.model, description)
+    body["robot"] = robot_to_body(model_robot())
     if demo.object_spec is not None:
         body["object"] = object_to_wire(demo.object_spec)
     model_id = client.create_model(body).id
