@@ -15,6 +15,7 @@ from db.migrate import downgrade
 from db.tables import Base
 from service.app import create_app
 from service.settings import Settings
+from tests.service.factories import grasping
 
 
 def test_upgrade_builds_the_orm_schema(tmp_path: Path) -> None:
@@ -25,7 +26,7 @@ def test_upgrade_builds_the_orm_schema(tmp_path: Path) -> None:
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
         assert diff == []
         version = conn.execute(text("SELECT version_num FROM alembic_version")).scalar_one()
-        assert version == "0007"
+        assert version == "0008"
     engine.dispose()
 
 
@@ -309,3 +310,71 @@ def test_downgrading_0005_drops_its_columns_and_keeps_every_row(tmp_path: Path) 
     assert "object" not in model_columns
     assert [fk["referred_table"] for fk in fks] == ["models"]
     assert "ix_trials_belief_id" not in indexes
+
+
+def _insert_0007_model_with_an_action(url: str) -> None:
+    """A 0007 model (no robot column yet) with an aspect and a slide action."""
+    _insert_0003_model_with_an_aspect(url)
+    engine = make_engine(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO actions (id, model_id, name, kind, controller, parameters,"
+                " motor_resources) VALUES (1, 1, 'slide-in', 'slide', '', '{}', '[]')"
+            )
+        )
+    engine.dispose()
+
+
+def test_0008_makes_a_0007_model_the_torsos_with_its_actions_costs_by_kind(
+    tmp_path: Path,
+) -> None:
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    upgrade(url, "0007")
+    _insert_0007_model_with_an_action(url)
+
+    upgrade(url)
+
+    engine = make_engine(url)
+    with engine.connect() as conn:
+        robot = conn.execute(text("SELECT robot FROM models WHERE id = 1")).scalar_one()
+        cost = conn.execute(text("SELECT cost_s FROM actions WHERE id = 1")).scalar_one()
+    engine.dispose()
+    assert json.loads(robot) == {"name": "torso", "actions": ["slide", "funnel"]}
+    assert cost is None
+    settings = Settings(database_url=url, migrate_on_start=False)
+    with TestClient(create_app(settings)) as client:
+        model = client.get("/models/1").json()
+        assert model["robot"] == {"name": "torso", "actions": ["slide", "funnel"]}
+        (action,) = model["actions"]
+        assert (action["cost_s"], action["time_cost_s"]) == (None, 2.0)
+        # A new model records its robot beside the migrated one.
+        r = client.post("/models", json=grasping())
+        assert r.status_code == 201 and r.json()["robot"]["name"] == "fetch", r.text
+        edge = {"source": "pregrasp", "target": "pregrasp", "action": "slide-in"}
+        assert (
+            client.post("/models/1/edges", json={**edge, "error_bound_m": 0.0}).status_code == 201
+        )
+
+
+def test_downgrading_0008_drops_the_robot_and_the_costs_and_keeps_the_rows(
+    tmp_path: Path,
+) -> None:
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    upgrade(url, "0007")
+    _insert_0007_model_with_an_action(url)
+    upgrade(url)
+
+    downgrade(url, "0007")
+
+    engine = make_engine(url)
+    with engine.connect() as conn:
+        model_columns = {c["name"] for c in inspect(conn).get_columns("models")}
+        action_columns = {c["name"] for c in inspect(conn).get_columns("actions")}
+        counts = [conn.execute(text(f"SELECT count(*) FROM {t}")).scalar_one() for t in TABLES]
+    engine.dispose()
+    assert "robot" not in model_columns and "cost_s" not in action_columns
+    assert counts == [1, 1, 1]
+
+
+TABLES = ("models", "aspects", "actions")

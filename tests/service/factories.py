@@ -20,6 +20,66 @@ def screwdriver(name: str = "screwdriver") -> dict[str, Any]:
     return body
 
 
+#: A robot with a gripper: every action kind.
+GRIPPER_ROBOT: dict[str, Any] = {
+    "name": "fetch",
+    "actions": ["slide", "funnel", "grasp", "lift", "inspect", "place"],
+}
+
+
+def grasping(name: str = "screwdriver-grasp", successes: int = 0) -> dict[str, Any]:
+    """The screwdriver on a robot with a gripper, past pregrasp: grasp, lift, place; the
+    gripper edges have `successes` learned successes each."""
+    body = screwdriver(name)
+    body["robot"] = copy.deepcopy(GRIPPER_ROBOT)
+    for aspect in ("grasped", "lifted", "placed"):
+        body["aspects"].append(
+            {"name": aspect, "epsilon_radius_m": 0.002, "roa_radius_m": 0.0, "appearance": aspect}
+        )
+    body["actions"] += [
+        {"name": "grasp-handle", "kind": "grasp", "controller": "grasp"},
+        {"name": "lift-tool", "kind": "lift", "parameters": {"height_m": 0.1}, "cost_s": 6.5},
+        {"name": "place-tool", "kind": "place"},
+    ]
+    for source, target, action in (
+        ("pregrasp", "grasped", "grasp-handle"),
+        ("grasped", "lifted", "lift-tool"),
+        ("lifted", "placed", "place-tool"),
+    ):
+        body["edges"].append(
+            {
+                "source": source,
+                "target": target,
+                "action": action,
+                "error_bound_m": 0.002,
+                "successes": successes,
+                "failures": 0,
+            }
+        )
+    return body
+
+
+def grasp_result() -> dict[str, Any]:
+    """Every field of a trial result's `grasp`, each set."""
+    return {
+        "grasped": True,
+        "lifted": True,
+        "lift_height_cm": 10.0,
+        "slip_cm": 0.02,
+        "placed": True,
+        "place_tilt_deg": 1.5,
+        "dropped": False,
+        "max_grip_force_n": 40.0,
+        "robot_verdict": {
+            "grasped": True,
+            "lifted": True,
+            "placed": True,
+            "wrist_load_rise_n": 1.4,
+            "reason": "fingers stopped 4 mm short of closed at 40 N",
+        },
+    }
+
+
 def chain_model(name: str, n: int) -> dict[str, Any]:
     """A chain a0 -> a1 -> ... -> a(n-1) of slides, every aspect with a funnel."""
     return {

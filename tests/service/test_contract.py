@@ -123,7 +123,9 @@ def test_a_result_with_every_field_set_comes_back_as_posted(
     posted = _full_result()
     # The body names every field of the result and of a step: a field the model gains is missing
     # here, a field it loses is refused (the request models forbid unknown keys).
-    assert set(posted) >= set(contract.TrialResultIn.model_fields) - {"identification", "images"}
+    # (identification and grasp need other trial kinds: their own tests below and elsewhere.)
+    not_here = {"identification", "images", "grasp"}
+    assert set(posted) >= set(contract.TrialResultIn.model_fields) - not_here
     assert set(FULL_FUNNEL_STEP) == set(contract.StepResult.model_fields)
     trial, token = claim()
     answer = client.post(f"/trials/{trial}/result", json={"lease_token": token, "result": posted})
@@ -137,6 +139,28 @@ def test_a_result_with_every_field_set_comes_back_as_posted(
             assert stored[key] == sorted(value)  # names: the bytes are GET .../images/{name}.png
         else:
             assert stored[key] == value, key
+
+
+def test_a_grasp_trials_result_with_every_grasp_field_set_comes_back_as_posted(
+    client: TestClient,
+) -> None:
+    grasp = f.grasp_result()
+    assert set(grasp) == set(contract.GraspResult.model_fields)
+    assert set(grasp["robot_verdict"]) == set(contract.RobotVerdict.model_fields)
+    model = client.post("/models", json=f.grasping())
+    assert model.status_code == 201, model.text
+    body = f.trial(model.json()["id"], kind="grasp", goal="placed", noise={})
+    assert client.post("/trials", json=body).status_code == 201
+    claimed = client.post("/workers/claim", json={"worker_id": "w", "lease_s": 30}).json()
+    trial, token = claimed["trial"]["id"], claimed["lease_token"]
+    posted = {**_full_result(), "edge_outcomes": [], "grasp": grasp}
+    answer = client.post(f"/trials/{trial}/result", json={"lease_token": token, "result": posted})
+    assert answer.status_code == 200, answer.text
+    got = client.get(f"/trials/{trial}").json()
+    assert got["result"]["grasp"] == grasp
+    assert contract.TrialOut.model_validate(got).model_dump(mode="json") == got
+    shown = client.get(f"/models/{model.json()['id']}").json()
+    assert contract.ModelOut.model_validate(shown).model_dump(mode="json") == shown
 
 
 def test_a_result_field_the_model_does_not_know_is_a_422_naming_it(
