@@ -181,7 +181,7 @@ class Action:
         return DEFAULT_COST_S[self.kind] if self.cost_s is None else self.cost_s
 
 
-def _kind(field_name: str, value: object) -> ActionKind:
+def _kind(field_name: str, value: str) -> ActionKind:
     try:
         return ActionKind(value)
     except ValueError:

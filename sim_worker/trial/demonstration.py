@@ -31,7 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from planner import TORSO, ObjectModel, Robot, model_to_body, robot_to_body
+from planner import TORSO, ObjectModel, model_to_body, robot_to_body
+from planner import Robot as ModelRobot
 from planner.enums import Controller
 from planner.noise_profile import IDEAL, NoiseProfile
 from planner.objects import (
@@ -447,9 +448,10 @@ def save_aspect_images(demo: Demonstration, out_dir: Path) -> list[Path]:
     return paths
 
 
-def model_robot() -> Robot:
-    """The robot a demonstrated model is posted with (its `robot`): the torso, the robot every
-    demonstration runs on today. The one place to choose it (a `--robot` spec later)."""
+def model_robot() -> ModelRobot:
+    """The robot a demonstrated model is posted with (its `robot`: a name and the action kinds
+    it executes, not the simulated Robot): the torso, on which every demonstration runs today.
+    The one place to choose it (a `--robot` spec later)."""
     return TORSO
 
 

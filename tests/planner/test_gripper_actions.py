@@ -151,7 +151,7 @@ def test_a_fresh_gripper_edge_is_not_certified_until_its_statistics_say_so() -> 
     # Three clean successes bring the mean to (4 + 0.5) / 5 = 0.9, the threshold.
     learned = plan(grasping_model(successes=3), "grasped", FSF, start="tool-in-view")
     assert learned.guaranteed and learned.steps[-1].certified
-    assert MIN_CERTIFIED_P == pytest.approx(4.5 / 5.0)
+    assert pytest.approx(4.5 / 5.0) == MIN_CERTIFIED_P
 
 
 def test_a_grasp_after_an_uncertified_funnel_is_not_certified() -> None:
