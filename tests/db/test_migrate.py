@@ -3,18 +3,21 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
 
+import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from fastapi.testclient import TestClient
-from sqlalchemy import Connection, inspect, text
+from sqlalchemy import Connection, create_engine, inspect, text
 
 from db import make_engine, upgrade
 from db.migrate import downgrade
 from db.tables import Base
 from service.app import create_app
 from service.settings import Settings
+from tests.conftest import NO_POSTGRES, POSTGRES_URL
 from tests.service.factories import grasping
 
 
@@ -323,13 +326,39 @@ def _insert_0007_model_with_an_action(url: str) -> None:
                 " motor_resources) VALUES (1, 1, 'slide-in', 'slide', '', '{}', '[]')"
             )
         )
+        if conn.dialect.name == "postgresql":  # explicit ids do not move the id sequences
+            for table in ("models", "aspects", "actions"):
+                conn.execute(text(f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), 1)"))
+    engine.dispose()
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def empty_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
+    """An empty database: a new SQLite file, or the PostgreSQL test database emptied (and left
+    migrated to head again afterwards, as the session's other tests expect it)."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'old.db'}"
+        return
+    if not POSTGRES_URL:
+        pytest.skip(NO_POSTGRES)
+    _drop_everything(POSTGRES_URL)
+    yield POSTGRES_URL
+    _drop_everything(POSTGRES_URL)
+    upgrade(POSTGRES_URL)
+
+
+def _drop_everything(url: str) -> None:
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        conn.execute(text("DROP SCHEMA public CASCADE"))
+        conn.execute(text("CREATE SCHEMA public"))
     engine.dispose()
 
 
 def test_0008_makes_a_0007_model_the_torsos_with_its_actions_costs_by_kind(
-    tmp_path: Path,
+    empty_url: str,
 ) -> None:
-    url = f"sqlite:///{tmp_path / 'old.db'}"
+    url = empty_url
     upgrade(url, "0007")
     _insert_0007_model_with_an_action(url)
 
@@ -340,7 +369,9 @@ def test_0008_makes_a_0007_model_the_torsos_with_its_actions_costs_by_kind(
         robot = conn.execute(text("SELECT robot FROM models WHERE id = 1")).scalar_one()
         cost = conn.execute(text("SELECT cost_s FROM actions WHERE id = 1")).scalar_one()
     engine.dispose()
-    assert json.loads(robot) == {"name": "torso", "actions": ["slide", "funnel"]}
+    # SQLite hands JSON back as text, PostgreSQL's driver parses it.
+    robot = robot if isinstance(robot, dict) else json.loads(robot)
+    assert robot == {"name": "torso", "actions": ["slide", "funnel"]}
     assert cost is None
     settings = Settings(database_url=url, migrate_on_start=False)
     with TestClient(create_app(settings)) as client:
