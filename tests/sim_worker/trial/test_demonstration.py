@@ -96,7 +96,8 @@ def test_the_demonstrated_poses_are_the_intended_ones(demo: Demonstration) -> No
 
 def test_the_model_body_follows_the_contract(demo: Demonstration) -> None:
     body = planner.model_to_body(demo.model, "demo")
-    assert set(body) == {"name", "description", "aspects", "actions", "edges"}
+    assert set(body) == {"name", "description", "robot", "aspects", "actions", "edges"}
+    assert body["robot"] == {"name": "torso", "actions": ["slide", "funnel"]}
     assert [a["name"] for a in body["aspects"]] == list(ASPECT_NAMES + VIEW_NAMES)
     assert body["actions"][0]["kind"] == "slide"
     assert set(body["actions"][0]["parameters"]) == {"dx_m", "dy_m", "dz_m"}
@@ -231,6 +232,7 @@ class FakeClient:
 
     def create_model(self, body: dict[str, Any]) -> SimpleNamespace:
         self.calls.append(("create", ModelIn.model_validate(body).name))
+        self.robot = body["robot"]
         return SimpleNamespace(id=7)
 
     def put_observation(self, model_id: int, aspect: str, body: ObservationIn) -> dict[str, Any]:
@@ -256,6 +258,19 @@ def test_posting_creates_the_model_then_each_observation_then_each_calibration(
         + [("put", n) for n in ASPECT_NAMES + VIEW_NAMES]
         + [("calibration", "hand-beside-tool"), ("calibration", "pregrasp")]
     )
+
+
+def test_the_model_is_posted_with_the_robot_model_robot_names(
+    demo: Demonstration, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    client = FakeClient()
+    post_demonstration(client, demo)
+    assert client.robot == {"name": "torso", "actions": ["slide", "funnel"]}
+    pusher = planner.Robot("pusher", (planner.ActionKind.SLIDE, planner.ActionKind.FUNNEL))
+    monkeypatch.setattr("sim_worker.trial.demonstration.model_robot", lambda: pusher)
+    client = FakeClient()
+    post_demonstration(client, demo)
+    assert client.robot == {"name": "pusher", "actions": ["slide", "funnel"]}
 
 
 def test_a_failure_half_way_deletes_the_model(demo: Demonstration) -> None:
