@@ -75,7 +75,8 @@ def image_url(model_id: int, aspect: str) -> str:
 
 
 def overlay(p: planner.Plan) -> graph.PlanOverlay:
-    slides = {f"{s.source}->{s.target}:{s.action}": s.index for s in p.steps if s.kind == "slide"}
+    # Every step but a funnel runs one edge (slides and the gripper's grasp, lift, ...).
+    slides = {f"{s.source}->{s.target}:{s.action}": s.index for s in p.steps if s.kind != "funnel"}
     funnels = {s.target: s.index for s in p.steps if s.kind == "funnel"}
     return graph.PlanOverlay(
         slides, funnels, {b.index: b.reason for b in p.broken}, p.start, p.goal

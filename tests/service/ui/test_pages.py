@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 
 from service.ui import session as sess
 from service.ui.access import CSRF_FAILED, WRITE_NEEDS_TOKEN
-from tests.service.factories import chain_model, screwdriver, trial
+from tests.service.factories import chain_model, grasping, screwdriver, trial
 from tests.service.ui import seed
 
 TOKEN = "s3cret"
@@ -365,3 +365,38 @@ def test_the_static_assets_are_served_from_memory_and_nothing_else(
     assert js.status_code == 200 and js.headers["content-type"].startswith("text/javascript")
     for name in ("nope.css", "..%2Frender.py", "__init__.py", "%2e%2e%2f%2e%2e%2fapp.py"):
         assert open_client.get(f"/ui/static/{name}").status_code == 404, name
+
+
+def test_a_plan_past_pregrasp_lays_its_gripper_edges_over_the_graph(
+    open_client: TestClient,
+) -> None:
+    model = seed.ok(open_client.post("/models", json=grasping(successes=3)), 201)
+    html = open_client.get(f"/ui/models/{model['id']}").text
+    form = {"csrf": csrf_of(html), "start": "tool-in-view", "goal": "placed",
+            "structure": "funnel-slide-funnel", "belief": ""}  # fmt: skip
+    planned = open_client.post(f"/ui/models/{model['id']}/plan", data=form).text
+    rows = re.findall(r'<tr class="[^"]*" data-index="(\d+)" data-kind="(\w+)"', planned)
+    assert [kind for _, kind in rows] == [
+        "slide", "funnel", "slide", "funnel", "grasp", "lift", "place",
+    ]  # fmt: skip
+    overlaid = re.findall(r'<g class="plan-edge[^"]*" data-key="([^"]+)"', planned)
+    assert overlaid[-3:] == [
+        "pregrasp-&gt;grasped:grasp-handle",
+        "grasped-&gt;lifted:lift-tool",
+        "lifted-&gt;placed:place-tool",
+    ]
+
+
+def test_a_plan_the_robot_cannot_run_is_named_on_the_page_not_a_500(
+    open_client: TestClient,
+) -> None:
+    body = screwdriver("slides-only")
+    body["robot"] = {"name": "pusher", "actions": ["slide"]}
+    body["actions"] = [a for a in body["actions"] if a["kind"] == "slide"]
+    model = seed.ok(open_client.post("/models", json=body), 201)
+    html = open_client.get(f"/ui/models/{model['id']}").text
+    form = {"csrf": csrf_of(html), "start": "tool-in-view", "goal": "pregrasp",
+            "structure": "funnel-slide-funnel", "belief": ""}  # fmt: skip
+    r = open_client.post(f"/ui/models/{model['id']}/plan", data=form)
+    assert r.status_code in (200, 422) and "Traceback" not in r.text
+    assert "robot pusher can do slide" in r.text
