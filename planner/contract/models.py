@@ -8,7 +8,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from planner.contract.aspects import AspectIn, AspectOut
 from planner.contract.common import (
@@ -41,9 +41,20 @@ ROBOT_DESCRIPTION = (
 )
 
 
+def _distinct(kinds: list[ActionKind]) -> list[ActionKind]:
+    for kind in kinds:
+        if kinds.count(kind) > 1:
+            raise ValueError(f"list each action kind once; {kind.value} appears more than once")
+    return kinds
+
+
 class RobotIn(Strict):
     name: Name
-    actions: Annotated[list[ActionKindField], Field(min_length=1, max_length=len(ActionKind))]
+    actions: Annotated[
+        list[ActionKindField],
+        Field(min_length=1, max_length=len(ActionKind)),
+        AfterValidator(_distinct),
+    ]
 
 
 class RobotOut(Out):

@@ -115,7 +115,7 @@ def test_a_bad_robot_is_a_422_naming_its_field(
 ) -> None:
     before = table_dump(db_url)
     r = client.post("/models", json={**screwdriver(), "robot": robot})
-    assert r.status_code in (409, 422), r.text
+    assert r.status_code == 422, r.text
     assert field in json.dumps(r.json())
     assert table_dump(db_url) == before
 
