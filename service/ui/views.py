@@ -55,6 +55,7 @@ class ModelBase:
     actions: Sequence[planner.Action]
     analysis: planner.Analysis
     drawing: graph.Drawing
+    robot: planner.Robot = planner.TORSO
 
 
 class ModelPageCache(VersionCache[ModelBase]):
@@ -125,6 +126,7 @@ def model_base(session: Session, model_id: int) -> ModelBase:
         actions=domain.actions,
         analysis=analysis,
         drawing=graph.draw(nodes, edges),
+        robot=domain.robot,
     )
 
 

@@ -372,6 +372,8 @@ def test_a_plan_past_pregrasp_lays_its_gripper_edges_over_the_graph(
 ) -> None:
     model = seed.ok(open_client.post("/models", json=grasping(successes=3)), 201)
     html = open_client.get(f"/ui/models/{model['id']}").text
+    robot = "robot <strong>fetch</strong>, which can slide, funnel, grasp, lift, inspect, place"
+    assert robot in html and '<td class="num">6.5 s</td>' in html  # lift-tool's own cost
     form = {"csrf": csrf_of(html), "start": "tool-in-view", "goal": "placed",
             "structure": "funnel-slide-funnel", "belief": ""}  # fmt: skip
     planned = open_client.post(f"/ui/models/{model['id']}/plan", data=form).text
