@@ -55,6 +55,7 @@ class ModelBase:
     actions: Sequence[planner.Action]
     analysis: planner.Analysis
     drawing: graph.Drawing
+    robot: planner.Robot = planner.TORSO
 
 
 class ModelPageCache(VersionCache[ModelBase]):
@@ -75,7 +76,8 @@ def image_url(model_id: int, aspect: str) -> str:
 
 
 def overlay(p: planner.Plan) -> graph.PlanOverlay:
-    slides = {f"{s.source}->{s.target}:{s.action}": s.index for s in p.steps if s.kind == "slide"}
+    # Every step but a funnel runs one edge (slides and the gripper's grasp, lift, ...).
+    slides = {f"{s.source}->{s.target}:{s.action}": s.index for s in p.steps if s.kind != "funnel"}
     funnels = {s.target: s.index for s in p.steps if s.kind == "funnel"}
     return graph.PlanOverlay(
         slides, funnels, {b.index: b.reason for b in p.broken}, p.start, p.goal
@@ -124,6 +126,7 @@ def model_base(session: Session, model_id: int) -> ModelBase:
         actions=domain.actions,
         analysis=analysis,
         drawing=graph.draw(nodes, edges),
+        robot=domain.robot,
     )
 
 

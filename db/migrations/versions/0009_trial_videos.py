@@ -1,11 +1,10 @@
 """trial_videos: a trial's head-camera video (WebM), at most one per trial
 
 Revision ID: 0009
-Revises: 0007
+Revises: 0008
 Create Date: 2026-12-24 10:30:00
 
-A new table only: trials finished before it have no video. Numbered 0009 because 0008 is
-another branch's; when both are merged this revises 0008 instead (one line: down_revision).
+A new table only: trials finished before it have no video.
 """
 
 from collections.abc import Sequence
@@ -14,7 +13,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "0009"
-down_revision: str | None = "0007"
+down_revision: str | None = "0008"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
