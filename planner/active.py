@@ -50,7 +50,7 @@ CHUNK_VALUES = 4_000_000
 # Scores closer than this count as equal; the first action in name order wins the tie.
 TIE_BITS = 1e-12
 # Seconds an action costs when the costs given do not name it.
-DEFAULT_COST_S = 1.0
+UNPRICED_COST_S = 1.0
 
 # Why a deadline-bound search stopped short of its horizon: out of time, or the next depth's
 # children would not fit in MAX_BATCH_VALUES numbers.
@@ -462,7 +462,7 @@ def _deepening(
 
 
 def check_costs_s(costs_s: Mapping[str, float], actions: Sequence[str]) -> np.ndarray:
-    """(A,) seconds per action in `actions` order: costs_s's, DEFAULT_COST_S for one it lacks.
+    """(A,) seconds per action in `actions` order: costs_s's, UNPRICED_COST_S for one it lacks.
     Every cost must be a finite number of seconds > 0 (a free action would have an infinite
     gain per second), and every name an action of the models."""
     if not isinstance(costs_s, Mapping):
@@ -473,7 +473,7 @@ def check_costs_s(costs_s: Mapping[str, float], actions: Sequence[str]) -> np.nd
         ok = isinstance(cost, int | float) and not isinstance(cost, bool)
         if not (ok and math.isfinite(cost) and cost > 0.0):
             raise InvalidValue(f"costs_s[{name}]", cost, "a finite number of seconds > 0")
-    return np.array([float(costs_s.get(a, DEFAULT_COST_S)) for a in actions])
+    return np.array([float(costs_s.get(a, UNPRICED_COST_S)) for a in actions])
 
 
 def _pick(scores: RootScores, entropy_bits: float, allowed: np.ndarray) -> tuple[int, np.ndarray]:
@@ -514,7 +514,7 @@ def next_action(
     deadline: None searches the whole horizon. With one, horizons 1, 2, ... are searched in
         turn and the deepest that finished in time (and whose children fit in MAX_BATCH_VALUES
         numbers) is used, marked in `truncated`; DeadlineExceeded when not even horizon 1 did.
-    costs_s: action name -> seconds (DEFAULT_COST_S for one it lacks); None is cost-blind.
+    costs_s: action name -> seconds (UNPRICED_COST_S for one it lacks); None is cost-blind.
         Cost-aware, every depth of the look-ahead takes the action of largest
         (H_M(b) - E[H_M after the path]) / E[seconds of the path] (decision 0045).
     only_runnable: every depth, the root included, weighs only the actions the worker would run

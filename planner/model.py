@@ -171,9 +171,10 @@ class Action:
         object.__setattr__(self, "parameters", MappingProxyType(params))
         object.__setattr__(self, "motor_resources", tuple(self.motor_resources))
         if self.cost_s is not None:
-            object.__setattr__(
-                self, "cost_s", check_nonnegative(f"actions[{self.name}].cost_s", self.cost_s)
-            )
+            cost_s = check_finite(f"actions[{self.name}].cost_s", self.cost_s)
+            if cost_s <= 0.0:  # the cost-aware policy divides by it
+                raise InvalidValue(f"actions[{self.name}].cost_s", cost_s, "seconds > 0")
+            object.__setattr__(self, "cost_s", cost_s)
 
     @property
     def time_cost_s(self) -> float:

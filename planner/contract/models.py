@@ -27,7 +27,8 @@ from planner.model import DEFAULT_COST_S, TORSO, ActionKind
 from planner.wire import model_to_body, robot_to_body
 
 #: An action's time cost, seconds (a day at most).
-CostS = Annotated[float, Field(ge=0.0, le=86_400.0)]
+# Above zero: the cost-aware identification policy divides the entropy removed by it.
+CostS = Annotated[float, Field(gt=0.0, le=86_400.0)]
 COST_DESCRIPTION = (
     "Its time cost in robot seconds, which the identification policy may weigh; null or "
     "absent: its kind's default ("

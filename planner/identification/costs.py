@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-from planner.active import DEFAULT_COST_S
 from planner.belief import Models, as_models
 
 
 def action_costs_s(models: Models) -> dict[str, float]:
     """action name -> seconds: the largest cost any model gives it.
 
-    A model's action says its own cost through `time_cost_s` when the model carries one (an
-    action's own `cost_s`, or its kind's); an action without it costs DEFAULT_COST_S."""
+    A model's action says its own cost through `time_cost_s`: its own `cost_s`, or its kind's
+    default (planner.model.DEFAULT_COST_S)."""
     out: dict[str, float] = {}
     for m in as_models(models):
         for a in m.actions:
-            cost = float(getattr(a, "time_cost_s", DEFAULT_COST_S))
+            cost = float(a.time_cost_s)
             out[a.name] = max(out.get(a.name, cost), cost)
     return out

@@ -25,12 +25,13 @@ from planner import (
     next_action,
     uniform_belief,
 )
-from planner.active import DEFAULT_COST_S
+from planner.active import UNPRICED_COST_S
 from planner.belief import joint
 from planner.enums import Policy
 from planner.examples import random_model
 from planner.identification import choose_action
 from planner.identification.costs import action_costs_s
+from planner.model import DEFAULT_COST_S
 
 
 def _entropy_bits(p: np.ndarray, model_of: np.ndarray) -> float:
@@ -174,8 +175,8 @@ def test_bad_costs_name_the_action(costs: dict, field: str) -> None:
 def test_an_action_the_costs_do_not_name_costs_the_default() -> None:
     models = _cheap_and_dear()
     belief: Belief = belief_from(models, {(m.name, "home"): 1.0 for m in models})
-    one = next_action(belief, models, costs_s={"glance": DEFAULT_COST_S})
-    assert one.expected_cost_s == DEFAULT_COST_S
+    one = next_action(belief, models, costs_s={"glance": UNPRICED_COST_S})
+    assert one.expected_cost_s == UNPRICED_COST_S
     assert next_action(belief, models, costs_s={}).action == one.action
 
 
@@ -189,12 +190,13 @@ class _Timed(Action):
 
 def test_the_models_own_costs_are_used_and_the_largest_wins() -> None:
     plain = _cheap_and_dear()
-    assert action_costs_s(plain) == {"glance": DEFAULT_COST_S, "inspect": DEFAULT_COST_S}
+    slide_s = DEFAULT_COST_S[ActionKind.SLIDE]  # plain actions cost their kind's default
+    assert action_costs_s(plain) == {"glance": slide_s, "inspect": slide_s}
     timed = ObjectModel(
         "D",
         plain[0].aspects,
         tuple(_Timed(a.name, a.kind) for a in plain[0].actions),
         plain[0].edges,
     )
-    assert action_costs_s([*plain[1:], timed]) == {"glance": 1.0, "inspect": 4.0}
+    assert action_costs_s([*plain[1:], timed]) == {"glance": slide_s, "inspect": 4.0}
     assert action_costs_s([timed]) == {"glance": 0.5, "inspect": 4.0}

@@ -10,7 +10,6 @@ import pytest
 from fastapi.testclient import TestClient
 
 import planner
-from planner.active import DEFAULT_COST_S
 from planner.wire import model_from_body
 from service.errors import MODEL_NOT_IN_BELIEF
 from tests.service.factories import screwdriver, table_dump
@@ -176,18 +175,19 @@ def test_only_actions_that_can_run_from_the_believed_aspect_are_proposed(
 
 
 def test_a_cost_aware_decision_scores_entropy_per_second(client: TestClient, mid: int) -> None:
-    """The models' actions carry no costs of their own here: each costs DEFAULT_COST_S, so the
-    choice is the cost-blind one and each score is its gain over its path's seconds."""
+    """The models' actions carry no costs of their own here: each costs its kind's default
+    (time_cost_s), and each score is its gain over its path's seconds."""
     bid = _twins_at_rest(client, mid)
+    cost_s = {a["name"]: a["time_cost_s"] for a in client.get(f"/models/{mid}").json()["actions"]}
     url = f"/beliefs/{bid}/next-action"
     body = {"horizon": 1, "only_runnable": False}
     blind = client.post(url, json=body).json()
     aware = client.post(url, json={**body, "cost_aware": True}).json()
     assert aware["score"] == "entropy_gain_bits_per_s" and blind["expected_cost_s"] is None
-    assert aware["action"] == blind["action"] == "slide-to-beside"
-    assert aware["expected_cost_s"] == pytest.approx(DEFAULT_COST_S)
-    gain = {a: (1.0 - bits) / DEFAULT_COST_S for a, bits in blind["candidates"].items()}
+    gain = {a: (1.0 - bits) / cost_s[a] for a, bits in blind["candidates"].items()}
     assert aware["candidates"] == pytest.approx(gain, abs=1e-9)
+    assert gain[aware["action"]] == pytest.approx(max(gain.values()), abs=1e-12)
+    assert aware["expected_cost_s"] == pytest.approx(cost_s[aware["action"]])
 
 
 def test_pouct_stops_at_the_decision_time_bound(client: TestClient, mid: int) -> None:
