@@ -91,11 +91,13 @@ class Outcome(StrEnum):
 
 
 class IdentifyStop(StrEnum):
-    """Why an identification stopped: the model entropy fell below the stop threshold, or the
-    action cap was reached."""
+    """Why an identification stopped: the model entropy fell below the stop threshold, the
+    action cap was reached, or the proposed action cannot run from the believed aspect (the
+    service proposes only runnable ones, so none can: decision 0045)."""
 
     ENTROPY = "entropy"
     MAX_ACTIONS = "max_actions"
+    NO_RUNNABLE_ACTION = "no_runnable_action"
 
 
 class TrialStatus(StrEnum):

@@ -218,7 +218,8 @@ class IdentificationIn(Strict):
     """What an identify kind's worker reports of its identification (ground truth, such as
     whether it was right, is the service's to add). `identified_model_id`: the candidate most
     likely (largest model marginal) after the trial belief's last update. `stop_reason`:
-    "entropy" (next-action said stop: model entropy < stop_entropy_bits) or "max_actions"."""
+    "entropy" (next-action said stop: model entropy < stop_entropy_bits), "max_actions", or
+    "no_runnable_action" (the proposed action has no edge from the believed aspect)."""
 
     actions: Annotated[list[IdentifyAction], Field(max_length=10_000)] = []
     identified_model_id: Id

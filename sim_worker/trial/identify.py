@@ -226,6 +226,7 @@ def identify(
             # It is neither run nor counted, nor predicted (decision 0045); the service proposes
             # only runnable actions, so none can run from here and the identification ends.
             say(f"  {action}: not run, {assets[owner].model.name} has no such edge from {where}")
+            stop_reason = IdentifyStop.NO_RUNNABLE_ACTION
             break
         head = assets[owner].model.action(action).controller == HEAD_VIEWPOINT
         belief_filter.slip = HEAD_SLIP if head else SLIDE_SLIP

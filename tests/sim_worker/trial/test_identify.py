@@ -14,6 +14,7 @@ import httpx
 import pytest
 
 from planner import Structure, model_to_body, screwdriver_model
+from planner.enums import IdentifyStop
 from planner.noise_profile import IDEAL, PROFILES
 from planner.objects import demonstrated_model, load_demonstration, load_object, slide_actions
 from sim_worker.errors import ServiceRejected
@@ -96,7 +97,9 @@ def test_identify_trials_tell_a_distinct_driver_apart_and_report_a_look_alike_ho
             assert history[i + 1]["kind"] == "update"
             assert history[i + 1]["model_entropy_bits"] == pytest.approx(a["model_entropy_bits"])
         assert found["identified_model_id"] in trial["models"]
-        assert found["stop_reason"] in ("entropy", "max_actions")
+        assert found["stop_reason"] in set(IdentifyStop)
+        if found["stop_reason"] == IdentifyStop.MAX_ACTIONS:
+            assert len(actions) == 4
         assert isinstance(found["correct"], bool)
 
     # screwdriver vs hex-driver: the handles differ (likelihood ratio ~5-11 per view), so the
