@@ -19,7 +19,7 @@ from sim_worker.actions.fetch_motion import (
     weight_load_n,
 )
 from sim_worker.actions.grasp import PREGRASP_BACK_M, SLIDE_SPEED_RAD_S
-from sim_worker.sim.fetch_scene import FetchScene
+from sim_worker.sim.fetch_scene import FetchScene, ForceGuard, MoveResult
 
 #: The lowering starts this far above the grasp pose and may go this far below it.
 ABOVE_M = 0.015
@@ -30,6 +30,18 @@ UNLOADED_FRACTION = 0.5
 #: Met higher than this above the place: something occupies it.
 OCCUPIED_ABOVE_M = 0.008
 RETREAT_UP_M = 0.1
+#: The peg-in-hole search: where the lowering is tried, relative to the grasp pose (x, y) m.
+SEARCH_OFFSETS_M = (
+    (0.0, 0.0),
+    (-0.001, 0.0),
+    (0.001, 0.0),
+    (0.0, -0.001),
+    (0.0, 0.001),
+    (-0.002, 0.0),
+    (0.002, 0.0),
+    (0.0, -0.002),
+    (0.0, 0.002),
+)
 #: The guard's running mean of the load: weight of each new reading.
 GUARD_SMOOTHING = 0.05
 
@@ -51,9 +63,7 @@ def place(scene: FetchScene, obj: ObjectSpec, grasp_pose_m: np.ndarray) -> Outco
         mean_n += GUARD_SMOOTHING * (float((rotation @ force_n)[2]) - mean_n)
         return mean_n < held_n - UNLOADED_FRACTION * weight_n
 
-    bottom = grasp_pose_m - np.array([0.0, 0.0, BELOW_M])
-    lowered = cartesian_move(scene, bottom, GUARDED_SPEED_RAD_S, guard=unloaded)
-    met_z = float(scene.believed_hand()[0][2])
+    met_z, lowered = _search_lower(scene, grasp_pose_m, unloaded)
     readings = {"met_above_place_m": met_z - float(grasp_pose_m[2])}
     if lowered is None:
         return Outcome(False, "the place is out of the arm's reach", readings)
@@ -63,8 +73,9 @@ def place(scene: FetchScene, obj: ObjectSpec, grasp_pose_m: np.ndarray) -> Outco
         cartesian_move(scene, above + np.array([0.0, 0.0, RETREAT_UP_M]), SLIDE_SPEED_RAD_S)
         return Outcome(
             False,
-            f"met a support {100 * readings['met_above_place_m']:.1f} cm above the place (the "
-            "socket occupied, or the peg on its rim); still holding the object",
+            f"met a support {100 * readings['met_above_place_m']:.1f} cm above the place at "
+            f"every one of {len(SEARCH_OFFSETS_M)} tries (the socket occupied, or the peg on "
+            "its rim); still holding the object",
             readings,
         )
     scene.move_fingers(scene.fetch.open_m)
@@ -73,3 +84,24 @@ def place(scene: FetchScene, obj: ObjectSpec, grasp_pose_m: np.ndarray) -> Outco
     cartesian_move(scene, back, SLIDE_SPEED_RAD_S)
     cartesian_move(scene, back + np.array([0.0, 0.0, RETREAT_UP_M]), SLIDE_SPEED_RAD_S)
     return Outcome(True, "placed: the support took the load, the hand opened and backed out", readings)
+
+
+def _search_lower(
+    scene: FetchScene, grasp_pose_m: np.ndarray, guard: ForceGuard
+) -> tuple[float, MoveResult | None]:
+    """Lower guarded at the place, and again at each SEARCH_OFFSETS_M beside it while the
+    support is met early (a peg on the socket's rim: a peg-in-hole search); returns the height
+    (m) the hand was stopped at and the last lowering."""
+    lowered: MoveResult | None = None
+    met_z = float("inf")
+    for dx, dy in SEARCH_OFFSETS_M:
+        place_here = grasp_pose_m + np.array([dx, dy, 0.0])
+        if lowered is not None:  # back up above the rim and beside it
+            cartesian_move(scene, place_here + np.array([0.0, 0.0, ABOVE_M]), SLIDE_SPEED_RAD_S)
+        lowered = cartesian_move(
+            scene, place_here - np.array([0.0, 0.0, BELOW_M]), GUARDED_SPEED_RAD_S, guard=guard
+        )
+        met_z = float(scene.believed_hand()[0][2])
+        if lowered is None or not lowered.stopped or met_z - grasp_pose_m[2] <= OCCUPIED_ABOVE_M:
+            break
+    return met_z, lowered

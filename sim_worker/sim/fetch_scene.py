@@ -73,7 +73,8 @@ class MoveResult:
 
 class FetchScene:
     """The Fetch before the stand (or table) holding `obj`, rendering width_px x height_px
-    depth frames from its head camera with `profile`'s noise."""
+    depth frames from its head camera with `profile`'s noise (socket_plug: see
+    fetch_world._add_socket_plug)."""
 
     def __init__(
         self,
@@ -82,9 +83,10 @@ class FetchScene:
         profile: NoiseProfile,
         width_px: int = 320,
         height_px: int = 240,
+        socket_plug: bool = False,
     ) -> None:
         self.obj, self.fetch, self.profile = obj, fetch, profile
-        self.model = m = fetch_world_model(obj, fetch)
+        self.model = m = fetch_world_model(obj, fetch, socket_plug)
         self.data = mujoco.MjData(m)
         arm = fetch.arm
         joints = [object_id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in arm.arm_joints]

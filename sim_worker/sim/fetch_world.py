@@ -30,6 +30,8 @@ from sim_worker.sim.contact_world import (
     HIDDEN_GROUP,
     ROBOT_CONAFFINITY,
     ROBOT_CONTYPE,
+    WORLD_CONAFFINITY,
+    WORLD_CONTYPE,
     WRIST_LOAD_CELL_SITE,
     contact_spec,
 )
@@ -72,7 +74,9 @@ WRIST_TORQUE_SENSOR = "wrist_torque"
 # 5.4 cm behind it, the vendored robot0:grip site 2 cm ahead).
 GRASP_SITE = "grasp"
 GRASP_SITE_POS_M = (0.0, 0.0, 0.0)
-# Rendering: the world's offscreen buffer and quality settings come from tool_stand.xml.
+# Tests' occupied socket: a 2 x 2 x 1 cm box (half-sizes) that sits on the post's top.
+SOCKET_PLUG_BODY = "socket_plug"
+SOCKET_PLUG_HALF_M = (0.01, 0.01, 0.005)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -262,8 +266,23 @@ def _finger_contacts(world: mujoco.MjSpec, fetch: FetchDescription) -> None:
         geom.solimp = list(CONTACT_SOLIMP)
 
 
-def fetch_world_spec(obj: ObjectSpec, fetch: FetchDescription) -> mujoco.MjSpec:
-    """The contact world with obj and the Fetch at its base pose, as an MjSpec."""
+def _add_socket_plug(world: mujoco.MjSpec) -> None:
+    """A mocap box parked under the floor that a test can put into the stand's socket (an
+    occupied socket); static, so it touches nothing while parked."""
+    plug = world.worldbody.add_body(name=SOCKET_PLUG_BODY, mocap=True, pos=[0.0, 0.0, -1.0])
+    geom = plug.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_BOX, size=list(SOCKET_PLUG_HALF_M), rgba=[0.2, 0.2, 0.2, 1.0]
+    )
+    geom.contype, geom.conaffinity = WORLD_CONTYPE, WORLD_CONAFFINITY
+    geom.solref = list(CONTACT_SOLREF)
+    geom.solimp = list(CONTACT_SOLIMP)
+
+
+def fetch_world_spec(
+    obj: ObjectSpec, fetch: FetchDescription, socket_plug: bool = False
+) -> mujoco.MjSpec:
+    """The contact world with obj and the Fetch at its base pose, as an MjSpec (with the socket
+    plug when socket_plug: see _add_socket_plug)."""
     xml, assets = scene_xml(World.CONTACT, obj)
     world = mujoco.MjSpec.from_string(xml, assets=assets)
     _replace_torso(world)
@@ -278,6 +297,8 @@ def fetch_world_spec(obj: ObjectSpec, fetch: FetchDescription) -> mujoco.MjSpec:
     world.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     world.option.impratio = IMPRATIO
     contact_spec(world, socket_of(obj), _contact_arm(fetch))
+    if socket_plug:
+        _add_socket_plug(world)
     _finger_contacts(world, fetch)
     world.add_sensor(
         name=WRIST_TORQUE_SENSOR,
@@ -309,12 +330,14 @@ def _contact_arm(fetch: FetchDescription) -> RobotDescription:
     )
 
 
-def fetch_world_model(obj: ObjectSpec, fetch: FetchDescription) -> mujoco.MjModel:
+def fetch_world_model(
+    obj: ObjectSpec, fetch: FetchDescription, socket_plug: bool = False
+) -> mujoco.MjModel:
     """The compiled contact world with obj and the Fetch (SceneError with MuJoCo's message)."""
     try:
         with warnings.catch_warnings():
             # attach's empty prefix keeps the spec's names; atg never saves the model as XML
             warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
-            return fetch_world_spec(obj, fetch).compile()
+            return fetch_world_spec(obj, fetch, socket_plug).compile()
     except ValueError as exc:
         raise SceneError(f"cannot build the Fetch world with {obj.name!r}: {exc}") from exc

@@ -1,0 +1,59 @@
+"""The Fetch's grasp, lift and place controllers in the real MuJoCo contact world."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.noise_profile import REALISTIC
+from planner.objects import load_object
+from sim_worker.actions.grasp import grasp, pregrasp
+from sim_worker.actions.lift import hold, lift
+from sim_worker.actions.place import place
+from sim_worker.sim.fetch_scene import FetchScene
+from sim_worker.sim.fetch_world import SOCKET_PLUG_BODY, load_fetch
+from sim_worker.sim.sensor import draw_trial_errors
+from sim_worker.trial.grasp_trial import run_grasp_trial
+
+pytestmark = pytest.mark.sim
+
+
+@pytest.fixture(scope="module")
+def scene() -> FetchScene:
+    return FetchScene(load_object("screwdriver"), load_fetch(), REALISTIC, socket_plug=True)
+
+
+def test_grasp_lift_hold_place_of_the_screwdriver(scene: FetchScene) -> None:
+    # seed 1 of realistic: a trial whose peg finds the socket at the first lowering
+    result = run_grasp_trial(scene, REALISTIC, 1)
+    assert result["grasped"] and result["lifted"] and not result["dropped"], result
+    assert 9.0 < result["lift_height_cm"] < 11.0
+    assert result["slip_cm"] < 0.2
+    assert result["max_grip_force_n"] == pytest.approx(40.0, abs=0.5)
+    assert result["placed"] and result["place_tilt_deg"] < 2.0, result
+    assert all(v["ok"] for v in result["robot"].values()), result["robot"]
+
+
+def test_closing_on_nothing_is_not_in_hand(scene: FetchScene) -> None:
+    scene.reset(draw_trial_errors(REALISTIC, 2, 7))
+    outcome, target = pregrasp(scene, scene.obj)
+    assert outcome.ok and target is not None
+    # beside the handle instead of around it: the fingers close on air
+    verdict = grasp(scene, target + np.array([-0.12, 0.0, 0.0]))
+    assert not verdict.ok and "nothing" in verdict.reason
+
+
+def test_a_place_into_an_occupied_socket_fails_safely(scene: FetchScene) -> None:
+    scene.reset(draw_trial_errors(REALISTIC, 1, 7))
+    outcome, target = pregrasp(scene, scene.obj)
+    assert outcome.ok and target is not None
+    assert grasp(scene, target).ok
+    grasp_pose, _ = scene.believed_hand()
+    assert lift(scene, scene.obj).ok and hold(scene, scene.obj, 0.5).ok
+    plug = int(scene.model.body_mocapid[scene.model.body(SOCKET_PLUG_BODY).id])
+    rest = scene.truth_tool_rest_pos_m()
+    scene.data.mocap_pos[plug] = [rest[0], rest[1], rest[2] + 0.005]  # on the post's top
+    verdict = place(scene, scene.obj, grasp_pose)
+    assert not verdict.ok and "still holding" in verdict.reason
+    assert scene.truth_fingers_on_tool() == 2  # it kept the tool
+    assert scene.truth_tool_pos_m()[2] > rest[2] + 0.02  # above the plug, not dropped
