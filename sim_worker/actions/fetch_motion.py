@@ -27,6 +27,9 @@ GRASP_BAND_M = 0.02
 #: Fewer points than this in the grasp band: the object is not in view.
 MIN_OBJECT_POINTS = 30
 GRAVITY_M_S2 = 9.81
+#: A move ends when the joints are slower than a milliradian per second, but the heavily damped
+#: arm still creeps: the wrist's reading settles to a tenth of the tools' weight within 1 s.
+LOAD_SETTLE_S = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,9 +101,12 @@ def cartesian_move(
     return result
 
 
-def weight_load_n(scene: FetchScene, duration_s: float = 0.2) -> float:
-    """The load the wrist carries (N), upward positive: the averaged force reading turned into
-    the world by the encoders' kinematics."""
+def weight_load_n(
+    scene: FetchScene, duration_s: float = 0.2, settle_s: float = LOAD_SETTLE_S
+) -> float:
+    """The load the wrist carries (N), upward positive: the force readings of duration_s
+    averaged after settle_s of stillness, turned into the world by the encoders' kinematics."""
+    scene.hold(settle_s)
     force = scene.wrist_force_mean_n(duration_s)
     return float((scene.wrist_world_rotation() @ force)[2])
 

@@ -4,7 +4,9 @@ pregrasp: from the parked arm the robot finds the object's centre at its grasp h
 head camera's depth (the segmented cloud above the fitted table, placed by the believed camera
 pose), then moves the open hand to beside it, PREGRASP_BACK_M short of it along the approach
 (the gripper's x axis, the world's +x), through a waypoint above and behind.
-grasp: slides in to the centre, closes the fingers to the force limit and judges from the
+grasp: slides in to the centre, reads the open hand's own load on the wrist (the baseline
+the lift's weight test needs: once closed, the grip passes the stand's contact forces to the
+wrist), closes the fingers to the force limit and judges from the
 finger encoders and the motors' force that the object is in hand: both fingers stopped short
 of closed, and the grip force held at the limit.
 """
@@ -19,6 +21,7 @@ from sim_worker.actions.fetch_motion import (
     cartesian_move,
     object_centre_m,
     solve_pose,
+    weight_load_n,
 )
 from sim_worker.sim.fetch_scene import FetchScene
 
@@ -65,9 +68,11 @@ def grasp(scene: FetchScene, target_m: np.ndarray) -> Outcome:
     """Slide the hand's centre to target_m (3,) m, close to the force limit, and judge."""
     if cartesian_move(scene, target_m, SLIDE_SPEED_RAD_S) is None:
         return Outcome(False, "the grasp pose is out of the arm's reach")
+    empty_n = weight_load_n(scene)  # the open hand's own load, before it touches anything
     scene.move_fingers(scene.fetch.closed_m)
     scene.hold(GRIP_SETTLE_S)
-    return judge_grip(scene)
+    verdict = judge_grip(scene)
+    return Outcome(verdict.ok, verdict.reason, {**verdict.readings, "empty_load_n": empty_n})
 
 
 def judge_grip(scene: FetchScene) -> Outcome:

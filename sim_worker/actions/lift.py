@@ -1,8 +1,11 @@
 """The Fetch's lift and hold controllers.
 
 lift: raises the hand straight up by a height and judges from the robot's own sensing that the
-object came with it: the wrist's load rose by the object's weight (its model's mass), and the
-depth image sees through where the object stood (rays to the vacated column pass beyond it).
+object came with it: the wrist's load rose by the object's weight (its model's mass) above the
+open hand's own load (read before the grip closed), and the depth image does not see it where
+it stood (rays to that column end there: occupied; pass beyond it: clear). For the Fetch's
+frontal grasp the forearm hides that column from the head camera (measured: every ray ends on
+the arm), so the load alone decides and the verdict says so.
 hold: keeps the object up for a time; it is still held when the fingers have not closed
 further and the load has not fallen.
 """
@@ -33,9 +36,12 @@ COLUMN_MARGIN_M = 0.01
 HOLD_SLIP_M = 0.002
 
 
-def lift(scene: FetchScene, obj: ObjectSpec, height_m: float = LIFT_HEIGHT_M) -> Outcome:
-    """Raise the hand by height_m and judge that obj rose with it."""
-    before_n = weight_load_n(scene)
+def lift(
+    scene: FetchScene, obj: ObjectSpec, empty_load_n: float, height_m: float = LIFT_HEIGHT_M
+) -> Outcome:
+    """Raise the hand by height_m and judge that obj rose with it: the load rose from
+    empty_load_n (N, the open hand's, read by grasp) by obj's weight."""
+    before_n = empty_load_n
     start, _ = scene.believed_hand()
     if cartesian_move(scene, start + [0.0, 0.0, height_m], LIFT_SPEED_RAD_S) is None:
         return Outcome(False, "the lifted pose is out of the arm's reach")
@@ -58,7 +64,17 @@ def lift(scene: FetchScene, obj: ObjectSpec, height_m: float = LIFT_HEIGHT_M) ->
                        f"{weight_n:.2f} N", readings)
     if occupied > 0:
         return Outcome(False, "the depth image still sees the object where it stood", readings)
-    return Outcome(True, "lifted: the load rose by the object's weight", readings)
+    if clear == 0:
+        # the head looks along the arm at a frontal grasp: its own forearm hides the column
+        return Outcome(
+            True,
+            "lifted: the load rose by the object's weight (the arm hides where it stood from "
+            "the head camera)",
+            readings,
+        )
+    return Outcome(
+        True, "lifted: the load rose by the object's weight and its place is empty", readings
+    )
 
 
 def hold(scene: FetchScene, obj: ObjectSpec, duration_s: float) -> Outcome:

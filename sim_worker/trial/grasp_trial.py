@@ -27,6 +27,9 @@ HOLD_S = 3.0
 # trial that did not lift it leaves it this far from its rest or this tilted.
 LIFTED_FRACTION = 0.8
 PLACED_XY_M = 0.005
+# A tin has no socket: set down upright on the table within 2 cm of where it stood (the first
+# finger to touch it pushes it across the table by millimetres before the other meets it).
+PLACED_TABLE_XY_M = 0.02
 PLACED_Z_M = 0.005
 PLACED_TILT_DEG = 5.0
 KNOCKED_M = 0.01
@@ -53,9 +56,10 @@ def run_grasp_trial(scene: FetchScene, profile: NoiseProfile, seed: int) -> dict
         max_grip = float(np.max(scene.grip_force_n()))
         grasped = scene.truth_fingers_on_tool() == 2
         grasp_pose, _ = scene.believed_hand()
+        grasp_fingers = scene.finger_positions_m()
         if outcome.ok:
             z0 = scene.truth_tool_pos_m()[2]
-            outcome = lift(scene, scene.obj)
+            outcome = lift(scene, scene.obj, outcome.readings["empty_load_n"])
             verdicts["lift"] = _verdict(outcome)
             lift_cm = 100.0 * float(scene.truth_tool_pos_m()[2] - z0)
             lifted = lift_cm >= 100.0 * LIFTED_FRACTION * LIFT_HEIGHT_M
@@ -68,13 +72,14 @@ def run_grasp_trial(scene: FetchScene, profile: NoiseProfile, seed: int) -> dict
                 dropped = lifted and scene.truth_tool_pos_m()[2] - z0 < 0.5 * LIFT_HEIGHT_M
                 max_grip = max(max_grip, float(np.max(scene.grip_force_n())))
                 if outcome.ok:
-                    verdicts["place"] = _verdict(place(scene, scene.obj, grasp_pose))
+                    verdicts["place"] = _verdict(place(scene, scene.obj, grasp_pose, grasp_fingers))
     end = scene.truth_tool_pos_m()
     tilt = scene.truth_tool_tilt_deg()
     off_xy = float(np.linalg.norm(end[:2] - rest[:2]))
+    near_m = PLACED_XY_M if scene.obj.rests_on == "stand" else PLACED_TABLE_XY_M
     placed = (
         "place" in verdicts
-        and off_xy < PLACED_XY_M
+        and off_xy < near_m
         and abs(float(end[2] - rest[2])) < PLACED_Z_M
         and tilt < PLACED_TILT_DEG
     )

@@ -47,13 +47,15 @@ def test_a_place_into_an_occupied_socket_fails_safely(scene: FetchScene) -> None
     scene.reset(draw_trial_errors(REALISTIC, 1, 7))
     outcome, target = pregrasp(scene, scene.obj)
     assert outcome.ok and target is not None
-    assert grasp(scene, target).ok
+    grasped = grasp(scene, target)
+    assert grasped.ok
     grasp_pose, _ = scene.believed_hand()
-    assert lift(scene, scene.obj).ok and hold(scene, scene.obj, 0.5).ok
+    grasp_fingers = scene.finger_positions_m()
+    assert lift(scene, scene.obj, grasped.readings["empty_load_n"]).ok and hold(scene, scene.obj, 0.5).ok
     plug = int(scene.model.body_mocapid[scene.model.body(SOCKET_PLUG_BODY).id])
     rest = scene.truth_tool_rest_pos_m()
     scene.data.mocap_pos[plug] = [rest[0], rest[1], rest[2] + 0.005]  # on the post's top
-    verdict = place(scene, scene.obj, grasp_pose)
+    verdict = place(scene, scene.obj, grasp_pose, grasp_fingers)
     assert not verdict.ok and "still holding" in verdict.reason
     assert scene.truth_fingers_on_tool() == 2  # it kept the tool
     assert scene.truth_tool_pos_m()[2] > rest[2] + 0.02  # above the plug, not dropped

@@ -5,10 +5,10 @@ name: fetch
 description: "Fetch mobile manipulator: 7-DOF arm, torso lift, parallel gripper, pan-tilt RGB-D head"
 mjcf: mjcf/robot.xml
 scene: attach
-# The base 0.67 m behind the stand's post (x 0.6): the handle is 0.52 m in front of the
-# shoulder's pan axis, where a horizontal grasp at the stand's height is comfortable with the
-# torso raised (docs/decisions/0042-the-fetch.md).
-base: {pos_m: [-0.45, 0.0, 0.0], yaw_rad: 0.0}
+# The base 1.0 m behind the stand's post (x 0.6): the handle is 0.97 m in front of the
+# shoulder's pan axis. Nearer, a level grasp at the stand's height folds the elbow to its limit;
+# farther, the tins' grasp (9 cm above the table) straightens it (docs/decisions/0042-the-fetch.md).
+base: {pos_m: [-0.4, 0.0, 0.0], yaw_rad: 0.0}
 arm:
   joints:
     - robot0:shoulder_pan_joint
