@@ -25,7 +25,6 @@ from sim_worker.sim.assembly import Fixtures
 from sim_worker.sim.camera import CameraPose, Intrinsics, intrinsics_from_fovy, pose_from_mujoco
 from sim_worker.sim.contact_world import FLOOR_PLANE_GEOM, WRIST_FORCE_SENSOR
 from sim_worker.sim.fetch_world import (
-    GRASP_SITE,
     HEAD_ACTUATORS,
     WRIST_TORQUE_SENSOR,
     FetchDescription,
@@ -119,13 +118,13 @@ class FetchScene:
             [object_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in HEAD_ACTUATORS]
         )
         self.camera_id = object_id(m, mujoco.mjtObj.mjOBJ_CAMERA, fetch.head_camera)
-        self.grasp_site_id = object_id(m, mujoco.mjtObj.mjOBJ_SITE, GRASP_SITE)
+        self.grasp_site_id = object_id(m, mujoco.mjtObj.mjOBJ_SITE, arm.hand_site)
         self.force_adr = int(m.sensor_adr[object_id(m, mujoco.mjtObj.mjOBJ_SENSOR, WRIST_FORCE_SENSOR)])
         self.torque_adr = int(
             m.sensor_adr[object_id(m, mujoco.mjtObj.mjOBJ_SENSOR, WRIST_TORQUE_SENSOR)]
         )
         self.fixtures = Fixtures.resolve(m)
-        self.ik = ArmIk(m, GRASP_SITE, arm.arm_joints)
+        self.ik = ArmIk(m, arm.hand_site, arm.arm_joints)
         self.ik.data.qpos[self.torso_qpos] = fetch.torso_position_m
         self.intrinsics: Intrinsics = intrinsics_from_fovy(
             float(m.cam_fovy[self.camera_id]), width_px, height_px

@@ -10,7 +10,10 @@ import numpy as np
 import pytest
 
 from planner.objects import load_object
-from sim_worker.sim.fetch_world import FETCH_DIR, fetch_world_model, load_fetch
+from sim_worker.robots.library import library_root
+from sim_worker.sim.fetch_world import fetch_world_model, load_fetch
+
+FETCH_DIR = library_root() / "fetch"
 
 pytestmark = pytest.mark.sim
 
@@ -19,8 +22,8 @@ def test_every_vendored_file_matches_its_provenance_hash() -> None:
     provenance = (FETCH_DIR / "mjcf" / "PROVENANCE.md").read_text(encoding="utf-8")
     listed = dict(re.findall(r"`([0-9a-f]{64})`\s+\|\s+`([^`]+)`", provenance)[::1])
     hashes = {name: digest for digest, name in listed.items()}
-    files = sorted(p for p in (FETCH_DIR / "mjcf").iterdir() if p.suffix in (".xml", ".stl"))
-    assert len(files) == 20
+    files = sorted(p for p in (FETCH_DIR / "mjcf").iterdir() if p.suffix != ".md")
+    assert len(files) == 21  # robot.xml, shared.xml, block.png and 18 meshes
     for path in files:
         assert hashes[path.name] == hashlib.sha256(path.read_bytes()).hexdigest(), path.name
 
