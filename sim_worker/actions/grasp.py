@@ -8,7 +8,8 @@ grasp: slides in to the centre, reads the open hand's own load on the wrist (the
 the lift's weight test needs: once closed, the grip passes the stand's contact forces to the
 wrist), closes the fingers to the force limit and judges from the
 finger encoders and the motors' force that the object is in hand: both fingers stopped short
-of closed, and the grip force held at the limit.
+of closed, and the grip force held at the limit. It then holds at HOLD_FORCE_FRACTION of the
+limit (see there).
 """
 
 from __future__ import annotations
@@ -41,6 +42,10 @@ MIN_FINGER_GAP_M = 0.003
 #: ...and the motors' force held at this fraction of the limit.
 HELD_FORCE_FRACTION = 0.9
 GRIP_SETTLE_S = 0.2
+#: Once in hand the fingers hold at this fraction of the limit, where the motors' forces still
+#: differ with the fingers' positions: the pair then centres the object in the hand instead of
+#: sliding across it as one.
+HOLD_FORCE_FRACTION = 0.75
 
 
 def pregrasp(scene: FetchScene, obj: ObjectSpec) -> tuple[Outcome, np.ndarray | None]:
@@ -72,6 +77,8 @@ def grasp(scene: FetchScene, target_m: np.ndarray) -> Outcome:
     scene.move_fingers(scene.fetch.closed_m)
     scene.hold(GRIP_SETTLE_S)
     verdict = judge_grip(scene)
+    if verdict.ok:
+        scene.squeeze_fingers(HOLD_FORCE_FRACTION * scene.fetch.max_force_n)
     return Outcome(verdict.ok, verdict.reason, {**verdict.readings, "empty_load_n": empty_n})
 
 
@@ -84,6 +91,7 @@ def judge_grip(scene: FetchScene) -> Outcome:
         "finger_r_m": float(fingers[0]),
         "finger_l_m": float(fingers[1]),
         "grip_force_n": float(np.min(force)),
+        "max_grip_force_n": float(np.max(force)),
     }
     if np.any(fingers < f.closed_m + MIN_FINGER_GAP_M):
         return Outcome(False, "the fingers closed on nothing", readings)

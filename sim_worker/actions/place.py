@@ -29,7 +29,12 @@ from sim_worker.sim.fetch_scene import FetchScene
 #: this far below it.
 ABOVE_M = 0.04
 BELOW_M = 0.005
-LOWER_STEP_M = 0.001
+LOWER_STEP_M = 0.002
+#: Within FINE_FROM_M of the place the steps are FINE_STEP_M: a peg that lands on the socket's
+#: rim is then pressed by a fraction of a millimetre of servo travel, not enough to turn it in
+#: the grip before the search moves it aside.
+FINE_FROM_M = 0.03
+FINE_STEP_M = 0.0003
 GUARDED_SPEED_RAD_S = 0.1
 #: Each step's load: readings over LOAD_READ_S after LOAD_SETTLE_S of stillness.
 LOAD_SETTLE_S = 0.1
@@ -66,8 +71,10 @@ def lower_until_unloaded(
     here, _ = scene.believed_hand()
     z = float(here[2])
     q = scene.encoders_rad()
+    fine_from_z = bottom_z_m + BELOW_M + FINE_FROM_M
     while z > bottom_z_m:
-        z = max(bottom_z_m, z - LOWER_STEP_M)
+        step = LOWER_STEP_M if z > fine_from_z else FINE_STEP_M
+        z = max(bottom_z_m, z - step)
         solved = solve_pose(scene, np.array([xy_m[0], xy_m[1], z]), q)
         if solved is None:
             return None

@@ -296,6 +296,15 @@ class FetchScene:
                 break
         self.check_stable()
 
+    def squeeze_fingers(self, force_n: float) -> None:
+        """Hold what the fingers have with force_n each, below the motors' limit: both are
+        commanded force_n / kp inside their mean position, so unequal forces push the pair back
+        to centre (saturated at the limit, the pair slides across the hand as one)."""
+        m, d = self.model, self.data
+        kp = float(m.actuator_gainprm[self.finger_actuators[0], 0])
+        mean_m = float(np.mean(d.qpos[self.finger_qpos]))
+        self.move_fingers(max(self.fetch.closed_m, mean_m - force_n / kp))
+
     def hold(self, duration_s: float) -> None:
         """Keep every command for duration_s of simulated time."""
         for _ in range(round(duration_s / self.model.opt.timestep)):

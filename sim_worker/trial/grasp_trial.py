@@ -53,7 +53,7 @@ def run_grasp_trial(scene: FetchScene, profile: NoiseProfile, seed: int) -> dict
     if outcome.ok and target is not None:
         outcome = grasp(scene, target)
         verdicts["grasp"] = _verdict(outcome)
-        max_grip = float(np.max(scene.grip_force_n()))
+        max_grip = float(outcome.readings.get("max_grip_force_n", np.max(scene.grip_force_n())))
         grasped = scene.truth_fingers_on_tool() == 2
         grasp_pose, _ = scene.believed_hand()
         grasp_fingers = scene.finger_positions_m()
