@@ -14,7 +14,7 @@ import numpy as np
 
 from planner.objects import ObjectSpec
 from sim_worker.sim.camera import project
-from sim_worker.sim.fetch_scene import ForceGuard, FetchScene, MoveResult
+from sim_worker.sim.fetch_scene import FetchScene, ForceGuard, MoveResult
 from sim_worker.sim.object_mjcf import STAND_TOP_Z_M
 from sim_worker.sim.segmentation import segment_above_fitted_table
 
@@ -120,14 +120,12 @@ def column_views(
     hidden when something nearer blocks it (or no depth)."""
     depth = scene.depth_frame()
     pose = scene.believed_camera()
-    points = np.array(
-        [[centre_m[0], centre_m[1], z] for z in np.linspace(z_lo_m, z_hi_m, count)]
-    )
+    points = np.array([[centre_m[0], centre_m[1], z] for z in np.linspace(z_lo_m, z_hi_m, count)])
     pixels, point_depths = project(points, pose, scene.intrinsics)
     occupied = clear = hidden = 0
     h, w = depth.shape
     for (u, v), point_depth in zip(pixels, point_depths, strict=True):
-        col, row = int(round(u)), int(round(v))
+        col, row = round(float(u)), round(float(v))
         if not (0 <= row < h and 0 <= col < w) or depth[row, col] <= 0.0:
             hidden += 1
             continue

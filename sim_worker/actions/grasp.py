@@ -97,4 +97,6 @@ def judge_grip(scene: FetchScene) -> Outcome:
         return Outcome(False, "the fingers closed on nothing", readings)
     if np.any(force < HELD_FORCE_FRACTION * f.max_force_n):
         return Outcome(False, "the grip force does not hold", readings)
-    return Outcome(True, "in hand: the fingers stopped short of closed at the force limit", readings)
+    return Outcome(
+        True, "in hand: the fingers stopped short of closed at the force limit", readings
+    )

@@ -12,6 +12,8 @@ further and the load has not fallen.
 
 from __future__ import annotations
 
+import numpy as np
+
 from planner.objects import ObjectSpec
 from sim_worker.actions.fetch_motion import (
     GRAVITY_M_S2,
@@ -43,7 +45,7 @@ def lift(
     empty_load_n (N, the open hand's, read by grasp) by obj's weight."""
     before_n = empty_load_n
     start, _ = scene.believed_hand()
-    if cartesian_move(scene, start + [0.0, 0.0, height_m], LIFT_SPEED_RAD_S) is None:
+    if cartesian_move(scene, start + np.array([0.0, 0.0, height_m]), LIFT_SPEED_RAD_S) is None:
         return Outcome(False, "the lifted pose is out of the arm's reach")
     after_n = weight_load_n(scene)
     weight_n = obj.mass_kg * GRAVITY_M_S2
@@ -60,8 +62,11 @@ def lift(
         "column_hidden": float(hidden),
     }
     if abs(rise_n - weight_n) > WEIGHT_TOLERANCE * weight_n:
-        return Outcome(False, f"the wrist load rose {rise_n:.2f} N, not the object's "
-                       f"{weight_n:.2f} N", readings)
+        return Outcome(
+            False,
+            f"the wrist load rose {rise_n:.2f} N, not the object's {weight_n:.2f} N",
+            readings,
+        )
     if occupied > 0:
         return Outcome(False, "the depth image still sees the object where it stood", readings)
     if clear == 0:

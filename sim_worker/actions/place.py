@@ -95,8 +95,9 @@ def _search(
         xy = place_m[:2] + np.array([dx, dy])
         if result is not None:  # back up off the rim, then beside it
             here, _ = scene.believed_hand()
-            cartesian_move(scene, np.array([here[0], here[1], here[2] + SEARCH_BACKUP_M]),
-                           SLIDE_SPEED_RAD_S)
+            cartesian_move(
+                scene, np.array([here[0], here[1], here[2] + SEARCH_BACKUP_M]), SLIDE_SPEED_RAD_S
+            )
             here, _ = scene.believed_hand()
             cartesian_move(scene, np.array([xy[0], xy[1], here[2]]), SLIDE_SPEED_RAD_S)
         result = lower_until_unloaded(scene, xy, float(place_m[2]) - BELOW_M, held_n, drop_n)

@@ -106,7 +106,9 @@ class FetchScene:
         self.finger_actuators = np.array(
             [object_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in fetch.finger_actuators]
         )
-        self.torso_qpos = int(m.jnt_qposadr[object_id(m, mujoco.mjtObj.mjOBJ_JOINT, fetch.torso_joint)])
+        self.torso_qpos = int(
+            m.jnt_qposadr[object_id(m, mujoco.mjtObj.mjOBJ_JOINT, fetch.torso_joint)]
+        )
         self.torso_actuator = object_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, fetch.torso_actuator)
         self.head_qpos = np.array(
             [
@@ -119,7 +121,9 @@ class FetchScene:
         )
         self.camera_id = object_id(m, mujoco.mjtObj.mjOBJ_CAMERA, fetch.head_camera)
         self.grasp_site_id = object_id(m, mujoco.mjtObj.mjOBJ_SITE, arm.hand_site)
-        self.force_adr = int(m.sensor_adr[object_id(m, mujoco.mjtObj.mjOBJ_SENSOR, WRIST_FORCE_SENSOR)])
+        self.force_adr = int(
+            m.sensor_adr[object_id(m, mujoco.mjtObj.mjOBJ_SENSOR, WRIST_FORCE_SENSOR)]
+        )
         self.torque_adr = int(
             m.sensor_adr[object_id(m, mujoco.mjtObj.mjOBJ_SENSOR, WRIST_TORQUE_SENSOR)]
         )

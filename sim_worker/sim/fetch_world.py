@@ -145,9 +145,7 @@ def _element(element: Any, name: str) -> Any:
     return element
 
 
-def _position_actuator(
-    spec: mujoco.MjSpec, name: str, joint: str, kp: float, limit: float
-) -> None:
+def _position_actuator(spec: mujoco.MjSpec, name: str, joint: str, kp: float, limit: float) -> None:
     actuator = spec.add_actuator(name=name, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
     actuator.set_to_position(kp=kp)
     actuator.inheritrange = 1.0
@@ -235,6 +233,33 @@ def _contact_arm(fetch: FetchDescription) -> RobotDescription:
     )
 
 
+# What MuJoCo warns of when attach keeps the child's names: harmless here (atg never saves the
+# model as XML, and the child's meshes were read from disk by its loader).
+ATTACH_NOTICES = (
+    "Attaching a spec with an empty prefix",
+    "Attaching a child without asset dict",
+)
+
+
+def _attach_quietly(world: mujoco.MjSpec, child: mujoco.MjSpec, frame: mujoco.MjsFrame) -> None:
+    """world.attach(child) at frame with an empty prefix (robot.yaml's names hold), without
+    MuJoCo's default warning handler, which would print the notices and append them to a
+    MUJOCO_LOG.TXT in the working directory; any other warning is re-issued."""
+    heard: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(heard.append)
+    try:
+        with warnings.catch_warnings():
+            for notice in ATTACH_NOTICES:  # the bindings raise them as Python warnings too
+                warnings.filterwarnings("ignore", message=notice)
+            world.attach(child, frame=frame, prefix="")
+    finally:
+        mujoco.set_mju_user_warning(previous)
+    for message in heard:
+        if not message.startswith(ATTACH_NOTICES):
+            warnings.warn(f"MuJoCo: {message}", stacklevel=2)
+
+
 def fetch_world_spec(
     obj: ObjectSpec, fetch: FetchDescription, socket_plug: bool = False
 ) -> mujoco.MjSpec:
@@ -249,7 +274,7 @@ def fetch_world_spec(
     frame = world.worldbody.add_frame(
         pos=list(fetch.base_pos_m), quat=[math.cos(half), 0.0, 0.0, math.sin(half)]
     )
-    world.attach(fetch_spec(fetch), frame=frame, prefix="")
+    _attach_quietly(world, fetch_spec(fetch), frame)
     listed = set(fetch.arm.collision_geoms)
     for geom in world.geoms:  # the vendored robot collides only where the spec lists
         if geom.name.startswith("robot0:") and geom.name not in listed:
@@ -274,11 +299,6 @@ def fetch_world_model(
 ) -> mujoco.MjModel:
     """The compiled contact world with obj and the Fetch (SceneError with MuJoCo's message)."""
     try:
-        with warnings.catch_warnings():
-            # attach's empty prefix keeps the spec's names; atg never saves the model as XML
-            warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
-            # the child's meshes are read from disk by its loader; nothing attaches it again
-            warnings.filterwarnings("ignore", message="Attaching a child without asset dict")
-            return fetch_world_spec(obj, fetch, socket_plug).compile()
+        return fetch_world_spec(obj, fetch, socket_plug).compile()
     except ValueError as exc:
         raise SceneError(f"cannot build the Fetch world with {obj.name!r}: {exc}") from exc

@@ -51,7 +51,10 @@ def test_a_place_into_an_occupied_socket_fails_safely(scene: FetchScene) -> None
     assert grasped.ok
     grasp_pose, _ = scene.believed_hand()
     grasp_fingers = scene.finger_positions_m()
-    assert lift(scene, scene.obj, grasped.readings["empty_load_n"]).ok and hold(scene, scene.obj, 0.5).ok
+    assert (
+        lift(scene, scene.obj, grasped.readings["empty_load_n"]).ok
+        and hold(scene, scene.obj, 0.5).ok
+    )
     plug = int(scene.model.body_mocapid[scene.model.body(SOCKET_PLUG_BODY).id])
     rest = scene.truth_tool_rest_pos_m()
     scene.data.mocap_pos[plug] = [rest[0], rest[1], rest[2] + 0.005]  # on the post's top
