@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -241,23 +243,25 @@ ATTACH_NOTICES = (
 )
 
 
-def _attach_quietly(world: mujoco.MjSpec, child: mujoco.MjSpec, frame: mujoco.MjsFrame) -> None:
-    """world.attach(child) at frame with an empty prefix (robot.yaml's names hold), without
-    MuJoCo's default warning handler, which would print the notices and append them to a
-    MUJOCO_LOG.TXT in the working directory; any other warning is re-issued."""
+@contextmanager
+def _attach_notices_quiet() -> Iterator[None]:
+    """Within the block MuJoCo's ATTACH_NOTICES are dropped: its default warning handler would
+    print them and append them to a MUJOCO_LOG.TXT in the working directory, and the bindings
+    raise them as Python warnings too (at attach and again at compile). Any other MuJoCo
+    warning is re-issued."""
     heard: list[str] = []
     previous = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(heard.append)
     try:
         with warnings.catch_warnings():
-            for notice in ATTACH_NOTICES:  # the bindings raise them as Python warnings too
+            for notice in ATTACH_NOTICES:
                 warnings.filterwarnings("ignore", message=notice)
-            world.attach(child, frame=frame, prefix="")
+            yield
     finally:
         mujoco.set_mju_user_warning(previous)
-    for message in heard:
-        if not message.startswith(ATTACH_NOTICES):
-            warnings.warn(f"MuJoCo: {message}", stacklevel=2)
+        for message in heard:
+            if not message.startswith(ATTACH_NOTICES):
+                warnings.warn(f"MuJoCo: {message}", stacklevel=3)
 
 
 def fetch_world_spec(
@@ -274,7 +278,8 @@ def fetch_world_spec(
     frame = world.worldbody.add_frame(
         pos=list(fetch.base_pos_m), quat=[math.cos(half), 0.0, 0.0, math.sin(half)]
     )
-    _attach_quietly(world, fetch_spec(fetch), frame)
+    with _attach_notices_quiet():
+        world.attach(fetch_spec(fetch), frame=frame, prefix="")  # robot.yaml's names hold
     listed = set(fetch.arm.collision_geoms)
     for geom in world.geoms:  # the vendored robot collides only where the spec lists
         if geom.name.startswith("robot0:") and geom.name not in listed:
@@ -299,6 +304,8 @@ def fetch_world_model(
 ) -> mujoco.MjModel:
     """The compiled contact world with obj and the Fetch (SceneError with MuJoCo's message)."""
     try:
-        return fetch_world_spec(obj, fetch, socket_plug).compile()
+        spec = fetch_world_spec(obj, fetch, socket_plug)
+        with _attach_notices_quiet():
+            return spec.compile()
     except ValueError as exc:
         raise SceneError(f"cannot build the Fetch world with {obj.name!r}: {exc}") from exc
