@@ -42,6 +42,7 @@ from sim_worker.sim.sensor import (
     force_generator,
     frame_generator,
     noisy_force_n,
+    noisy_frame,
 )
 from sim_worker.sim.stepping import MAX_JOINT_SPEED_RAD_S, SETTLE_STILL_STEPS, SETTLE_VEL_RAD_S
 
@@ -110,12 +111,14 @@ class FetchScene:
             m.jnt_qposadr[object_id(m, mujoco.mjtObj.mjOBJ_JOINT, fetch.torso_joint)]
         )
         self.torso_actuator = object_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, fetch.torso_actuator)
-        self.head_qpos = np.array(
+        self._head_joints = np.array(
             [
-                m.jnt_qposadr[object_id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
+                object_id(m, mujoco.mjtObj.mjOBJ_JOINT, n)
                 for n in (fetch.pan_joint, fetch.tilt_joint)
             ]
         )
+        self.head_qpos = m.jnt_qposadr[self._head_joints]
+        self.head_dof = m.jnt_dofadr[self._head_joints]
         self.head_actuators = np.array(
             [object_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in HEAD_ACTUATORS]
         )
@@ -239,6 +242,26 @@ class FetchScene:
         self.renderer.update_scene(self.data, camera=self.camera_id)
         _, depth = self.renderer.render_rgbd()
         return apply_depth_noise(depth, self.profile, self._frame_rng)
+
+    def rgbd_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """One RGB-D frame from the head camera as its sensor reports it: rgb (H, W, 3) uint8
+        with the trial's lighting and noise, depth (H, W) float32 m with the depth noise."""
+        mujoco.mj_forward(self.model, self.data)
+        self.renderer.update_scene(self.data, camera=self.camera_id)
+        rgb, depth = self.renderer.render_rgbd()
+        assert self.errors is not None
+        return noisy_frame(rgb, depth, self.profile, self.errors, self._frame_rng)
+
+    def look(self, pan_rad: float, tilt_rad: float) -> None:
+        """Turn the head to (pan, tilt) rad within its joints' ranges: its servos hold it there
+        (placed at once: the head carries nothing, as the torso's is)."""
+        m, d = self.model, self.data
+        lo = m.jnt_range[self._head_joints, 0]
+        hi = m.jnt_range[self._head_joints, 1]
+        target = np.clip([pan_rad, tilt_rad], lo, hi)
+        d.qpos[self.head_qpos] = d.ctrl[self.head_actuators] = target
+        d.qvel[self.head_dof] = 0.0
+        mujoco.mj_forward(m, d)
 
     def believed_hand(self) -> tuple[np.ndarray, np.ndarray]:
         """The grasp site's position (3,) m and rotation (3, 3) from the encoders."""

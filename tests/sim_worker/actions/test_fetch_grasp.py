@@ -62,3 +62,26 @@ def test_a_place_into_an_occupied_socket_fails_safely(scene: FetchScene) -> None
     assert not verdict.ok and "still holding" in verdict.reason
     assert scene.truth_fingers_on_tool() == 2  # it kept the tool
     assert scene.truth_tool_pos_m()[2] > rest[2] + 0.02  # above the plug, not dropped
+
+
+def test_the_head_camera_turns_with_its_pan_and_tilt_joints(scene: FetchScene) -> None:
+    scene.reset(draw_trial_errors(REALISTIC, 0, 7))
+    rgb, depth = scene.rgbd_frame()
+    assert rgb.shape == (240, 320, 3) and depth.shape == (240, 320)
+    before = scene.believed_camera()
+    scene.look(0.3, 0.5)
+    after = scene.believed_camera()
+    # the optical axis (rotation's third column) turned left and up with the joints
+    assert after.rotation[1, 2] > before.rotation[1, 2] + 0.2
+    assert after.rotation[2, 2] > before.rotation[2, 2] + 0.1
+    assert not np.allclose(after.position_m, before.position_m)  # the camera is off the axes
+
+
+def test_a_tin_is_grasped_lifted_and_set_down_upright() -> None:
+    tin = FetchScene(load_object("tin-blue"), load_fetch(), REALISTIC)
+    try:
+        result = run_grasp_trial(tin, REALISTIC, 0)
+    finally:
+        tin.close()
+    assert result["grasped"] and result["lifted"] and not result["dropped"], result
+    assert result["placed"] and result["place_tilt_deg"] < 2.0, result
