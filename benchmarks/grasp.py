@@ -3,8 +3,9 @@ profile's draws (placement jitter, encoder and camera-calibration errors, depth 
 noise): pregrasp, grasp, lift 10 cm, hold 3 s, place (sim_worker/trial/grasp_trial.py).
 
 Each trial's fields are judged by ground truth (evaluation only) and printed with the robot's
-own verdicts; per object the rates with Wilson 95 % intervals, and the time per trial. The last
-line printed is one JSON object. At most 2 processes (one object per process at a time).
+own verdicts; per object the rates with Wilson 95 % intervals, and the wall and CPU time per
+trial. The last line printed is one JSON object. At most 2 processes (one object per process
+at a time).
 
     python -m benchmarks.grasp [--trials N] [--objects screwdriver awl ...] [--processes 2]
 """
@@ -54,14 +55,15 @@ def run_object(name: str, trials: int) -> dict[str, Any]:
 
     scene = FetchScene(load_object(name), load_fetch(), REALISTIC)
     rows = []
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     for seed in range(trials):
         row = run_grasp_trial(scene, REALISTIC, seed)
         row["seed"] = seed
         rows.append(row)
     ms = 1000.0 * (time.perf_counter() - t0) / max(1, trials)
+    cpu_ms = 1000.0 * (time.process_time() - cpu0) / max(1, trials)
     scene.close()
-    return {"object": name, "rows": rows, "ms_per_trial": ms}
+    return {"object": name, "rows": rows, "ms_per_trial": ms, "cpu_ms_per_trial": cpu_ms}
 
 
 def summarise(result: dict[str, Any]) -> dict[str, Any]:
@@ -81,6 +83,8 @@ def summarise(result: dict[str, Any]) -> dict[str, Any]:
     out["robot_lifted"] = sum(bool(r["robot"].get("lift", {}).get("ok", False)) for r in rows)
     out["max_slip_cm"] = max((r["slip_cm"] for r in rows), default=0.0)
     out["ms_per_trial"] = round(result["ms_per_trial"], 1)
+    # wall time counts the other processes sharing the cores; CPU time is this trial's own
+    out["cpu_ms_per_trial"] = round(result["cpu_ms_per_trial"], 1)
     out["targets_met"] = {
         key: (out[key]["rate"] >= bound if op == ">=" else out[key]["rate"] <= bound)
         for key, (op, bound) in TARGETS.items()
@@ -111,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{summary['grasp_lift_hold']['ci95']}, placed {summary['placed']['rate']:.2%} "
             f"{summary['placed']['ci95']}, dropped {summary['dropped']['rate']:.2%}, "
             f"knocked out {summary['knocked_out']['rate']:.2%}, "
-            f"{summary['ms_per_trial']:.0f} ms/trial",
+            f"{summary['ms_per_trial']:.0f} ms/trial ({summary['cpu_ms_per_trial']:.0f} ms CPU)",
             file=sys.stderr,
         )
     print(
