@@ -42,6 +42,11 @@ MIN_FINGER_GAP_M = 0.003
 #: ...and the motors' force held at this fraction of the limit.
 HELD_FORCE_FRACTION = 0.9
 GRIP_SETTLE_S = 0.2
+#: A free object: the fingers close at TOUCH_SPEED_M_S and each stops when its motor pushes
+#: TOUCH_FORCE_N more than moving it takes (by statics an 18 cm tin tips under 0.3 N at its
+#: grasp height; the vendored fingers weigh 4 kg each, so they must also meet it slowly).
+TOUCH_SPEED_M_S = 0.003
+TOUCH_FORCE_N = 0.3
 #: Once in hand the fingers hold at this fraction of the limit, where the motors' forces still
 #: differ with the fingers' positions: the pair then centres the object in the hand instead of
 #: sliding across it as one.
@@ -69,11 +74,15 @@ def pregrasp(scene: FetchScene, obj: ObjectSpec) -> tuple[Outcome, np.ndarray | 
     return Outcome(True, "hand beside the object", readings), target
 
 
-def grasp(scene: FetchScene, target_m: np.ndarray) -> Outcome:
-    """Slide the hand's centre to target_m (3,) m, close to the force limit, and judge."""
+def grasp(scene: FetchScene, target_m: np.ndarray, free: bool = False) -> Outcome:
+    """Slide the hand's centre to target_m (3,) m, close to the force limit, and judge. free:
+    the object stands free (on the table, not in a socket): the fingers first close one by one
+    until each touches it, so neither pushes it over before the other holds it."""
     if cartesian_move(scene, target_m, SLIDE_SPEED_RAD_S) is None:
         return Outcome(False, "the grasp pose is out of the arm's reach")
     empty_n = weight_load_n(scene)  # the open hand's own load, before it touches anything
+    if free:
+        scene.close_fingers_touching(TOUCH_SPEED_M_S, TOUCH_FORCE_N)
     scene.move_fingers(scene.fetch.closed_m)
     scene.hold(GRIP_SETTLE_S)
     verdict = judge_grip(scene)

@@ -55,6 +55,10 @@ MOVE_SETTLE_MAX_S = 1.5
 # Fingers: still when slower than this for SETTLE_STILL_STEPS steps, or after the cap.
 FINGER_STILL_M_S = 1e-3
 FINGER_SETTLE_MAX_S = 1.5
+# A touching close travels at most the fingers' 5 cm at its speed: it may take this long.
+TOUCH_MAX_S = 20.0
+# close_fingers_touching judges a touch only once a finger has closed this far.
+TOUCH_ARMED_AFTER_M = 0.001
 # The physics has gone wrong beyond this tool speed (as stepping.MAX_TOOL_SPEED_M_S).
 MAX_TOOL_SPEED_M_S = 10.0
 #: A guarded move's stop test: the wrist's noisy force reading (3,) N -> stop now.
@@ -107,6 +111,7 @@ class FetchScene:
         self.finger_actuators = np.array(
             [object_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in fetch.finger_actuators]
         )
+        self._finger_damping_n_s_m = float(np.max(m.dof_damping[self.finger_dof]))
         self.torso_qpos = int(
             m.jnt_qposadr[object_id(m, mujoco.mjtObj.mjOBJ_JOINT, fetch.torso_joint)]
         )
@@ -322,6 +327,34 @@ class FetchScene:
             if still >= SETTLE_STILL_STEPS:
                 break
         self.check_stable()
+
+    def close_fingers_touching(self, speed_m_s: float, touch_n: float) -> bool:
+        """Close both fingers at speed_m_s; a finger whose motor force rises touch_n above what
+        moving it takes (it met something) stops where it is, the other closes on. Returns
+        whether both touched before closing (encoders and motor forces only)."""
+        m, d = self.model, self.data
+        fa = self.finger_actuators
+        cmd = d.qpos[self.finger_qpos].copy()
+        start = cmd.copy()
+        touched = np.zeros(2, bool)
+        step_m = speed_m_s * m.opt.timestep
+        for _ in range(round(TOUCH_MAX_S / m.opt.timestep)):
+            moving = ~touched & (cmd > self.fetch.closed_m)
+            cmd[moving] = np.maximum(self.fetch.closed_m, cmd[moving] - step_m)
+            d.ctrl[fa] = cmd
+            mujoco.mj_step(m, d)
+            # closing force beyond the finger's damping at the commanded speed
+            free_n = self._finger_damping_n_s_m * speed_m_s
+            pushing = -d.actuator_force[fa] > free_n + touch_n
+            # a finger leaving its open stop pushes on the stop, not on the object
+            pushing &= start - d.qpos[self.finger_qpos] > TOUCH_ARMED_AFTER_M
+            for i in np.flatnonzero(pushing & ~touched):
+                touched[i] = True
+                cmd[i] = d.qpos[self.finger_qpos[i]]  # hold it where it met the object
+            if touched.all() or not moving.any():
+                break
+        self.check_stable()
+        return bool(touched.all())
 
     def squeeze_fingers(self, force_n: float) -> None:
         """Hold what the fingers have with force_n each, below the motors' limit: both are

@@ -51,7 +51,7 @@ def run_grasp_trial(scene: FetchScene, profile: NoiseProfile, seed: int) -> dict
     outcome, target = pregrasp(scene, scene.obj)
     verdicts["pregrasp"] = _verdict(outcome)
     if outcome.ok and target is not None:
-        outcome = grasp(scene, target)
+        outcome = grasp(scene, target, free=scene.obj.rests_on == "table")
         verdicts["grasp"] = _verdict(outcome)
         max_grip = float(outcome.readings.get("max_grip_force_n", np.max(scene.grip_force_n())))
         grasped = scene.truth_fingers_on_tool() == 2
