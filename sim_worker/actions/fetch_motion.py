@@ -27,6 +27,9 @@ GRASP_BAND_M = 0.02
 #: Fewer points than this in the grasp band: the object is not in view.
 MIN_OBJECT_POINTS = 30
 GRAVITY_M_S2 = 9.81
+#: column_views: a ray ends "at" a point within this along the ray (several σ of the depth
+#: noise at a metre, 1.9 mm).
+RAY_TOLERANCE_M = 0.01
 #: A move ends when the joints are slower than a milliradian per second, but the heavily damped
 #: arm still creeps: the wrist's reading settles to a tenth of the tools' weight within 1 s.
 LOAD_SETTLE_S = 1.0
@@ -66,9 +69,10 @@ def object_centre_m(scene: FetchScene, obj: ObjectSpec) -> np.ndarray | None:
 
 
 def solve_pose(scene: FetchScene, target_m: np.ndarray, seed_q: np.ndarray) -> np.ndarray | None:
-    """Encoder-space joints (7,) rad that put the grasp site at target_m (3,) in the grasp
-    orientation, or None when IK cannot within IK_TOLERANCE_M."""
-    rot = scene.fetch.arm.grasp_rotation
+    """Encoder-space joints (7,) rad that put the grasp site at target_m (3,) in the hand's
+    current grasp orientation (scene.hand_rotation), or None when IK cannot within
+    IK_TOLERANCE_M."""
+    rot = scene.hand_rotation
     result = scene.ik.solve(np.asarray(target_m, float), rot, seed_q)
     if result.position_error_m > IK_TOLERANCE_M:
         return None
@@ -116,8 +120,8 @@ def column_views(
 ) -> tuple[int, int, int]:
     """Look along the head camera's rays at `count` points of the vertical segment at
     centre_m's (x, y) from z_lo_m to z_hi_m: (occupied, clear, hidden) counts. A ray is
-    occupied when its depth ends within 2 cm of the point, clear when it passes 2 cm beyond,
-    hidden when something nearer blocks it (or no depth)."""
+    occupied when its depth ends within RAY_TOLERANCE_M of the point, clear when it passes
+    beyond that, hidden when something nearer blocks it (or no depth)."""
     depth = scene.depth_frame()
     pose = scene.believed_camera()
     points = np.array([[centre_m[0], centre_m[1], z] for z in np.linspace(z_lo_m, z_hi_m, count)])
@@ -130,9 +134,9 @@ def column_views(
             hidden += 1
             continue
         gap = float(depth[row, col]) - float(point_depth)
-        if gap < -0.02:
+        if gap < -RAY_TOLERANCE_M:
             hidden += 1
-        elif gap > 0.02:
+        elif gap > RAY_TOLERANCE_M:
             clear += 1
         else:
             occupied += 1

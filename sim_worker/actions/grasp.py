@@ -14,6 +14,9 @@ limit (see there).
 
 from __future__ import annotations
 
+import math
+
+import mujoco
 import numpy as np
 
 from planner.objects import ObjectSpec
@@ -34,6 +37,10 @@ APPROACH_BACK_M = 0.08
 #: A depth camera sees a round handle's near face: its visible points' centre lies about
 #: 2r/π (1 cm for these handles) in front of the axis, so the hand's target is that far beyond.
 VISIBLE_FACE_OFFSET_M = 0.01
+#: The hand may turn this far (whole degrees) about the vertical to close across the narrowest
+#: width; it turns only for a gain of more than GRASP_WIDTH_GAIN_M.
+GRASP_YAW_RANGE_DEG = 30
+GRASP_WIDTH_GAIN_M = 0.0005
 #: Slides and the close are slow, so a contact does not knock the object out.
 SLIDE_SPEED_RAD_S = 0.3
 REACH_SPEED_RAD_S = 1.0
@@ -60,8 +67,12 @@ def pregrasp(scene: FetchScene, obj: ObjectSpec) -> tuple[Outcome, np.ndarray | 
     if centre is None:
         return Outcome(False, f"{obj.name} is not in the head camera's view"), None
     target = centre + np.array([VISIBLE_FACE_OFFSET_M, 0.0, 0.0])
-    pre = target - np.array([PREGRASP_BACK_M, 0.0, 0.0])
-    approach = pre + np.array([-APPROACH_BACK_M, 0.0, APPROACH_UP_M])
+    yaw = grasp_yaw_rad(scene, obj)
+    if yaw != 0.0:
+        scene.hand_rotation = yaw_rotation(yaw) @ scene.fetch.arm.grasp_rotation
+    a = scene.hand_rotation[:, 0]  # the approach: the gripper's x axis
+    pre = target - PREGRASP_BACK_M * a
+    approach = pre + np.array([-APPROACH_BACK_M * a[0], -APPROACH_BACK_M * a[1], APPROACH_UP_M])
     seed = scene.fetch.arm.ready_q
     q_approach = solve_pose(scene, approach, seed)
     q_pre = None if q_approach is None else solve_pose(scene, pre, q_approach)
@@ -72,6 +83,60 @@ def pregrasp(scene: FetchScene, obj: ObjectSpec) -> tuple[Outcome, np.ndarray | 
     scene.move_arm(q_pre, SLIDE_SPEED_RAD_S)
     readings = {"target_x_m": float(target[0]), "target_y_m": float(target[1])}
     return Outcome(True, "hand beside the object", readings), target
+
+
+def yaw_rotation(yaw_rad: float) -> np.ndarray:
+    """The world rotation (3, 3) by yaw_rad about the vertical."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _widths_m(model: mujoco.MjModel, geom: int, directions: np.ndarray) -> np.ndarray | None:
+    """The geom's width (m) along each horizontal unit direction (K, 2) of its body's frame, or
+    None when it is round (the same every way)."""
+    kind = model.geom_type[geom]
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, model.geom_quat[geom])
+    xy = rot.reshape(3, 3)[:2, :2]  # geom frame -> body frame, horizontal part
+    if kind == mujoco.mjtGeom.mjGEOM_MESH:
+        mesh = model.geom_dataid[geom]
+        start = model.mesh_vertadr[mesh]
+        points = model.mesh_vert[start : start + model.mesh_vertnum[mesh], :2] @ xy.T
+    elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+        hx, hy = model.geom_size[geom][:2]
+        points = np.array([[hx, hy], [hx, -hy], [-hx, hy], [-hx, -hy]]) @ xy.T
+    else:
+        return None
+    along = points @ directions.T
+    return np.asarray(along.max(axis=0) - along.min(axis=0))
+
+
+def grasp_yaw_rad(scene: FetchScene, obj: ObjectSpec) -> float:
+    """The hand's turn about the vertical (rad, within ±GRASP_YAW_RANGE_DEG) that closes the
+    fingers across the object's narrowest width at its grasp height, by its model's geometry:
+    flat pads on a hexagon's corners turn it in the grip until they meet flats (30° later, and
+    then its square peg no longer fits the socket). Round parts, and ties, keep the spec's
+    orientation (0)."""
+    m = scene.model
+    body = int(m.body(obj.name).id)
+    grasp_z = float(obj.grasp_site_m[2])
+    candidates = sorted(
+        range(-GRASP_YAW_RANGE_DEG, GRASP_YAW_RANGE_DEG + 1), key=lambda d: (abs(d), -d)
+    )
+    closing = np.array(
+        [[-math.sin(math.radians(d)), math.cos(math.radians(d))] for d in candidates]
+    )
+    widest = np.zeros(len(candidates))
+    for geom in np.flatnonzero(m.geom_bodyid == body):
+        if m.geom_contype[geom] == 0 or abs(m.geom_pos[geom][2] - grasp_z) > m.geom_rbound[geom]:
+            continue  # not solid, or nowhere near the grasp height
+        widths = _widths_m(m, int(geom), closing)
+        if widths is not None:
+            widest = np.maximum(widest, widths)
+    best = int(np.argmin(widest))  # the first minimum: the smallest turn
+    if widest[best] >= widest[0] - GRASP_WIDTH_GAIN_M:
+        return 0.0
+    return math.radians(candidates[best])
 
 
 def grasp(scene: FetchScene, target_m: np.ndarray, free: bool = False) -> Outcome:

@@ -32,8 +32,9 @@ LIFT_SPEED_RAD_S = 0.3
 #: quarter newton; the tools weigh 1.2-2 N).
 WEIGHT_TOLERANCE = 0.5
 #: The vacated column is looked at from this far above the support to this far below the
-#: lifted object's bottom.
-COLUMN_MARGIN_M = 0.01
+#: lifted object's bottom: a ray to its lowest point passes a descending 3 cm above the
+#: support, so ends well beyond the tolerance; its highest stays clear of the lifted object.
+COLUMN_MARGIN_M = 0.03
 #: During a hold the fingers may close this much further before the object counts as slipping.
 HOLD_SLIP_M = 0.002
 

@@ -145,7 +145,7 @@ def place(
         )
     scene.move_fingers(scene.fetch.open_m)
     here, _ = scene.believed_hand()
-    back = here - np.array([PREGRASP_BACK_M, 0.0, 0.0])
+    back = here - PREGRASP_BACK_M * scene.hand_rotation[:, 0]  # out along the approach
     cartesian_move(scene, back, SLIDE_SPEED_RAD_S)
     cartesian_move(scene, back + np.array([0.0, 0.0, RETREAT_UP_M]), SLIDE_SPEED_RAD_S)
     return Outcome(

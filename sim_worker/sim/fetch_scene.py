@@ -150,6 +150,9 @@ class FetchScene:
         }
         self.tool = self._settled_tool()
         self.errors: TrialErrors | None = None
+        #: The hand's orientation (3, 3) for the moves of this grasp: the spec's grasp rotation
+        #: until a pregrasp turns it to suit the object (reset restores it).
+        self.hand_rotation: np.ndarray = fetch.arm.grasp_rotation
         self._encoder_offsets = np.zeros(len(joints))
         self._frame_rng = frame_generator(0)
         self._force_rng = force_generator(0)
@@ -186,6 +189,7 @@ class FetchScene:
         sensor streams seeded from the trial's seed."""
         m, d = self.model, self.data
         self.errors = errors
+        self.hand_rotation = self.fetch.arm.grasp_rotation
         self._encoder_offsets = np.array(errors.joint_encoder_offsets_rad[: len(self.qpos_index)])
         self._frame_rng = frame_generator(errors.seed)
         self._force_rng = force_generator(errors.seed)
