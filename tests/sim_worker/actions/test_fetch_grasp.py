@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from planner.noise_profile import REALISTIC
 from planner.objects import load_object
-from sim_worker.actions.grasp import grasp, pregrasp
+from sim_worker.actions.grasp import grasp, grasp_yaw_rad, pregrasp
 from sim_worker.actions.lift import hold, lift
 from sim_worker.actions.place import place
 from sim_worker.sim.fetch_scene import FetchScene
@@ -85,3 +87,16 @@ def test_a_tin_is_grasped_lifted_and_set_down_upright() -> None:
         tin.close()
     assert result["grasped"] and result["lifted"] and not result["dropped"], result
     assert result["placed"] and result["place_tilt_deg"] < 2.0, result
+
+
+@pytest.mark.parametrize(
+    ("name", "yaw_deg"), [("screwdriver", 0.0), ("tin-red", 0.0), ("hex-driver", 30.0)]
+)
+def test_the_hand_turns_to_close_across_the_narrowest_width(name: str, yaw_deg: float) -> None:
+    # a round handle: no turn; a tin: its 2.8 cm side is already across the fingers; a hexagon
+    # with its corners across the fingers: 30° puts the pads on two flats
+    scene = FetchScene(load_object(name), load_fetch(), REALISTIC)
+    try:
+        assert math.degrees(grasp_yaw_rad(scene, scene.obj)) == pytest.approx(yaw_deg, abs=1e-9)
+    finally:
+        scene.close()
