@@ -16,9 +16,11 @@ from planner.objects import SpecError
 from sim_worker.cli.commands import add_noise_profile_flag, add_run, add_trial
 from sim_worker.cli.demo import add_demo
 from sim_worker.cli.experiment import add_experiment
+from sim_worker.cli.fetch_build import builds_with_gripper, demo_build_gripper
 from sim_worker.cli.objects import add_object_targets, add_objects
 from sim_worker.cli.robots import add_robot_flag, add_robots, scene_robot
 from sim_worker.errors import InvalidArgument, SimError
+from sim_worker.robots import load_robot
 
 Command = Callable[[argparse.Namespace], int]
 EXIT_ERROR = 2
@@ -41,6 +43,9 @@ def _demo_build(args: argparse.Namespace) -> int:
         raise InvalidArgument("--seed", args.seed, "a whole number >= 0")
     profile = PROFILES[args.noise_profile]
     # A bad spec fails here, naming its file and field, before anything is built or posted.
+    loaded = load_robot(args.robot)
+    if builds_with_gripper(loaded):
+        return demo_build_gripper(args, loaded)
     robot = scene_robot(args.robot)
     obj, demo_spec = load_pair(args.object, args.demo)
     demo_source = args.demo or f"the demonstration of {args.object}"
@@ -88,7 +93,9 @@ def _add_demo_build(sub: argparse._SubParsersAction) -> None:
         "keypoints, ε), save the aspect images, POST the model with its object spec and each "
         "aspect's observation and calibration (a failed post deletes the model again), print "
         "the model id. A bad spec (or a pose the arm cannot reach) is refused, naming its file "
-        "and field, before anything is posted.",
+        "and field, before anything is posted. With a robot that has a gripper (--robot fetch) "
+        "the demonstration is its grasp sequence, run once in the ideal world: tool-in-view, "
+        "pregrasp, grasped, lifted, placed (no funnels: its servo is not ported).",
     )
     p.add_argument("--service", required=True, help="service base URL, e.g. http://127.0.0.1:8000")
     p.add_argument(

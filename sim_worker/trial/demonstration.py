@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner import TORSO, ObjectModel, model_to_body, robot_to_body
+from planner import TORSO, ActionKind, ObjectModel, model_to_body
 from planner import Robot as ModelRobot
 from planner.enums import Controller
 from planner.noise_profile import IDEAL, NoiseProfile
@@ -47,6 +47,7 @@ from planner.objects.spec import AspectSpec, HandPose
 from sim_worker.actions.manual import run_manual_action
 from sim_worker.errors import DemonstrationError, InvalidArgument, SimError
 from sim_worker.remote.client import ServiceClient
+from sim_worker.robots import LoadedRobot
 from sim_worker.servo import Calibration
 from sim_worker.sim.robot import Robot, world_for
 from sim_worker.sim.scene import GRASP_ROTATION, PARK_Q, Scene
@@ -448,24 +449,36 @@ def save_aspect_images(demo: Demonstration, out_dir: Path) -> list[Path]:
     return paths
 
 
-def model_robot() -> ModelRobot:
+#: The robots whose visual servo (sim_worker/servo) runs, so their models may funnel: the
+#: torso's only (the Fetch's is not ported: decision 0046).
+SERVO_ROBOTS = frozenset({TORSO.name})
+
+
+def model_robot(robot: LoadedRobot | None = None) -> ModelRobot:
     """The robot a demonstrated model is posted with (its `robot`: a name and the action kinds
-    it executes, not the simulated Robot): the torso, on which every demonstration runs today.
-    The one place to choose it (a `--robot` spec later)."""
-    return TORSO
+    it executes, not the simulated Robot), from the loaded robot spec (default: the torso):
+    every robot slides, those of SERVO_ROBOTS funnel, one with a gripper grasps, lifts and
+    places. The one place it is chosen."""
+    if robot is None:
+        return TORSO
+    kinds = [ActionKind.SLIDE]
+    if robot.name in SERVO_ROBOTS:
+        kinds.append(ActionKind.FUNNEL)
+    if robot.spec.gripper is not None:
+        kinds += [ActionKind.GRASP, ActionKind.LIFT, ActionKind.PLACE]
+    return ModelRobot(robot.name, tuple(kinds))
 
 
 def post_demonstration(client: ServiceClient, demo: Demonstration, description: str = "") -> int:
-    """POST the model (with its object spec's wire form as `object`, and model_robot() as
-    `robot`), PUT each aspect's observation, then each funnel aspect's calibration (an
-    observation PUT deletes the aspect's calibration, so calibrations go last); returns the
-    model id.
+    """POST the model (with its object spec's wire form as `object`, and its robot, chosen by
+    model_robot() when it was built, as `robot`), PUT each aspect's observation, then each
+    funnel aspect's calibration (an observation PUT deletes the aspect's calibration, so
+    calibrations go last); returns the model id.
 
     A failure after the model exists deletes it again, so no half-built model is left behind,
     and raises DemonstrationError saying so.
     """
     body = model_to_body(demo.model, description)
-    body["robot"] = robot_to_body(model_robot())
     if demo.object_spec is not None:
         body["object"] = object_to_wire(demo.object_spec)
     model_id = client.create_model(body).id

@@ -54,8 +54,15 @@ from sim_worker.trial.assets import (
     fetch_calibrations,
 )
 from sim_worker.trial.filters import AspectFilter, ServiceFilter
+from sim_worker.trial.grasp_execute import GraspExecutor, grasps
 from sim_worker.trial.monitor import errors_cm
-from sim_worker.trial.result import EdgeOutcome, StepRecord, TrialRecord, result_body
+from sim_worker.trial.result import (
+    EdgeOutcome,
+    StepRecord,
+    TrialRecord,
+    failed_body,
+    result_body,
+)
 from sim_worker.trial.self_filter import SelfFilter
 from sim_worker.trial.slides import SlideFailed
 from sim_worker.trial.spec import PlannedStep, TrialSpec, steps_of
@@ -342,6 +349,7 @@ class TrialExecutor:
         self._scenes: dict[str, Scene] = {} if scene is None else {scene.world: scene}
         self._assets: dict[int, ModelAssets] = {}
         self._objects: dict[int, ObjectSpec] = {}
+        self._grasp = GraspExecutor(self.log)
 
     def scene_for(self, world: str, obj: ObjectSpec | None = None) -> Scene:
         """This process's Scene of `world` ("ideal" or "contact") with `obj` (default: the
@@ -451,6 +459,29 @@ class TrialExecutor:
             return TrialRecord.failed(f"internal error in the worker: {type(exc).__name__}: {exc}")
 
     def run(self, trial: Mapping[str, Any], stop: threading.Event | None = None) -> TrialResultIn:
-        """The result body of a claimed trial (what the worker posts), with its video."""
+        """The result body of a claimed trial (what the worker posts), with its video: a grasp
+        trial by the GraspExecutor (decision 0046), any other by execute."""
         recorder = FrameRecorder()
+        if grasps(trial):
+            return with_video(self._run_grasp(trial, recorder), recorder, self.log)
         return with_video(result_body(self.execute(trial, stop, recorder)), recorder, self.log)
+
+    def _run_grasp(self, trial: Mapping[str, Any], recorder: FrameRecorder) -> TrialResultIn:
+        """A grasp trial's result; its failures as execute's are (a failed result, or
+        TrialAbandoned when the lease or the service is lost)."""
+        model_id = int(trial["model_id"])
+        try:
+            body = self.client.get_model(model_id)
+            obj = self.object_for(model_id, body, TrialSpec.from_trial(trial))
+            return self._grasp.run(trial, body, obj, recorder)
+        except LeaseLost as exc:
+            raise TrialAbandoned(str(exc)) from exc
+        except (ServiceUnavailable, ServiceRejected) as exc:
+            if isinstance(exc, ServiceRejected) and exc.status < 500:
+                return failed_body(str(exc))
+            raise TrialAbandoned(f"the service became unavailable: {exc}") from exc
+        except (SimError, planner.PlannerError) as exc:
+            return failed_body(str(exc))
+        except Exception as exc:  # a bug: report it on the trial rather than hang or crash
+            self.log(traceback.format_exc())
+            return failed_body(f"internal error in the worker: {type(exc).__name__}: {exc}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -23,6 +24,7 @@ from sim_worker.trial.demonstration import (
     aspects_figure,
     build_demonstration,
     build_robot,
+    model_robot,
     post_demonstration,
     save_aspect_images,
 )
@@ -260,17 +262,26 @@ def test_posting_creates_the_model_then_each_observation_then_each_calibration(
     )
 
 
-def test_the_model_is_posted_with_the_robot_model_robot_names(
-    demo: Demonstration, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_the_model_is_posted_with_the_robot_it_was_built_for(demo: Demonstration) -> None:
     client = FakeClient()
     post_demonstration(client, demo)
     assert client.robot == {"name": "torso", "actions": ["slide", "funnel"]}
     pusher = planner.Robot("pusher", (planner.ActionKind.SLIDE, planner.ActionKind.FUNNEL))
-    monkeypatch.setattr("sim_worker.trial.demonstration.model_robot", lambda: pusher)
     client = FakeClient()
-    post_demonstration(client, demo)
+    post_demonstration(
+        client, dataclasses.replace(demo, model=dataclasses.replace(demo.model, robot=pusher))
+    )
     assert client.robot == {"name": "pusher", "actions": ["slide", "funnel"]}
+
+
+def test_model_robot_follows_the_spec_funnels_only_where_the_servo_runs() -> None:
+    from sim_worker.robots import load_robot
+
+    assert model_robot() == planner.TORSO
+    assert model_robot(load_robot("torso")) == planner.TORSO
+    fetch = model_robot(load_robot("fetch"))
+    assert fetch.name == "fetch"
+    assert [str(k) for k in fetch.actions] == ["slide", "grasp", "lift", "place"]
 
 
 def test_a_failure_half_way_deletes_the_model(demo: Demonstration) -> None:

@@ -1,0 +1,202 @@
+"""An object's ATG model for the Fetch, demonstrated by running its grasp sequence once
+(decision 0046).
+
+The Fetch's controllers (sim_worker/actions/: pregrasp, grasp, lift and hold, place) run once in
+the ideal world; the robot marks an aspect after each, observed by its head camera (FetchScene's
+noisy RGB-D frames through the same keypoint pipeline as the torso's models,
+sim_worker.vision.observation.observe):
+1. `tool-in-view`: the arm parked, the object on its stand (or the table).
+2. `pregrasp`: the open hand beside the object (a slide relative to the cloud's centre).
+3. `grasped`: the fingers closed on it (`grasp`).
+4. `lifted`: raised LIFT_HEIGHT_M and held HOLD_S (`lift`).
+5. `placed`: set back where it was grasped, the hand backed out (`place`).
+Each edge starts with the demonstration's outcome as its statistics (one success), and learns
+from every trial's outcome after. No funnels: the Fetch's servo is not ported, so the model's
+robot cannot funnel (model_robot) and its plans are slide-slide.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner import Action, ActionEdge, ActionKind, Aspect, ObjectModel, OutcomeStats
+from planner.enums import Controller
+from planner.noise_profile import IDEAL
+from planner.objects import ObjectSpec
+from sim_worker.actions.fetch_motion import Outcome, object_centre_m
+from sim_worker.actions.grasp import grasp, pregrasp
+from sim_worker.actions.lift import LIFT_HEIGHT_M, hold, lift
+from sim_worker.actions.place import place
+from sim_worker.errors import DemonstrationError, InvalidArgument
+from sim_worker.robots import LoadedRobot
+from sim_worker.sim.camera import Intrinsics, plane_depth_m
+from sim_worker.sim.fetch_scene import FetchScene
+from sim_worker.sim.sensor import draw_trial_errors
+from sim_worker.trial.demonstration import (
+    BUILD_SEED_BASE,
+    DemoAspect,
+    Demonstration,
+    model_robot,
+)
+from sim_worker.trial.grasp_trial import HOLD_S
+from sim_worker.vision.observation import Observation, observe
+
+TOOL_IN_VIEW, PREGRASP, GRASPED, LIFTED, PLACED = (
+    "tool-in-view",
+    "pregrasp",
+    "grasped",
+    "lifted",
+    "placed",
+)
+SLIDE_TO_PREGRASP, GRASP, LIFT, PLACE = ("slide-to-pregrasp", "grasp", "lift", "place")
+#: The pregrasp's ε-region, m: the open fingers (about 5 cm apart) close on a handle a
+#: centimetre off their centre, so a slide-slide plan's summed ε_u may be that large.
+PREGRASP_EPSILON_M = 0.01
+#: ε_u of the slide to pregrasp, m: its target is the depth cloud's centre, which the realistic
+#: profile's camera-pose error moves by a few millimetres.
+SLIDE_ERROR_BOUND_M = 0.005
+#: The aspects' ε-regions where no slide ends, m (the gripper's steps are certified by their
+#: statistics, not by a region: decision 0043).
+ASPECT_EPSILON_M = 0.002
+
+
+class HeadView:
+    """What `observe` reads of a scene, from the Fetch's head camera as the robot senses it:
+    its noisy RGB-D frames, the table plane from the believed camera pose, the encoders."""
+
+    def __init__(self, scene: FetchScene) -> None:
+        self.scene = scene
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        return self.scene.intrinsics
+
+    def render_rgbd(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.scene.rgbd_frame()
+
+    def table_depth_m(self) -> np.ndarray:
+        """Z-depth (H, W) float32 of the table plane, from the believed camera pose."""
+        s = self.scene
+        return plane_depth_m(s.intrinsics, s.believed_camera(), s.fixtures.table_top_z_m)
+
+    def joint_positions(self) -> np.ndarray:
+        return self.scene.encoders_rad()
+
+
+def _marked(scene: FetchScene, name: str, kind: str, max_features: int) -> DemoAspect:
+    """The aspect `name` where the robot is now: its observation and believed hand (3,) m, with
+    the demonstrator's true hand and joints beside them."""
+    obs: Observation = observe(HeadView(scene), kind, max_features, with_truth=False)
+    hand_m, _ = scene.believed_hand()
+    return DemoAspect(
+        name,
+        obs,
+        hand_m,
+        None,
+        scene.truth_hand_pos_m(),
+        scene.data.qpos[scene.qpos_index].copy(),
+    )
+
+
+def _check(outcome: Outcome, what: str, obj: ObjectSpec) -> None:
+    if not outcome.ok:
+        raise DemonstrationError(
+            f"demonstration of {obj.name} on the Fetch: {what} failed: {outcome.reason}"
+        )
+
+
+def fetch_model(
+    name: str, robot: LoadedRobot, slide_offset_m: np.ndarray, obj: ObjectSpec
+) -> ObjectModel:
+    """The Fetch's model `name` of `obj`: the five aspects, the slide (σ̃ = the pregrasp hand
+    minus the parked view's cloud centre, (3,) m) and the gripper's actions, every edge
+    starting with the demonstration's one success."""
+    dx, dy, dz = (float(v) for v in slide_offset_m)
+    actions = (
+        Action(
+            SLIDE_TO_PREGRASP,
+            ActionKind.SLIDE,
+            controller=Controller.RELATIVE_TO_CLOUD_CENTRE,
+            parameters={"dx_m": dx, "dy_m": dy, "dz_m": dz},
+            motor_resources=("arm",),
+        ),
+        Action(GRASP, ActionKind.GRASP, motor_resources=("arm", "gripper")),
+        Action(
+            LIFT,
+            ActionKind.LIFT,
+            parameters={"height_m": LIFT_HEIGHT_M, "hold_s": HOLD_S},
+            motor_resources=("arm", "gripper"),
+        ),
+        Action(PLACE, ActionKind.PLACE, motor_resources=("arm", "gripper")),
+    )
+    aspects = tuple(
+        Aspect(
+            a,
+            epsilon_radius_m=PREGRASP_EPSILON_M if a == PREGRASP else ASPECT_EPSILON_M,
+            roa_radius_m=0.0,
+            appearance=a,
+        )
+        for a in (TOOL_IN_VIEW, PREGRASP, GRASPED, LIFTED, PLACED)
+    )
+    once = OutcomeStats(successes=1)
+    edges = (
+        ActionEdge(TOOL_IN_VIEW, PREGRASP, SLIDE_TO_PREGRASP, SLIDE_ERROR_BOUND_M, once),
+        ActionEdge(PREGRASP, GRASPED, GRASP, 0.0, once),
+        ActionEdge(GRASPED, LIFTED, LIFT, 0.0, once),
+        ActionEdge(LIFTED, PLACED, PLACE, 0.0, once),
+    )
+    return ObjectModel(name, aspects, actions, edges, robot=model_robot(robot))
+
+
+def build_fetch_demonstration(
+    obj: ObjectSpec,
+    robot: LoadedRobot,
+    name: str | None = None,
+    kind: str = "orb",
+    max_features: int = 500,
+    seed: int = 0,
+    width_px: int = 320,
+    height_px: int = 240,
+) -> Demonstration:
+    """Run the Fetch's grasp sequence on `obj` once in the ideal world (the build's errors drawn
+    from `seed`, apart from every trial's) and mark the five aspects; DemonstrationError when a
+    step fails, so no model is built of a sequence the robot could not do."""
+    from sim_worker.sim.fetch_world import fetch_description
+
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < BUILD_SEED_BASE:
+        raise InvalidArgument("seed", seed, f"a whole number in [0, {BUILD_SEED_BASE})")
+    scene = FetchScene(obj, fetch_description(robot), IDEAL, width_px, height_px)
+    try:
+        scene.reset(draw_trial_errors(IDEAL, BUILD_SEED_BASE + seed, len(scene.qpos_index)))
+        marked = [_marked(scene, TOOL_IN_VIEW, kind, max_features)]
+        centre = object_centre_m(scene, obj)
+        if centre is None:
+            raise DemonstrationError(f"{obj.name} is not in the Fetch's head camera's view")
+        outcome, target = pregrasp(scene, obj)
+        _check(outcome, "the slide to pregrasp", obj)
+        assert target is not None  # an ok pregrasp found its target
+        marked.append(_marked(scene, PREGRASP, kind, max_features))
+        outcome = grasp(scene, target)
+        _check(outcome, "the grasp", obj)
+        grasp_pose, _ = scene.believed_hand()
+        grasp_fingers = scene.finger_positions_m()
+        marked.append(_marked(scene, GRASPED, kind, max_features))
+        _check(lift(scene, obj, outcome.readings["empty_load_n"]), "the lift", obj)
+        _check(hold(scene, obj, HOLD_S), "the hold", obj)
+        marked.append(_marked(scene, LIFTED, kind, max_features))
+        _check(place(scene, obj, grasp_pose, grasp_fingers), "the place", obj)
+        marked.append(_marked(scene, PLACED, kind, max_features))
+    finally:
+        scene.close()
+    model = fetch_model(name or obj.name, robot, marked[1].hand_m - centre, obj)
+    marked[0] = DemoAspect(
+        TOOL_IN_VIEW,
+        marked[0].observation,
+        marked[0].hand_m,
+        centre,
+        marked[0].hand_truth_m,
+        marked[0].joints_truth_rad,
+    )
+    return Demonstration(
+        model, tuple(marked), np.zeros(2), noise_profile=IDEAL, seed=seed, object_spec=obj
+    )

@@ -1,0 +1,103 @@
+"""The Fetch's grasp trial end to end through real processes (decision 0046): `atg-worker
+demo-build --robot fetch` posts a screwdriver model for the Fetch to a real `atg-service`
+(SQLite), a grasp trial is submitted, and `atg-worker run` runs it on a FetchScene and posts
+the grasp, its steps, the booked edges and the video."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tests.conftest import LiveServer
+from tests.e2e.test_objects import _run
+
+pytestmark = pytest.mark.sim
+
+
+def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
+    live_server: LiveServer, tmp_path: Path
+) -> None:
+    built = _run(
+        "demo-build", "--service", live_server.url, "--robot", "fetch",
+        "--object", "screwdriver", "--out", str(tmp_path / "aspects"),
+    )  # fmt: skip
+    assert built.returncode == 0, built.stderr
+    model_id = int(built.stdout.strip().splitlines()[-1])
+    model = httpx.get(f"{live_server.url}/models/{model_id}").json()
+    assert model["robot"] == {"name": "fetch", "actions": ["slide", "grasp", "lift", "place"]}
+    assert [a["name"] for a in model["aspects"]] == [
+        "tool-in-view", "pregrasp", "grasped", "lifted", "placed",
+    ]  # fmt: skip
+    assert all(a["has_observation"] for a in model["aspects"])
+    assert (tmp_path / "aspects" / "grasped.png").is_file()
+
+    body = {
+        "kind": "grasp", "model_id": model_id, "start": "tool-in-view", "goal": "placed",
+        "structure": "slide-slide", "noise": {"profile": "realistic"}, "seed": 1,
+    }  # fmt: skip
+    response = httpx.post(f"{live_server.url}/trials", json=body, timeout=10)
+    assert response.status_code == 201, response.text
+    trial_id = int(response.json()["id"])
+    worker = _run("run", "--service", live_server.url, "--exit-when-idle", "--out", str(tmp_path))
+    assert worker.returncode == 0, worker.stderr
+    assert f"trial {trial_id}: grasp tool-in-view -> placed (screwdriver)" in worker.stderr
+
+    trial = httpx.get(f"{live_server.url}/trials/{trial_id}").json()
+    result = trial["result"]
+    assert trial["status"] == "done" and result["outcome"] == "succeeded", result
+    assert [(s["kind"], s["most_likely_aspect"]) for s in result["steps"]] == [
+        ("slide", "pregrasp"), ("grasp", "grasped"), ("lift", "lifted"), ("place", "placed"),
+    ]  # fmt: skip
+    grasp = result["grasp"]
+    assert grasp["grasped"] and grasp["lifted"] and grasp["placed"] and not grasp["dropped"]
+    assert 8.0 <= grasp["lift_height_cm"] <= 11.0 and grasp["slip_cm"] < 0.5
+    assert grasp["max_grip_force_n"] > 10.0
+    assert grasp["robot_verdict"]["grasped"] and grasp["robot_verdict"]["placed"]
+    assert result["tool_out_of_stand"] is False and result["noise_profile"] == "realistic"
+    assert result["video"] == "video/webm"
+    video = httpx.get(f"{live_server.url}/trials/{trial_id}/video", timeout=10)
+    assert video.status_code == 200 and video.content[:4] == b"\x1a\x45\xdf\xa3"  # EBML
+    after = httpx.get(f"{live_server.url}/models/{model_id}").json()
+    stats = {e["action"]: e["successes"] for e in after["edges"]}
+    assert stats == {"slide-to-pregrasp": 2, "grasp": 2, "lift": 2, "place": 2}
+
+
+def test_a_grasp_trial_of_a_robot_the_worker_cannot_run_fails_with_a_reason(
+    live_server: LiveServer, tmp_path: Path
+) -> None:
+    model = {
+        "name": "gripper-bot-tool",
+        "robot": {"name": "gripper-bot", "actions": ["slide", "grasp"]},
+        "aspects": [
+            {"name": "tool-in-view", "epsilon_radius_m": 0.01, "roa_radius_m": 0.0,
+             "appearance": "tool"},
+            {"name": "pregrasp", "epsilon_radius_m": 0.01, "roa_radius_m": 0.0,
+             "appearance": "pregrasp"},
+            {"name": "grasped", "epsilon_radius_m": 0.01, "roa_radius_m": 0.0,
+             "appearance": "grasped"},
+        ],
+        "actions": [
+            {"name": "slide", "kind": "slide", "controller": "relative_to_cloud_centre"},
+            {"name": "grasp", "kind": "grasp"},
+        ],
+        "edges": [
+            {"source": "tool-in-view", "target": "pregrasp", "action": "slide",
+             "error_bound_m": 0.001},
+            {"source": "pregrasp", "target": "grasped", "action": "grasp", "error_bound_m": 0.0},
+        ],
+    }  # fmt: skip
+    created = httpx.post(f"{live_server.url}/models", json=model, timeout=10)
+    assert created.status_code == 201, created.text
+    body = {
+        "kind": "grasp", "model_id": created.json()["id"], "start": "tool-in-view",
+        "goal": "grasped", "structure": "slide-slide",
+    }  # fmt: skip
+    response = httpx.post(f"{live_server.url}/trials", json=body, timeout=10)
+    assert response.status_code == 201, response.text
+    worker = _run("run", "--service", live_server.url, "--exit-when-idle", "--out", str(tmp_path))
+    assert worker.returncode == 0, worker.stderr
+    result = httpx.get(f"{live_server.url}/trials/{response.json()['id']}").json()["result"]
+    assert result["outcome"] == "failed" and result["grasp"] is None
+    assert "robot 'gripper-bot' is not in this worker's robot library" in result["reason"]
