@@ -113,11 +113,13 @@ class TrialStatus(StrEnum):
 
 
 class ExperimentKind(StrEnum):
-    """The experiments the service runs (planner.paper and the identification experiment)."""
+    """The experiments the service runs (planner.paper, the identification experiment and the
+    grasp experiment: decision 0046)."""
 
     ROA = "roa"
     CONVERGENCE = "convergence"
     IDENTIFICATION = "identification"
+    GRASP = "grasp"
 
 
 class ExperimentStatus(StrEnum):

@@ -87,6 +87,11 @@ class ExperimentIn(Strict):
                     },
                     "seed": 0,
                 },
+                {
+                    "kind": "grasp",
+                    "params": {"trials_per_model": 100, "noise_profile": "realistic"},
+                    "seed": 0,
+                },
             ]
         }
     )
@@ -164,6 +169,20 @@ class IdentificationParams(Strict):
     max_iterations: MaxIterations = 1000
 
 
+class GraspParams(Strict):
+    """The grasp experiment (issue 26, decision 0046): `trials_per_model` seeded grasp trials
+    of each model (a model of a robot with a gripper; default: the newest such model of each
+    library object), from `start` to `goal` in `structure`. Seeds are the experiment's seed
+    plus the trial's index, the same for every model."""
+
+    models: Annotated[list[Id], Field(min_length=1, max_length=64)] | None = None
+    trials_per_model: Annotated[int, Field(ge=1, le=1000)] = 100
+    noise_profile: ProfileField = ProfileName.REALISTIC
+    start: Name = "tool-in-view"
+    goal: Name = "placed"
+    structure: StructureField = Structure.SLIDE_SLIDE
+
+
 class RoaParamsOut(BaseModel):
     """A region-of-attraction experiment's params as the service stores them (RoaParams with
     its defaults resolved, and what it derived). None: a key that experiments from before it
@@ -221,11 +240,25 @@ class IdentificationParamsOut(BaseModel):
     candidate_objects: dict[str, str]  # model id -> library object
 
 
-ResolvedParams = RoaParamsOut | ConvergenceParamsOut | IdentificationParamsOut
+class GraspParamsOut(BaseModel):
+    """A grasp experiment's params as stored (GraspParams resolved: the models and each
+    model's object by model id)."""
+
+    models: list[int]
+    trials_per_model: int
+    noise_profile: ProfileName
+    start: str
+    goal: str
+    structure: str
+    model_objects: dict[str, str]  # model id -> library object
+
+
+ResolvedParams = RoaParamsOut | ConvergenceParamsOut | IdentificationParamsOut | GraspParamsOut
 RESOLVED_PARAMS: dict[str, type[ResolvedParams]] = {
     ExperimentKind.ROA: RoaParamsOut,
     ExperimentKind.CONVERGENCE: ConvergenceParamsOut,
     ExperimentKind.IDENTIFICATION: IdentificationParamsOut,
+    ExperimentKind.GRASP: GraspParamsOut,
 }
 
 

@@ -221,12 +221,57 @@ class IdentificationSummary(BaseModel):
     cases_detail: list[IdentificationCase]
 
 
-Summary = RoaSummary | ConvergenceSummary | IdentificationSummary
+class Rate(BaseModel):
+    """`count` of `n` trials, their fraction and its Wilson 95 % interval [low, high]."""
+
+    count: int
+    n: int
+    rate: float | None
+    low: float | None
+    high: float | None
+
+
+class GraspObjectSummary(BaseModel):
+    """One model's grasp trials (ground truth's judgement, evaluation only; a dead trial or one
+    that reported no grasp counts as failing every test but `dropped` and `knocked_out`).
+    `grasp_lift_hold`: grasped, lifted and held without a drop; `placed`: set back upright in
+    its socket (or on the table, a tin); `verdict_agreement`: the trials whose robot verdicts
+    (grasped, lifted, placed) all match ground truth's, of those that reported a grasp."""
+
+    object: str
+    model_id: int
+    trials: int
+    dead: int
+    no_grasp_result: int
+    grasp_lift_hold: Rate
+    placed: Rate
+    dropped: Rate
+    knocked_out: Rate
+    verdict_agreement: Rate
+    mean_slip_cm: float | None
+    mean_max_grip_force_n: float | None
+
+
+class GraspSummary(BaseModel):
+    """A finished grasp experiment: one row per model, in the order of its params, and every
+    object's trials together."""
+
+    cases: int
+    dead_cases: int
+    objects: list[GraspObjectSummary]
+    total: GraspObjectSummary
+
+
+Summary = RoaSummary | ConvergenceSummary | IdentificationSummary | GraspSummary
 #: The summary model of each experiment kind.
-SUMMARIES: dict[str, type[RoaSummary] | type[ConvergenceSummary] | type[IdentificationSummary]] = {
+SUMMARIES: dict[
+    str,
+    type[RoaSummary] | type[ConvergenceSummary] | type[IdentificationSummary] | type[GraspSummary],
+] = {
     ExperimentKind.ROA: RoaSummary,
     ExperimentKind.CONVERGENCE: ConvergenceSummary,
     ExperimentKind.IDENTIFICATION: IdentificationSummary,
+    ExperimentKind.GRASP: GraspSummary,
 }
 
 

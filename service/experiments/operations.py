@@ -30,6 +30,7 @@ from planner.contract.experiments import (
     ConvergenceParams,
     ExperimentIn,
     ExperimentOut,
+    GraspParams,
     IdentificationParams,
     Progress,
     RoaParams,
@@ -45,7 +46,7 @@ from planner.model import Structure
 from service import convert
 from service.cache import ModelCache
 from service.errors import UNKNOWN_ASPECT, InvalidInput, ServiceError, known_names
-from service.experiments import cases, identification
+from service.experiments import cases, grasp, identification
 from service.experiments.plots import PLOTS
 from service.experiments.summarising import final_error_xy_cm, funnels_of, summarise
 
@@ -78,11 +79,12 @@ class UnknownPlot(ServiceError):
     status_code = 404
 
 
-Params = RoaParams | ConvergenceParams | IdentificationParams
+Params = RoaParams | ConvergenceParams | IdentificationParams | GraspParams
 SCHEMAS: dict[str, type[Params]] = {
     ExperimentKind.ROA: RoaParams,
     ExperimentKind.CONVERGENCE: ConvergenceParams,
     ExperimentKind.IDENTIFICATION: IdentificationParams,
+    ExperimentKind.GRASP: GraspParams,
 }
 
 
@@ -145,6 +147,9 @@ def create_experiment(
     if isinstance(params, IdentificationParams):
         cache = cache if cache is not None else ModelCache(size=64)
         model_id, resolved = identification.fan_out(session, cache, body, params, now, fanned)
+    elif isinstance(params, GraspParams):
+        cache = cache if cache is not None else ModelCache(size=64)
+        model_id, resolved = grasp.fan_out(session, cache, body, params, now, fanned)
     else:
         if body.model_id is None:
             raise InvalidInput("model_id", MODEL_ID_REQUIRED.format(kind=body.kind))

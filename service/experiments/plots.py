@@ -261,4 +261,5 @@ PLOTS: dict[str, dict[str, Renderer]] = {
     "roa": {"heatmap": heatmap, "surface": surface},
     "convergence": {"scatter": scatter},
     "identification": {"confusion": confusion, "belief": belief},
+    "grasp": {},  # a table (docs/results.md), no figure
 }

@@ -13,7 +13,7 @@ from db.tables import ExperimentRow, TrialRow
 from planner import paper
 from planner.contract.summaries import ConvergenceSummary, RoaSummary, Summary
 from planner.enums import ExperimentKind, ProfileName, RoaNoise, TrialKind, TrialStatus
-from service.experiments import identification
+from service.experiments import grasp, identification
 from service.experiments import summary as summ
 from service.experiments.identification_summary import identification_summary
 
@@ -145,6 +145,8 @@ def summarise(
 ) -> Summary:
     """The summary of the experiment's kind (a region of attraction's without its write_back)."""
     p = row.params
+    if row.kind == ExperimentKind.GRASP:
+        return grasp.grasp_summary(p, [grasp.grasp_facts(c.params, t) for c, t in pairs])
     if row.kind == ExperimentKind.IDENTIFICATION:
         facts = [identification.identify_facts(session, p, c.params, t) for c, t in pairs]
         objects = list(dict.fromkeys(p["candidate_objects"].values()))

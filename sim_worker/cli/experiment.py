@@ -9,6 +9,8 @@
 - `experiment all` (`make experiments`): start a service on SQLite and a pool of workers, build one
   model per servo mode and noise profile by demonstration, run every roa grid and the
   convergence test in each mode under each profile, and write the report.
+- `experiment grasp` (issue 26): every library object's Fetch model, N grasp trials each under
+  realistic, local workers, a table with Wilson 95 % intervals (sim_worker/cli/experiment_grasp.py).
 - `experiment identification` (issue 14): every library object on the stand, M seeded identify
   trials each per policy (entropy, random, POUCT), every library model a candidate; against
   --service, or with --local its own service, models (one demo-build per library object) and
@@ -34,6 +36,7 @@ from planner.enums import RoaNoise, TrialKind
 from planner.paper import PAPER_GRID_SIZE
 from sim_worker.cli.commands import add_servo_mode_flag
 from sim_worker.cli.experiment_args import grid_sizes_for, parse_half_ranges, parse_modes
+from sim_worker.cli.experiment_grasp import add_grasp_parser
 from sim_worker.cli.robots import add_robot_flag, robot_argument, scene_robot
 from sim_worker.errors import InvalidArgument, SimError
 from sim_worker.experiments.naming import experiment_slug
@@ -513,6 +516,7 @@ def add_experiment(sub: argparse._SubParsersAction) -> None:
     rep.set_defaults(command=_report)
 
     _identification_parser(kinds)
+    add_grasp_parser(kinds)
     _all_parser(kinds)
 
 

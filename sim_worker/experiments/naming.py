@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from planner.contract.experiments import (
     ExperimentOut,
+    GraspParamsOut,
     IdentificationParamsOut,
     RoaParamsOut,
 )
@@ -39,6 +40,8 @@ def experiment_slug(e: Experiment) -> str:
     if isinstance(p, RoaParamsOut):
         size, half_cm = p.grid_size, 100.0 * p.half_range_m
         return f"roa-{p.aspect}-{p.noise}-{e.servo_mode}-{profile}-{size}x{size}-{half_cm:g}cm"
+    if isinstance(p, GraspParamsOut):
+        return f"grasp-{profile}"
     if isinstance(p, IdentificationParamsOut):
         return f"identification-{p.trial_kind or TrialKind.IDENTIFY}-{profile}"
     return f"convergence-{e.servo_mode}-{profile}"

@@ -22,6 +22,7 @@ from sim_worker.experiments.formatting import (
     verdict,
     violations,
 )
+from sim_worker.experiments.grasp_report import GRASP_SECTION
 from sim_worker.experiments.naming import Experiment, experiment_slug
 from sim_worker.experiments.results import (
     OBJECTS_SECTION,
@@ -176,8 +177,10 @@ def write_report(
         if not any(e.kind == ExperimentKind.IDENTIFICATION for e in experiments):
             # The identification experiment runs on its own service: keep its last section.
             text = splice_section(text, existing_section(old))
-        # So do the object library's targets (`atg-worker object-targets --docs`).
+        # So do the object library's targets (`atg-worker object-targets --docs`) and the grasp
+        # experiment's (`atg-worker experiment grasp --docs`, its own service).
         text = splice_section(text, existing_section(old, OBJECTS_SECTION), OBJECTS_SECTION)
+        text = splice_section(text, existing_section(old, GRASP_SECTION), GRASP_SECTION)
     path.write_text(text)
     return path
 
