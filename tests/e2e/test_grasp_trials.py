@@ -101,3 +101,25 @@ def test_a_grasp_trial_of_a_robot_the_worker_cannot_run_fails_with_a_reason(
     result = httpx.get(f"{live_server.url}/trials/{response.json()['id']}").json()["result"]
     assert result["outcome"] == "failed" and result["grasp"] is None
     assert "robot 'gripper-bot' is not in this worker's robot library" in result["reason"]
+
+
+def test_experiment_grasp_runs_through_its_own_service_and_writes_the_table(
+    tmp_path: Path,
+) -> None:
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "results.md").write_text("# Results\n\nkept as it is\n")
+    run = _run(
+        "experiment", "grasp", "--trials", "2", "--objects", "screwdriver", "--quiet",
+        "--out", str(tmp_path / "out"), "--docs", str(docs),
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr + run.stdout
+    assert "experiment 1: 2 grasp trials queued" in run.stdout
+    assert "screwdriver: grasp-lift-hold " in run.stdout and "wall time: " in run.stdout
+    text = (docs / "results.md").read_text()
+    assert "kept as it is" in text
+    section = text[text.index("<!-- grasp: start -->") : text.index("<!-- grasp: end -->")]
+    rows = [line for line in section.splitlines() if line.startswith("| screwdriver | 1 |")]
+    assert len(rows) == 1
+    # every rate cell is "p% [low, high] (k of 2)": two trials, each counted
+    assert rows[0].count("of 2)") == 5
