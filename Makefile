@@ -98,7 +98,10 @@ bench: $(STAMP)
 # modes; rewrites docs/results.md and docs/images/. Then the object library's pictures
 # (docs/objects.md) and per-object targets (issue 13), and the identification experiments
 # (issue 14: identify, and identify-then-manipulate) on their own service: each its own
-# section of results.md. About 38 minutes in all on 2 cores (measured with a test run beside it).
+# section of results.md. Last, the grasp experiment on the Fetch (issue 26: 100 trials of each
+# library object, realistic) on its own service: its section of results.md. About 38 minutes
+# in all on 2 cores before the grasp experiment (measured with a test run beside it); the
+# grasp experiment's own time is in its section and in docs/decisions/0046-grasp-trials.md.
 experiments: $(STAMP)
 	$(BIN)/atg-worker experiment all --out atg-output/experiments --docs docs --workers 2 \
 	  --profiles ideal,realistic --modes probe-gn,paper --grid-size 17 \
@@ -110,6 +113,8 @@ experiments: $(STAMP)
 	$(BIN)/atg-worker experiment identification --local --out atg-output/identification \
 	  --docs docs --workers 2 --seeds-per-object 5 --noise-profile realistic --quiet \
 	  --trial-kind identify,identify-then-manipulate
+	$(BIN)/atg-worker experiment grasp --out atg-output/grasp --docs docs --workers 2 \
+	  --trials 100 --noise-profile realistic --quiet
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
