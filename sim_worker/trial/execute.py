@@ -33,7 +33,7 @@ from typing import Any, Protocol
 import numpy as np
 
 import planner
-from planner import ActionKind, ObjectModel, ServoMode
+from planner import TORSO, ActionKind, ObjectModel, ServoMode
 from planner.contract import ModelOut, TrialResultIn
 from planner.objects import ObjectSpec, library_names, load_object, object_from_wire
 from sim_worker.errors import (
@@ -422,6 +422,13 @@ class TrialExecutor:
         try:
             spec = TrialSpec.from_trial(trial)
             assets, body = self._load(model_id)
+            if body.robot.name != TORSO.name:
+                # Only the torso's Scene runs slides and funnels here (decision 0046).
+                raise SimError(
+                    f"model {model_id} was built for robot {body.robot.name}; this worker runs "
+                    f"its slides and funnels on the {TORSO.name} only ({body.robot.name}'s "
+                    "trials here are grasp trials: kind grasp, tool-in-view to placed)"
+                )
             self._jacobians(model_id, assets, spec.servo_mode)
             obj = self.object_for(model_id, body, spec)
             scene = self.scene_for(world_for(spec.noise_profile), obj)

@@ -40,9 +40,16 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     response = httpx.post(f"{live_server.url}/trials", json=body, timeout=10)
     assert response.status_code == 201, response.text
     trial_id = int(response.json()["id"])
+    slide_only = {**body, "kind": "manipulate", "goal": "pregrasp"}
+    response = httpx.post(f"{live_server.url}/trials", json=slide_only, timeout=10)
+    assert response.status_code == 201, response.text
+    slide_id = int(response.json()["id"])
     worker = _run("run", "--service", live_server.url, "--exit-when-idle", "--out", str(tmp_path))
     assert worker.returncode == 0, worker.stderr
     assert f"trial {trial_id}: grasp tool-in-view -> placed (screwdriver)" in worker.stderr
+    # the torso's Scene is no Fetch: its slides are not run on the wrong robot
+    refused = httpx.get(f"{live_server.url}/trials/{slide_id}").json()["result"]
+    assert refused["outcome"] == "failed" and "built for robot fetch" in refused["reason"]
 
     trial = httpx.get(f"{live_server.url}/trials/{trial_id}").json()
     result = trial["result"]
@@ -61,7 +68,7 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     assert video.status_code == 200 and video.content[:4] == b"\x1a\x45\xdf\xa3"  # EBML
     after = httpx.get(f"{live_server.url}/models/{model_id}").json()
     stats = {e["action"]: e["successes"] for e in after["edges"]}
-    assert stats == {"slide-to-pregrasp": 2, "grasp": 2, "lift": 2, "place": 2}
+    assert stats == {"slide-to-pregrasp": 2, "grasp": 2, "lift": 2, "place": 2}  # 1 + this trial
 
 
 def test_a_grasp_trial_of_a_robot_the_worker_cannot_run_fails_with_a_reason(
