@@ -9,7 +9,9 @@ sim_worker.vision.observation.observe):
 2. `pregrasp`: the open hand beside the object (a slide relative to the cloud's centre).
 3. `grasped`: the fingers closed on it (`grasp`).
 4. `lifted`: raised LIFT_HEIGHT_M and held HOLD_S (`lift`).
-5. `placed`: set back where it was grasped, the hand backed out (`place`).
+5. `placed`: set back where it was grasped, the hand backed out (`place`); when the robot's
+   place fails (the hex driver's peg on the socket's rim, decision 0042), the demonstrator puts
+   the object back by hand and the place edge starts with that failure.
 Each edge starts with the demonstration's outcome as its statistics (one success), and learns
 from every trial's outcome after. No funnels: the Fetch's servo is not ported, so the model's
 robot cannot funnel (model_robot) and its plans are slide-slide.
@@ -106,11 +108,16 @@ def _check(outcome: Outcome, what: str, obj: ObjectSpec) -> None:
 
 
 def fetch_model(
-    name: str, robot: LoadedRobot, slide_offset_m: np.ndarray, obj: ObjectSpec
+    name: str,
+    robot: LoadedRobot,
+    slide_offset_m: np.ndarray,
+    obj: ObjectSpec,
+    placed: bool = True,
 ) -> ObjectModel:
     """The Fetch's model `name` of `obj`: the five aspects, the slide (σ̃ = the pregrasp hand
     minus the parked view's cloud centre, (3,) m) and the gripper's actions, every edge
-    starting with the demonstration's one success."""
+    starting with the demonstration's outcome: one success (the place's one failure when the
+    demonstration's place failed, `placed` false)."""
     dx, dy, dz = (float(v) for v in slide_offset_m)
     actions = (
         Action(
@@ -143,7 +150,7 @@ def fetch_model(
         ActionEdge(TOOL_IN_VIEW, PREGRASP, SLIDE_TO_PREGRASP, SLIDE_ERROR_BOUND_M, once),
         ActionEdge(PREGRASP, GRASPED, GRASP, 0.0, once),
         ActionEdge(GRASPED, LIFTED, LIFT, 0.0, once),
-        ActionEdge(LIFTED, PLACED, PLACE, 0.0, once),
+        ActionEdge(LIFTED, PLACED, PLACE, 0.0, once if placed else OutcomeStats(failures=1)),
     )
     return ObjectModel(name, aspects, actions, edges, robot=model_robot(robot))
 
@@ -160,14 +167,16 @@ def build_fetch_demonstration(
 ) -> Demonstration:
     """Run the Fetch's grasp sequence on `obj` once in the ideal world (the build's errors drawn
     from `seed`, apart from every trial's) and mark the five aspects; DemonstrationError when a
-    step fails, so no model is built of a sequence the robot could not do."""
+    step before the place fails, so no model is built of a sequence the robot could not start
+    (a failed place is booked on its edge: see the module docstring)."""
     from sim_worker.sim.fetch_world import fetch_description
 
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < BUILD_SEED_BASE:
         raise InvalidArgument("seed", seed, f"a whole number in [0, {BUILD_SEED_BASE})")
     scene = FetchScene(obj, fetch_description(robot), IDEAL, width_px, height_px)
     try:
-        scene.reset(draw_trial_errors(IDEAL, BUILD_SEED_BASE + seed, len(scene.qpos_index)))
+        errors = draw_trial_errors(IDEAL, BUILD_SEED_BASE + seed, len(scene.qpos_index))
+        scene.reset(errors)
         marked = [_marked(scene, TOOL_IN_VIEW, kind, max_features)]
         centre = object_centre_m(scene, obj)
         if centre is None:
@@ -176,7 +185,7 @@ def build_fetch_demonstration(
         _check(outcome, "the slide to pregrasp", obj)
         assert target is not None  # an ok pregrasp found its target
         marked.append(_marked(scene, PREGRASP, kind, max_features))
-        outcome = grasp(scene, target)
+        outcome = grasp(scene, target, free=obj.rests_on == "table")
         _check(outcome, "the grasp", obj)
         grasp_pose, _ = scene.believed_hand()
         grasp_fingers = scene.finger_positions_m()
@@ -184,11 +193,16 @@ def build_fetch_demonstration(
         _check(lift(scene, obj, outcome.readings["empty_load_n"]), "the lift", obj)
         _check(hold(scene, obj, HOLD_S), "the hold", obj)
         marked.append(_marked(scene, LIFTED, kind, max_features))
-        _check(place(scene, obj, grasp_pose, grasp_fingers), "the place", obj)
+        placed = place(scene, obj, grasp_pose, grasp_fingers).ok
+        if not placed:
+            # The demonstrator puts the object back by hand (as it resets the scene between
+            # demonstrations), so the model still has its placed aspect; the place edge starts
+            # with this failure instead of a success.
+            scene.reset(errors)
         marked.append(_marked(scene, PLACED, kind, max_features))
     finally:
         scene.close()
-    model = fetch_model(name or obj.name, robot, marked[1].hand_m - centre, obj)
+    model = fetch_model(name or obj.name, robot, marked[1].hand_m - centre, obj, placed)
     marked[0] = DemoAspect(
         TOOL_IN_VIEW,
         marked[0].observation,

@@ -1,0 +1,44 @@
+"""The Fetch's model of an object, demonstrated by its grasp sequence (decision 0046): the five
+aspects observed by the head camera, the slide and gripper edges with the demonstration's
+outcome as their statistics, the robot from its spec."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner import ActionKind
+from planner.objects import load_object
+from sim_worker.robots import load_robot
+from sim_worker.trial.fetch_demonstration import build_fetch_demonstration, fetch_model
+
+pytestmark = pytest.mark.sim
+
+
+def test_the_screwdriver_s_fetch_model_is_its_grasp_sequence() -> None:
+    demo = build_fetch_demonstration(load_object("screwdriver"), load_robot("fetch"))
+    model = demo.model
+    assert [a.name for a in demo.aspects] == [
+        "tool-in-view", "pregrasp", "grasped", "lifted", "placed",
+    ]  # fmt: skip
+    assert model.robot.name == "fetch" and not model.robot.can(ActionKind.FUNNEL)
+    assert [(a.name, a.kind) for a in model.actions] == [
+        ("slide-to-pregrasp", "slide"), ("grasp", "grasp"), ("lift", "lift"), ("place", "place"),
+    ]  # fmt: skip
+    assert all((e.stats.successes, e.stats.failures) == (1, 0) for e in model.edges)
+    # each aspect seen by the head camera: keypoints on the object (and the hand, once in view)
+    assert all(len(a.observation.keypoints.xy_px) >= 20 for a in demo.aspects)
+    assert demo.aspects[0].cloud_centre_m is not None
+    # the lift rose the hand by about 10 cm (the robot's forward kinematics)
+    rise_m = demo.aspects[3].hand_m[2] - demo.aspects[2].hand_m[2]
+    assert 0.09 < rise_m < 0.11
+    slide = model.action("slide-to-pregrasp").parameters
+    assert np.linalg.norm([slide["dx_m"], slide["dy_m"], slide["dz_m"]]) < 0.15
+
+
+def test_a_failed_demonstrated_place_starts_the_place_edge_with_a_failure() -> None:
+    model = fetch_model(
+        "hex-driver", load_robot("fetch"), np.zeros(3), load_object("hex-driver"), placed=False
+    )
+    stats = {e.action: (e.stats.successes, e.stats.failures) for e in model.edges}
+    assert stats == {"slide-to-pregrasp": (1, 0), "grasp": (1, 0), "lift": (1, 0), "place": (0, 1)}
