@@ -3,7 +3,9 @@
 It starts the service on embedded SQLite, builds the screwdriver model by demonstration and
 posts it over HTTP, prints the certified plan, queues trials under the paper's kinematic noise,
 starts a worker process that claims and executes them in MuJoCo, prints each step's outcome and
-the final errors, saves the pictures and each trial's head-camera video (trial-<id>.webm), and
+the final errors, identifies a look-alike on the stand before manipulating it, builds the
+screwdriver's model for the Fetch and runs one grasp-lift-hold-place trial on it
+(demo_fetch.py), saves the pictures and each trial's head-camera video (trial-<id>.webm), and
 stops everything it started.
 """
 
@@ -20,6 +22,7 @@ from planner.enums import ProfileName, TrialKind
 from planner.noise_profile import TOOLS_PROFILE
 from planner.paper import PAPER_REDUCTION_PCT, PAPER_TABLE1_CM
 from sim_worker.cli.commands import add_noise_profile_flag, add_servo_mode_flag
+from sim_worker.cli.demo_fetch import run_fetch_demo
 from sim_worker.cli.robots import add_robot_flag, scene_robot
 from sim_worker.errors import SimError
 from sim_worker.remote.client import ServiceClient
@@ -232,6 +235,8 @@ def run_demo(
             stack, client, model_id, out_dir, noise_profile, servo_mode, robot
         )
         videos.append(_save_video(client, identify, out_dir))
+        grasp = run_fetch_demo(stack, client, out_dir, _run_worker)
+        videos.append(_save_video(client, grasp, out_dir))
         print(f"\npictures: {out_dir}/ ({len(pictures)} PNG: aspects, servo match pairs)")
         for video in (v for v in videos if v is not None):
             print(f"head-camera video: {video}")
