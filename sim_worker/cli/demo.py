@@ -22,7 +22,7 @@ from planner.enums import ProfileName, TrialKind
 from planner.noise_profile import TOOLS_PROFILE
 from planner.paper import PAPER_REDUCTION_PCT, PAPER_TABLE1_CM
 from sim_worker.cli.commands import add_noise_profile_flag, add_servo_mode_flag
-from sim_worker.cli.demo_fetch import run_fetch_demo
+from sim_worker.cli.demo_fetch import print_fetch_demo, queue_fetch_demo
 from sim_worker.cli.robots import add_robot_flag, scene_robot
 from sim_worker.errors import SimError
 from sim_worker.remote.client import ServiceClient
@@ -221,7 +221,12 @@ def run_demo(
         for structure in DEMO_STRUCTURES:
             _print_plan("plan", client.plan(model_id, "pregrasp", structure, start="tool-in-view"))
         trial_ids = _queue_manipulations(client, model_id, servo_mode, noise_profile)
-        _run_worker(stack, out_dir, len(trial_ids))
+        identify_id = queue_identify_demo(
+            client, model_id, out_dir, noise_profile, servo_mode, robot
+        )
+        grasp_id = queue_fetch_demo(client, out_dir)
+        # One worker process for every trial: each start costs about 2 s of imports.
+        _run_worker(stack, out_dir, len(trial_ids) + 2)
         finals: dict[str, float | None] = {}
         videos: list[Path | None] = []
         for trial_id in trial_ids:
@@ -231,11 +236,12 @@ def run_demo(
             pictures += _save_images(client, trial, out_dir)
             videos.append(_save_video(client, trial, out_dir))
         _print_reduction(finals)
-        identify = run_identify_demo(
-            stack, client, model_id, out_dir, noise_profile, servo_mode, robot
-        )
+        identify = client.get_trial(identify_id)
+        print()
+        _print_identify(identify)
         videos.append(_save_video(client, identify, out_dir))
-        grasp = run_fetch_demo(stack, client, out_dir, _run_worker)
+        grasp = client.get_trial(grasp_id)
+        print_fetch_demo(grasp)
         videos.append(_save_video(client, grasp, out_dir))
         print(f"\npictures: {out_dir}/ ({len(pictures)} PNG: aspects, servo match pairs)")
         for video in (v for v in videos if v is not None):
@@ -258,18 +264,16 @@ IDENTIFY_OTHERS = ("awl", "hex-driver")
 IDENTIFY_MAX_ACTIONS = 6
 
 
-def run_identify_demo(
-    stack: LocalStack,
+def queue_identify_demo(
     client: ServiceClient,
     screwdriver_id: int,
     out_dir: Path,
     noise_profile: str,
     servo_mode: ServoMode,
     robot: RobotDescription | None = None,
-) -> TrialOut:
-    """Build the other candidates, queue one identify-then-manipulate trial with the look-alike
-    on the stand, run a worker for it and print its actions, model entropies, the identified
-    object and the final pregrasp error. Returns the trial."""
+) -> int:
+    """Build the other candidates and queue one identify-then-manipulate trial with the
+    look-alike on the stand; returns its id."""
     ids = [screwdriver_id]
     for name in IDENTIFY_OTHERS:
         ids.append(_build_and_post(client, out_dir, noise_profile, name, robot)[0])
@@ -291,10 +295,7 @@ def run_identify_demo(
             seed=7,
         )
     )
-    _run_worker(stack, out_dir, 1)
-    trial = client.get_trial(trial.id)
-    _print_identify(trial)
-    return trial
+    return trial.id
 
 
 def _print_identify(trial: TrialOut) -> None:

@@ -5,14 +5,12 @@ sensing, then judged by ground truth for the report."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 from planner import Structure
 from planner.contract import TrialIn, TrialOut
 from planner.enums import ProfileName, TrialKind
 from sim_worker.remote.client import ServiceClient
-from sim_worker.remote.local import LocalStack
 
 FETCH_OBJECT = "screwdriver"
 FETCH_SEED = 1
@@ -52,14 +50,8 @@ def _print_grasp(trial: TrialOut) -> None:
     )
 
 
-def run_fetch_demo(
-    stack: LocalStack,
-    client: ServiceClient,
-    out_dir: Path,
-    run_worker: Callable[[LocalStack, Path, int], None],
-) -> TrialOut:
-    """Build the Fetch's screwdriver model, queue one realistic grasp trial, run a worker for
-    it (`run_worker(stack, out_dir, 1)`) and print what the robot decided beside ground truth."""
+def queue_fetch_demo(client: ServiceClient, out_dir: Path) -> int:
+    """Build the Fetch's screwdriver model and queue one realistic grasp trial; its id."""
     print("\nthe Fetch (gymnasium-robotics' model): its screwdriver model from one grasp sequence")
     model_id = _build_fetch_model(client, out_dir)
     model = client.get_model(model_id)
@@ -81,7 +73,10 @@ def run_fetch_demo(
         )
     )
     print(f"queued grasp trial {trial.id} (realistic: placement, encoder, camera, sensor noise)")
-    run_worker(stack, out_dir, 1)
-    done = client.get_trial(trial.id)
-    _print_grasp(done)
-    return done
+    return trial.id
+
+
+def print_fetch_demo(trial: TrialOut) -> None:
+    """What the Fetch's robot decided in the grasp trial, beside ground truth."""
+    print("\nthe Fetch's grasp trial:")
+    _print_grasp(trial)

@@ -57,6 +57,17 @@ def test_the_demo_runs_the_whole_job_and_stops_what_it_started(tmp_path: Path) -
     assert 1 <= len(entropies) <= 6, text
     assert re.search(r"identified: \S+ \(model \d+\), true object awl: (right|WRONG)", text)
     assert re.search(r"vs the identified model's pregrasp: [0-9.]+ cm", text), text
+    # The Fetch's part: its model from one grasp sequence and a realistic grasp trial, judged
+    # by ground truth beside the robot's own verdict.
+    assert re.search(r"model \d+ 'screwdriver-fetch' for robot fetch: tool-in-view, pregrasp", text)
+    fetch = text[text.index("the Fetch's grasp trial:") :]
+    assert [s.split(" -> ")[0].strip() for s in fetch.splitlines() if " -> " in s][:4] == [
+        "slide", "grasp", "lift", "place",
+    ]  # fmt: skip
+    # The screwdriver was grasped and lifted in 100 of 100 realistic trials (decision 0042).
+    lifted = re.search(r"ground truth: grasped True, lifted ([0-9.]+) cm", fetch)
+    assert lifted is not None and 8.0 <= float(lifted.group(1)) <= 11.0, fetch
+    assert "the robot's own verdict: grasped True, lifted True" in fetch, fetch
     assert "/docs" in text
     ui_line = r"browser view \(while the service runs\): http://127\.0\.0\.1:\d+/ui/models/\d+"
     assert re.search(ui_line, text), text
@@ -64,7 +75,8 @@ def test_the_demo_runs_the_whole_job_and_stops_what_it_started(tmp_path: Path) -
     assert len(pngs) >= 7, pngs  # 3 aspects + the figure + 2 funnels x (start, converged)
     # Each trial's head-camera video, printed and written beside the pictures, plays back.
     videos = [Path(v) for v in re.findall(r"head-camera video: (\S+)", text)]
-    assert len(videos) == 3, text  # both manipulations and the identify-then-manipulate trial
+    # both manipulations, the identify-then-manipulate trial and the Fetch's grasp trial
+    assert len(videos) == 4, text
     for video in videos:
         assert video.parent == out and re.fullmatch(r"trial-\d+\.webm", video.name)
         assert _frames(video) >= 2
