@@ -32,11 +32,19 @@ $(STAMP): pyproject.toml uv.lock | $(UV)
 
 install: $(STAMP)
 
+# What `make demo` needs: the runtime dependencies only (no dev or postgres extras), so a fresh
+# clone's demo does not wait for mypy, playwright and the rest to install and compile. Inexact:
+# it never removes what `make install` added.
+RUN_STAMP := $(VENV)/.installed-run
+$(RUN_STAMP): pyproject.toml uv.lock | $(UV)
+	$(UV) sync --frozen --inexact --python $(BIN)/python
+	touch $(RUN_STAMP)
+
 # After editing the dependencies in pyproject.toml: re-resolve uv.lock, then `make install`.
 lock: | $(UV)
 	$(UV) lock --python $(BIN)/python
 
-demo: $(STAMP)
+demo: $(RUN_STAMP)
 	$(BIN)/atg-worker demo
 
 lint: $(STAMP)
