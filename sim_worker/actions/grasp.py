@@ -146,14 +146,20 @@ def grasp(scene: FetchScene, target_m: np.ndarray, free: bool = False) -> Outcom
     if cartesian_move(scene, target_m, SLIDE_SPEED_RAD_S) is None:
         return Outcome(False, "the grasp pose is out of the arm's reach")
     empty_n = weight_load_n(scene)  # the open hand's own load, before it touches anything
-    if free:
-        scene.close_fingers_touching(TOUCH_SPEED_M_S, TOUCH_FORCE_N)
+    scene.close_fingers_touching(TOUCH_SPEED_M_S, TOUCH_FORCE_N)
+    touch = scene.finger_positions_m()
     scene.move_fingers(scene.fetch.closed_m)
     scene.hold(GRIP_SETTLE_S)
     verdict = judge_grip(scene)
     if verdict.ok:
         scene.squeeze_fingers(HOLD_FORCE_FRACTION * scene.fetch.max_force_n)
-    return Outcome(verdict.ok, verdict.reason, {**verdict.readings, "empty_load_n": empty_n})
+    readings = {
+        **verdict.readings,
+        "empty_load_n": empty_n,
+        "touch_finger_r_m": float(touch[0]),
+        "touch_finger_l_m": float(touch[1]),
+    }
+    return Outcome(verdict.ok, verdict.reason, readings)
 
 
 def judge_grip(scene: FetchScene) -> Outcome:
