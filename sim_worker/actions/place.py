@@ -51,6 +51,11 @@ RETREAT_UP_M = 0.1
 SEARCH_STEP_M = 0.0004
 SEARCH_RADIUS_M = 0.0012
 SEARCH_BACKUP_M = 0.003
+#: A servo's steady error under load: a joint whose encoder ends farther than this from its
+#: command is re-commanded by the difference, up to ARRIVE_TRIES times (measured: the forearm
+#: roll of the hand turned 30° for the hex driver ends 20 mrad short, 3 mm at the peg).
+ARRIVE_TOLERANCE_RAD = 0.001
+ARRIVE_TRIES = 3
 
 
 def search_offsets_m() -> list[tuple[float, float]]:
@@ -60,6 +65,20 @@ def search_offsets_m() -> list[tuple[float, float]]:
     cells = [(i, j) for i in range(-n, n + 1) for j in range(-n, n + 1)]
     cells.sort(key=lambda c: (max(abs(c[0]), abs(c[1])), c[0] * c[0] + c[1] * c[1], c))
     return [(i * SEARCH_STEP_M, j * SEARCH_STEP_M) for i, j in cells]
+
+
+def move_arriving(scene: FetchScene, q_rad: np.ndarray, speed_rad_s: float) -> None:
+    """Move the arm until its encoders read q_rad (7,) rad within ARRIVE_TOLERANCE_RAD: each
+    joint short of it is commanded on by what it lacks (the servos' steady error, by the
+    encoders)."""
+    command = np.asarray(q_rad, float)
+    scene.move_arm(command, speed_rad_s)
+    for _ in range(ARRIVE_TRIES):
+        short = q_rad - scene.encoders_rad()
+        if np.max(np.abs(short)) <= ARRIVE_TOLERANCE_RAD:
+            return
+        command = command + short
+        scene.move_arm(command, speed_rad_s)
 
 
 def lower_until_unloaded(
@@ -79,7 +98,7 @@ def lower_until_unloaded(
         if solved is None:
             return None
         q = solved
-        scene.move_arm(q, GUARDED_SPEED_RAD_S)
+        move_arriving(scene, q, GUARDED_SPEED_RAD_S)
         if weight_load_n(scene, LOAD_READ_S, LOAD_SETTLE_S) < held_n - drop_n:
             return float(scene.believed_hand()[0][2]), True
     return z, False

@@ -57,10 +57,6 @@ def run_grasp_trial(scene: FetchScene, profile: NoiseProfile, seed: int) -> dict
         grasped = scene.truth_fingers_on_tool() == 2
         grasp_pose, _ = scene.believed_hand()
         grasp_fingers = scene.finger_positions_m()
-        if scene.obj.rests_on == "stand":
-            grasp_fingers = np.array(
-                [outcome.readings["touch_finger_r_m"], outcome.readings["touch_finger_l_m"]]
-            )
         if outcome.ok:
             z0 = scene.truth_tool_pos_m()[2]
             outcome = lift(scene, scene.obj, outcome.readings["empty_load_n"])
