@@ -9,11 +9,19 @@ import pytest
 
 from planner.noise_profile import REALISTIC
 from planner.objects import load_object
-from sim_worker.actions.grasp import grasp, grasp_yaw_rad, pregrasp
+from sim_worker.actions.fetch_motion import cartesian_move
+from sim_worker.actions.grasp import (
+    SLIDE_SPEED_RAD_S,
+    centre_on_handle,
+    grasp,
+    grasp_yaw_rad,
+    pregrasp,
+    visible_face_offset_m,
+)
 from sim_worker.actions.lift import hold, lift
 from sim_worker.actions.place import place
 from sim_worker.sim.fetch_scene import FetchScene
-from sim_worker.sim.fetch_world import SOCKET_PLUG_BODY, load_fetch
+from sim_worker.sim.fetch_world import SOCKET_PLUG_BODY, fetch_world_model, load_fetch
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.grasp_trial import run_grasp_trial
 
@@ -100,3 +108,41 @@ def test_the_hand_turns_to_close_across_the_narrowest_width(name: str, yaw_deg: 
         assert math.degrees(grasp_yaw_rad(scene, scene.obj)) == pytest.approx(yaw_deg, abs=1e-9)
     finally:
         scene.close()
+
+
+@pytest.mark.parametrize(
+    ("name", "view_deg", "offset_m"),
+    [
+        # a round handle of radius 16 mm: its visible points' median is (√3/2)r in front
+        ("screwdriver", 0.0, 0.016 * math.sqrt(3.0) / 2.0),
+        ("screwdriver", 25.0, 0.016 * math.sqrt(3.0) / 2.0),
+        # the hexagon (corners along y, 17.5 mm) seen along x: a flat, at its apothem
+        ("hex-driver", 0.0, 0.0175 * math.sqrt(3.0) / 2.0),
+    ],
+)
+def test_the_handles_axis_lies_beyond_its_visible_face_by_its_model(
+    name: str, view_deg: float, offset_m: float
+) -> None:
+    obj = load_object(name)
+    model = fetch_world_model(obj, load_fetch())
+    view = np.array([math.cos(math.radians(view_deg)), math.sin(math.radians(view_deg))])
+    assert visible_face_offset_m(model, obj, view) == pytest.approx(offset_m, abs=2e-4)
+
+
+def test_one_finger_from_each_side_finds_where_the_handle_stands_upright(
+    scene: FetchScene,
+) -> None:
+    scene.reset(draw_trial_errors(REALISTIC, 3, 7))
+    outcome, target = pregrasp(scene, scene.obj)
+    assert outcome.ok and target is not None
+    # 6 mm off the handle across the fingers: a close would push it over in its socket
+    cartesian_move(scene, target + np.array([0.0, 0.006, 0.0]), SLIDE_SPEED_RAD_S)
+    site = scene.grasp_site_id
+    hand_rot = scene.data.site_xmat[site].reshape(3, 3)
+    upright = hand_rot.T @ (scene.truth_tool_rest_pos_m() - scene.data.site_xpos[site])
+    moved_m = centre_on_handle(scene)
+    assert moved_m == pytest.approx(upright[1], abs=0.001)  # evaluation: ground truth
+    after = scene.data.site_xmat[site].reshape(3, 3).T @ (
+        scene.truth_tool_rest_pos_m() - scene.data.site_xpos[site]
+    )
+    assert abs(after[1]) < 0.001  # the hand now straddles it
