@@ -31,6 +31,15 @@ def demo_build_gripper(args: argparse.Namespace, robot: LoadedRobot) -> int:
             f"no demonstration file with --robot {robot.name} (its grasp "
             "sequence is the demonstration)",
         )
+    from sim_worker.errors import SceneError
+    from sim_worker.robots.errors import RobotUnsupported
+    from sim_worker.sim.fetch_world import fetch_description
+
+    try:  # checked before the service is asked: a robot the Fetch world cannot take costs nothing
+        fetch_description(robot)
+    except SceneError as exc:
+        reason = str(exc).split(": ", 1)[-1]
+        raise RobotUnsupported(robot.name, f"{reason} (its grasp sequence runs there)") from exc
     obj = load_object(args.object)
     with ServiceClient(args.service, token=args.token, retry_s=args.retry_s) as client:
         client.health()  # a wrong URL or token fails before the scene is built

@@ -63,22 +63,21 @@ def test_next_action_answers_by_its_deadline_with_the_best_action_so_far(
     make_client: Callable[..., TestClient],
 ) -> None:
     """Before: no deadline, the horizon-2 look-ahead ran its 25 s (6 minutes at the limits)
-    and the reply had no `truncated`. The deadline is set from this machine's own horizon-1
-    time and its cold load of the model (a loaded CI machine is slower), far below the
-    horizon-2 search's."""
-    measure = make_client(decision_deadline_s=60.0)
-    bid = _slow_belief(measure)
+    and the reply had no `truncated`. The app's caches are warmed under a generous deadline,
+    then the deadline is set from this machine's own warm horizon-1 time (a loaded CI machine
+    is slower), far below the horizon-2 search's."""
+    client = make_client(decision_deadline_s=60.0)
+    bid = _slow_belief(client)
     one = {"policy": "entropy", "horizon": 1}
+    assert client.post(f"/beliefs/{bid}/next-action", json=one).status_code == 200  # warm
     t0 = time.perf_counter()
-    measure.post(f"/beliefs/{bid}/next-action", json=one)  # compiles the model's joint
-    cold_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    assert measure.post(f"/beliefs/{bid}/next-action", json=one).status_code == 200
-    # The new app's first call loads the model cold, under the deadline too.
-    deadline_s = max(0.5, 5.0 * (time.perf_counter() - t0), 2.0 * cold_s)
-    client = make_client(decision_deadline_s=deadline_s)
-    first = client.post(f"/beliefs/{bid}/next-action", json=one)  # this app's own caches
+    first = client.post(f"/beliefs/{bid}/next-action", json=one)
     assert first.status_code == 200, first.text
+    deadline_s = max(0.5, 5.0 * (time.perf_counter() - t0))
+    settings = client.app.state.settings  # type: ignore[attr-defined]
+    client.app.state.settings = settings.model_copy(  # type: ignore[attr-defined]
+        update={"decision_deadline_s": deadline_s}
+    )
     t0 = time.perf_counter()
     r = client.post(f"/beliefs/{bid}/next-action", json={"policy": "entropy", "horizon": 2})
     elapsed_s = time.perf_counter() - t0

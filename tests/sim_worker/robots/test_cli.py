@@ -85,7 +85,13 @@ def test_a_valid_robot_the_scene_cannot_build_yet_is_refused_naming_it(
     assert main([*command, str(path)]) == EXIT_ERROR
     err = capsys.readouterr().err
     assert err.count("\n") == 1
-    assert "robot 'user-arm' cannot run here yet: the scene cannot attach a robot-only MJCF" in err
+    if command[0] == "demo-build":  # a robot with a gripper is demonstrated by its grasps
+        assert "robot 'user-arm' cannot run here yet: the Fetch world needs" in err, err
+    else:
+        assert (
+            "robot 'user-arm' cannot run here yet: the scene cannot attach a robot-only MJCF"
+            in (err)
+        )
 
 
 def test_an_unknown_robot_name_lists_the_library(capsys: pytest.CaptureFixture[str]) -> None:
