@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
+
+from planner.intervals import wilson_interval_95
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -35,14 +36,8 @@ TARGETS = {
 
 
 def wilson_95(successes: int, n: int) -> tuple[float, float]:
-    """Wilson score interval (lo, hi) of a binomial proportion at 95 %."""
-    if n == 0:
-        return (0.0, 1.0)
-    z = 1.959963984540054
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    """Wilson score interval (lo, hi) of a binomial proportion at 95 %; (0, 1) without trials."""
+    return (0.0, 1.0) if n == 0 else wilson_interval_95(successes, n)
 
 
 def run_object(name: str, trials: int) -> dict[str, Any]:

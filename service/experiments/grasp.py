@@ -6,7 +6,6 @@ model of a robot with a gripper, and summarise each model's trials by ground tru
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
@@ -21,6 +20,7 @@ from planner import contract as s
 from planner.contract.experiments import ExperimentIn, GraspParams
 from planner.contract.summaries import GraspObjectSummary, GraspSummary, Rate
 from planner.enums import TrialKind, TrialStatus
+from planner.intervals import wilson_interval_95
 from planner.objects import library_names
 from service import convert
 from service.cache import ModelCache
@@ -39,8 +39,6 @@ TOO_MANY_CASES = "{models} models x {trials} trials = {total} trials; at most {m
 MAX_CASES = 2000
 # The default models are looked for among this many models at most.
 MAX_MODELS = 10_000
-#: The normal quantile of a two-sided 95 % interval.
-Z_95 = 1.959963984540054
 
 
 def _grasps(session: Session, model_id: int) -> tuple[bool, str, str]:
@@ -161,11 +159,8 @@ def wilson_95(count: int, n: int) -> Rate:
     """count of n with its Wilson score 95 % interval (no interval without trials)."""
     if n == 0:
         return Rate(count=count, n=n, rate=None, low=None, high=None)
-    p = count / n
-    z2 = Z_95 * Z_95
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = Z_95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
-    return Rate(count=count, n=n, rate=p, low=max(0.0, centre - half), high=min(1.0, centre + half))
+    low, high = wilson_interval_95(count, n)
+    return Rate(count=count, n=n, rate=count / n, low=low, high=high)
 
 
 def _agrees(grasp: dict[str, Any]) -> bool:

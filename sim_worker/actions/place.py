@@ -52,8 +52,8 @@ SEARCH_STEP_M = 0.0004
 SEARCH_RADIUS_M = 0.0012
 SEARCH_BACKUP_M = 0.003
 #: A servo's steady error under load: a joint whose encoder ends farther than this from its
-#: command is re-commanded by the difference, up to ARRIVE_TRIES times (measured: the forearm
-#: roll of the hand turned 30° for the hex driver ends 20 mrad short, 3 mm at the peg).
+#: command is re-commanded by the difference, up to ARRIVE_TRIES times: a turned hand's forearm
+#: roll ends short enough to miss the socket (decision 0042).
 ARRIVE_TOLERANCE_RAD = 0.001
 ARRIVE_TRIES = 3
 

@@ -47,8 +47,8 @@ MOCAP_BODY = "robot0:mocap"
 BASE_BODY = "robot0:base_link"
 BASE_SLIDES = ("robot0:slide0", "robot0:slide1", "robot0:slide2")
 TORSO_BODY = "torso"  # the torso robot's body tree in tool_stand.xml
-# The fingers as measured for grasping (NOTES.md, "The Fetch"): the shipped damping 1000 and
-# armature 100 let them close at millimetres per second.
+# Fingers that can close on a handle: the shipped damping and armature make them far too slow
+# (decision 0042).
 FINGER_DAMPING_N_S_M = 20.0
 FINGER_ARMATURE_KG = 1.0
 # The pads keep the vendored material: friction 1 with torsional and rolling terms, condim 4.
