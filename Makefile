@@ -53,15 +53,18 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 # The whole suite (everything but -m slow), then the recorded values again under another CPU's
-# kernels (test-cpu): a test that would fail on another machine fails here.
+# kernels (test-cpu): a test that would fail on another machine fails here. A test that hangs
+# fails after 10 minutes (the longest takes about 2) instead of holding CI until it is killed;
+# the 20 slowest are listed at the end.
+PYTEST_BOUNDS := --timeout=600 --durations=20
 test: $(STAMP) lint
-	$(BIN)/python -m pytest -m "not slow" -q
+	$(BIN)/python -m pytest -m "not slow" -q $(PYTEST_BOUNDS)
 	$(MAKE) --no-print-directory test-cpu
 
 # Values recorded on another machine (-m recorded) under OpenBLAS's Prescott kernels, which
 # round differently from this CPU's own (the README's "Tests" section).
 test-cpu: $(STAMP)
-	OPENBLAS_CORETYPE=Prescott $(BIN)/python -m pytest -m recorded -q
+	OPENBLAS_CORETYPE=Prescott $(BIN)/python -m pytest -m recorded -q --timeout=600
 
 # Under 2 minutes on 2 cores: the pure, db, service and UI-page tests and representative sim
 # tests (servo maths and loop, sensor, scene, IK, vision, slides, the demonstration, trials in

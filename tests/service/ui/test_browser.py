@@ -21,6 +21,7 @@ import httpx
 import pytest
 from playwright.sync_api import (
     Browser,
+    Locator,
     Page,
     Request,
     Route,
@@ -117,6 +118,18 @@ def page(stack: Stack) -> Iterator[Page]:
     assert outside == [], f"requests left loopback: {outside}"
     hosts = {urlparse(u).hostname for u in seen if not u.startswith("data:")}
     assert hosts <= LOOPBACK, hosts
+
+
+def loaded_widths(images: Locator) -> list[int]:
+    """Each image's natural width once it has loaded. The pages load images lazily, so each is
+    scrolled into view first, as a reader would; an image out of view never loads, and
+    `img.decode()` on it never settles, so the wait is Playwright's, which times out."""
+    for i in range(images.count()):
+        image = images.nth(i)
+        image.scroll_into_view_if_needed()
+        expect(image).to_have_js_property("complete", True)
+    widths: list[int] = images.evaluate_all("imgs => imgs.map(i => i.naturalWidth)")
+    return widths
 
 
 Shot = Callable[[Page, str], None]
@@ -261,10 +274,7 @@ def test_the_trial_page_shows_each_step_with_its_images_and_the_belief(
             assert card.locator("svg.potential-chart").count() == 1
             images = card.locator("img")
             assert images.count() == 2
-            widths = images.evaluate_all(
-                "imgs => Promise.all(imgs.map(i => i.decode().then(() => i.naturalWidth)))"
-            )
-            assert widths == [640, 640]
+            assert loaded_widths(images) == [640, 640]
     # The chart is the trial's belief history: one point per create, predict and update.
     history = rest["belief_history"]
     assert len(history) == 1 + 2 * 2  # created, then predicted and updated for each slide
@@ -307,11 +317,16 @@ def test_the_trial_page_plays_the_trials_head_camera_video(
     assert (facts["width"], facts["height"]) == (seed.TILE_W, seed.TILE_H)
     frames = 3 * seed.VIDEO_FRAMES_PER_VIEW
     assert facts["duration"] == pytest.approx(frames / 4, abs=0.3)  # 4 frames per second
+    # evaluate() has no timeout of its own: a play() that never settles must not hang the suite.
     played = video.evaluate(
-        "async v => { v.muted = true; await v.play();"
+        "async v => { v.muted = true;"
+        " const started = await Promise.race([v.play().then(() => 'playing', e => e.message),"
+        "   new Promise(r => setTimeout(() => r('play() did not settle in 10 s'), 10000))]);"
         " await new Promise(r => setTimeout(r, 1000)); v.pause();"
-        " return {time: v.currentTime, shown: v.getVideoPlaybackQuality().totalVideoFrames}; }"
+        " return {started, time: v.currentTime,"
+        "   shown: v.getVideoPlaybackQuality().totalVideoFrames}; }"
     )
+    assert played["started"] == "playing", played
     assert played["time"] > 0.5 and played["shown"] >= 2, played
 
 
@@ -398,10 +413,7 @@ def test_the_experiment_page_follows_the_progress_and_then_shows_the_results(
     assert float(summary["radius_m"]) == pytest.approx(rest["summary"]["radius_m"], abs=5e-5)
     plots = page.locator("img[data-plot]")
     assert sorted(plots.evaluate_all("is => is.map(i => i.dataset.plot)")) == sorted(rest["plots"])
-    widths = plots.evaluate_all(
-        "imgs => Promise.all(imgs.map(i => i.decode().then(() => i.naturalWidth)))"
-    )
-    assert min(widths) > 100
+    assert min(loaded_widths(plots)) > 100
     cases = api.get(f"/experiments/{eid}/cases").json()["items"]
     links = page.locator("#cases tbody tr td:nth-child(3) a").evaluate_all(
         "as => as.map(a => a.getAttribute('href'))"
