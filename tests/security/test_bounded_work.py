@@ -26,6 +26,10 @@ from tests.conftest import start_server, stop_server
 from tests.service.factories import result, row_counts, screwdriver, trial
 from tests.service.routers.test_experiments import _funnel_result, _model, _roa
 
+#: A truncated decision returns within its deadline plus this: the request's own reads and
+#: writes around the search, on a machine whose cores other jobs share (measured: 2.96 s for
+#: a 0.5 s deadline under three other CPU-bound processes). The unbounded search took 11 s.
+SLACK_S = 5.0
 SLOW = {"n_aspects": 800, "n_actions": 200, "n_edges": 4000, "labels": 20}
 
 
@@ -86,7 +90,7 @@ def test_next_action_answers_by_its_deadline_with_the_best_action_so_far(
     assert body["truncated"] is True and body["searched_horizon"] == 1
     assert body["truncated_reason"].startswith("deadline")
     assert "ATG_DECISION_DEADLINE_S" in body["truncated_reason"]
-    assert elapsed_s < deadline_s + 2.0, (elapsed_s, deadline_s)
+    assert elapsed_s < deadline_s + SLACK_S, (elapsed_s, deadline_s)
     # The action is the horizon-1 choice, whose scores it reports.
     assert (body["action"], body["candidates"]) == (
         first.json()["action"],
@@ -112,7 +116,7 @@ def test_pouct_stops_at_the_deadline_and_its_simulations_are_capped_by_the_model
     assert r.status_code == 200, r.text
     out = r.json()
     assert out["truncated"] is True and out["simulations"] < 100_000
-    assert elapsed_s < 0.5 + 2.0, elapsed_s
+    assert elapsed_s < 0.5 + SLACK_S, elapsed_s
 
 
 def test_sigterm_stops_a_service_busy_on_a_decision_within_10_s(
