@@ -4,10 +4,10 @@ Lifted, an object shows what its stand hid. The screwdriver, the awl and the chi
 in their tips (a round shaft, a needle, a flat blade), and the two tins only in the label on the
 face the grasp holds away from the camera. The hand takes the object to INSPECT_POINT_M, beside
 the arm and half a metre from the head camera, turned about the vertical by each of
-INSPECT_TURNS_RAD (from the frontal grasp). The head looks at the band, the lowest BAND_M of the
-object (an object's origin is its foot: a tool's tip ends there, a tin stands on it). One RGB-D
-frame is then read: the band's points are the depth back-projected by the believed camera pose,
-within BAND_RADIUS_M of the axis the encoders put the object on. The reading is their width
+INSPECT_TURNS_RAD (from the frontal grasp). The head looks at the band, the object's lowest
+part (BAND_BOTTOM_M to BAND_TOP_M above its origin, its foot: a tool's tip ends there, a tin
+stands on it). One RGB-D frame is then read: the band's points are the depth back-projected by
+the believed camera pose, within BAND_RADIUS_M of the axis the encoders put the object on. The reading is their width
 across the view and their chromaticity (planner/inspection.py). The object is still held when
 the wrist still carries more than half its weight. The hand then goes back to where it lifted
 the object, turned as it was, and the head looks at the stand again.
@@ -36,7 +36,12 @@ INSPECT_POINT_M = (0.2, 0.2, 1.25)
 #: every object). -90 deg shows the face the fingers closed on side-on (a tin's label); the
 #: three turn a chisel's blade from edge-on towards face-on.
 INSPECT_TURNS_RAD = tuple(math.radians(d) for d in (-90.0, -60.0, -30.0))
-BAND_M = 0.03
+#: The band, in the object's frame (m above its foot): the tools' tips run from 5 mm below the
+#: foot to 35 mm above it, where the handle begins. The top leaves 15 mm below the handle: the
+#: believed hand may be 3 mm high and the tool 2 mm up in the grip (measured, realistic draw 5),
+#: and a band reaching the handle's rim reads its 32 mm instead of the tip.
+BAND_BOTTOM_M = -0.005
+BAND_TOP_M = 0.02
 #: The band's points lie within this of the believed axis (a tin's half-diagonal is 2.3 cm).
 BAND_RADIUS_M = 0.04
 #: Fewer points than this: the band is not measured (an awl's needle is 4 mm across, four
@@ -71,8 +76,8 @@ def band_view(scene: FetchScene, obj: ObjectSpec, rgb: np.ndarray, depth: np.nda
     rel = points - foot_m
     inside = (
         (depth.reshape(-1) > 0.0)
-        & (rel[:, 2] > 0.0)
-        & (rel[:, 2] < BAND_M)
+        & (rel[:, 2] > BAND_BOTTOM_M)
+        & (rel[:, 2] < BAND_TOP_M)
         & (np.hypot(rel[:, 0], rel[:, 1]) < BAND_RADIUS_M)
     )
     count = int(np.count_nonzero(inside))
@@ -92,7 +97,8 @@ def look_at_band(scene: FetchScene, obj: ObjectSpec) -> None:
     """Turn the head so the believed band's centre is on the camera's axis (the pan and tilt
     from the camera's believed position, close enough: the band is 20 cm across the view)."""
     hand_m, _ = scene.believed_hand()
-    centre = hand_m - np.asarray(obj.grasp_site_m, float) + (0.0, 0.0, 0.5 * BAND_M)
+    centre = hand_m - np.asarray(obj.grasp_site_m, float)
+    centre[2] += 0.5 * (BAND_BOTTOM_M + BAND_TOP_M)
     dx, dy, dz = centre - scene.believed_camera().position_m
     scene.look(math.atan2(dy, dx), math.atan2(-dz, math.hypot(dx, dy)))
 
