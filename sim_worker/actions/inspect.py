@@ -9,8 +9,8 @@ part (BAND_BOTTOM_M to BAND_TOP_M above its origin, its foot: a tool's tip ends 
 stands on it). One RGB-D frame is then read: the band's points are the depth back-projected by
 the believed camera pose, within BAND_RADIUS_M of the axis the encoders put the object on. The
 reading is their width across the view and their chromaticity (planner/inspection.py). The
-object is still held when the wrist still carries more than half its weight. The hand then goes back to where it lifted
-the object, turned as it was, and the head looks at the stand again.
+object is still held when the wrist still carries more than half its weight. The hand then goes
+back to where it lifted the object, turned as it was, and the head looks at the stand again.
 """
 
 from __future__ import annotations
