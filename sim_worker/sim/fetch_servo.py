@@ -79,7 +79,10 @@ class FetchServoBody:
         return self.scene.believed_hand()[1]
 
     def solve_ik(
-        self, target_pos_m: np.ndarray, target_rot: np.ndarray | None, start: np.ndarray | None
+        self,
+        target_pos_m: np.ndarray,
+        target_rot: np.ndarray | None,
+        start: np.ndarray | None = None,
     ) -> IkResult:
         """Encoder joints (7,) rad that put the believed hand at target_pos_m (3,) m [and
         target_rot (3, 3)], from `start` (default: the encoders)."""
