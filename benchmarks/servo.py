@@ -28,6 +28,9 @@ are reported beside it. The last line printed is one JSON object.
 `--noise-profile realistic` sends every frame (the target's, the calibration's and the funnels')
 through the realistic profile's per-frame sensor model (depth and RGB noise, one lighting draw),
 as benchmarks.false_convergence does; the default `ideal` is the world without error.
+
+`--robot fetch` runs the Fetch's pregrasp funnel instead, with the torso's speed as the
+baseline in the same process (benchmarks/servo_fetch.py, decision 0047).
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 
 from planner.noise_profile import PROFILES, NoiseProfile
+from sim_worker.robots import TORSO_ROBOT, library_names
 from sim_worker.servo import (
     Calibration,
     Epsilon,
@@ -208,6 +212,20 @@ def sweep(
     }
 
 
+def torso_setup(profile: NoiseProfile) -> tuple[Any, ServoTarget, ArmIk]:
+    """The torso's kinematic scene (its frames through `profile`'s sensor model), its IK and the
+    hand-beside-tool target seen at READY_Q."""
+    plain = Scene(WIDTH, HEIGHT, physics=False)
+    scene: Any = plain if profile.is_ideal() else NoisyScene(plain, profile, SEED)
+    ik = ArmIk(scene.model, "grasp", ARM_JOINT_NAMES)
+    scene.reset(q_arm=READY_Q)
+    rgb, depth = scene.render_rgbd()
+    target = target_from_keypoints(
+        detect(rgb, depth, background_depth_m=scene.table_depth_m()), rgb
+    )
+    return scene, target, ik
+
+
 def main(argv: list[str] | None = None) -> None:
     import argparse
 
@@ -222,6 +240,13 @@ def main(argv: list[str] | None = None) -> None:
         choices=sorted(PROFILES),
         help="per-frame sensor noise of this profile on every frame (default: ideal)",
     )
+    parser.add_argument(
+        "--robot",
+        default=TORSO_ROBOT,
+        choices=library_names(),
+        help=f"a library robot (default {TORSO_ROBOT}); a robot with a gripper runs the Fetch's "
+        "pregrasp funnel (benchmarks/servo_fetch.py)",
+    )
     args = parser.parse_args(argv)
 
     # "one process on one core": pin before the renderer (llvmpipe) and OpenCV start threads
@@ -229,15 +254,20 @@ def main(argv: list[str] | None = None) -> None:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     cv2.setNumThreads(1)
 
-    plain = Scene(WIDTH, HEIGHT, physics=False)
     profile = PROFILES[args.noise_profile]
-    scene: Any = plain if profile.is_ideal() else NoisyScene(plain, profile, SEED)
-    ik = ArmIk(scene.model, "grasp", ARM_JOINT_NAMES)
-    scene.reset(q_arm=READY_Q)
-    rgb, depth = scene.render_rgbd()
-    target = target_from_keypoints(
-        detect(rgb, depth, background_depth_m=scene.table_depth_m()), rgb
-    )
+    if args.robot != TORSO_ROBOT:
+        from benchmarks import servo_fetch
+
+        def torso_rate() -> dict[str, float]:
+            scene, target, ik = torso_setup(profile)
+            try:
+                return speed(scene, target, ik)
+            finally:
+                scene.close()
+
+        servo_fetch.main(args.robot, profile, args.speed_only, torso_rate)
+        return
+    scene, target, ik = torso_setup(profile)
     out: dict[str, object] = {
         "mujoco": mujoco.__version__,
         "cases": CASES,
