@@ -64,12 +64,12 @@ def hand_to_tool_m(scene: FetchScene) -> np.ndarray:
 
 def speed(scene: FetchScene, aspect: FunnelAspect, errors: Any) -> dict[str, float]:
     """Iterations per second of the funnel at the aspect (see the module docstring)."""
-    body = FetchServoBody(scene)
     cfg = dataclasses.replace(aspect.config(), epsilon=Epsilon(potential=0.0, residual_px=0.0))
     best: dict[str, float] = {}
     for _ in range(SPEED_REPEATS):
         scene.reset(errors)
         pregrasp(scene, scene.obj)  # the build's own pregrasp again: the aspect
+        body = FetchServoBody(scene)
         move_hand_by(body, np.array([SPEED_OFFSET_M, 0.0, 0.0]))
         t0, c0 = time.perf_counter(), time.process_time()
         result = run_funnel(
@@ -101,7 +101,6 @@ def sweep(
 ) -> list[dict[str, Any]]:
     """One row per funnel (see the module docstring); demonstrated_m (3,) m: the true hand
     relative to the true tool at the build's aspect (evaluation only)."""
-    body = FetchServoBody(scene)
     rng = np.random.default_rng(SEED)
     rows = []
     for radius_m in RADII_M:
@@ -109,6 +108,7 @@ def sweep(
             turn = float(rng.uniform(0.0, 2.0 * np.pi))
             scene.reset(draw_trial_errors(profile, 1 + case, len(scene.qpos_index)))
             ok, _ = pregrasp(scene, scene.obj)
+            body = FetchServoBody(scene)  # one body a trial: its carried sag is the trial's
             move_hand_by(body, radius_m * np.array([np.cos(turn), np.sin(turn), 0.0]))
             start_cm = 100.0 * np.linalg.norm((hand_to_tool_m(scene) - demonstrated_m)[:2])
             t0 = time.perf_counter()

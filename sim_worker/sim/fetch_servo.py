@@ -4,7 +4,8 @@
 kinematics. Over a FetchScene each of those is what the Fetch senses or believes:
 - joints: the encoders (the true angles plus the trial's offsets), in the encoder frame;
 - a move: `move_arm` to the believed joints (its servos close their loop on the encoders), the
-  ramp then the hold until the arm is still, so the next frame sees a settled arm;
+  ramp then the hold until the arm is still, so the next frame sees a settled arm; a joint the
+  encoders say ended short under load is commanded on by what it lacks (as the place does);
 - frames: the head camera's noisy RGB-D (`rgbd_frame`), and the table plane from the believed
   camera pose (the paper's depth filter);
 - kinematics: the scene's `ik` (torso raised) on believed joints: forward kinematics, the hand's
@@ -23,6 +24,14 @@ from sim_worker.sim.ik import IkResult
 #: A servo step's joint speed, rad/s: the torso's free moves' speed (stepping), capped by
 #: FetchScene per joint at what its torque-limited servos can follow.
 SERVO_SPEED_RAD_S = 1.0
+#: A joint whose encoder ends farther than this from its target is commanded on by what it
+#: lacks, up to ARRIVE_TRIES times: the forearm roll holding a hand turned 30° (the hex driver's
+#: grasp) ends 21-23 mrad short under the hand's weight, beyond the funnel's command lead
+#: (FunnelConfig.max_command_lead_rad, 20 mrad), so each step would restart from the sagged joint
+#: and the funnel diverged; the lightly damped forearm roll's 1-3 mrad of ringing about a level
+#: hand's command stays below it, so those moves are plain `move_arm`.
+ARRIVE_TOLERANCE_RAD = 0.005
+ARRIVE_TRIES = 3
 
 
 class FetchServoBody:
@@ -32,6 +41,9 @@ class FetchServoBody:
         self.scene = scene
         self.speed_rad_s = speed_rad_s
         self.moves = 0
+        # what the last move had to add to its target (7,) rad: a steady sag, carried forward
+        # so the next small step arrives at once
+        self._sag_rad = np.zeros(len(scene.qpos_index))
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -43,9 +55,18 @@ class FetchServoBody:
         return self.scene.encoders_rad()
 
     def move_joints(self, q_target: np.ndarray) -> np.ndarray:
-        """Move the arm until its encoders read q_target (7,) rad (within the servos' error) and
-        it is still; returns the encoders (7,) rad after."""
-        self.scene.move_arm(np.asarray(q_target, np.float64), self.speed_rad_s)
+        """Move the arm until its encoders read q_target (7,) rad (within ARRIVE_TOLERANCE_RAD, or
+        after ARRIVE_TRIES re-commands) and it is still; returns the encoders (7,) rad after."""
+        target = np.asarray(q_target, np.float64)
+        command = target + self._sag_rad
+        self.scene.move_arm(command, self.speed_rad_s)
+        for _ in range(ARRIVE_TRIES):
+            short = target - self.scene.encoders_rad()
+            if np.max(np.abs(short)) <= ARRIVE_TOLERANCE_RAD:
+                break
+            command = command + short
+            self.scene.move_arm(command, self.speed_rad_s)
+            self._sag_rad = command - target
         self.moves += 1
         return self.scene.encoders_rad()
 

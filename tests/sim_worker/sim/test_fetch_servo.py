@@ -9,7 +9,7 @@ from planner.noise_profile import REALISTIC
 from planner.objects import load_object
 from sim_worker.actions.grasp import pregrasp
 from sim_worker.sim.fetch_scene import FetchScene
-from sim_worker.sim.fetch_servo import FetchServoBody
+from sim_worker.sim.fetch_servo import ARRIVE_TOLERANCE_RAD, FetchServoBody
 from sim_worker.sim.fetch_world import load_fetch
 from sim_worker.sim.sensor import draw_trial_errors
 
@@ -81,3 +81,23 @@ def test_frames_are_the_noisy_head_camera_and_its_believed_table(body: FetchServ
     # the table plane is nearer than the floor and farther than the hand in view
     assert np.median(table[seen]) > 0.5
     assert body.intrinsics is body.scene.intrinsics
+
+
+def test_a_joint_that_sags_under_the_turned_hand_is_commanded_on() -> None:
+    # the hex driver's pregrasp turns the hand 30°: its forearm roll ends ~20 mrad short of a
+    # plain move_arm command under the hand's weight, more than the funnel's command lead
+    scene = FetchScene(load_object("hex-driver"), load_fetch(), REALISTIC)
+    try:
+        scene.reset(draw_trial_errors(REALISTIC, 4, 7))
+        assert pregrasp(scene, scene.obj)[0].ok
+        q0 = scene.encoders_rad()
+        scene.move_arm(q0)
+        assert np.max(np.abs(scene.encoders_rad() - q0)) > 0.01  # the sag, plain
+        body = FetchServoBody(scene)
+        step = np.array([0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0])
+        reached = body.move_joints(q0 + step)
+        assert np.max(np.abs(reached - (q0 + step))) <= ARRIVE_TOLERANCE_RAD
+        reached = body.move_joints(q0)  # the sag carried: the next step arrives too
+        assert np.max(np.abs(reached - q0)) <= ARRIVE_TOLERANCE_RAD
+    finally:
+        scene.close()
