@@ -55,7 +55,7 @@ def run_grasp_trial(scene: FetchScene, profile: NoiseProfile, seed: int) -> dict
         verdicts["grasp"] = _verdict(outcome)
         max_grip = float(outcome.readings.get("max_grip_force_n", np.max(scene.grip_force_n())))
         grasped = scene.truth_fingers_on_tool() == 2
-        grasp_pose, _ = scene.believed_hand()
+        grasp_pose, grasp_rotation = scene.believed_hand()
         grasp_fingers = scene.finger_positions_m()
         if outcome.ok:
             z0 = scene.truth_tool_pos_m()[2]
@@ -72,7 +72,9 @@ def run_grasp_trial(scene: FetchScene, profile: NoiseProfile, seed: int) -> dict
                 dropped = lifted and scene.truth_tool_pos_m()[2] - z0 < 0.5 * LIFT_HEIGHT_M
                 max_grip = max(max_grip, float(np.max(scene.grip_force_n())))
                 if outcome.ok:
-                    verdicts["place"] = _verdict(place(scene, scene.obj, grasp_pose, grasp_fingers))
+                    verdicts["place"] = _verdict(
+                        place(scene, scene.obj, grasp_pose, grasp_fingers, grasp_rotation)
+                    )
     end = scene.truth_tool_pos_m()
     tilt = scene.truth_tool_tilt_deg()
     off_xy = float(np.linalg.norm(end[:2] - rest[:2]))
