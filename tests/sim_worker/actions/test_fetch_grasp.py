@@ -44,6 +44,20 @@ def test_grasp_lift_hold_place_of_the_screwdriver(scene: FetchScene) -> None:
     assert all(v["ok"] for v in result["robot"].values()), result["robot"]
 
 
+def test_the_hex_driver_is_placed_with_the_hand_turned_as_it_grasped() -> None:
+    # seed 1 of realistic: placed at the nominal grasp rotation, the turned hand's forearm roll
+    # (20 mrad short at the grasp) put the peg 2-3 mm onto the socket's rim at all 49 tries
+    hex_scene = FetchScene(load_object("hex-driver"), load_fetch(), REALISTIC)
+    try:
+        result = run_grasp_trial(hex_scene, REALISTIC, 1)
+    finally:
+        hex_scene.close()
+    assert result["lifted"] and not result["dropped"], result
+    assert result["placed"] and result["place_tilt_deg"] < 2.0, result
+    place_verdict = result["robot"]["place"]
+    assert place_verdict["ok"] and abs(place_verdict["met_above_place_m"]) < 0.005, place_verdict
+
+
 def test_closing_on_nothing_is_not_in_hand(scene: FetchScene) -> None:
     scene.reset(draw_trial_errors(REALISTIC, 2, 7))
     outcome, target = pregrasp(scene, scene.obj)
