@@ -257,12 +257,16 @@ def centre_on_handle(scene: FetchScene) -> float:
     finger that touches it until its peg jams, so a close with the hand off centre grips it
     tilted, and lifted it hangs straight with its peg beside the socket. Each finger alone
     touches it from its side: the handle pushed to the one jam, then to the other, by the same
-    distance, so the mean of the two touches is where it stands upright."""
+    distance, so the mean of the two touches is where it stands upright. A finger that closes
+    on nothing passed a handle lying far toward the other one (9-14 mm off centre in the misses
+    measured): its touch counts as at closed, the nearest it could have been."""
     right = probe_finger_m(scene, 0)
     left = probe_finger_m(scene, 1)
-    if right is None or left is None:
+    if right is None and left is None:
         return 0.0  # nothing between the fingers: the grasp's verdict will say so
-    across_m = (right - left) / 2.0  # the handle's centre along the gripper's y
+    closed = scene.fetch.closed_m
+    # the handle's centre along the gripper's y
+    across_m = ((closed if right is None else right) - (closed if left is None else left)) / 2
     here, _ = scene.believed_hand()
     cartesian_move(scene, here + across_m * scene.wrist_world_rotation()[:, 1], SLIDE_SPEED_RAD_S)
     return across_m
