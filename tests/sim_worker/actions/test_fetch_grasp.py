@@ -160,3 +160,23 @@ def test_one_finger_from_each_side_finds_where_the_handle_stands_upright(
         scene.truth_tool_rest_pos_m() - scene.data.site_xpos[site]
     )
     assert abs(after[1]) < 0.001  # the hand now straddles it
+
+
+def test_a_finger_that_meets_nothing_still_brings_the_hand_over_the_handle(
+    scene: FetchScene,
+) -> None:
+    scene.reset(draw_trial_errors(REALISTIC, 3, 7))
+    outcome, target = pregrasp(scene, scene.obj)
+    assert outcome.ok and target is not None
+    # 12.5 mm off across the fingers (the misses measured lay 9-14 mm off): the near finger
+    # pushes the handle clear of the far one, which closes on nothing
+    cartesian_move(scene, target + np.array([0.0, -0.003, 0.0]), SLIDE_SPEED_RAD_S)
+    site = scene.grasp_site_id
+    hand_rot = scene.data.site_xmat[site].reshape(3, 3)
+    before = hand_rot.T @ (scene.truth_tool_rest_pos_m() - scene.data.site_xpos[site])
+    assert abs(before[1]) > 0.011  # evaluation: ground truth
+    centre_on_handle(scene)
+    after = scene.data.site_xmat[site].reshape(3, 3).T @ (
+        scene.truth_tool_rest_pos_m() - scene.data.site_xpos[site]
+    )
+    assert abs(after[1]) < 0.001  # the hand now straddles it
