@@ -44,6 +44,20 @@ def test_grasp_lift_hold_place_of_the_screwdriver(scene: FetchScene) -> None:
     assert all(v["ok"] for v in result["robot"].values()), result["robot"]
 
 
+def test_the_hex_driver_is_placed_with_the_hand_turned_as_it_grasped() -> None:
+    # seed 1 of realistic: placed at the nominal grasp rotation, the turned hand's forearm roll
+    # (20 mrad short at the grasp) put the peg 2-3 mm onto the socket's rim at all 49 tries
+    hex_scene = FetchScene(load_object("hex-driver"), load_fetch(), REALISTIC)
+    try:
+        result = run_grasp_trial(hex_scene, REALISTIC, 1)
+    finally:
+        hex_scene.close()
+    assert result["lifted"] and not result["dropped"], result
+    assert result["placed"] and result["place_tilt_deg"] < 2.0, result
+    place_verdict = result["robot"]["place"]
+    assert place_verdict["ok"] and abs(place_verdict["met_above_place_m"]) < 0.005, place_verdict
+
+
 def test_closing_on_nothing_is_not_in_hand(scene: FetchScene) -> None:
     scene.reset(draw_trial_errors(REALISTIC, 2, 7))
     outcome, target = pregrasp(scene, scene.obj)
@@ -142,6 +156,26 @@ def test_one_finger_from_each_side_finds_where_the_handle_stands_upright(
     upright = hand_rot.T @ (scene.truth_tool_rest_pos_m() - scene.data.site_xpos[site])
     moved_m = centre_on_handle(scene)
     assert moved_m == pytest.approx(upright[1], abs=0.001)  # evaluation: ground truth
+    after = scene.data.site_xmat[site].reshape(3, 3).T @ (
+        scene.truth_tool_rest_pos_m() - scene.data.site_xpos[site]
+    )
+    assert abs(after[1]) < 0.001  # the hand now straddles it
+
+
+def test_a_finger_that_meets_nothing_still_brings_the_hand_over_the_handle(
+    scene: FetchScene,
+) -> None:
+    scene.reset(draw_trial_errors(REALISTIC, 3, 7))
+    outcome, target = pregrasp(scene, scene.obj)
+    assert outcome.ok and target is not None
+    # 12.5 mm off across the fingers (the misses measured lay 9-14 mm off): the near finger
+    # pushes the handle clear of the far one, which closes on nothing
+    cartesian_move(scene, target + np.array([0.0, -0.003, 0.0]), SLIDE_SPEED_RAD_S)
+    site = scene.grasp_site_id
+    hand_rot = scene.data.site_xmat[site].reshape(3, 3)
+    before = hand_rot.T @ (scene.truth_tool_rest_pos_m() - scene.data.site_xpos[site])
+    assert abs(before[1]) > 0.011  # evaluation: ground truth
+    centre_on_handle(scene)
     after = scene.data.site_xmat[site].reshape(3, 3).T @ (
         scene.truth_tool_rest_pos_m() - scene.data.site_xpos[site]
     )
