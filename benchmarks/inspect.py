@@ -57,7 +57,7 @@ def _sequence(scene: Any, obj: Any, seed: int, profile: Any) -> dict[str, Any]:
     outcome, target = pregrasp(scene, obj)
     if outcome.ok and target is not None:
         outcome = grasp(scene, target, free=obj.rests_on == "table")
-    grasp_pose, _ = scene.believed_hand()
+    grasp_pose, grasp_rotation = scene.believed_hand()
     fingers = scene.finger_positions_m()
     empty_n = outcome.readings.get("empty_load_n", 0.0)
     if outcome.ok:
@@ -67,7 +67,7 @@ def _sequence(scene: Any, obj: Any, seed: int, profile: Any) -> dict[str, Any]:
         row["signature"], row["frames"] = seen.signature, seen.frames
         outcome = seen.outcome
         if outcome.ok:
-            outcome = place(scene, obj, grasp_pose, fingers)
+            outcome = place(scene, obj, grasp_pose, fingers, grasp_rotation)
             row["robot_placed"] = outcome.ok
     row["reason"] = outcome.reason
     row["placed"] = _placed(scene, obj, rest)

@@ -139,17 +139,16 @@ def place(
     obj: ObjectSpec,
     grasp_pose_m: np.ndarray,
     grasp_fingers_m: np.ndarray,
-    grasp_rotation: np.ndarray | None = None,
+    grasp_rotation: np.ndarray,
 ) -> Outcome:
     """Set obj down where it was grasped: the hand at grasp_pose_m (3,) m turned as
-    grasp_rotation (3, 3) (both by the encoders at the grasp; None: the hand's grasp orientation,
-    scene.hand_rotation), with the fingers at grasp_fingers_m (2,) m, less the slide of the
-    object in the hand since. The place's moves keep grasp_rotation (it becomes
-    scene.hand_rotation): the servos hold a turned hand a little short of its command, 20 mrad
-    on the forearm roll, and the peg 9 cm below the pads swings 2 mm with it (decision 0042)."""
+    grasp_rotation (3, 3) (both by the encoders at the grasp), with the fingers at
+    grasp_fingers_m (2,) m, less the slide of the object in the hand since. The place's moves
+    keep grasp_rotation (it becomes scene.hand_rotation): the servos hold a turned hand a little
+    short of its command, 20 mrad on the forearm roll, and the peg 9 cm below the pads swings
+    2 mm with it (decision 0042)."""
     grasp_pose_m = grasp_pose_m - held_shift_m(scene, grasp_fingers_m)
-    if grasp_rotation is not None:
-        scene.hand_rotation = np.asarray(grasp_rotation, float)
+    scene.hand_rotation = np.asarray(grasp_rotation, float)
     above = grasp_pose_m + np.array([0.0, 0.0, ABOVE_M])
     if cartesian_move(scene, above, SLIDE_SPEED_RAD_S) is None:
         return Outcome(False, "the place above the socket is out of the arm's reach")

@@ -187,13 +187,13 @@ def build_fetch_demonstration(
         marked.append(_marked(scene, PREGRASP, kind, max_features))
         outcome = grasp(scene, target, free=obj.rests_on == "table")
         _check(outcome, "the grasp", obj)
-        grasp_pose, _ = scene.believed_hand()
+        grasp_pose, grasp_rotation = scene.believed_hand()
         grasp_fingers = scene.finger_positions_m()
         marked.append(_marked(scene, GRASPED, kind, max_features))
         _check(lift(scene, obj, outcome.readings["empty_load_n"]), "the lift", obj)
         _check(hold(scene, obj, HOLD_S), "the hold", obj)
         marked.append(_marked(scene, LIFTED, kind, max_features))
-        placed = place(scene, obj, grasp_pose, grasp_fingers).ok
+        placed = place(scene, obj, grasp_pose, grasp_fingers, grasp_rotation).ok
         if not placed:
             # The demonstrator puts the object back by hand (as it resets the scene between
             # demonstrations), so the model still has its placed aspect; the place edge starts

@@ -73,7 +73,7 @@ def test_a_place_into_an_occupied_socket_fails_safely(scene: FetchScene) -> None
     assert outcome.ok and target is not None
     grasped = grasp(scene, target)
     assert grasped.ok
-    grasp_pose, _ = scene.believed_hand()
+    grasp_pose, grasp_rotation = scene.believed_hand()
     grasp_fingers = scene.finger_positions_m()
     assert (
         lift(scene, scene.obj, grasped.readings["empty_load_n"]).ok
@@ -82,7 +82,7 @@ def test_a_place_into_an_occupied_socket_fails_safely(scene: FetchScene) -> None
     plug = int(scene.model.body_mocapid[scene.model.body(SOCKET_PLUG_BODY).id])
     rest = scene.truth_tool_rest_pos_m()
     scene.data.mocap_pos[plug] = [rest[0], rest[1], rest[2] + 0.005]  # on the post's top
-    verdict = place(scene, scene.obj, grasp_pose, grasp_fingers)
+    verdict = place(scene, scene.obj, grasp_pose, grasp_fingers, grasp_rotation)
     assert not verdict.ok and "still holding" in verdict.reason
     assert scene.truth_fingers_on_tool() == 2  # it kept the tool
     assert scene.truth_tool_pos_m()[2] > rest[2] + 0.02  # above the plug, not dropped

@@ -19,30 +19,35 @@ from sim_worker.sim.sensor import draw_trial_errors
 pytestmark = pytest.mark.sim
 
 
-def lifted(scene: FetchScene, seed: int) -> tuple[np.ndarray, np.ndarray, float]:
-    """The scene's object grasped and lifted on realistic draw `seed`: the grasp pose (3,) m
-    and finger positions (2,) m that place needs, and the open hand's load (N)."""
+Grasp = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def lifted(scene: FetchScene, seed: int) -> tuple[Grasp, float]:
+    """The scene's object grasped and lifted on realistic draw `seed`: what place needs of the
+    grasp (the hand's position (3,) m and rotation (3, 3), the fingers (2,) m by the encoders),
+    and the open hand's load (N)."""
     scene.reset(draw_trial_errors(REALISTIC, seed, 7))
     outcome, target = pregrasp(scene, scene.obj)
     assert outcome.ok and target is not None, outcome
     outcome = grasp(scene, target, free=scene.obj.rests_on == "table")
     assert outcome.ok, outcome
-    pose, fingers = scene.believed_hand()[0], scene.finger_positions_m()
+    pose, rotation = scene.believed_hand()
+    grasped = (pose, scene.finger_positions_m(), rotation)
     empty_n = outcome.readings["empty_load_n"]
     assert lift(scene, scene.obj, empty_n).ok
-    return pose, fingers, empty_n
+    return grasped, empty_n
 
 
-def inspected(name: str, seed: int) -> tuple[FetchScene, Inspection, np.ndarray, np.ndarray]:
+def inspected(name: str, seed: int) -> tuple[FetchScene, Inspection, Grasp]:
     scene = FetchScene(load_object(name), load_fetch(), REALISTIC, 640, 480)
-    pose, fingers, empty_n = lifted(scene, seed)
-    return scene, inspect(scene, scene.obj, empty_n), pose, fingers
+    grasped, empty_n = lifted(scene, seed)
+    return scene, inspect(scene, scene.obj, empty_n), grasped
 
 
 def test_the_awls_needle_is_thinner_than_the_screwdrivers_shaft_and_both_go_back() -> None:
     widths = {}
     for name in ("screwdriver", "awl"):
-        scene, seen, pose, fingers = inspected(name, 3)
+        scene, seen, grasped = inspected(name, 3)
         try:
             assert seen.outcome.ok, seen.outcome
             assert seen.signature is not None
@@ -52,7 +57,7 @@ def test_the_awls_needle_is_thinner_than_the_screwdrivers_shaft_and_both_go_back
             assert scene.data.qpos[scene.head_qpos][1] == pytest.approx(
                 HEAD_LOOK_TILT_RAD, abs=1e-3
             )
-            assert place(scene, scene.obj, pose, fingers).ok
+            assert place(scene, scene.obj, *grasped).ok
             assert scene.truth_tool_tilt_deg() < 5.0
         finally:
             scene.close()
@@ -65,11 +70,11 @@ def test_the_awls_needle_is_thinner_than_the_screwdrivers_shaft_and_both_go_back
 def test_the_tins_are_told_apart_by_their_labels_and_set_down_upright() -> None:
     signatures = {}
     for name in ("tin-blue", "tin-red"):
-        scene, seen, pose, fingers = inspected(name, 4)
+        scene, seen, grasped = inspected(name, 4)
         try:
             assert seen.outcome.ok and seen.signature is not None, seen.outcome
             signatures[name] = seen.signature
-            assert place(scene, scene.obj, pose, fingers).ok
+            assert place(scene, scene.obj, *grasped).ok
             assert scene.truth_tool_tilt_deg() < 5.0  # upright: no toppling
         finally:
             scene.close()
@@ -84,7 +89,7 @@ def test_the_tins_are_told_apart_by_their_labels_and_set_down_upright() -> None:
 def test_an_object_dropped_before_the_inspection_is_reported_dropped() -> None:
     scene = FetchScene(load_object("screwdriver"), load_fetch(), REALISTIC, 640, 480)
     try:
-        _, _, empty_n = lifted(scene, 5)
+        _, empty_n = lifted(scene, 5)
         q = scene.encoders_rad()
         scene.move_fingers(scene.fetch.open_m)  # let go: the tool falls back onto the stand
         scene.hold(0.5)
