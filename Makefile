@@ -54,8 +54,8 @@ lint: $(STAMP)
 
 # The whole suite (everything but -m slow), then the recorded values again under another CPU's
 # kernels (test-cpu): a test that would fail on another machine fails here. A test that hangs
-# fails after 10 minutes (the longest takes about 2) instead of holding CI until it is killed;
-# the 20 slowest are listed at the end.
+# fails after 10 minutes, far beyond any test's own time, instead of holding CI until it is
+# killed; the 20 slowest are listed at the end.
 PYTEST_BOUNDS := --timeout=600 --durations=20
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -m "not slow" -q $(PYTEST_BOUNDS)

@@ -44,9 +44,10 @@ def _sequence(scene: Any, obj: Any, seed: int, profile: Any) -> dict[str, Any]:
     from sim_worker.actions.inspect import inspect
     from sim_worker.actions.lift import lift
     from sim_worker.actions.place import place
+    from sim_worker.sim.fetch_servo import HeadView
     from sim_worker.sim.sensor import draw_trial_errors
     from sim_worker.trial.assets import TARGET_KEYPOINTS
-    from sim_worker.trial.fetch_demonstration import HeadView
+    from sim_worker.trial.grasp_trial import stands_where_it_rested
     from sim_worker.vision.observation import observe
     from sim_worker.vision.target import as_target
 
@@ -70,21 +71,8 @@ def _sequence(scene: Any, obj: Any, seed: int, profile: Any) -> dict[str, Any]:
             outcome = place(scene, obj, grasp_pose, fingers, grasp_rotation)
             row["robot_placed"] = outcome.ok
     row["reason"] = outcome.reason
-    row["placed"] = _placed(scene, obj, rest)
+    row["placed"] = stands_where_it_rested(scene, rest)
     return row
-
-
-def _placed(scene: Any, obj: Any, rest: np.ndarray) -> bool:
-    """Ground truth's judgement of the place, as the grasp trials judge it (evaluation only)."""
-    from sim_worker.trial import grasp_trial as g
-
-    end = scene.truth_tool_pos_m()
-    near_m = g.PLACED_XY_M if obj.rests_on == "stand" else g.PLACED_TABLE_XY_M
-    return bool(
-        float(np.linalg.norm(end[:2] - rest[:2])) < near_m
-        and abs(float(end[2] - rest[2])) < g.PLACED_Z_M
-        and scene.truth_tool_tilt_deg() < g.PLACED_TILT_DEG
-    )
 
 
 def run_object(name: str, trials: int) -> dict[str, Any]:

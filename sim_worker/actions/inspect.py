@@ -28,8 +28,8 @@ from sim_worker.sim.camera import backproject, to_world
 from sim_worker.sim.fetch_scene import HEAD_LOOK_TILT_RAD, FetchScene
 
 #: Where the grasp site presents the object (m, world): beside the arm, so its links do not
-#: hide the band, about half a metre from the head camera; the arm reaches it at every turn for
-#: every library object (measured).
+#: hide the band, and near the head camera, so a needle spans pixels; within the arm's reach at
+#: every turn for every library object (decision 0048).
 INSPECT_POINT_M = (0.2, 0.2, 1.25)
 #: The hand's turns about the vertical from the spec's grasp rotation (not from the object's
 #: grasp, which turns the hand for the hex driver: the same turns then stay within reach for
@@ -37,15 +37,15 @@ INSPECT_POINT_M = (0.2, 0.2, 1.25)
 #: three turn a chisel's blade from edge-on towards face-on.
 INSPECT_TURNS_RAD = tuple(math.radians(d) for d in (-90.0, -60.0, -30.0))
 #: The band, in the object's frame (m above its foot): the tools' tips run from 5 mm below the
-#: foot to 35 mm above it, where the handle begins. The top leaves 15 mm below the handle: the
-#: believed hand may be 3 mm high and the tool 2 mm up in the grip (measured, realistic draw 5),
-#: and a band reaching the handle's rim reads its 32 mm instead of the tip.
+#: foot to 35 mm above it, where the handle begins. The top stays well short of the handle: the
+#: believed hand and the tool's place in the grip are each off by millimetres, and a band
+#: reaching the handle's rim reads the handle instead of the tip (decision 0048).
 BAND_BOTTOM_M = -0.005
 BAND_TOP_M = 0.02
 #: The band's points lie within this of the believed axis (a tin's half-diagonal is 2.3 cm).
 BAND_RADIUS_M = 0.04
-#: Fewer points than this: the band is not measured (an awl's needle is 4 mm across, four
-#: pixels at VGA from half a metre; at QVGA it vanishes).
+#: Fewer points than this: the band is not measured (a needle a few pixels across gives a
+#: handful; below that its width reads 0).
 MIN_BAND_POINTS = 10
 #: The width is the spread between these percentiles across the view: the outermost points
 #: carry the depth's edge noise.
@@ -66,11 +66,16 @@ class Inspection:
     frames: tuple[np.ndarray, ...]
 
 
+def believed_foot_m(scene: FetchScene, obj: ObjectSpec) -> np.ndarray:
+    """Where the encoders put the held obj's foot (3,) m: its grasp site is at the hand's."""
+    hand_m, _ = scene.believed_hand()
+    return hand_m - np.asarray(obj.grasp_site_m, float)
+
+
 def band_view(scene: FetchScene, obj: ObjectSpec, rgb: np.ndarray, depth: np.ndarray) -> BandView:
     """The band's reading in one RGB-D frame: its points (the believed camera's back-projected
     depth in the believed object frame), their width across the view and chromaticity."""
-    hand_m, _ = scene.believed_hand()
-    foot_m = hand_m - np.asarray(obj.grasp_site_m, float)
+    foot_m = believed_foot_m(scene, obj)
     camera = scene.believed_camera()
     points = to_world(backproject(depth, scene.intrinsics), camera).reshape(-1, 3)
     rel = points - foot_m
@@ -96,8 +101,7 @@ def band_view(scene: FetchScene, obj: ObjectSpec, rgb: np.ndarray, depth: np.nda
 def look_at_band(scene: FetchScene, obj: ObjectSpec) -> None:
     """Turn the head so the believed band's centre is on the camera's axis (the pan and tilt
     from the camera's believed position, close enough: the band is 20 cm across the view)."""
-    hand_m, _ = scene.believed_hand()
-    centre = hand_m - np.asarray(obj.grasp_site_m, float)
+    centre = believed_foot_m(scene, obj)
     centre[2] += 0.5 * (BAND_BOTTOM_M + BAND_TOP_M)
     dx, dy, dz = centre - scene.believed_camera().position_m
     scene.look(math.atan2(dy, dx), math.atan2(-dz, math.hypot(dx, dy)))

@@ -67,20 +67,6 @@ def search_offsets_m() -> list[tuple[float, float]]:
     return [(i * SEARCH_STEP_M, j * SEARCH_STEP_M) for i, j in cells]
 
 
-def move_arriving(scene: FetchScene, q_rad: np.ndarray, speed_rad_s: float) -> None:
-    """Move the arm until its encoders read q_rad (7,) rad within ARRIVE_TOLERANCE_RAD: each
-    joint short of it is commanded on by what it lacks (the servos' steady error, by the
-    encoders)."""
-    command = np.asarray(q_rad, float)
-    scene.move_arm(command, speed_rad_s)
-    for _ in range(ARRIVE_TRIES):
-        short = q_rad - scene.encoders_rad()
-        if np.max(np.abs(short)) <= ARRIVE_TOLERANCE_RAD:
-            return
-        command = command + short
-        scene.move_arm(command, speed_rad_s)
-
-
 def lower_until_unloaded(
     scene: FetchScene, xy_m: np.ndarray, bottom_z_m: float, held_n: float, drop_n: float
 ) -> tuple[float, bool] | None:
@@ -98,7 +84,7 @@ def lower_until_unloaded(
         if solved is None:
             return None
         q = solved
-        move_arriving(scene, q, GUARDED_SPEED_RAD_S)
+        scene.move_arriving(q, GUARDED_SPEED_RAD_S, ARRIVE_TOLERANCE_RAD, ARRIVE_TRIES)
         if weight_load_n(scene, LOAD_READ_S, LOAD_SETTLE_S) < held_n - drop_n:
             return float(scene.believed_hand()[0][2]), True
     return z, False

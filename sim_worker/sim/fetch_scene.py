@@ -309,6 +309,29 @@ class FetchScene:
         self.check_stable()
         return MoveResult(d.qpos[self.qpos_index].copy(), float(d.time - t0), stopped)
 
+    def move_arriving(
+        self,
+        q_believed: np.ndarray,
+        speed_rad_s: float,
+        tolerance_rad: float,
+        tries: int,
+        command: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Move the arm (to `command`, default q_believed (7,) rad) until its encoders read
+        q_believed within tolerance_rad: each joint still short is commanded on by what it
+        lacks, up to `tries` times (a servo's steady error under load, seen by the encoders).
+        Returns the last command (7,) rad: `command` itself when no joint was short."""
+        target = np.asarray(q_believed, float)
+        command = target if command is None else np.asarray(command, float)
+        self.move_arm(command, speed_rad_s)
+        for _ in range(tries):
+            short = target - self.encoders_rad()
+            if np.max(np.abs(short)) <= tolerance_rad:
+                break
+            command = command + short
+            self.move_arm(command, speed_rad_s)
+        return command
+
     def _settle_arm(self) -> None:
         m, d = self.model, self.data
         still = 0

@@ -1,4 +1,7 @@
-"""The Fetch as the funnel's body: a `SceneLike` over a FetchScene from the robot's senses only.
+"""The Fetch's head view and the funnel's body over a FetchScene, from the robot's senses only.
+
+`HeadView` is what `observe` reads (the head camera's noisy frames, the believed table plane,
+the encoders): the Fetch's aspects are marked through it.
 
 `sim_worker.servo.loop.run_funnel` drives any body that gives joints, moves, frames and the hand's
 kinematics. Over a FetchScene each of those is what the Fetch senses or believes:
@@ -25,25 +28,20 @@ from sim_worker.sim.ik import IkResult
 #: FetchScene per joint at what its torque-limited servos can follow.
 SERVO_SPEED_RAD_S = 1.0
 #: A joint whose encoder ends farther than this from its target is commanded on by what it
-#: lacks, up to ARRIVE_TRIES times: the forearm roll holding a hand turned 30° (the hex driver's
-#: grasp) ends 21-23 mrad short under the hand's weight, beyond the funnel's command lead
-#: (FunnelConfig.max_command_lead_rad, 20 mrad), so each step would restart from the sagged joint
-#: and the funnel diverged; the lightly damped forearm roll's 1-3 mrad of ringing about a level
-#: hand's command stays below it, so those moves are plain `move_arm`.
+#: lacks, up to ARRIVE_TRIES times: a turned hand's forearm roll sags under its weight by more
+#: than the funnel's command lead (FunnelConfig.max_command_lead_rad), so each step would
+#: restart from the sagged joint; the tolerance sits above a level hand's ringing about its
+#: command, so those moves stay plain `move_arm` (figures: decision 0047).
 ARRIVE_TOLERANCE_RAD = 0.005
 ARRIVE_TRIES = 3
 
 
-class FetchServoBody:
-    """What the funnel reads and commands of the Fetch in `scene` (satisfies SceneLike)."""
+class HeadView:
+    """What `observe` reads of a FetchScene, as the robot senses it: the head camera's noisy
+    RGB-D frames, the table plane from the believed camera pose, the encoders."""
 
-    def __init__(self, scene: FetchScene, speed_rad_s: float = SERVO_SPEED_RAD_S) -> None:
+    def __init__(self, scene: FetchScene) -> None:
         self.scene = scene
-        self.speed_rad_s = speed_rad_s
-        self.moves = 0
-        # what the last move had to add to its target (7,) rad: a steady sag, carried forward
-        # so the next small step arrives at once
-        self._sag_rad = np.zeros(len(scene.qpos_index))
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -54,22 +52,6 @@ class FetchServoBody:
         """The arm's encoders (7,) rad."""
         return self.scene.encoders_rad()
 
-    def move_joints(self, q_target: np.ndarray) -> np.ndarray:
-        """Move the arm until its encoders read q_target (7,) rad (within ARRIVE_TOLERANCE_RAD, or
-        after ARRIVE_TRIES re-commands) and it is still; returns the encoders (7,) rad after."""
-        target = np.asarray(q_target, np.float64)
-        command = target + self._sag_rad
-        self.scene.move_arm(command, self.speed_rad_s)
-        for _ in range(ARRIVE_TRIES):
-            short = target - self.scene.encoders_rad()
-            if np.max(np.abs(short)) <= ARRIVE_TOLERANCE_RAD:
-                break
-            command = command + short
-            self.scene.move_arm(command, self.speed_rad_s)
-            self._sag_rad = command - target
-        self.moves += 1
-        return self.scene.encoders_rad()
-
     def render_rgbd(self) -> tuple[np.ndarray, np.ndarray]:
         """One head-camera frame as the sensor reports it: rgb (H, W, 3) uint8, depth (H, W) m."""
         return self.scene.rgbd_frame()
@@ -78,6 +60,29 @@ class FetchServoBody:
         """Z-depth (H, W) float32 m of the table plane, from the believed camera pose."""
         s = self.scene
         return plane_depth_m(s.intrinsics, s.believed_camera(), s.fixtures.table_top_z_m)
+
+
+class FetchServoBody(HeadView):
+    """What the funnel reads and commands of the Fetch in `scene` (satisfies SceneLike)."""
+
+    def __init__(self, scene: FetchScene, speed_rad_s: float = SERVO_SPEED_RAD_S) -> None:
+        super().__init__(scene)
+        self.speed_rad_s = speed_rad_s
+        # what the last move had to add to its target (7,) rad: a steady sag, carried forward
+        # so the next small step arrives at once
+        self._sag_rad = np.zeros(len(scene.qpos_index))
+
+    def move_joints(self, q_target: np.ndarray) -> np.ndarray:
+        """Move the arm until its encoders read q_target (7,) rad (within ARRIVE_TOLERANCE_RAD, or
+        after ARRIVE_TRIES re-commands) and it is still; returns the encoders (7,) rad after."""
+        target = np.asarray(q_target, np.float64)
+        first = target + self._sag_rad
+        command = self.scene.move_arriving(
+            target, self.speed_rad_s, ARRIVE_TOLERANCE_RAD, ARRIVE_TRIES, first
+        )
+        if command is not first:  # re-commanded: the sag it took is the next move's
+            self._sag_rad = command - target
+        return self.scene.encoders_rad()
 
     def hand_pose_from_joints(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The grasp site's position (3,) m and rotation (3, 3) at encoder joints q (7,) rad."""

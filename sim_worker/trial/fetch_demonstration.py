@@ -13,8 +13,8 @@ sim_worker.vision.observation.observe):
    place fails (the hex driver's peg on the socket's rim, decision 0042), the demonstrator puts
    the object back by hand and the place edge starts with that failure.
 Each edge starts with the demonstration's outcome as its statistics (one success), and learns
-from every trial's outcome after. No funnels: the Fetch's servo is not ported, so the model's
-robot cannot funnel (model_robot) and its plans are slide-slide.
+from every trial's outcome after. No funnels: the Fetch's funnel aspect (decision 0047) is not
+built here, so the model's robot cannot funnel (model_robot) and its plans are slide-slide.
 """
 
 from __future__ import annotations
@@ -31,8 +31,8 @@ from sim_worker.actions.lift import LIFT_HEIGHT_M, hold, lift
 from sim_worker.actions.place import place
 from sim_worker.errors import DemonstrationError, InvalidArgument
 from sim_worker.robots import LoadedRobot
-from sim_worker.sim.camera import Intrinsics, plane_depth_m
 from sim_worker.sim.fetch_scene import FetchScene
+from sim_worker.sim.fetch_servo import HeadView
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.demonstration import (
     BUILD_SEED_BASE,
@@ -60,29 +60,6 @@ SLIDE_ERROR_BOUND_M = 0.005
 #: The aspects' ε-regions where no slide ends, m (the gripper's steps are certified by their
 #: statistics, not by a region: decision 0043).
 ASPECT_EPSILON_M = 0.002
-
-
-class HeadView:
-    """What `observe` reads of a scene, from the Fetch's head camera as the robot senses it:
-    its noisy RGB-D frames, the table plane from the believed camera pose, the encoders."""
-
-    def __init__(self, scene: FetchScene) -> None:
-        self.scene = scene
-
-    @property
-    def intrinsics(self) -> Intrinsics:
-        return self.scene.intrinsics
-
-    def render_rgbd(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.scene.rgbd_frame()
-
-    def table_depth_m(self) -> np.ndarray:
-        """Z-depth (H, W) float32 of the table plane, from the believed camera pose."""
-        s = self.scene
-        return plane_depth_m(s.intrinsics, s.believed_camera(), s.fixtures.table_top_z_m)
-
-    def joint_positions(self) -> np.ndarray:
-        return self.scene.encoders_rad()
 
 
 def _marked(scene: FetchScene, name: str, kind: str, max_features: int) -> DemoAspect:

@@ -5,15 +5,14 @@ The aspect is marked as demo-build marks the Fetch's `pregrasp` (the open-loop `
 action, then the head camera's frame through the keypoint pipeline, `HeadView`), and measured
 for the funnel there, as the torso's `calibrate_in_place` does: J_v and the static keypoints by
 probe moves, ε on a ring of `RING_RADIUS_M` (the hand moved by IK of its encoders). Two things
-differ from the torso's, both measured (decision 0047):
-- **The frames are 640x480.** At 320x240 one pixel is 3 mm at the pregrasp (the hand 0.87 m from
-  the head camera), the hand covers the tool but for its top (2-6 static keypoints: the ε-test
-  asks for 3 matched), and the Fetch's flat-coloured hand gives keypoints on its outline only.
+differ from the torso's, both for what the Fetch's camera sees (figures: decision 0047):
+- **The frames are 640x480.** At 320x240 a pixel is millimetres at the pregrasp, and the hand
+  covers the tool but for its top, leaving too few static keypoints for the ε-test.
 - **Only keypoints the sensor sees again are kept.** The target's keypoints are those matched
   in at least `STABLE_FRACTION` of `STABLE_FRAMES` further frames at the aspect, under the
-  trials' noise profile: an outline's corner in one noisy frame is often not one in the next,
-  and a target of unrepeatable keypoints fails the ε-test's "enough of the hand matched" at the
-  pose itself (24 of 89 hand keypoints matched, 45 needed).
+  trials' noise profile: the Fetch's flat-coloured hand gives keypoints on its outline, and an
+  outline's corner in one noisy frame is often not one in the next, so a target of
+  unrepeatable keypoints fails the ε-test's "enough of the hand matched" at the pose itself.
 So the aspect is built in the world of the trials it serves (the profile's noise, the build's
 own errors), as the torso's models built under a profile are. Ground truth never enters.
 """
@@ -35,7 +34,7 @@ from sim_worker.sim.fetch_scene import FetchScene
 from sim_worker.sim.fetch_servo import FetchServoBody
 from sim_worker.sim.sensor import TrialErrors
 from sim_worker.trial.assets import RING_DIRECTIONS, RING_IK_TOLERANCE_M
-from sim_worker.trial.fetch_demonstration import ASPECT_EPSILON_M, HeadView
+from sim_worker.trial.fetch_demonstration import ASPECT_EPSILON_M
 from sim_worker.vision.observation import observe
 from sim_worker.vision.target import ServoTarget, as_target
 
@@ -117,7 +116,7 @@ def build_pregrasp_aspect(
     if not outcome.ok:
         raise DemonstrationError(f"the Fetch's pregrasp of {obj.name} failed: {outcome.reason}")
     body = FetchServoBody(scene)
-    seen = as_target(observe(HeadView(scene), kind, MAX_FEATURES, with_truth=False))
+    seen = as_target(observe(body, kind, MAX_FEATURES, with_truth=False))
     target = stable_target(body, seen)
     q_aspect = body.joint_positions()
     calibration = calibrate_epsilon(body, target, ring_joints(body, RING_RADIUS_M))

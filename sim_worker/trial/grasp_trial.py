@@ -36,6 +36,19 @@ KNOCKED_M = 0.01
 KNOCKED_TILT_DEG = 10.0
 
 
+def stands_where_it_rested(scene: FetchScene, rest_m: np.ndarray) -> bool:
+    """Ground truth's judgement of a place (evaluation only): the object is back within
+    PLACED_XY_M of where it rested (rest_m (3,) m; PLACED_TABLE_XY_M on a table), at its height
+    and upright."""
+    end = scene.truth_tool_pos_m()
+    near_m = PLACED_XY_M if scene.obj.rests_on == "stand" else PLACED_TABLE_XY_M
+    return bool(
+        float(np.linalg.norm(end[:2] - rest_m[:2])) < near_m
+        and abs(float(end[2] - rest_m[2])) < PLACED_Z_M
+        and scene.truth_tool_tilt_deg() < PLACED_TILT_DEG
+    )
+
+
 def _verdict(outcome: Outcome) -> dict[str, Any]:
     return {"ok": outcome.ok, "reason": outcome.reason, **outcome.readings}
 
@@ -77,14 +90,7 @@ def run_grasp_trial(scene: FetchScene, profile: NoiseProfile, seed: int) -> dict
                     )
     end = scene.truth_tool_pos_m()
     tilt = scene.truth_tool_tilt_deg()
-    off_xy = float(np.linalg.norm(end[:2] - rest[:2]))
-    near_m = PLACED_XY_M if scene.obj.rests_on == "stand" else PLACED_TABLE_XY_M
-    placed = (
-        "place" in verdicts
-        and off_xy < near_m
-        and abs(float(end[2] - rest[2])) < PLACED_Z_M
-        and tilt < PLACED_TILT_DEG
-    )
+    placed = "place" in verdicts and stands_where_it_rested(scene, rest)
     fell = float(end[2] - rest[2]) < -0.02
     knocked = not lifted and (
         float(np.linalg.norm(end - rest)) > KNOCKED_M or tilt > KNOCKED_TILT_DEG

@@ -27,8 +27,8 @@ from tests.service.factories import result, row_counts, screwdriver, trial
 from tests.service.routers.test_experiments import _funnel_result, _model, _roa
 
 #: A truncated decision returns within its deadline plus this: the request's own reads and
-#: writes around the search, on a machine whose cores other jobs share (measured: 2.96 s for
-#: a 0.5 s deadline under three other CPU-bound processes). The unbounded search took 11 s.
+#: writes around the search, which take seconds when other jobs share the cores; still well
+#: short of what the unbounded search took (decision 0040).
 SLACK_S = 5.0
 SLOW = {"n_aspects": 800, "n_actions": 200, "n_edges": 4000, "labels": 20}
 
