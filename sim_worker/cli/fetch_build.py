@@ -1,5 +1,6 @@
 """`atg-worker demo-build --robot fetch`: an object's model for a robot with a gripper, built by
-running its grasp sequence once (sim_worker.trial.fetch_demonstration; decision 0046)."""
+running its grasp sequence once (sim_worker.trial.fetch_demonstration; decision 0046), with its
+funnel into pregrasp built under `--noise-profile` (decision 0049)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ def builds_with_gripper(robot: LoadedRobot) -> bool:
 def demo_build_gripper(args: argparse.Namespace, robot: LoadedRobot) -> int:
     """Build, save the aspect images of and post the model of args.object for `robot` (in the
     ideal world, errors from args.seed); print its id."""
+    from planner.noise_profile import PROFILES
     from planner.objects import load_object
     from sim_worker.remote.client import ServiceClient
     from sim_worker.trial.demonstration import post_demonstration, save_aspect_images
@@ -52,6 +54,8 @@ def demo_build_gripper(args: argparse.Namespace, robot: LoadedRobot) -> int:
             seed=args.seed,
             width_px=args.width,
             height_px=args.height,
+            # the funnel's pregrasp is built in the world of the trials it serves (D0049)
+            funnel_profile=PROFILES[args.noise_profile],
         )
         try:
             save_aspect_images(demo, Path(args.out))

@@ -423,9 +423,11 @@ def calibrate_demonstration(
 
 def aspects_figure(demo: Demonstration, gap_px: int = 4) -> np.ndarray:
     """The paper's Figure 6: the demonstrated chain's aspect images (not the head views) side
-    by side, (H, n W + (n - 1) gap, 3) uint8."""
+    by side, (H, n W + (n - 1) gap, 3) uint8; a shorter image (a Fetch model's pregrasp is
+    the funnel's 640x480 frame, the others 320x240) is padded white below to the tallest."""
     images = [a.observation.rgb for a in demo.aspects if a.name not in demo.view_names]
-    h = images[0].shape[0]
+    h = max(image.shape[0] for image in images)
+    images = [np.pad(i, ((0, h - i.shape[0]), (0, 0), (0, 0)), constant_values=255) for i in images]
     gap = np.full((h, gap_px, 3), 255, np.uint8)
     parts: list[np.ndarray] = []
     for i, image in enumerate(images):
@@ -450,8 +452,8 @@ def save_aspect_images(demo: Demonstration, out_dir: Path) -> list[Path]:
 
 
 #: The robots whose visual servo (sim_worker/servo) runs, so their models may funnel: the
-#: torso's only (the Fetch's is not ported: decision 0046).
-SERVO_ROBOTS = frozenset({TORSO.name})
+#: torso's, and the Fetch's through its servo body (decisions 0047, 0049).
+SERVO_ROBOTS = frozenset({TORSO.name, "fetch"})
 
 
 def model_robot(robot: LoadedRobot | None = None) -> ModelRobot:

@@ -480,7 +480,8 @@ class TrialExecutor:
         try:
             body = self.client.get_model(model_id)
             obj = self.object_for(model_id, body, TrialSpec.from_trial(trial))
-            return self._grasp.run(trial, body, obj, recorder)
+            # the model's assets (its funnel's target and calibration), fetched only to funnel
+            return self._grasp.run(trial, body, obj, recorder, lambda: self._load(model_id)[0])
         except LeaseLost as exc:
             raise TrialAbandoned(str(exc)) from exc
         except (ServiceUnavailable, ServiceRejected) as exc:

@@ -13,17 +13,27 @@ sim_worker.vision.observation.observe):
    place fails (the hex driver's peg on the socket's rim, decision 0042), the demonstrator puts
    the object back by hand and the place edge starts with that failure.
 Each edge starts with the demonstration's outcome as its statistics (one success), and learns
-from every trial's outcome after. No funnels: the Fetch's funnel aspect (decision 0047) is not
-built here, so the model's robot cannot funnel (model_robot) and its plans are slide-slide.
+from every trial's outcome after.
+
+Built for a noise profile (`funnel_profile`, demo-build's `--noise-profile`), the model also
+funnels into `pregrasp` (decision 0049): the aspect is then built again for the funnel
+(`fetch_funnel.build_pregrasp_aspect`, decision 0047: 640x480, its repeatable keypoints,
+calibrated there) in that profile's world with the build's own errors; its observation becomes
+the pregrasp's and its calibration is stored with it, the model gains the funnel action `servo`,
+and the pregrasp's region of attraction is PREGRASP_ROA_M. Without one the model is today's:
+no funnel, its plans slide-grasp-lift-place.
 """
 
 from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from planner import Action, ActionEdge, ActionKind, Aspect, ObjectModel, OutcomeStats
 from planner.enums import Controller
-from planner.noise_profile import IDEAL
+from planner.noise_profile import IDEAL, NoiseProfile
 from planner.objects import ObjectSpec
 from sim_worker.actions.fetch_motion import Outcome, object_centre_m
 from sim_worker.actions.grasp import grasp, pregrasp
@@ -31,6 +41,7 @@ from sim_worker.actions.lift import LIFT_HEIGHT_M, hold, lift
 from sim_worker.actions.place import place
 from sim_worker.errors import DemonstrationError, InvalidArgument
 from sim_worker.robots import LoadedRobot
+from sim_worker.servo import Calibration
 from sim_worker.sim.fetch_scene import FetchScene
 from sim_worker.sim.fetch_servo import HeadView
 from sim_worker.sim.sensor import draw_trial_errors
@@ -43,6 +54,9 @@ from sim_worker.trial.demonstration import (
 from sim_worker.trial.grasp_trial import HOLD_S
 from sim_worker.vision.observation import Observation, observe
 
+if TYPE_CHECKING:
+    from sim_worker.trial.fetch_funnel import FunnelAspect
+
 TOOL_IN_VIEW, PREGRASP, GRASPED, LIFTED, PLACED = (
     "tool-in-view",
     "pregrasp",
@@ -51,6 +65,8 @@ TOOL_IN_VIEW, PREGRASP, GRASPED, LIFTED, PLACED = (
     "placed",
 )
 SLIDE_TO_PREGRASP, GRASP, LIFT, PLACE = ("slide-to-pregrasp", "grasp", "lift", "place")
+#: The funnel action, as the torso's (its visual servo).
+SERVO = "servo"
 #: The pregrasp's ε-region, m: the open fingers (about 5 cm apart) close on a handle a
 #: centimetre off their centre, so a slide-slide plan's summed ε_u may be that large.
 PREGRASP_EPSILON_M = 0.01
@@ -60,6 +76,10 @@ SLIDE_ERROR_BOUND_M = 0.005
 #: The aspects' ε-regions where no slide ends, m (the gripper's steps are certified by their
 #: statistics, not by a region: decision 0043).
 ASPECT_EPSILON_M = 0.002
+#: The pregrasp funnel's region of attraction, m: the largest offset from which every funnel
+#: of `benchmarks.servo --robot fetch --noise-profile realistic` converged (5 of 5 from 1 and
+#: 2 cm, 3 of 5 from 3 cm: decision 0047's table; why this figure: decision 0049).
+PREGRASP_ROA_M = 0.02
 
 
 def _marked(scene: FetchScene, name: str, kind: str, max_features: int) -> DemoAspect:
@@ -90,13 +110,15 @@ def fetch_model(
     slide_offset_m: np.ndarray,
     obj: ObjectSpec,
     placed: bool = True,
+    funnel: bool = False,
 ) -> ObjectModel:
     """The Fetch's model `name` of `obj`: the five aspects, the slide (σ̃ = the pregrasp hand
     minus the parked view's cloud centre, (3,) m) and the gripper's actions, every edge
     starting with the demonstration's outcome: one success (the place's one failure when the
-    demonstration's place failed, `placed` false)."""
+    demonstration's place failed, `placed` false). `funnel`: the funnel action too, and the
+    pregrasp's region of attraction PREGRASP_ROA_M (else 0: no funnel into it)."""
     dx, dy, dz = (float(v) for v in slide_offset_m)
-    actions = (
+    actions: tuple[Action, ...] = (
         Action(
             SLIDE_TO_PREGRASP,
             ActionKind.SLIDE,
@@ -113,11 +135,20 @@ def fetch_model(
         ),
         Action(PLACE, ActionKind.PLACE, motor_resources=("arm", "gripper")),
     )
+    if funnel:
+        actions += (
+            Action(
+                SERVO,
+                ActionKind.FUNNEL,
+                controller=Controller.VISUAL_SERVO,
+                motor_resources=("arm",),
+            ),
+        )
     aspects = tuple(
         Aspect(
             a,
             epsilon_radius_m=PREGRASP_EPSILON_M if a == PREGRASP else ASPECT_EPSILON_M,
-            roa_radius_m=0.0,
+            roa_radius_m=PREGRASP_ROA_M if funnel and a == PREGRASP else 0.0,
             appearance=a,
         )
         for a in (TOOL_IN_VIEW, PREGRASP, GRASPED, LIFTED, PLACED)
@@ -141,11 +172,13 @@ def build_fetch_demonstration(
     seed: int = 0,
     width_px: int = 320,
     height_px: int = 240,
+    funnel_profile: NoiseProfile | None = None,
 ) -> Demonstration:
     """Run the Fetch's grasp sequence on `obj` once in the ideal world (the build's errors drawn
     from `seed`, apart from every trial's) and mark the five aspects; DemonstrationError when a
     step before the place fails, so no model is built of a sequence the robot could not start
-    (a failed place is booked on its edge: see the module docstring)."""
+    (a failed place is booked on its edge: see the module docstring). With `funnel_profile`
+    the pregrasp is built again for the funnel in that profile's world (the module docstring)."""
     from sim_worker.sim.fetch_world import fetch_description
 
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < BUILD_SEED_BASE:
@@ -179,7 +212,19 @@ def build_fetch_demonstration(
         marked.append(_marked(scene, PLACED, kind, max_features))
     finally:
         scene.close()
-    model = fetch_model(name or obj.name, robot, marked[1].hand_m - centre, obj, placed)
+    model = fetch_model(
+        name or obj.name,
+        robot,
+        marked[1].hand_m - centre,
+        obj,
+        placed,
+        funnel=funnel_profile is not None,
+    )
+    calibrations: dict[str, Calibration] = {}
+    if funnel_profile is not None:
+        aspect = _funnel_aspect(obj, robot, funnel_profile, seed, kind)
+        marked[1] = dataclasses.replace(marked[1], observation=aspect.observation)
+        calibrations[PREGRASP] = aspect.calibration
     marked[0] = DemoAspect(
         TOOL_IN_VIEW,
         marked[0].observation,
@@ -189,5 +234,32 @@ def build_fetch_demonstration(
         marked[0].joints_truth_rad,
     )
     return Demonstration(
-        model, tuple(marked), np.zeros(2), noise_profile=IDEAL, seed=seed, object_spec=obj
+        model,
+        tuple(marked),
+        np.zeros(2),
+        calibrations=calibrations,
+        noise_profile=IDEAL,
+        seed=seed,
+        object_spec=obj,
     )
+
+
+def _funnel_aspect(
+    obj: ObjectSpec, robot: LoadedRobot, profile: NoiseProfile, seed: int, kind: str
+) -> FunnelAspect:
+    """The funnel's pregrasp aspect of `obj`, built in `profile`'s world at the funnel's
+    resolution with the build's errors for `seed` under that profile (decision 0047)."""
+    from sim_worker.sim.fetch_world import fetch_description
+    from sim_worker.trial.fetch_funnel import (
+        FUNNEL_HEIGHT_PX,
+        FUNNEL_WIDTH_PX,
+        build_pregrasp_aspect,
+    )
+
+    desc = fetch_description(robot)
+    scene = FetchScene(obj, desc, profile, FUNNEL_WIDTH_PX, FUNNEL_HEIGHT_PX)
+    try:
+        errors = draw_trial_errors(profile, BUILD_SEED_BASE + seed, len(scene.qpos_index))
+        return build_pregrasp_aspect(scene, obj, errors, kind)
+    finally:
+        scene.close()

@@ -14,7 +14,11 @@ differ from the torso's, both for what the Fetch's camera sees (figures: decisio
   outline's corner in one noisy frame is often not one in the next, so a target of
   unrepeatable keypoints fails the ε-test's "enough of the hand matched" at the pose itself.
 So the aspect is built in the world of the trials it serves (the profile's noise, the build's
-own errors), as the torso's models built under a profile are. Ground truth never enters.
+own errors), as the torso's models built under a profile are. Ground truth never enters the
+aspect's target or calibration; the observation carries the true hand relative to the true tool
+beside them (`hand_pose_truth_m`, evaluation only), as the torso's observations do.
+A model's funnel into the aspect (decision 0049) runs `funnel_into` with the target and
+calibration the service stored.
 """
 
 from __future__ import annotations
@@ -33,9 +37,9 @@ from sim_worker.servo.observer import Observer
 from sim_worker.sim.fetch_scene import FetchScene
 from sim_worker.sim.fetch_servo import FetchServoBody
 from sim_worker.sim.sensor import TrialErrors
-from sim_worker.trial.assets import RING_DIRECTIONS, RING_IK_TOLERANCE_M
+from sim_worker.trial.assets import RING_DIRECTIONS, RING_IK_TOLERANCE_M, TARGET_KEYPOINTS
 from sim_worker.trial.fetch_demonstration import ASPECT_EPSILON_M
-from sim_worker.vision.observation import observe
+from sim_worker.vision.observation import Observation, observe
 from sim_worker.vision.target import ServoTarget, as_target
 
 #: The head camera's frames for the Fetch's funnel, px (see the module docstring).
@@ -54,16 +58,34 @@ MAX_FEATURES = 500
 @dataclass(frozen=True, slots=True)
 class FunnelAspect:
     """The pregrasp aspect as the funnel needs it: the target (its repeatable keypoints), the
-    calibration measured at it, and the believed joints (7,) rad and hand (3,) m there."""
+    calibration measured at it, and the believed joints (7,) rad and hand (3,) m there; the
+    observation (640x480, only the target's keypoints, so `as_target` of it is the target: what
+    the model stores) with the true hand relative to the true tool (3,) m (evaluation only)."""
 
     target: ServoTarget
     calibration: Calibration
     joints_rad: np.ndarray
     hand_m: np.ndarray
+    observation: Observation
 
     def config(self) -> FunnelConfig:
         """The funnel's parameters: the defaults with this aspect's ε thresholds."""
         return dataclasses.replace(FunnelConfig(), epsilon=self.calibration.epsilon)
+
+
+def stable_mask(
+    body: FetchServoBody,
+    target: ServoTarget,
+    frames: int = STABLE_FRAMES,
+    fraction: float = STABLE_FRACTION,
+) -> np.ndarray:
+    """(T,) bool: the target's keypoints matched in at least `fraction` of `frames` fresh
+    frames of the arm at rest where the target was seen."""
+    observer = Observer(body, target, FunnelConfig(), {}, target.size)
+    counts = np.zeros(target.size, np.int64)
+    for _ in range(frames):
+        counts[observer.observe().target_index] += 1
+    return np.asarray(counts >= fraction * frames)
 
 
 def stable_target(
@@ -74,11 +96,10 @@ def stable_target(
 ) -> ServoTarget:
     """`target` less the keypoints matched in fewer than `fraction` of `frames` fresh frames
     of the arm at rest where the target was seen."""
-    observer = Observer(body, target, FunnelConfig(), {}, target.size)
-    counts = np.zeros(target.size, np.int64)
-    for _ in range(frames):
-        counts[observer.observe().target_index] += 1
-    keep = counts >= fraction * frames
+    return _subset(target, stable_mask(body, target, frames, fraction))
+
+
+def _subset(target: ServoTarget, keep: np.ndarray) -> ServoTarget:
     return ServoTarget(
         xy_px=target.xy_px[keep],
         angle_rad=target.angle_rad[keep],
@@ -116,12 +137,22 @@ def build_pregrasp_aspect(
     if not outcome.ok:
         raise DemonstrationError(f"the Fetch's pregrasp of {obj.name} failed: {outcome.reason}")
     body = FetchServoBody(scene)
-    seen = as_target(observe(body, kind, MAX_FEATURES, with_truth=False))
-    target = stable_target(body, seen)
+    seen = observe(body, kind, MAX_FEATURES, with_truth=False)
+    truth_m = scene.truth_hand_pos_m() - scene.truth_tool_pos_m()  # evaluation only
+    whole = as_target(seen, MAX_FEATURES)
+    keep = stable_mask(body, whole)
+    target = _subset(whole, keep)
+    # The stored observation holds exactly the target's keypoints (as_target keeps the strongest
+    # in their order), so a worker's target of it is this one and the calibration fits it.
+    strongest = np.sort(np.argsort(-seen.keypoints.response, kind="stable")[:MAX_FEATURES])
+    observation = dataclasses.replace(
+        seen, keypoints=seen.keypoints.subset(strongest[keep]), hand_pose_truth_m=truth_m
+    )
+    assert as_target(observation, TARGET_KEYPOINTS).size == target.size
     q_aspect = body.joint_positions()
     calibration = calibrate_epsilon(body, target, ring_joints(body, RING_RADIUS_M))
     body.move_joints(q_aspect)
-    return FunnelAspect(target, calibration, q_aspect, body.hand_position_m())
+    return FunnelAspect(target, calibration, q_aspect, body.hand_position_m(), observation)
 
 
 def move_hand_by(body: FetchServoBody, offset_m: np.ndarray) -> np.ndarray:
@@ -135,15 +166,25 @@ def move_hand_by(body: FetchServoBody, offset_m: np.ndarray) -> np.ndarray:
 def run_pregrasp_funnel(
     body: FetchServoBody, aspect: FunnelAspect, max_iterations: int = 1000
 ) -> FunnelResult:
-    """The funnel into `aspect` from where the arm is, in the torso trials' default mode:
-    probe-gn with the J_v and static keypoints measured at the aspect, and its ε."""
-    cal = aspect.calibration
+    """The funnel into `aspect` from where the arm is (funnel_into its target and calibration)."""
+    return funnel_into(body, aspect.target, aspect.calibration, max_iterations)
+
+
+def funnel_into(
+    body: FetchServoBody,
+    target: ServoTarget,
+    calibration: Calibration,
+    max_iterations: int = 1000,
+) -> FunnelResult:
+    """The funnel into the aspect of `target` from where the arm is, in the torso trials'
+    default mode: probe-gn with the J_v and static keypoints of `calibration` (measured at the
+    aspect), and its ε."""
     return run_funnel(
         body,
-        aspect.target,
-        jacobian=cal.jacobian,
+        target,
+        jacobian=calibration.jacobian,
         mode=ServoMode.PROBE_GN,
         max_iterations=max_iterations,
-        config=aspect.config(),
-        static=cal.static,
+        config=dataclasses.replace(FunnelConfig(), epsilon=calibration.epsilon),
+        static=calibration.static,
     )

@@ -5,21 +5,33 @@ truth for evaluation only.
 `run_grasp_trial` is what a worker trial of kind `grasp` calls: it returns the contract's
 `grasp` object ({"grasped", "lifted", "lift_height_cm", "slip_cm", "placed", "place_tilt_deg",
 "dropped", "max_grip_force_n"}) plus "knocked_out" and the robot's own verdicts beside them.
+
+With a `PregraspFunnel` (a model that funnels into its pregrasp, decision 0049) the slide is
+followed by the funnel (`fetch_funnel.funnel_into` on a FetchServoBody: the robot's senses
+only); when it converged the grasp closes on where the funnel put the hand (the pregrasp is
+PREGRASP_BACK_M short of the grasp along the approach), else on the slide's own target, and
+the trial goes on as the torso's does after a funnel that did not converge (its outcome then
+fails). The row's "funnel" says what it did, with ground truth's errors (evaluation only).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from planner.noise_profile import NoiseProfile
 from sim_worker.actions.fetch_motion import Outcome
-from sim_worker.actions.grasp import grasp, pregrasp
+from sim_worker.actions.grasp import PREGRASP_BACK_M, grasp, pregrasp
 from sim_worker.actions.lift import LIFT_HEIGHT_M, hold, lift
 from sim_worker.actions.place import place
+from sim_worker.servo import Calibration
 from sim_worker.sim.fetch_scene import FetchScene
+from sim_worker.sim.fetch_servo import FetchServoBody
 from sim_worker.sim.sensor import draw_trial_errors
+from sim_worker.trial.result import servo_rows
+from sim_worker.vision.target import ServoTarget
 
 HOLD_S = 3.0
 # Ground truth's judgement (evaluation only): lifted when the tool rose this fraction of the
@@ -53,8 +65,72 @@ def _verdict(outcome: Outcome) -> dict[str, Any]:
     return {"ok": outcome.ok, "reason": outcome.reason, **outcome.readings}
 
 
-def run_grasp_trial(scene: FetchScene, profile: NoiseProfile, seed: int) -> dict[str, Any]:
-    """One trial on `scene` under `profile`'s draws for `seed`; the `grasp` result object."""
+@dataclass(frozen=True, slots=True)
+class PregraspFunnel:
+    """The funnel a grasp trial runs after its slide: the model's stored target and calibration
+    of its pregrasp, the iteration cap, and the demonstrated true hand relative to the true tool
+    (3,) m there (ground truth, evaluation only; None: no errors reported)."""
+
+    target: ServoTarget
+    calibration: Calibration
+    max_iterations: int = 1000
+    truth_m: np.ndarray | None = None
+
+
+def _error_cm(scene: FetchScene, truth_m: np.ndarray | None) -> tuple[float | None, float | None]:
+    """Ground truth (evaluation only): the true hand relative to the true tool against truth_m,
+    in X-Y and in 3-D, cm (None, None without truth_m)."""
+    if truth_m is None:
+        return None, None
+    error_m = scene.truth_hand_pos_m() - scene.truth_tool_pos_m() - truth_m
+    return (
+        round(100.0 * float(np.linalg.norm(error_m[:2])), 4),
+        round(100.0 * float(np.linalg.norm(error_m)), 4),
+    )
+
+
+def run_pregrasp_funnel(
+    scene: FetchScene, funnel: PregraspFunnel, target_m: np.ndarray
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """The funnel from where the slide left the hand; the grasp's target (3,) m after it (where
+    the converged funnel put the hand, PREGRASP_BACK_M on along the approach; else target_m, the
+    slide's) and the row's "funnel" record."""
+    from sim_worker.trial.fetch_funnel import funnel_into
+
+    start_xy_cm, start_cm = _error_cm(scene, funnel.truth_m)
+    before_m = scene.believed_hand()[0]
+    result = funnel_into(
+        FetchServoBody(scene), funnel.target, funnel.calibration, funnel.max_iterations
+    )
+    after_m = scene.believed_hand()[0]
+    if result.converged:
+        target_m = after_m + PREGRASP_BACK_M * scene.hand_rotation[:, 0]
+    error_xy_cm, error_cm = _error_cm(scene, funnel.truth_m)
+    record = {
+        "converged": bool(result.converged),
+        "iterations": int(result.iterations),
+        "stop": str(result.stop),
+        "reason": result.reason,
+        "diverged": bool(result.diverged),
+        "moved_xy_m": float(np.linalg.norm((after_m - before_m)[:2])),
+        "max_excursion_cm": 100.0 * float(result.max_excursion_m),
+        "records": servo_rows(result.records),
+        "start_error_xy_cm": start_xy_cm,
+        "start_error_cm": start_cm,
+        "error_xy_cm": error_xy_cm,
+        "error_cm": error_cm,
+    }
+    return target_m, record
+
+
+def run_grasp_trial(
+    scene: FetchScene,
+    profile: NoiseProfile,
+    seed: int,
+    funnel: PregraspFunnel | None = None,
+) -> dict[str, Any]:
+    """One trial on `scene` under `profile`'s draws for `seed`, with the pregrasp `funnel` after
+    the slide when given; the `grasp` result object (and "funnel", see the module docstring)."""
     scene.reset(draw_trial_errors(profile, seed, len(scene.qpos_index)))
     rest = scene.truth_tool_rest_pos_m()
     verdicts: dict[str, Any] = {}
@@ -63,6 +139,9 @@ def run_grasp_trial(scene: FetchScene, profile: NoiseProfile, seed: int) -> dict
     grasped = lifted = dropped = False
     outcome, target = pregrasp(scene, scene.obj)
     verdicts["pregrasp"] = _verdict(outcome)
+    funnelled: dict[str, Any] | None = None
+    if outcome.ok and target is not None and funnel is not None:
+        target, funnelled = run_pregrasp_funnel(scene, funnel, target)
     if outcome.ok and target is not None:
         outcome = grasp(scene, target, free=scene.obj.rests_on == "table")
         verdicts["grasp"] = _verdict(outcome)
@@ -95,7 +174,7 @@ def run_grasp_trial(scene: FetchScene, profile: NoiseProfile, seed: int) -> dict
     knocked = not lifted and (
         float(np.linalg.norm(end - rest)) > KNOCKED_M or tilt > KNOCKED_TILT_DEG
     )
-    return {
+    row: dict[str, Any] = {
         "grasped": bool(grasped),
         "lifted": bool(lifted),
         "lift_height_cm": round(lift_cm, 3),
@@ -107,3 +186,6 @@ def run_grasp_trial(scene: FetchScene, profile: NoiseProfile, seed: int) -> dict
         "knocked_out": bool(knocked),
         "robot": verdicts,
     }
+    if funnel is not None:
+        row["funnel"] = funnelled
+    return row
