@@ -1,0 +1,192 @@
+"""The Fetch's models funnel (issue 26 items 3 and 6, decision 0049), through the service.
+
+`python -m benchmarks.grasp_funnel [--objects a,b] [--seeds N] [--profile realistic]`: starts
+its own service (SQLite in --out) and one local worker (`atg-worker run`), builds each library
+object's Fetch model with its funnel (`build_fetch_demonstration(..., funnel_profile=profile)`,
+as `demo-build --robot fetch --noise-profile PROFILE` does), checks that the service plans
+slide, funnel, grasp, lift, place for it (GET /models/{id}/plan, funnel-slide-funnel), then
+queues grasp trials (tool-in-view to placed, the profile, seeds 0..N-1) twice per seed: one
+funnel-slide-funnel (slide, funnel, grasp, lift, place) and one slide-slide (slide, grasp,
+lift, place). The model's trials run at the funnel's resolution either way, so the two plans of
+one seed make the same slide.
+
+Per object and in total, from the trials' results (GET /trials/{id}):
+- X-Y error at pregrasp, ground truth (evaluation only: the true hand relative to the true
+  tool against the same at the model's pregrasp aspect), cm: after the slide alone (the funnel
+  step's `start_error_xy_cm`: the same slide as the slide-slide trial's) and after the funnel
+  (`error_xy_cm`); mean and median.
+- The funnel: converged (its own ε-test), iterations (median of the converged), false
+  convergences (converged, but more than the pregrasp's ε-region, 1 cm, off by ground truth;
+  and beside it more than the 2 mm ring its ε was calibrated on).
+- Grasp-lift-hold (grasped, lifted, not dropped) and placed, with the funnel and without.
+Rates carry Wilson 95 % intervals. The last line printed is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner.intervals import wilson_interval_95
+from planner.noise_profile import PROFILES
+from sim_worker.remote.client import ServiceClient
+from sim_worker.remote.local import LocalStack, console_script
+
+#: The issue's targets (realistic, fetch).
+INTO_PREGRASP_TARGET = 0.95
+FUNNEL_ERROR_TARGET_CM = 0.5
+BELOW_SLIDE_TARGET = 0.70
+FALSE_CONVERGENCE_TARGET = 0.02
+#: The pregrasp's ε-region (fetch_demonstration.PREGRASP_EPSILON_M) and the ε ring, cm.
+EPSILON_REGION_CM = 1.0
+RING_CM = 0.2
+POLL_S = 2.0
+
+
+def _rate(k: int, n: int) -> dict[str, Any]:
+    low, high = wilson_interval_95(k, n) if n else (0.0, 1.0)
+    return {"k": k, "n": n, "rate": round(k / n, 4) if n else None,
+            "wilson95": [round(low, 4), round(high, 4)]}  # fmt: skip
+
+
+def build_models(client: ServiceClient, objects: list[str], profile: str) -> dict[str, int]:
+    """Each object's Fetch model with its funnel, posted; {object: model id}. Each model's
+    funnel-slide-funnel plan is checked to be slide, funnel, grasp, lift, place."""
+    from planner.objects import load_object
+    from sim_worker.robots import load_robot
+    from sim_worker.trial.demonstration import post_demonstration
+    from sim_worker.trial.fetch_demonstration import build_fetch_demonstration
+
+    robot = load_robot("fetch")
+    ids = {}
+    for name in objects:
+        t0 = time.perf_counter()
+        demo = build_fetch_demonstration(
+            load_object(name), robot, name=f"{name}-fetch", funnel_profile=PROFILES[profile]
+        )
+        model_id = post_demonstration(client, demo, "benchmarks.grasp_funnel")
+        plan = client.plan(model_id, "placed", "funnel-slide-funnel", "tool-in-view")
+        kinds = [s.kind for s in plan.steps]
+        if kinds != ["slide", "funnel", "grasp", "lift", "place"]:
+            raise SystemExit(f"{name}: the service planned {kinds}")
+        print(json.dumps({"object": name, "model_id": model_id, "plan": kinds,
+                          "build_s": round(time.perf_counter() - t0, 1)}), flush=True)  # fmt: skip
+        ids[name] = model_id
+    return ids
+
+
+def queue(client: ServiceClient, ids: dict[str, int], seeds: int, profile: str) -> list[int]:
+    """Two grasp trials per object and seed (funnel-slide-funnel, slide-slide); their ids."""
+    trials = []
+    for model_id in ids.values():
+        for seed in range(seeds):
+            for structure in ("funnel-slide-funnel", "slide-slide"):
+                body = {"kind": "grasp", "model_id": model_id, "start": "tool-in-view",
+                        "goal": "placed", "structure": structure, "seed": seed,
+                        "noise": {"profile": profile}, "max_attempts": 1}  # fmt: skip
+                trials.append(client.create_trial(body).id)
+    return trials
+
+
+def wait(client: ServiceClient, trial_ids: list[int]) -> list[Any]:
+    """Poll until every trial has a result; the trials (GET /trials/{id})."""
+    pending, done = list(trial_ids), {}
+    while pending:
+        time.sleep(POLL_S)
+        for i in list(pending):
+            t = client.get_trial(i)
+            if t.result is not None or t.status in ("failed", "dead"):
+                done[i] = t
+                pending.remove(i)
+    return [done[i] for i in trial_ids]
+
+
+def _grasp_ok(t: Any) -> tuple[bool, bool]:
+    g = t.result.grasp if t.result is not None else None
+    if g is None:
+        return False, False
+    return bool(g.grasped and g.lifted and not g.dropped), bool(g.placed)
+
+
+def summarise(trials: list[Any]) -> dict[str, Any]:
+    """The figures of the module docstring over `trials`."""
+    funnel = [t for t in trials if t.structure == "funnel-slide-funnel"]
+    plain = [t for t in trials if t.structure == "slide-slide"]
+    steps = [s for t in funnel if t.result for s in t.result.steps if s.kind == "funnel"]
+    slide = [s.start_error_xy_cm for s in steps if s.start_error_xy_cm is not None]
+    after = [s.error_xy_cm for s in steps if s.error_xy_cm is not None]
+    conv = [s for s in steps if s.converged]
+    false_region = sum(1 for s in conv if s.error_xy_cm is not None and s.error_xy_cm > 1.0)
+    false_ring = sum(1 for s in conv if s.error_xy_cm is not None and s.error_xy_cm > RING_CM)
+    out: dict[str, Any] = {
+        "funnels": len(steps),
+        "converged": _rate(len(conv), len(funnel)),
+        "iterations_median_converged": float(np.median([s.iterations for s in conv]))
+        if conv else None,
+        "slide_error_xy_cm_mean": round(float(np.mean(slide)), 4) if slide else None,
+        "slide_error_xy_cm_median": round(float(np.median(slide)), 4) if slide else None,
+        "funnel_error_xy_cm_mean": round(float(np.mean(after)), 4) if after else None,
+        "funnel_error_xy_cm_median": round(float(np.median(after)), 4) if after else None,
+        "false_convergences_over_1cm": _rate(false_region, len(conv)),
+        "false_convergences_over_2mm": _rate(false_ring, len(conv)),
+    }  # fmt: skip
+    if slide and after:
+        out["funnel_below_slide"] = round(1.0 - float(np.mean(after)) / float(np.mean(slide)), 4)
+    for name, group in (("with_funnel", funnel), ("without_funnel", plain)):
+        held = [_grasp_ok(t) for t in group]
+        out[f"grasp_lift_hold_{name}"] = _rate(sum(h for h, _ in held), len(group))
+        out[f"placed_{name}"] = _rate(sum(p for _, p in held), len(group))
+        out[f"succeeded_{name}"] = _rate(
+            sum(1 for t in group if t.result and t.result.outcome == "succeeded"), len(group)
+        )
+    return out
+
+
+def main() -> None:
+    from planner.objects import library_names
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--objects", default=",".join(library_names()))
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--profile", default="realistic", choices=sorted(PROFILES))
+    p.add_argument("--out", default="atg-output/grasp-funnel")
+    args = p.parse_args()
+    objects = args.objects.split(",")
+    started = time.monotonic()
+    out = Path(args.out)
+    with LocalStack(out) as local:
+        client = local.start_service()
+        ids = build_models(client, objects, args.profile)
+        trial_ids = queue(client, ids, args.seeds, args.profile)
+        with (out / "worker.log").open("wb") as log:
+            worker = subprocess.Popen(
+                ["nice", "-n", "10", console_script("atg-worker"), "run", "--service", local.url,
+                 "--exit-when-idle", "--out", str(out / "worker")],
+                env=local.env, stdout=log, stderr=subprocess.STDOUT,
+            )  # fmt: skip
+        try:
+            trials = wait(client, trial_ids)
+        finally:
+            if worker.poll() is None:
+                worker.terminate()
+                worker.wait(timeout=30)
+        by_model = {v: k for k, v in ids.items()}
+        rows: dict[str, Any] = {}
+        for name in objects:
+            mine = [t for t in trials if by_model[t.model_id] == name]
+            rows[name] = summarise(mine)
+            print(json.dumps({"object": name, **rows[name]}), flush=True)
+        total = summarise(trials)
+    print(json.dumps({"benchmark": "grasp_funnel", "profile": args.profile, "seeds": args.seeds,
+                      "objects": objects, "wall_s": round(time.monotonic() - started, 1),
+                      "total": total, "per_object": rows}))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
