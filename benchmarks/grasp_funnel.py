@@ -1,10 +1,11 @@
 """The Fetch's models funnel (issue 26 items 3 and 6, decision 0049), through the service.
 
 `python -m benchmarks.grasp_funnel [--objects a,b] [--seeds N] [--profile realistic]`: starts
-its own service (SQLite in --out) and one local worker (`atg-worker run`), builds each library
-object's Fetch model with its funnel (`build_fetch_demonstration(..., funnel_profile=profile)`,
-as `demo-build --robot fetch --noise-profile PROFILE` does), checks that the service plans
-slide, funnel, grasp, lift, place for it (GET /models/{id}/plan, funnel-slide-funnel), then
+its own service (SQLite in --out) and --workers local workers (`atg-worker run`, niced), builds
+each library object's Fetch model with its funnel (`build_fetch_demonstration(...,
+funnel_profile=profile)`, as `demo-build --robot fetch --noise-profile PROFILE` does), checks
+that the service plans slide, funnel, grasp, lift, place for it (POST /models/{id}/plan,
+funnel-slide-funnel), then
 queues grasp trials (tool-in-view to placed, the profile, seeds 0..N-1) twice per seed: one
 funnel-slide-funnel (slide, funnel, grasp, lift, place) and one slide-slide (slide, grasp,
 lift, place). The model's trials run at the funnel's resolution either way, so the two plans of
@@ -19,7 +20,9 @@ Per object and in total, from the trials' results (GET /trials/{id}):
   convergences (converged, but more than the pregrasp's ε-region, 1 cm, off by ground truth;
   and beside it more than the 2 mm ring its ε was calibrated on).
 - Grasp-lift-hold (grasped, lifted, not dropped) and placed, with the funnel and without.
-Rates carry Wilson 95 % intervals. The last line printed is one JSON object.
+Rates carry Wilson 95 % intervals. Trials are queued seed by seed across the objects; with
+--budget-s the run stops waiting then and summarises the trials done (`trials_done` of
+`trials_queued`). The last line printed is one JSON object.
 """
 
 from __future__ import annotations
@@ -84,8 +87,9 @@ def build_models(client: ServiceClient, objects: list[str], profile: str) -> dic
 def queue(client: ServiceClient, ids: dict[str, int], seeds: int, profile: str) -> list[int]:
     """Two grasp trials per object and seed (funnel-slide-funnel, slide-slide); their ids."""
     trials = []
-    for model_id in ids.values():
-        for seed in range(seeds):
+    # seed by seed across the objects, so a run cut short by --budget-s has them all alike
+    for seed in range(seeds):
+        for model_id in ids.values():
             for structure in ("funnel-slide-funnel", "slide-slide"):
                 body = {"kind": "grasp", "model_id": model_id, "start": "tool-in-view",
                         "goal": "placed", "structure": structure, "seed": seed,
@@ -94,17 +98,18 @@ def queue(client: ServiceClient, ids: dict[str, int], seeds: int, profile: str) 
     return trials
 
 
-def wait(client: ServiceClient, trial_ids: list[int]) -> list[Any]:
-    """Poll until every trial has a result; the trials (GET /trials/{id})."""
+def wait(client: ServiceClient, trial_ids: list[int], deadline: float) -> list[Any]:
+    """Poll until every trial has a result, or time.monotonic() passes `deadline`; the trials
+    that have one (GET /trials/{id}), in queue order."""
     pending, done = list(trial_ids), {}
-    while pending:
+    while pending and time.monotonic() < deadline:
         time.sleep(POLL_S)
         for i in list(pending):
             t = client.get_trial(i)
             if t.result is not None or t.status in ("failed", "dead"):
                 done[i] = t
                 pending.remove(i)
-    return [done[i] for i in trial_ids]
+    return [done[i] for i in trial_ids if i in done]
 
 
 def _grasp_ok(t: Any) -> tuple[bool, bool]:
@@ -156,6 +161,11 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=10)
     p.add_argument("--profile", default="realistic", choices=sorted(PROFILES))
     p.add_argument("--out", default="atg-output/grasp-funnel")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes (1)")
+    p.add_argument(
+        "--budget-s", type=float, default=1e9,
+        help="stop waiting after this long and summarise the trials done (the rest are said)",
+    )  # fmt: skip
     args = p.parse_args()
     objects = args.objects.split(",")
     started = time.monotonic()
@@ -167,11 +177,11 @@ def main() -> None:
         with (out / "worker.log").open("wb") as log:
             worker = subprocess.Popen(
                 ["nice", "-n", "10", console_script("atg-worker"), "run", "--service", local.url,
-                 "--exit-when-idle", "--out", str(out / "worker")],
+                 "--workers", str(args.workers), "--exit-when-idle", "--out", str(out / "worker")],
                 env=local.env, stdout=log, stderr=subprocess.STDOUT,
             )  # fmt: skip
         try:
-            trials = wait(client, trial_ids)
+            trials = wait(client, trial_ids, started + args.budget_s)
         finally:
             if worker.poll() is None:
                 worker.terminate()
@@ -184,7 +194,8 @@ def main() -> None:
             print(json.dumps({"object": name, **rows[name]}), flush=True)
         total = summarise(trials)
     print(json.dumps({"benchmark": "grasp_funnel", "profile": args.profile, "seeds": args.seeds,
-                      "objects": objects, "wall_s": round(time.monotonic() - started, 1),
+                      "objects": objects, "trials_queued": len(trial_ids),
+                      "trials_done": len(trials), "wall_s": round(time.monotonic() - started, 1),
                       "total": total, "per_object": rows}))  # fmt: skip
 
 

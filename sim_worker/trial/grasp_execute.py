@@ -32,6 +32,7 @@ import numpy as np
 
 from planner import ActionKind
 from planner.contract import EdgeOutcome, ModelOut, StepResult, TrialResultIn
+from planner.contract.models import RobotOut
 from planner.contract.trials import GraspResult, RobotVerdict
 from planner.enums import FunnelStop, Outcome, ProfileName
 from planner.noise_profile import NoiseProfile
@@ -103,14 +104,13 @@ def check_sequence(spec: TrialSpec) -> tuple[tuple[ActionKind, tuple[str, ...]],
     return sequence
 
 
-def check_funnel(body: ModelOut, spec: TrialSpec) -> None:
-    """SimError when the plan funnels but the model's robot cannot (its `robot.actions`)."""
-    if any(s.kind == ActionKind.FUNNEL for s in spec.steps) and (
-        ActionKind.FUNNEL not in body.robot.actions
-    ):
+def check_funnel(robot: RobotOut, spec: TrialSpec) -> None:
+    """SimError when the plan funnels but the model's `robot` cannot (its `actions`)."""
+    funnel = [s.action for s in spec.steps if s.kind == ActionKind.FUNNEL]
+    if funnel and ActionKind.FUNNEL not in robot.actions:
         raise SimError(
-            f"the plan has a funnel, but model {body.id}'s robot {body.robot.name} does not "
-            "funnel (its actions: " + ", ".join(body.robot.actions) + ")"
+            f"the plan funnels ({funnel[0]}), but the model's robot {robot.name} does not "
+            "funnel (its actions: " + ", ".join(robot.actions) + ")"
         )
 
 
@@ -229,7 +229,7 @@ class GraspExecutor:
         spec = TrialSpec.from_trial(trial)
         check_robot(body.robot.name)
         sequence = check_sequence(spec)
-        check_funnel(body, spec)
+        check_funnel(body.robot, spec)
         funnel = None
         if sequence is FUNNEL_SEQUENCE:
             if assets is None:

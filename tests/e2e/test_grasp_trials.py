@@ -1,7 +1,8 @@
 """The Fetch's grasp trial end to end through real processes (decision 0046): `atg-worker
 demo-build --robot fetch` posts a screwdriver model for the Fetch to a real `atg-service`
-(SQLite), a grasp trial is submitted, and `atg-worker run` runs it on a FetchScene and posts
-the grasp, its steps, the booked edges and the video."""
+(SQLite), with its funnel into pregrasp (decision 0049), grasp trials are submitted, with and
+without the funnel, and `atg-worker run` runs them on a FetchScene and posts the grasp, its
+steps, the booked edges and the video."""
 
 from __future__ import annotations
 
@@ -26,12 +27,24 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     assert built.returncode == 0, built.stderr
     model_id = int(built.stdout.strip().splitlines()[-1])
     model = httpx.get(f"{live_server.url}/models/{model_id}").json()
-    assert model["robot"] == {"name": "fetch", "actions": ["slide", "grasp", "lift", "place"]}
+    assert model["robot"] == {
+        "name": "fetch", "actions": ["slide", "funnel", "grasp", "lift", "place"],
+    }  # fmt: skip
     assert [a["name"] for a in model["aspects"]] == [
         "tool-in-view", "pregrasp", "grasped", "lifted", "placed",
     ]  # fmt: skip
     assert all(a["has_observation"] for a in model["aspects"])
     assert (tmp_path / "aspects" / "grasped.png").is_file()
+    # the funnel's pregrasp (decision 0049): its 640x480 observation and its calibration stored
+    url = f"{live_server.url}/models/{model_id}"
+    observation = httpx.get(f"{url}/aspects/pregrasp/observation", timeout=10).json()
+    assert (observation["width"], observation["height"]) == (640, 480)
+    calibration = httpx.get(f"{url}/aspects/pregrasp/calibration", timeout=10)
+    assert calibration.status_code == 200, calibration.text
+    ask = {"goal": "placed", "structure": "funnel-slide-funnel", "start": "tool-in-view"}
+    planned = httpx.post(f"{url}/plan", json=ask, timeout=10).json()
+    assert [s["kind"] for s in planned["steps"]] == ["slide", "funnel", "grasp", "lift", "place"]
+    assert planned["steps"][0]["certified"] and planned["steps"][1]["certified"]
 
     body = {
         "kind": "grasp", "model_id": model_id, "start": "tool-in-view", "goal": "placed",
@@ -40,6 +53,11 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     response = httpx.post(f"{live_server.url}/trials", json=body, timeout=10)
     assert response.status_code == 201, response.text
     trial_id = int(response.json()["id"])
+    # the plan with the funnel, its cap kept small (the funnel runs about 36 iterations/s)
+    funnelled = {**body, "structure": "funnel-slide-funnel", "max_iterations": 40}
+    response = httpx.post(f"{live_server.url}/trials", json=funnelled, timeout=10)
+    assert response.status_code == 201, response.text
+    funnel_id = int(response.json()["id"])
     slide_only = {**body, "kind": "manipulate", "goal": "pregrasp"}
     response = httpx.post(f"{live_server.url}/trials", json=slide_only, timeout=10)
     assert response.status_code == 201, response.text
@@ -66,9 +84,21 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     assert result["video"] == "video/webm"
     video = httpx.get(f"{live_server.url}/trials/{trial_id}/video", timeout=10)
     assert video.status_code == 200 and video.content[:4] == b"\x1a\x45\xdf\xa3"  # EBML
+    funnelled_result = httpx.get(f"{live_server.url}/trials/{funnel_id}").json()["result"]
+    steps = funnelled_result["steps"]
+    assert [s["kind"] for s in steps][:2] == ["slide", "funnel"], funnelled_result
+    funnel = steps[1]
+    assert funnel["aspect"] == "pregrasp" and 1 <= funnel["iterations"] <= 40
+    assert isinstance(funnel["converged"], bool) and funnel["stop"] is not None
+    assert len(funnel["records"]) == funnel["iterations"]
+    # ground truth's errors beside the robot's verdict (evaluation only)
+    assert funnel["start_error_xy_cm"] is not None and funnel["error_xy_cm"] is not None
+    slide_edge = funnelled_result["edge_outcomes"][0]
+    assert slide_edge["landed_in_roa"] == funnel["converged"]
     after = httpx.get(f"{live_server.url}/models/{model_id}").json()
     stats = {e["action"]: e["successes"] for e in after["edges"]}
-    assert stats == {"slide-to-pregrasp": 2, "grasp": 2, "lift": 2, "place": 2}  # 1 + this trial
+    # 1 + the two trials' slides; the gripper's steps 1 + the slide-slide trial's at least
+    assert stats["slide-to-pregrasp"] == 3 and min(stats.values()) >= 2, stats
 
 
 def test_a_grasp_trial_of_a_robot_the_worker_cannot_run_fails_with_a_reason(

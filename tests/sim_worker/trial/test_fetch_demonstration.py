@@ -4,13 +4,24 @@ outcome as their statistics, the robot from its spec."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from planner import ActionKind
+from planner import ActionKind, Structure, plan
+from planner import Robot as ModelRobot
+from planner.enums import Controller
+from planner.errors import NotExecutable
 from planner.objects import load_object
 from sim_worker.robots import load_robot
-from sim_worker.trial.fetch_demonstration import build_fetch_demonstration, fetch_model
+from sim_worker.trial.fetch_demonstration import (
+    PREGRASP_ROA_M,
+    SERVO,
+    SLIDE_ERROR_BOUND_M,
+    build_fetch_demonstration,
+    fetch_model,
+)
 
 pytestmark = pytest.mark.sim
 
@@ -21,7 +32,9 @@ def test_the_screwdriver_s_fetch_model_is_its_grasp_sequence() -> None:
     assert [a.name for a in demo.aspects] == [
         "tool-in-view", "pregrasp", "grasped", "lifted", "placed",
     ]  # fmt: skip
-    assert model.robot.name == "fetch" and not model.robot.can(ActionKind.FUNNEL)
+    # built without a funnel profile: no funnel action, no region of attraction (today's model)
+    assert model.robot.name == "fetch" and model.robot.can(ActionKind.FUNNEL)
+    assert all(a.roa_radius_m == 0.0 for a in model.aspects) and not demo.calibrations
     assert [(a.name, a.kind) for a in model.actions] == [
         ("slide-to-pregrasp", "slide"), ("grasp", "grasp"), ("lift", "lift"), ("place", "place"),
     ]  # fmt: skip
@@ -42,3 +55,34 @@ def test_a_failed_demonstrated_place_starts_the_place_edge_with_a_failure() -> N
     )
     stats = {e.action: (e.stats.successes, e.stats.failures) for e in model.edges}
     assert stats == {"slide-to-pregrasp": (1, 0), "grasp": (1, 0), "lift": (1, 0), "place": (0, 1)}
+
+
+def test_a_fetch_model_that_funnels_plans_slide_funnel_grasp_lift_place() -> None:
+    model = fetch_model(
+        "screwdriver", load_robot("fetch"), np.zeros(3), load_object("screwdriver"), funnel=True
+    )
+    servo = model.action(SERVO)
+    assert (servo.kind, servo.controller) == (ActionKind.FUNNEL, Controller.VISUAL_SERVO)
+    assert model.aspect("pregrasp").roa_radius_m == PREGRASP_ROA_M
+    p = plan(model, "placed", Structure.FUNNEL_SLIDE_FUNNEL, start="tool-in-view")
+    assert [(s.kind, s.action) for s in p.steps] == [
+        ("slide", "slide-to-pregrasp"), ("funnel", SERVO), ("grasp", "grasp"), ("lift", "lift"),
+        ("place", "place"),
+    ]  # fmt: skip
+    # the slide's 5 mm error bound lies inside the funnel's region: both are guaranteed
+    assert SLIDE_ERROR_BOUND_M <= PREGRASP_ROA_M and p.steps[0].certified and p.steps[1].certified
+    # slide-slide still runs the sequence without the funnel
+    plain = plan(model, "placed", Structure.SLIDE_SLIDE, start="tool-in-view")
+    assert [s.kind for s in plain.steps] == ["slide", "grasp", "lift", "place"]
+
+
+def test_a_plan_with_a_funnel_for_a_robot_that_cannot_funnel_is_refused() -> None:
+    model = fetch_model(
+        "screwdriver", load_robot("fetch"), np.zeros(3), load_object("screwdriver"), funnel=True
+    )
+    cannot = ModelRobot("fetch", (ActionKind.SLIDE, ActionKind.GRASP, ActionKind.LIFT,
+                                  ActionKind.PLACE))  # fmt: skip
+    actions = tuple(a for a in model.actions if a.kind != ActionKind.FUNNEL)
+    model = dataclasses.replace(model, robot=cannot, actions=actions)
+    with pytest.raises(NotExecutable, match=r"needs funnel servo .*funnel is not among"):
+        plan(model, "placed", Structure.FUNNEL_SLIDE_FUNNEL, start="tool-in-view")
