@@ -6,7 +6,7 @@ each library object's Fetch model with its funnel (`build_fetch_demonstration(..
 funnel_profile=profile)`, as `demo-build --robot fetch --noise-profile PROFILE` does), checks
 that the service plans slide, funnel, grasp, lift, place for it (POST /models/{id}/plan,
 funnel-slide-funnel), then
-queues grasp trials (tool-in-view to placed, the profile, seeds 0..N-1) twice per seed: one
+queues grasp trials (tool-in-view to placed, the profile, seeds F..F+N-1) twice per seed: one
 funnel-slide-funnel (slide, funnel, grasp, lift, place) and one slide-slide (slide, grasp,
 lift, place). The model's trials run at the funnel's resolution either way, so the two plans of
 one seed make the same slide.
@@ -22,7 +22,7 @@ Per object and in total, from the trials' results (GET /trials/{id}):
 - Grasp-lift-hold (grasped, lifted, not dropped) and placed, with the funnel and without.
 Rates carry Wilson 95 % intervals. Trials are queued seed by seed across the objects; with
 --budget-s the run stops waiting then and summarises the trials done (`trials_done` of
-`trials_queued`). The last line printed is one JSON object.
+`trials_queued`); `--pool DB...` summarises earlier runs' SQLite files together. The last line printed is one JSON object.
 """
 
 from __future__ import annotations
@@ -84,11 +84,11 @@ def build_models(client: ServiceClient, objects: list[str], profile: str) -> dic
     return ids
 
 
-def queue(client: ServiceClient, ids: dict[str, int], seeds: int, profile: str) -> list[int]:
+def queue(client: ServiceClient, ids: dict[str, int], seeds: range, profile: str) -> list[int]:
     """Two grasp trials per object and seed (funnel-slide-funnel, slide-slide); their ids."""
     trials = []
     # seed by seed across the objects, so a run cut short by --budget-s has them all alike
-    for seed in range(seeds):
+    for seed in seeds:
         for model_id in ids.values():
             for structure in ("funnel-slide-funnel", "slide-slide"):
                 body = {"kind": "grasp", "model_id": model_id, "start": "tool-in-view",
@@ -127,7 +127,9 @@ def summarise(trials: list[Any]) -> dict[str, Any]:
     slide = [s.start_error_xy_cm for s in steps if s.start_error_xy_cm is not None]
     after = [s.error_xy_cm for s in steps if s.error_xy_cm is not None]
     conv = [s for s in steps if s.converged]
-    false_region = sum(1 for s in conv if s.error_xy_cm is not None and s.error_xy_cm > 1.0)
+    false_region = sum(
+        1 for s in conv if s.error_xy_cm is not None and s.error_xy_cm > EPSILON_REGION_CM
+    )
     false_ring = sum(1 for s in conv if s.error_xy_cm is not None and s.error_xy_cm > RING_CM)
     out: dict[str, Any] = {
         "funnels": len(steps),
@@ -153,12 +155,45 @@ def summarise(trials: list[Any]) -> dict[str, Any]:
     return out
 
 
+def pooled(databases: list[str]) -> None:
+    """The summary over the trials of earlier runs' SQLite files (their stored results, as GET
+    /trials/{id} serves them), per object by the model's name `<object>-fetch`."""
+    import sqlite3
+    from types import SimpleNamespace
+
+    from planner.contract.trials import TrialResultOut
+
+    trials: list[Any] = []
+    names: dict[str, list[Any]] = {}
+    for path in databases:
+        with sqlite3.connect(path) as db:
+            models = dict(db.execute("select id, name from models"))
+            rows = db.execute("select model_id, structure, result from trials where result != ''")
+            for model_id, structure, result in rows:
+                if result is None:
+                    continue
+                name = models[model_id].removesuffix("-fetch")
+                names.setdefault(name, [])
+                trial = SimpleNamespace(
+                    structure=structure, result=TrialResultOut.model_validate_json(result)
+                )
+                names[name].append(trial)
+                trials.append(trial)
+    rows_out = {name: summarise(group) for name, group in sorted(names.items())}
+    for name, row in rows_out.items():
+        print(json.dumps({"object": name, **row}), flush=True)
+    print(json.dumps({"benchmark": "grasp_funnel", "pooled": databases,
+                      "trials_done": len(trials), "total": summarise(trials),
+                      "per_object": rows_out}))  # fmt: skip
+
+
 def main() -> None:
     from planner.objects import library_names
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--objects", default=",".join(library_names()))
     p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--first-seed", type=int, default=0, help="seeds first..first+N-1 (0)")
     p.add_argument("--profile", default="realistic", choices=sorted(PROFILES))
     p.add_argument("--out", default="atg-output/grasp-funnel")
     p.add_argument("--workers", type=int, default=1, help="local worker processes (1)")
@@ -166,14 +201,19 @@ def main() -> None:
         "--budget-s", type=float, default=1e9,
         help="stop waiting after this long and summarise the trials done (the rest are said)",
     )  # fmt: skip
+    p.add_argument("--pool", nargs="+", metavar="DB", help="summarise earlier runs' atg.db only")
     args = p.parse_args()
+    if args.pool:
+        pooled(args.pool)
+        return
     objects = args.objects.split(",")
     started = time.monotonic()
     out = Path(args.out)
     with LocalStack(out) as local:
         client = local.start_service()
         ids = build_models(client, objects, args.profile)
-        trial_ids = queue(client, ids, args.seeds, args.profile)
+        seeds = range(args.first_seed, args.first_seed + args.seeds)
+        trial_ids = queue(client, ids, seeds, args.profile)
         with (out / "worker.log").open("wb") as log:
             worker = subprocess.Popen(
                 ["nice", "-n", "10", console_script("atg-worker"), "run", "--service", local.url,
@@ -193,8 +233,9 @@ def main() -> None:
             rows[name] = summarise(mine)
             print(json.dumps({"object": name, **rows[name]}), flush=True)
         total = summarise(trials)
-    print(json.dumps({"benchmark": "grasp_funnel", "profile": args.profile, "seeds": args.seeds,
-                      "objects": objects, "trials_queued": len(trial_ids),
+    print(json.dumps({"benchmark": "grasp_funnel", "profile": args.profile,
+                      "seeds": [seeds.start, seeds.stop - 1], "objects": objects,
+                      "trials_queued": len(trial_ids),
                       "trials_done": len(trials), "wall_s": round(time.monotonic() - started, 1),
                       "total": total, "per_object": rows}))  # fmt: skip
 
