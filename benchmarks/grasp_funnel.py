@@ -22,7 +22,8 @@ Per object and in total, from the trials' results (GET /trials/{id}):
 - Grasp-lift-hold (grasped, lifted, not dropped) and placed, with the funnel and without.
 Rates carry Wilson 95 % intervals. Trials are queued seed by seed across the objects; with
 --budget-s the run stops waiting then and summarises the trials done (`trials_done` of
-`trials_queued`); `--pool DB...` summarises earlier runs' SQLite files together. The last line printed is one JSON object.
+`trials_queued`); `--pool DB...` summarises earlier runs' SQLite files together. The last line
+printed is one JSON object.
 """
 
 from __future__ import annotations
