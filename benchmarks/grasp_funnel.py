@@ -158,7 +158,8 @@ def summarise(trials: list[Any]) -> dict[str, Any]:
 
 def pooled(databases: list[str]) -> None:
     """The summary over the trials of earlier runs' SQLite files (their stored results, as GET
-    /trials/{id} serves them), per object by the model's name `<object>-fetch`."""
+    /trials/{id} serves them; an object's structure and seed counted once, from the first file
+    that ran it), per object by the model's name `<object>-fetch`."""
     import sqlite3
     from types import SimpleNamespace
 
@@ -166,14 +167,16 @@ def pooled(databases: list[str]) -> None:
 
     trials: list[Any] = []
     names: dict[str, list[Any]] = {}
+    seen = set()
     for path in databases:
         with sqlite3.connect(path) as db:
             models = dict(db.execute("select id, name from models"))
-            rows = db.execute("select model_id, structure, result from trials where result != ''")
-            for model_id, structure, result in rows:
-                if result is None:
-                    continue
+            rows = db.execute("select model_id, structure, seed, result from trials")
+            for model_id, structure, seed, result in rows:
                 name = models[model_id].removesuffix("-fetch")
+                if result is None or (name, structure, seed) in seen:
+                    continue  # not run, or run by an earlier database: counted once
+                seen.add((name, structure, seed))
                 names.setdefault(name, [])
                 trial = SimpleNamespace(
                     structure=structure, result=TrialResultOut.model_validate_json(result)
