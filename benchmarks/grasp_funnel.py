@@ -30,6 +30,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import subprocess
 import time
 from pathlib import Path
@@ -222,14 +224,14 @@ def main() -> None:
             worker = subprocess.Popen(
                 ["nice", "-n", "10", console_script("atg-worker"), "run", "--service", local.url,
                  "--workers", str(args.workers), "--exit-when-idle", "--out", str(out / "worker")],
-                env=local.env, stdout=log, stderr=subprocess.STDOUT,
+                env=local.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
             )  # fmt: skip
         try:
             trials = wait(client, trial_ids, started + args.budget_s)
         finally:
-            if worker.poll() is None:
-                worker.terminate()
-                worker.wait(timeout=30)
+            # its own session: the worker processes it spawned stop with it
+            os.killpg(worker.pid, signal.SIGTERM)
+            worker.wait(timeout=30)
         by_model = {v: k for k, v in ids.items()}
         rows: dict[str, Any] = {}
         for name in objects:
