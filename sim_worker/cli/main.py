@@ -95,7 +95,8 @@ def _add_demo_build(sub: argparse._SubParsersAction) -> None:
         "the model id. A bad spec (or a pose the arm cannot reach) is refused, naming its file "
         "and field, before anything is posted. With a robot that has a gripper (--robot fetch) "
         "the demonstration is its grasp sequence, run once in the ideal world: tool-in-view, "
-        "pregrasp, grasped, lifted, placed (no funnels: its servo is not ported).",
+        "pregrasp, grasped, lifted, placed, with pregrasp built again under --noise-profile for "
+        "the funnel into it (decision 0049).",
     )
     p.add_argument("--service", required=True, help="service base URL, e.g. http://127.0.0.1:8000")
     p.add_argument(
