@@ -6,6 +6,10 @@ tin's foot with its label: the band's visible width across the camera's view, an
 as chromaticity (each channel's share of the sum, so a brighter or dimmer light cancels). A
 candidate's signature is what its demonstration read; the log-likelihood of a reading under it
 is Gaussian in each difference, with spreads measured across trials (decision 0048).
+
+On the wire a model's signature is its inspect action's parameters (decision 0050): per turn i,
+`turn_i_rad` (what the controller turns the hand by), `width_i_m`, `points_i` and, when the
+colour was measured, `chroma_i_r`, `chroma_i_g`, `chroma_i_b` (what it read there).
 """
 
 from __future__ import annotations
@@ -86,6 +90,78 @@ def posterior(seen: Signature, candidates: Mapping[str, Signature]) -> dict[str,
     weights = {name: math.exp(v - top) for name, v in logs.items()}
     total = sum(weights.values())
     return {name: w / total for name, w in weights.items()}
+
+
+#: The widest band a reading can give, m: twice BAND_RADIUS_M of the controller (a tin's 4 cm
+#: half-diagonal each side of its axis), rounded up; a wider value is no reading.
+MAX_WIDTH_M = 0.1
+#: How far a chromaticity may sum from 1 (its channels are rounded by JSON's decimal floats).
+CHROMA_SUM_TOLERANCE = 1e-6
+CHANNELS = ("r", "g", "b")
+
+
+def signature_parameters(signature: Signature) -> dict[str, float]:
+    """The signature as an inspect action's parameters (the module docstring's keys)."""
+    out: dict[str, float] = {}
+    for i, (turn, view) in enumerate(zip(signature.turns_rad, signature.views, strict=True)):
+        out[f"turn_{i}_rad"] = float(turn)
+        out[f"width_{i}_m"] = float(view.width_m)
+        out[f"points_{i}"] = float(view.points)
+        if view.chroma is not None:
+            for channel, value in zip(CHANNELS, view.chroma, strict=True):
+                out[f"chroma_{i}_{channel}"] = float(value)
+    return out
+
+
+def signature_from_parameters(parameters: Mapping[str, float]) -> Signature:
+    """The signature an inspect action's parameters carry; InvalidValue naming the first bad
+    parameter (an unknown or missing key, a width outside [0, MAX_WIDTH_M], a chromaticity
+    outside [0, 1] or not summing to 1, a negative or fractional point count)."""
+    turns = sum(1 for key in parameters if key.startswith("turn_"))
+    if turns == 0:
+        raise InvalidValue("parameters", dict(parameters), "turn_0_rad, width_0_m, points_0 ...")
+    known = {f"{k}_{i}{u}" for i in range(turns) for k, u in _KEYS} | {
+        f"chroma_{i}_{c}" for i in range(turns) for c in CHANNELS
+    }
+    for key in parameters:
+        if key not in known:
+            raise InvalidValue(key, parameters[key], "one of " + ", ".join(sorted(known)))
+    views = []
+    turns_rad = []
+    for i in range(turns):
+        turns_rad.append(_number(parameters, f"turn_{i}_rad", -math.pi, math.pi))
+        width_m = _number(parameters, f"width_{i}_m", 0.0, MAX_WIDTH_M)
+        points = _number(parameters, f"points_{i}", 0.0, 1e7)
+        if points != int(points):
+            raise InvalidValue(f"points_{i}", points, "a whole number of points")
+        views.append(BandView(width_m, _chroma(parameters, i), int(points)))
+    return Signature(tuple(turns_rad), tuple(views))
+
+
+_KEYS = (("turn", "_rad"), ("width", "_m"), ("points", ""))
+
+
+def _number(parameters: Mapping[str, float], key: str, lo: float, hi: float) -> float:
+    if key not in parameters:
+        raise InvalidValue(key, None, f"a number in [{lo:g}, {hi:g}] (missing)")
+    value = float(parameters[key])
+    if not lo <= value <= hi:
+        raise InvalidValue(key, value, f"a number in [{lo:g}, {hi:g}]")
+    return value
+
+
+def _chroma(parameters: Mapping[str, float], i: int) -> tuple[float, float, float] | None:
+    keys = [f"chroma_{i}_{c}" for c in CHANNELS]
+    present = [k in parameters for k in keys]
+    if not any(present):
+        return None
+    if not all(present):
+        missing = keys[present.index(False)]
+        raise InvalidValue(missing, None, "all three of " + ", ".join(keys) + " or none")
+    r, g, b = (_number(parameters, k, 0.0, 1.0) for k in keys)
+    if abs(r + g + b - 1.0) > CHROMA_SUM_TOLERANCE:
+        raise InvalidValue(keys[0], (r, g, b), f"{', '.join(keys)} summing to 1")
+    return r, g, b
 
 
 def _same_turns(a: Sequence[float], b: Sequence[float]) -> bool:

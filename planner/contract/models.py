@@ -8,7 +8,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 from planner.contract.aspects import AspectIn, AspectOut
 from planner.contract.common import (
@@ -22,7 +22,9 @@ from planner.contract.common import (
     Strict,
     Text,
 )
+from planner.errors import InvalidValue
 from planner.examples import screwdriver_model
+from planner.inspection import signature_from_parameters
 from planner.model import DEFAULT_COST_S, TORSO, ActionKind
 from planner.wire import model_to_body, robot_to_body
 
@@ -70,6 +72,17 @@ class ActionIn(Strict):
     parameters: Annotated[dict[Name, Finite], Field(max_length=64)] = {}
     motor_resources: Annotated[list[Name], Field(max_length=64)] = []
     cost_s: Annotated[CostS | None, Field(description=COST_DESCRIPTION)] = None
+
+    @model_validator(mode="after")
+    def _inspect_carries_its_signature(self) -> ActionIn:
+        # An inspect's parameters are its signature (decision 0050): the turns it makes and
+        # what its demonstration read at each, which identification compares a reading with.
+        if self.kind == ActionKind.INSPECT:
+            try:
+                signature_from_parameters(self.parameters)
+            except InvalidValue as exc:
+                raise ValueError(f"an inspect action's parameters.{exc}") from exc
+        return self
 
 
 class ActionOut(Out):

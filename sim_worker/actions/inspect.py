@@ -51,6 +51,9 @@ MIN_BAND_POINTS = 10
 #: carry the depth's edge noise.
 WIDTH_PERCENTILES = (3.0, 97.0)
 INSPECT_SPEED_RAD_S = 0.5
+#: The inspection's frames, px: the Carmine's VGA; at the QVGA of the other steps the awl's
+#: needle shows fewer than MIN_BAND_POINTS at every turn (decision 0048).
+INSPECT_WIDTH_PX, INSPECT_HEIGHT_PX = 640, 480
 #: Held: the wrist carries more than this fraction of the object's weight above the open
 #: hand's own load (lift's test allows the same half for the load cell's noise).
 DROP_FRACTION = 0.5
@@ -64,6 +67,36 @@ class Inspection:
     outcome: Outcome
     signature: Signature | None
     frames: tuple[np.ndarray, ...]
+
+
+class InspectCamera:
+    """The head camera at the inspection's VGA for a scene rendering at another size: inside
+    `with`, the scene's renderer and intrinsics are the VGA ones (one renderer, made once, kept
+    until close); outside, its own again, so the keypoint views stay at their resolution."""
+
+    def __init__(self, scene: FetchScene) -> None:
+        from sim_worker.sim.camera import intrinsics_from_fovy
+        from sim_worker.sim.rendering import make_renderer
+
+        self.scene = scene
+        fovy = float(scene.model.cam_fovy[scene.camera_id])
+        self.intrinsics = intrinsics_from_fovy(fovy, INSPECT_WIDTH_PX, INSPECT_HEIGHT_PX)
+        self.renderer = make_renderer(scene.model, INSPECT_WIDTH_PX, INSPECT_HEIGHT_PX)
+        self._kept: tuple[object, object] | None = None
+
+    def __enter__(self) -> InspectCamera:
+        s = self.scene
+        self._kept = (s.renderer, s.intrinsics)
+        s.renderer, s.intrinsics = self.renderer, self.intrinsics
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        assert self._kept is not None
+        self.scene.renderer, self.scene.intrinsics = self._kept  # type: ignore[assignment]
+        self._kept = None
+
+    def close(self) -> None:
+        self.renderer.close()
 
 
 def believed_foot_m(scene: FetchScene, obj: ObjectSpec) -> np.ndarray:

@@ -458,14 +458,14 @@ def model_robot(robot: LoadedRobot | None = None) -> ModelRobot:
     """The robot a demonstrated model is posted with (its `robot`: a name and the action kinds
     it executes, not the simulated Robot), from the loaded robot spec (default: the torso):
     every robot slides, those of SERVO_ROBOTS funnel, one with a gripper grasps, lifts and
-    places. The one place it is chosen."""
+    inspects and places. The one place it is chosen."""
     if robot is None:
         return TORSO
     kinds = [ActionKind.SLIDE]
     if robot.name in SERVO_ROBOTS:
         kinds.append(ActionKind.FUNNEL)
     if robot.spec.gripper is not None:
-        kinds += [ActionKind.GRASP, ActionKind.LIFT, ActionKind.PLACE]
+        kinds += [ActionKind.GRASP, ActionKind.LIFT, ActionKind.INSPECT, ActionKind.PLACE]
     return ModelRobot(robot.name, tuple(kinds))
 
 

@@ -1,7 +1,7 @@
 """An object's ATG model for the Fetch, demonstrated by running its grasp sequence once
 (decision 0046).
 
-The Fetch's controllers (sim_worker/actions/: pregrasp, grasp, lift and hold, place) run once in
+The Fetch's controllers (sim_worker/actions/: pregrasp, grasp, lift and hold, inspect, place) run once in
 the ideal world; the robot marks an aspect after each, observed by its head camera (FetchScene's
 noisy RGB-D frames through the same keypoint pipeline as the torso's models,
 sim_worker.vision.observation.observe):
@@ -9,7 +9,10 @@ sim_worker.vision.observation.observe):
 2. `pregrasp`: the open hand beside the object (a slide relative to the cloud's centre).
 3. `grasped`: the fingers closed on it (`grasp`).
 4. `lifted`: raised LIFT_HEIGHT_M and held HOLD_S (`lift`).
-5. `placed`: set back where it was grasped, the hand backed out (`place`); when the robot's
+5. `inspected`: turned before the head camera and brought back (`inspect`, decision 0050); its
+   appearance is the object's own name, what the inspection tells apart, and the inspect
+   action's parameters carry the signature the robot read (demonstrated_signature).
+6. `placed`: set back where it was grasped, the hand backed out (`place`); when the robot's
    place fails (the hex driver's peg on the socket's rim, decision 0042), the demonstrator puts
    the object back by hand and the place edge starts with that failure.
 Each edge starts with the demonstration's outcome as its statistics (one success), and learns
@@ -23,10 +26,12 @@ import numpy as np
 
 from planner import Action, ActionEdge, ActionKind, Aspect, ObjectModel, OutcomeStats
 from planner.enums import Controller
-from planner.noise_profile import IDEAL
+from planner.inspection import Signature, signature_parameters
+from planner.noise_profile import IDEAL, REALISTIC
 from planner.objects import ObjectSpec
 from sim_worker.actions.fetch_motion import Outcome, object_centre_m
 from sim_worker.actions.grasp import grasp, pregrasp
+from sim_worker.actions.inspect import INSPECT_HEIGHT_PX, INSPECT_WIDTH_PX, inspect
 from sim_worker.actions.lift import LIFT_HEIGHT_M, hold, lift
 from sim_worker.actions.place import place
 from sim_worker.errors import DemonstrationError, InvalidArgument
@@ -50,7 +55,9 @@ TOOL_IN_VIEW, PREGRASP, GRASPED, LIFTED, PLACED = (
     "lifted",
     "placed",
 )
+INSPECTED = "inspected"
 SLIDE_TO_PREGRASP, GRASP, LIFT, PLACE = ("slide-to-pregrasp", "grasp", "lift", "place")
+INSPECT = "inspect"
 #: The pregrasp's ε-region, m: the open fingers (about 5 cm apart) close on a handle a
 #: centimetre off their centre, so a slide-slide plan's summed ε_u may be that large.
 PREGRASP_EPSILON_M = 0.01
@@ -90,11 +97,14 @@ def fetch_model(
     slide_offset_m: np.ndarray,
     obj: ObjectSpec,
     placed: bool = True,
+    signature: Signature | None = None,
 ) -> ObjectModel:
     """The Fetch's model `name` of `obj`: the five aspects, the slide (σ̃ = the pregrasp hand
     minus the parked view's cloud centre, (3,) m) and the gripper's actions, every edge
     starting with the demonstration's outcome: one success (the place's one failure when the
-    demonstration's place failed, `placed` false)."""
+    demonstration's place failed, `placed` false). With the inspection's `signature`, also the
+    inspected aspect (appearance: obj's name), the inspect action carrying it and the edges
+    lifted -> inspected -> placed (lifted -> placed stays: the grasp trial's short path)."""
     dx, dy, dz = (float(v) for v in slide_offset_m)
     actions = (
         Action(
@@ -113,14 +123,19 @@ def fetch_model(
         ),
         Action(PLACE, ActionKind.PLACE, motor_resources=("arm", "gripper")),
     )
+    names: tuple[str, ...] = (TOOL_IN_VIEW, PREGRASP, GRASPED, LIFTED, PLACED)
+    if signature is not None:
+        actions += (_inspect_action(signature),)
+        names = (*names[:-1], INSPECTED, PLACED)
     aspects = tuple(
         Aspect(
             a,
             epsilon_radius_m=PREGRASP_EPSILON_M if a == PREGRASP else ASPECT_EPSILON_M,
             roa_radius_m=0.0,
-            appearance=a,
+            # What the inspection tells apart is the object itself (decision 0050).
+            appearance=obj.name if a == INSPECTED else a,
         )
-        for a in (TOOL_IN_VIEW, PREGRASP, GRASPED, LIFTED, PLACED)
+        for a in names
     )
     once = OutcomeStats(successes=1)
     edges = (
@@ -129,7 +144,48 @@ def fetch_model(
         ActionEdge(GRASPED, LIFTED, LIFT, 0.0, once),
         ActionEdge(LIFTED, PLACED, PLACE, 0.0, once if placed else OutcomeStats(failures=1)),
     )
+    if signature is not None:
+        edges += (
+            ActionEdge(LIFTED, INSPECTED, INSPECT, 0.0, once),
+            ActionEdge(INSPECTED, PLACED, PLACE, 0.0, once if placed else OutcomeStats(failures=1)),
+        )
     return ObjectModel(name, aspects, actions, edges, robot=model_robot(robot))
+
+
+def _inspect_action(signature: Signature) -> Action:
+    return Action(
+        INSPECT,
+        ActionKind.INSPECT,
+        parameters=signature_parameters(signature),
+        motor_resources=("arm", "gripper", "head"),
+    )
+
+
+def demonstrated_signature(obj: ObjectSpec, robot: LoadedRobot, seed: int) -> Signature:
+    """What the robot's own noisy sensor reads of obj's inspection: pregrasp, grasp, lift and
+    inspect in a `realistic` scene at the inspection's VGA, on the build's draw (apart from
+    every trial's), as benchmarks.inspect's demonstrations do (decision 0048: an ideal-world
+    reading is 2 mm wider, the depth's edge noise dropping the outermost pixels)."""
+    from sim_worker.sim.fetch_world import fetch_description
+
+    scene = FetchScene(
+        obj, fetch_description(robot), REALISTIC, INSPECT_WIDTH_PX, INSPECT_HEIGHT_PX
+    )
+    try:
+        scene.reset(draw_trial_errors(REALISTIC, BUILD_SEED_BASE + seed, len(scene.qpos_index)))
+        outcome, target = pregrasp(scene, obj)
+        _check(outcome, "the inspection's pregrasp", obj)
+        assert target is not None  # an ok pregrasp found its target
+        outcome = grasp(scene, target, free=obj.rests_on == "table")
+        _check(outcome, "the inspection's grasp", obj)
+        empty_n = outcome.readings["empty_load_n"]
+        _check(lift(scene, obj, empty_n), "the inspection's lift", obj)
+        seen = inspect(scene, obj, empty_n)
+        _check(seen.outcome, "the inspection", obj)
+        assert seen.signature is not None  # an ok inspection reached every turn
+        return seen.signature
+    finally:
+        scene.close()
 
 
 def build_fetch_demonstration(
@@ -143,7 +199,8 @@ def build_fetch_demonstration(
     height_px: int = 240,
 ) -> Demonstration:
     """Run the Fetch's grasp sequence on `obj` once in the ideal world (the build's errors drawn
-    from `seed`, apart from every trial's) and mark the five aspects; DemonstrationError when a
+    from `seed`, apart from every trial's) and mark the six aspects, with the inspection's
+    signature read by demonstrated_signature; DemonstrationError when a
     step before the place fails, so no model is built of a sequence the robot could not start
     (a failed place is booked on its edge: see the module docstring)."""
     from sim_worker.sim.fetch_world import fetch_description
@@ -170,6 +227,8 @@ def build_fetch_demonstration(
         _check(lift(scene, obj, outcome.readings["empty_load_n"]), "the lift", obj)
         _check(hold(scene, obj, HOLD_S), "the hold", obj)
         marked.append(_marked(scene, LIFTED, kind, max_features))
+        _check(inspect(scene, obj, outcome.readings["empty_load_n"]).outcome, "the inspect", obj)
+        marked.append(_marked(scene, INSPECTED, kind, max_features))
         placed = place(scene, obj, grasp_pose, grasp_fingers, grasp_rotation).ok
         if not placed:
             # The demonstrator puts the object back by hand (as it resets the scene between
@@ -179,7 +238,10 @@ def build_fetch_demonstration(
         marked.append(_marked(scene, PLACED, kind, max_features))
     finally:
         scene.close()
-    model = fetch_model(name or obj.name, robot, marked[1].hand_m - centre, obj, placed)
+    signature = demonstrated_signature(obj, robot, seed)
+    model = fetch_model(
+        name or obj.name, robot, marked[1].hand_m - centre, obj, placed, signature
+    )
     marked[0] = DemoAspect(
         TOOL_IN_VIEW,
         marked[0].observation,

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from planner import ActionKind, ObjectModel, PlannerError
+from planner import TORSO, ActionKind, ObjectModel, PlannerError
 from planner.belief import SLIDE_SLIP
 from planner.contract import (
     BeliefOut,
@@ -410,6 +410,8 @@ def _identify_body(
         model_id = int(trial["model_id"])
         if model_id not in assets:
             assets[model_id], bodies[model_id] = executor._load(model_id)
+        if bodies[model_id].robot.name != TORSO.name:
+            return _fetch_identify(executor, trial, spec, assets, bodies, stop, recorder)
         for m in ids:
             executor._jacobians(m, assets[m], spec.servo_mode)
         obj = executor.object_for(model_id, bodies[model_id], spec)
@@ -431,3 +433,32 @@ def _identify_body(
         raise TrialAbandoned(f"the service became unavailable: {exc}") from exc
     except (SimError, PlannerError) as exc:
         return failed_body(str(exc))
+
+
+def _fetch_identify(
+    executor: TrialExecutor,
+    trial: Mapping[str, Any],
+    spec: TrialSpec,
+    assets: dict[int, ModelAssets],
+    bodies: dict[int, ModelOut],
+    stop: threading.Event | None,
+    recorder: FrameRecorder,
+) -> TrialResultIn:
+    """An identify trial whose candidates are a gripper robot's (the service checked they share
+    one): run on the executor's FetchScene of the scene object (decision 0050)."""
+    from sim_worker.trial.fetch_identify import FetchIdentifyContext, run_fetch_identify_trial
+
+    model_id = int(trial["model_id"])
+    own = dataclasses.replace(spec, scene_object=None)  # each candidate's own object spec
+    objects = {m: executor.object_for(m, bodies[m], own) for m in assets}
+    scene_obj = executor.object_for(model_id, bodies[model_id], spec)
+    robot = bodies[model_id].robot.name
+    scene = executor._grasp.scene_for(robot, scene_obj, spec.noise_profile)
+    executor.log(
+        f"trial {trial['id']}: {trial.get('kind')} on the {robot} among {len(assets)} models "
+        f"({scene_obj.name} in the scene)"
+    )
+    ctx = FetchIdentifyContext(
+        executor.client, trial, scene, assets, objects, spec, stop, executor.log
+    )
+    return run_fetch_identify_trial(ctx, recorder)
