@@ -1,9 +1,9 @@
 """An object's ATG model for the Fetch, demonstrated by running its grasp sequence once
 (decision 0046).
 
-The Fetch's controllers (sim_worker/actions/: pregrasp, grasp, lift and hold, inspect, place) run once in
-the ideal world; the robot marks an aspect after each, observed by its head camera (FetchScene's
-noisy RGB-D frames through the same keypoint pipeline as the torso's models,
+The Fetch's controllers (sim_worker/actions/: pregrasp, grasp, lift and hold, inspect, place) run
+once in the ideal world; the robot marks an aspect after each, observed by its head camera
+(FetchScene's noisy RGB-D frames through the same keypoint pipeline as the torso's models,
 sim_worker.vision.observation.observe):
 1. `tool-in-view`: the arm parked, the object on its stand (or the table).
 2. `pregrasp`: the open hand beside the object (a slide relative to the cloud's centre).
@@ -106,7 +106,7 @@ def fetch_model(
     inspected aspect (appearance: obj's name), the inspect action carrying it and the edges
     lifted -> inspected -> placed (lifted -> placed stays: the grasp trial's short path)."""
     dx, dy, dz = (float(v) for v in slide_offset_m)
-    actions = (
+    actions: tuple[Action, ...] = (
         Action(
             SLIDE_TO_PREGRASP,
             ActionKind.SLIDE,
@@ -138,7 +138,7 @@ def fetch_model(
         for a in names
     )
     once = OutcomeStats(successes=1)
-    edges = (
+    edges: tuple[ActionEdge, ...] = (
         ActionEdge(TOOL_IN_VIEW, PREGRASP, SLIDE_TO_PREGRASP, SLIDE_ERROR_BOUND_M, once),
         ActionEdge(PREGRASP, GRASPED, GRASP, 0.0, once),
         ActionEdge(GRASPED, LIFTED, LIFT, 0.0, once),
@@ -239,9 +239,7 @@ def build_fetch_demonstration(
     finally:
         scene.close()
     signature = demonstrated_signature(obj, robot, seed)
-    model = fetch_model(
-        name or obj.name, robot, marked[1].hand_m - centre, obj, placed, signature
-    )
+    model = fetch_model(name or obj.name, robot, marked[1].hand_m - centre, obj, placed, signature)
     marked[0] = DemoAspect(
         TOOL_IN_VIEW,
         marked[0].observation,

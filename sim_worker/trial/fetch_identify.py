@@ -102,6 +102,8 @@ class FetchRunner:
         self.holding = False
         self.seen: Signature | None = None
         self.frames: list[np.ndarray] = []
+        #: Every action the robot judged failed, in order ("name: reason").
+        self.failures: list[str] = []
 
     def run(self, assets: ModelAssets, name: str, obj: ObjectSpec) -> Verdict:
         """The robot's verdict of running action `name` of assets' model."""
@@ -113,6 +115,7 @@ class FetchRunner:
         verdict = self._run(action.kind, dict(action.parameters), believed)
         if not verdict.ok:
             self.log(f"  {name}: {verdict.reason}")
+            self.failures.append(f"{name}: {verdict.reason}")
         return verdict
 
     def _run(self, kind: ActionKind, parameters: dict[str, float], obj: ObjectSpec) -> Verdict:
@@ -298,10 +301,12 @@ def run_fetch_identify_trial(
         if recorder is not None:
             for rgb in runner.frames:
                 recorder.add(rgb)
-    with_goal = ctx.trial.get("kind") != TrialKind.IDENTIFY
-    reached = failure is None and (not with_goal or found.identified_model_id is not None)
     if ctx.trial.get("kind") == TrialKind.IDENTIFY:
         reached = found.stop_reason == IdentifyStop.ENTROPY and failure is None
+    else:
+        # The manipulation needs every action the robot ran to have done what it planned.
+        failure = failure or next(iter(runner.failures), None)
+        reached = failure is None
     # Ground truth (evaluation only): the object stands where it rested, upright.
     standing = stands_where_it_rested(scene, rest_m)
     toppled = scene.truth_tool_tilt_deg() > TOPPLED_TILT_DEG

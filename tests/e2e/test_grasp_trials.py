@@ -26,9 +26,11 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     assert built.returncode == 0, built.stderr
     model_id = int(built.stdout.strip().splitlines()[-1])
     model = httpx.get(f"{live_server.url}/models/{model_id}").json()
-    assert model["robot"] == {"name": "fetch", "actions": ["slide", "grasp", "lift", "place"]}
+    assert model["robot"] == {
+        "name": "fetch", "actions": ["slide", "grasp", "lift", "inspect", "place"],
+    }  # fmt: skip
     assert [a["name"] for a in model["aspects"]] == [
-        "tool-in-view", "pregrasp", "grasped", "lifted", "placed",
+        "tool-in-view", "pregrasp", "grasped", "lifted", "inspected", "placed",
     ]  # fmt: skip
     assert all(a["has_observation"] for a in model["aspects"])
     assert (tmp_path / "aspects" / "grasped.png").is_file()
@@ -67,8 +69,13 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     video = httpx.get(f"{live_server.url}/trials/{trial_id}/video", timeout=10)
     assert video.status_code == 200 and video.content[:4] == b"\x1a\x45\xdf\xa3"  # EBML
     after = httpx.get(f"{live_server.url}/models/{model_id}").json()
-    stats = {e["action"]: e["successes"] for e in after["edges"]}
-    assert stats == {"slide-to-pregrasp": 2, "grasp": 2, "lift": 2, "place": 2}  # 1 + this trial
+    stats = {(e["source"], e["action"]): e["successes"] for e in after["edges"]}
+    # 1 + this trial on its path; the inspection's edges (decision 0050) are not on it
+    assert stats == {
+        ("tool-in-view", "slide-to-pregrasp"): 2, ("pregrasp", "grasp"): 2,
+        ("grasped", "lift"): 2, ("lifted", "place"): 2,
+        ("lifted", "inspect"): 1, ("inspected", "place"): 1,
+    }  # fmt: skip
 
 
 def test_a_grasp_trial_of_a_robot_the_worker_cannot_run_fails_with_a_reason(

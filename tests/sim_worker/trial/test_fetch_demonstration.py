@@ -1,6 +1,7 @@
-"""The Fetch's model of an object, demonstrated by its grasp sequence (decision 0046): the five
+"""The Fetch's model of an object, demonstrated by its grasp sequence (decision 0046): the six
 aspects observed by the head camera, the slide and gripper edges with the demonstration's
-outcome as their statistics, the robot from its spec."""
+outcome as their statistics, the robot from its spec; the inspect edge carries the signature
+the robot's noisy sensor read (decision 0050)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import numpy as np
 import pytest
 
 from planner import ActionKind
+from planner.inspection import signature_from_parameters
 from planner.objects import load_object
 from sim_worker.robots import load_robot
 from sim_worker.trial.fetch_demonstration import build_fetch_demonstration, fetch_model
@@ -19,12 +21,22 @@ def test_the_screwdriver_s_fetch_model_is_its_grasp_sequence() -> None:
     demo = build_fetch_demonstration(load_object("screwdriver"), load_robot("fetch"))
     model = demo.model
     assert [a.name for a in demo.aspects] == [
-        "tool-in-view", "pregrasp", "grasped", "lifted", "placed",
+        "tool-in-view", "pregrasp", "grasped", "lifted", "inspected", "placed",
     ]  # fmt: skip
     assert model.robot.name == "fetch" and not model.robot.can(ActionKind.FUNNEL)
     assert [(a.name, a.kind) for a in model.actions] == [
         ("slide-to-pregrasp", "slide"), ("grasp", "grasp"), ("lift", "lift"), ("place", "place"),
+        ("inspect", "inspect"),
     ]  # fmt: skip
+    assert [(e.source, e.target) for e in model.edges][-3:] == [
+        ("lifted", "placed"), ("lifted", "inspected"), ("inspected", "placed"),
+    ]  # fmt: skip
+    # the inspected aspect shows the object itself; the others their names, as every object's
+    assert model.aspect("inspected").appearance == "screwdriver"
+    assert model.aspect("lifted").appearance == "lifted"
+    # the screwdriver's 9 mm shaft reads 5-7 mm at the first turn (decision 0048)
+    seen = signature_from_parameters(model.action("inspect").parameters)
+    assert len(seen.views) == 3 and 0.004 < seen.views[0].width_m < 0.008
     assert all((e.stats.successes, e.stats.failures) == (1, 0) for e in model.edges)
     # each aspect seen by the head camera: keypoints on the object (and the hand, once in view)
     assert all(len(a.observation.keypoints.xy_px) >= 20 for a in demo.aspects)
