@@ -27,6 +27,7 @@ import numpy as np
 from planner import ActionKind
 from planner.contract import BeliefOut, EdgeOutcome, Likelihood, StepResult, TrialResultIn
 from planner.enums import IdentifyStop, Outcome, ProfileName, TrialKind
+from planner.errors import InvalidValue
 from planner.inspection import (
     Signature,
     signature_from_parameters,
@@ -82,8 +83,10 @@ def inspection_weights(seen: Signature, stored: Mapping[int, Signature]) -> dict
     no signature, or turns other than the reading's, weighs as the best (no evidence)."""
     logs: dict[int, float] = {}
     for model_id, sig in stored.items():
-        if len(sig.turns_rad) == len(seen.turns_rad):
+        try:
             logs[model_id] = signature_log_likelihood(seen, sig)
+        except InvalidValue:  # read at other turns: not comparable
+            continue
     top = max(logs.values(), default=0.0)
     # A floor above 0: a likelihood of exactly 0 would be refused by a belief whose every
     # aspect of the true model is so weighed; 1e-300 is still decisive against the best.
