@@ -15,6 +15,7 @@ limit (see there).
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 
 import mujoco
 import numpy as np
@@ -29,6 +30,7 @@ from sim_worker.actions.fetch_motion import (
     weight_load_n,
 )
 from sim_worker.sim.fetch_scene import TOUCH_MAX_S, FetchScene
+from sim_worker.sim.fetch_world import fetch_world_model
 
 #: The pregrasp: the hand this far short of the object along the approach.
 PREGRASP_BACK_M = 0.10
@@ -68,6 +70,24 @@ PROBE_SETTLE_S = 1.0
 #: differ with the fingers' positions: the pair then centres the object in the hand instead of
 #: sliding across it as one.
 HOLD_FORCE_FRACTION = 0.75
+#: Object shapes kept compiled (shape_model); the least recently used is dropped first.
+SHAPE_CACHE_SIZE = 16
+_SHAPES: OrderedDict[str, mujoco.MjModel] = OrderedDict()
+
+
+def shape_model(scene: FetchScene, obj: ObjectSpec) -> mujoco.MjModel:
+    """The model obj's shape is read from: the Fetch world compiled with obj, the spec the robot
+    believes, never the scene's own body (in an identify trial the scene holds an object the
+    robot has yet to tell apart). Compiled once per spec; the object's body-frame geometry does
+    not depend on the rest of the world."""
+    key = obj.model_dump_json()
+    model = _SHAPES.pop(key, None)
+    if model is None:
+        model = fetch_world_model(obj, scene.fetch)
+    _SHAPES[key] = model
+    while len(_SHAPES) > SHAPE_CACHE_SIZE:
+        _SHAPES.popitem(last=False)
+    return model
 
 
 def pregrasp(scene: FetchScene, obj: ObjectSpec) -> tuple[Outcome, np.ndarray | None]:
@@ -78,7 +98,7 @@ def pregrasp(scene: FetchScene, obj: ObjectSpec) -> tuple[Outcome, np.ndarray | 
         return Outcome(False, f"{obj.name} is not in the head camera's view"), None
     view = centre[:2] - scene.believed_camera().position_m[:2]
     view /= np.linalg.norm(view)
-    offset_m = visible_face_offset_m(scene.model, obj, view)
+    offset_m = visible_face_offset_m(shape_model(scene, obj), obj, view)
     target = centre + offset_m * np.array([view[0], view[1], 0.0])
     yaw = grasp_yaw_rad(scene, obj)
     if yaw != 0.0:
@@ -180,7 +200,7 @@ def grasp_yaw_rad(scene: FetchScene, obj: ObjectSpec) -> float:
     flat pads on a hexagon's corners turn it in the grip until they meet flats (30° later, and
     then its square peg no longer fits the socket). Round parts, and ties, keep the spec's
     orientation (0)."""
-    m = scene.model
+    m = shape_model(scene, obj)
     body = int(m.body(obj.name).id)
     grasp_z = float(obj.grasp_site_m[2])
     candidates = sorted(

@@ -16,6 +16,7 @@ from sim_worker.actions.grasp import (
     grasp,
     grasp_yaw_rad,
     pregrasp,
+    shape_model,
     visible_face_offset_m,
 )
 from sim_worker.actions.lift import hold, lift
@@ -120,6 +121,19 @@ def test_the_hand_turns_to_close_across_the_narrowest_width(name: str, yaw_deg: 
     scene = FetchScene(load_object(name), load_fetch(), REALISTIC)
     try:
         assert math.degrees(grasp_yaw_rad(scene, scene.obj)) == pytest.approx(yaw_deg, abs=1e-9)
+    finally:
+        scene.close()
+
+
+def test_the_shape_comes_from_the_believed_spec_not_the_scenes_body() -> None:
+    # an identify trial's scene holds an object the robot has yet to tell apart: the hand turns
+    # for the hexagon it believes in, whatever stands there, and back for the round handle
+    scene = FetchScene(load_object("screwdriver"), load_fetch(), REALISTIC)
+    try:
+        hex_driver = load_object("hex-driver")
+        assert math.degrees(grasp_yaw_rad(scene, hex_driver)) == pytest.approx(30.0, abs=1e-9)
+        assert grasp_yaw_rad(scene, scene.obj) == 0.0
+        assert shape_model(scene, hex_driver) is shape_model(scene, hex_driver)  # compiled once
     finally:
         scene.close()
 
