@@ -28,10 +28,10 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     model_id = int(built.stdout.strip().splitlines()[-1])
     model = httpx.get(f"{live_server.url}/models/{model_id}").json()
     assert model["robot"] == {
-        "name": "fetch", "actions": ["slide", "funnel", "grasp", "lift", "place"],
+        "name": "fetch", "actions": ["slide", "funnel", "grasp", "lift", "inspect", "place"],
     }  # fmt: skip
     assert [a["name"] for a in model["aspects"]] == [
-        "tool-in-view", "pregrasp", "grasped", "lifted", "placed",
+        "tool-in-view", "pregrasp", "grasped", "lifted", "inspected", "placed",
     ]  # fmt: skip
     assert all(a["has_observation"] for a in model["aspects"])
     assert (tmp_path / "aspects" / "grasped.png").is_file()
@@ -96,9 +96,14 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     slide_edge = funnelled_result["edge_outcomes"][0]
     assert slide_edge["landed_in_roa"] == funnel["converged"]
     after = httpx.get(f"{live_server.url}/models/{model_id}").json()
-    stats = {e["action"]: e["successes"] for e in after["edges"]}
-    # 1 + the two trials' slides; the gripper's steps 1 + the slide-slide trial's at least
-    assert stats["slide-to-pregrasp"] == 3 and min(stats.values()) >= 2, stats
+    stats = {(e["source"], e["action"]): e["successes"] for e in after["edges"]}
+    # 1 + the two trials' slides; the gripper's steps on the path 1 + the slide-slide trial's at
+    # least (the funnelled trial's grasp may fail); the inspection's edges (decision 0050) are
+    # not on it
+    assert stats[("tool-in-view", "slide-to-pregrasp")] == 3, stats
+    path = [("pregrasp", "grasp"), ("grasped", "lift"), ("lifted", "place")]
+    assert all(stats[edge] >= 2 for edge in path), stats
+    assert stats[("lifted", "inspect")] == 1 and stats[("inspected", "place")] == 1, stats
 
 
 def test_a_grasp_trial_of_a_robot_the_worker_cannot_run_fails_with_a_reason(
