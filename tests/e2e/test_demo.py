@@ -44,7 +44,9 @@ def test_the_demo_runs_the_whole_job_and_stops_what_it_started(tmp_path: Path) -
     assert "noise profile: ideal" in text
     assert re.search(r"funnel-slide-funnel .*guaranteed: True", text)
     assert re.search(r"slide-slide .*guaranteed: False", text)
-    assert text.count("converged in") == 2, text
+    # the torso's funnel-slide-funnel trial's two funnels (the Fetch's comes after its header)
+    torso = text[: text.index("the Fetch's grasp trial:")]
+    assert torso.count("converged in") == 2, text
     finals = [float(x) for x in re.findall(r"vs the demonstrated pregrasp: ([0-9.]+) cm", text)]
     assert len(finals) == 2
     closed, opened = finals
@@ -61,9 +63,11 @@ def test_the_demo_runs_the_whole_job_and_stops_what_it_started(tmp_path: Path) -
     # by ground truth beside the robot's own verdict.
     assert re.search(r"model \d+ 'screwdriver-fetch' for robot fetch: tool-in-view, pregrasp", text)
     fetch = text[text.index("the Fetch's grasp trial:") :]
-    assert [s.split(" -> ")[0].strip() for s in fetch.splitlines() if " -> " in s][:4] == [
-        "slide", "grasp", "lift", "place",
+    assert [s.split(" -> ")[0].strip() for s in fetch.splitlines() if " -> " in s][:5] == [
+        "slide", "funnel", "grasp", "lift", "place",
     ]  # fmt: skip
+    # the funnel into pregrasp says whether its own ε-test passed (decision 0049)
+    assert re.search(r"funnel -> \S+ \((converged|not converged) in \d+ iterations\)", fetch)
     # The screwdriver was grasped and lifted in 100 of 100 realistic trials (decision 0042).
     lifted = re.search(r"ground truth: grasped True, lifted ([0-9.]+) cm", fetch)
     assert lifted is not None and 8.0 <= float(lifted.group(1)) <= 11.0, fetch

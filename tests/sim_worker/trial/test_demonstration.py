@@ -281,7 +281,10 @@ def test_model_robot_follows_the_spec_funnels_only_where_the_servo_runs() -> Non
     assert model_robot(load_robot("torso")) == planner.TORSO
     fetch = model_robot(load_robot("fetch"))
     assert fetch.name == "fetch"
-    assert [str(k) for k in fetch.actions] == ["slide", "grasp", "lift", "place"]
+    # its servo runs (decision 0049) and it has a gripper (grasp, lift, inspect, place)
+    assert [str(k) for k in fetch.actions] == [
+        "slide", "funnel", "grasp", "lift", "inspect", "place",
+    ]  # fmt: skip
 
 
 def test_a_failure_half_way_deletes_the_model(demo: Demonstration) -> None:
