@@ -15,6 +15,9 @@ sim_worker.vision.observation.observe):
 6. `placed`: set back where it was grasped, the hand backed out (`place`); when the robot's
    place fails (the hex driver's peg on the socket's rim, decision 0042), the demonstrator puts
    the object back by hand and the place edge starts with that failure.
+7. Head views (decision 0051): the object put back, the arm parked, the head turned to each of
+   FETCH_VIEWS' poses (`look-left`, `look-right`, `look-down`), each reached by its look from
+   tool-in-view and from every other view, and back by `look-ahead`.
 Each edge starts with the demonstration's outcome as its statistics (one success), and learns
 from every trial's outcome after. No funnels: the Fetch's funnel aspect (decision 0047) is not
 built here, so the model's robot cannot funnel (model_robot) and its plans are slide-slide.
@@ -22,13 +25,16 @@ built here, so the model's robot cannot funnel (model_robot) and its plans are s
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass
+
 import numpy as np
 
 from planner import Action, ActionEdge, ActionKind, Aspect, ObjectModel, OutcomeStats
 from planner.enums import Controller
 from planner.inspection import Signature, signature_parameters
 from planner.noise_profile import IDEAL, REALISTIC
-from planner.objects import ObjectSpec
+from planner.objects import ObjectSpec, library_names, load_pair
 from sim_worker.actions.fetch_motion import Outcome, object_centre_m
 from sim_worker.actions.grasp import grasp, pregrasp
 from sim_worker.actions.inspect import INSPECT_HEIGHT_PX, INSPECT_WIDTH_PX, inspect
@@ -36,9 +42,9 @@ from sim_worker.actions.lift import LIFT_HEIGHT_M, hold, lift
 from sim_worker.actions.place import place
 from sim_worker.errors import DemonstrationError, InvalidArgument
 from sim_worker.robots import LoadedRobot
-from sim_worker.sim.fetch_scene import FetchScene
+from sim_worker.sim.fetch_scene import HEAD_LOOK_TILT_RAD, FetchScene
 from sim_worker.sim.fetch_servo import HeadView
-from sim_worker.sim.sensor import draw_trial_errors
+from sim_worker.sim.sensor import TrialErrors, draw_trial_errors
 from sim_worker.trial.demonstration import (
     BUILD_SEED_BASE,
     DemoAspect,
@@ -64,6 +70,31 @@ PREGRASP_EPSILON_M = 0.01
 #: ε_u of the slide to pregrasp, m: its target is the depth cloud's centre, which the realistic
 #: profile's camera-pose error moves by a few millimetres.
 SLIDE_ERROR_BOUND_M = 0.005
+#: ε_u of the look edges, m (as a demo.yaml view's default error_bound_m).
+LOOK_ERROR_BOUND_M = 0.01
+HOME_VIEW_ACTION = "look-ahead"
+
+
+@dataclass(frozen=True, slots=True)
+class FetchView:
+    """A head view of the parked arm's scene: its aspect, its look action, the head's joint
+    targets (pan left positive, tilt down positive, rad) and whether its appearance may be per
+    object (decision 0051: only where the measured likelihood ratios tell objects apart)."""
+
+    name: str
+    action: str
+    pan_rad: float
+    tilt_rad: float
+    distinct: bool
+
+
+#: The Fetch's head views (decision 0051, benchmarks.fetch_views): the torso's three directions,
+#: turned far enough to change what the camera sees and keep the object and stand in view.
+FETCH_VIEWS: tuple[FetchView, ...] = (
+    FetchView("tool-from-left", "look-left", 0.3, HEAD_LOOK_TILT_RAD, True),
+    FetchView("tool-from-right", "look-right", -0.3, HEAD_LOOK_TILT_RAD, True),
+    FetchView("tool-from-above", "look-down", 0.0, HEAD_LOOK_TILT_RAD + 0.25, False),
+)
 #: The aspects' ε-regions where no slide ends, m (the gripper's steps are certified by their
 #: statistics, not by a region: decision 0043).
 ASPECT_EPSILON_M = 0.002
@@ -98,13 +129,15 @@ def fetch_model(
     obj: ObjectSpec,
     placed: bool = True,
     signature: Signature | None = None,
+    view_appearances: Mapping[str, str] | None = None,
 ) -> ObjectModel:
     """The Fetch's model `name` of `obj`: the five aspects, the slide (σ̃ = the pregrasp hand
     minus the parked view's cloud centre, (3,) m) and the gripper's actions, every edge
     starting with the demonstration's outcome: one success (the place's one failure when the
     demonstration's place failed, `placed` false). With the inspection's `signature`, also the
     inspected aspect (appearance: obj's name), the inspect action carrying it and the edges
-    lifted -> inspected -> placed (lifted -> placed stays: the grasp trial's short path)."""
+    lifted -> inspected -> placed (lifted -> placed stays: the grasp trial's short path). With
+    `view_appearances` ({view: appearance}), also FETCH_VIEWS' aspects, looks and edges."""
     dx, dy, dz = (float(v) for v in slide_offset_m)
     actions: tuple[Action, ...] = (
         Action(
@@ -149,7 +182,79 @@ def fetch_model(
             ActionEdge(LIFTED, INSPECTED, INSPECT, 0.0, once),
             ActionEdge(INSPECTED, PLACED, PLACE, 0.0, once if placed else OutcomeStats(failures=1)),
         )
+    if view_appearances is not None:
+        aspects, actions, edges = _with_views(aspects, actions, edges, view_appearances)
     return ObjectModel(name, aspects, actions, edges, robot=model_robot(robot))
+
+
+def _with_views(
+    aspects: tuple[Aspect, ...],
+    actions: tuple[Action, ...],
+    edges: tuple[ActionEdge, ...],
+    appearances: Mapping[str, str],
+) -> tuple[tuple[Aspect, ...], tuple[Action, ...], tuple[ActionEdge, ...]]:
+    """FETCH_VIEWS' aspects (appearance from `appearances`, else the view's name, shared by
+    every object), their looks (the head-viewpoint controller, σ̃ = the head's joint targets)
+    into each view from tool-in-view and every other view, and look-ahead back to tool-in-view,
+    as planner.objects.model does for the torso's demo.yaml views."""
+    head = ("head",)
+    for v in FETCH_VIEWS:
+        aspects += (
+            Aspect(
+                v.name,
+                epsilon_radius_m=ASPECT_EPSILON_M,
+                roa_radius_m=0.0,
+                appearance=appearances.get(v.name, v.name),
+            ),
+        )
+        actions += (
+            Action(
+                v.action,
+                ActionKind.SLIDE,
+                controller=Controller.HEAD_VIEWPOINT,
+                parameters={"pan_rad": v.pan_rad, "tilt_rad": v.tilt_rad},
+                motor_resources=head,
+            ),
+        )
+        for source in [TOOL_IN_VIEW] + [w.name for w in FETCH_VIEWS if w != v]:
+            edges += (ActionEdge(source, v.name, v.action, LOOK_ERROR_BOUND_M),)
+        edges += (ActionEdge(v.name, TOOL_IN_VIEW, HOME_VIEW_ACTION, LOOK_ERROR_BOUND_M),)
+    actions += (
+        Action(
+            HOME_VIEW_ACTION,
+            ActionKind.SLIDE,
+            controller=Controller.HEAD_VIEWPOINT,
+            parameters={"pan_rad": 0.0, "tilt_rad": HEAD_LOOK_TILT_RAD},
+            motor_resources=head,
+        ),
+    )
+    return aspects, actions, edges
+
+
+def view_appearances(obj: ObjectSpec) -> dict[str, str]:
+    """{view: appearance} of the distinct FETCH_VIEWS: the object's demo.yaml label of the view
+    of the same name (decision 0051 measured the Fetch's left and right views to group the
+    library as the torso's do); empty for an object outside the library (no labels
+    measured: every view's appearance is then shared)."""
+    if obj.name not in library_names():
+        return {}
+    demo = load_pair(obj.name)[1]
+    labels = {v.name: v.appearance or v.name for v in demo.views}
+    return {v.name: labels[v.name] for v in FETCH_VIEWS if v.distinct and v.name in labels}
+
+
+def _marked_views(
+    scene: FetchScene, errors: TrialErrors, kind: str, max_features: int
+) -> list[DemoAspect]:
+    """FETCH_VIEWS' aspects: the scene reset (the object back in place, the arm parked), the
+    head turned to each view and marked, then back to its default view."""
+    scene.reset(errors)
+    marked = []
+    for v in FETCH_VIEWS:
+        scene.look(v.pan_rad, v.tilt_rad)
+        marked.append(_marked(scene, v.name, kind, max_features))
+    scene.look(0.0, HEAD_LOOK_TILT_RAD)
+    return marked
 
 
 def _inspect_action(signature: Signature) -> Action:
@@ -236,10 +341,20 @@ def build_fetch_demonstration(
             # with this failure instead of a success.
             scene.reset(errors)
         marked.append(_marked(scene, PLACED, kind, max_features))
+        # Last, so the chain's aspects are observed as they always were.
+        views = _marked_views(scene, errors, kind, max_features)
     finally:
         scene.close()
     signature = demonstrated_signature(obj, robot, seed)
-    model = fetch_model(name or obj.name, robot, marked[1].hand_m - centre, obj, placed, signature)
+    model = fetch_model(
+        name or obj.name,
+        robot,
+        marked[1].hand_m - centre,
+        obj,
+        placed,
+        signature,
+        view_appearances(obj),
+    )
     marked[0] = DemoAspect(
         TOOL_IN_VIEW,
         marked[0].observation,
@@ -249,5 +364,11 @@ def build_fetch_demonstration(
         marked[0].joints_truth_rad,
     )
     return Demonstration(
-        model, tuple(marked), np.zeros(2), noise_profile=IDEAL, seed=seed, object_spec=obj
+        model,
+        tuple(marked + views),
+        np.zeros(2),
+        noise_profile=IDEAL,
+        seed=seed,
+        object_spec=obj,
+        view_names=tuple(v.name for v in views),
     )

@@ -4,8 +4,8 @@ apart by lifting and inspecting it, then set down.
 The scene is a FetchScene of the trial's scene object (ground truth: the robot never reads it).
 As identify.py does for the torso, the worker posts the standing view's keypoint likelihood
 under every aspect of every candidate, asks the service for the next action (only runnable
-ones), predicts the belief with it, executes it by the Fetch's controllers (slide to pregrasp,
-grasp, lift and hold, inspect, place) with the most likely candidate's object spec, and observes
+ones), predicts the belief with it, executes it by the Fetch's controllers (a look turns the
+head, decision 0051; slide to pregrasp, grasp, lift and hold, inspect, place) with the most likely candidate's object spec, and observes
 again, until the service's stop test or `max_actions`. After an inspect every candidate's
 aspects are also weighed by the reading's likelihood under that candidate's signature (its
 inspect action's parameters, planner/inspection.py). An identification that ends with the
@@ -26,7 +26,7 @@ import numpy as np
 
 from planner import ActionKind
 from planner.contract import BeliefOut, EdgeOutcome, Likelihood, StepResult, TrialResultIn
-from planner.enums import IdentifyStop, Outcome, ProfileName, TrialKind
+from planner.enums import Controller, IdentifyStop, Outcome, ProfileName, TrialKind
 from planner.errors import InvalidValue
 from planner.inspection import (
     Signature,
@@ -41,7 +41,7 @@ from sim_worker.actions.lift import hold, lift
 from sim_worker.actions.place import place
 from sim_worker.errors import SimError
 from sim_worker.remote.client import ServiceClient
-from sim_worker.sim.fetch_scene import FetchScene
+from sim_worker.sim.fetch_scene import HEAD_LOOK_TILT_RAD, FetchScene
 from sim_worker.sim.fetch_servo import HeadView
 from sim_worker.sim.sensor import draw_trial_errors
 from sim_worker.trial.assets import TARGET_KEYPOINTS, ModelAssets
@@ -115,6 +115,11 @@ class FetchRunner:
         # The controllers find the held body in the MuJoCo model by the spec's name, which is
         # the scene's body: the candidate's spec under that name (decision 0050).
         believed = obj.model_copy(update={"name": self.scene.obj.name})
+        if action.controller == Controller.HEAD_VIEWPOINT:
+            # A look turns the head (decision 0051); the next observation tells where it ended.
+            params = action.parameters
+            self.scene.look(float(params["pan_rad"]), float(params["tilt_rad"]))
+            return Verdict(True, "", {})
         verdict = self._run(action.kind, dict(action.parameters), believed)
         if not verdict.ok:
             self.log(f"  {name}: {verdict.reason}")
@@ -124,6 +129,11 @@ class FetchRunner:
     def _run(self, kind: ActionKind, parameters: dict[str, float], obj: ObjectSpec) -> Verdict:
         s = self.scene
         if kind == ActionKind.SLIDE:
+            # The pregrasp's approach is along the camera's line of sight to the cloud's centre,
+            # as demonstrated from the default view: the head goes back there first.
+            home = (0.0, HEAD_LOOK_TILT_RAD)
+            if not np.array_equal(s.data.qpos[s.head_qpos], home):
+                s.look(*home)
             verdict, self.target = pregrasp(s, obj)
             return verdict
         if kind == ActionKind.GRASP:

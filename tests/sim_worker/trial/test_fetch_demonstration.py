@@ -12,7 +12,11 @@ from planner import ActionKind
 from planner.inspection import signature_from_parameters
 from planner.objects import load_object
 from sim_worker.robots import load_robot
-from sim_worker.trial.fetch_demonstration import build_fetch_demonstration, fetch_model
+from sim_worker.trial.fetch_demonstration import (
+    build_fetch_demonstration,
+    fetch_model,
+    view_appearances,
+)
 
 pytestmark = pytest.mark.sim
 
@@ -22,22 +26,43 @@ def test_the_screwdriver_s_fetch_model_is_its_grasp_sequence() -> None:
     model = demo.model
     assert [a.name for a in demo.aspects] == [
         "tool-in-view", "pregrasp", "grasped", "lifted", "inspected", "placed",
+        "tool-from-left", "tool-from-right", "tool-from-above",
     ]  # fmt: skip
+    assert demo.view_names == ("tool-from-left", "tool-from-right", "tool-from-above")
     assert model.robot.name == "fetch" and not model.robot.can(ActionKind.FUNNEL)
     assert [(a.name, a.kind) for a in model.actions] == [
         ("slide-to-pregrasp", "slide"), ("grasp", "grasp"), ("lift", "lift"), ("place", "place"),
-        ("inspect", "inspect"),
+        ("inspect", "inspect"), ("look-left", "slide"), ("look-right", "slide"),
+        ("look-down", "slide"), ("look-ahead", "slide"),
     ]  # fmt: skip
-    assert [(e.source, e.target) for e in model.edges][-3:] == [
-        ("lifted", "placed"), ("lifted", "inspected"), ("inspected", "placed"),
+    assert [(e.source, e.target) for e in model.edges][4:6] == [
+        ("lifted", "inspected"), ("inspected", "placed"),
     ]  # fmt: skip
+    # the views (decision 0051): a look into each from tool-in-view and the other views, and
+    # look-ahead back; no look from any arm aspect, so the grasp's path is unchanged
+    looks = {(e.source, e.target, e.action) for e in model.edges if e.action.startswith("look")}
+    views = ("tool-from-left", "tool-from-right", "tool-from-above")
+    assert looks == {
+        (s, v, a)
+        for v, a in zip(views, ("look-left", "look-right", "look-down"), strict=True)
+        for s in ("tool-in-view", *views)
+        if s != v
+    } | {(v, "tool-in-view", "look-ahead") for v in views}
+    assert model.action("look-left").parameters == {"pan_rad": 0.3, "tilt_rad": 0.7}
+    assert model.action("look-ahead").parameters == {"pan_rad": 0.0, "tilt_rad": 0.7}
+    # the stand tools share the side views' labels; no view tells anything apart from above
+    assert [model.aspect(v).appearance for v in views] == list(views)
     # the inspected aspect shows the object itself; the others their names, as every object's
     assert model.aspect("inspected").appearance == "screwdriver"
     assert model.aspect("lifted").appearance == "lifted"
     # the screwdriver's 9 mm shaft reads 5-7 mm at the first turn (decision 0048)
     seen = signature_from_parameters(model.action("inspect").parameters)
     assert len(seen.views) == 3 and 0.004 < seen.views[0].width_m < 0.008
-    assert all((e.stats.successes, e.stats.failures) == (1, 0) for e in model.edges)
+    assert all(
+        (e.stats.successes, e.stats.failures) == (1, 0)
+        for e in model.edges
+        if not e.action.startswith("look")
+    )
     # each aspect seen by the head camera: keypoints on the object (and the hand, once in view)
     assert all(len(a.observation.keypoints.xy_px) >= 20 for a in demo.aspects)
     assert demo.aspects[0].cloud_centre_m is not None
@@ -54,3 +79,23 @@ def test_a_failed_demonstrated_place_starts_the_place_edge_with_a_failure() -> N
     )
     stats = {e.action: (e.stats.successes, e.stats.failures) for e in model.edges}
     assert stats == {"slide-to-pregrasp": (1, 0), "grasp": (1, 0), "lift": (1, 0), "place": (0, 1)}
+
+
+def test_the_fetch_s_views_are_labelled_per_object_only_where_measured_apart() -> None:
+    # decision 0051's ratios: the hex driver and the tins apart from the stand tools at the
+    # side views, the look-alikes (three stand tools; two tins) not, nothing from above
+    labels = {n: view_appearances(load_object(n)) for n in ("awl", "hex-driver", "tin-red")}
+    assert labels == {
+        "awl": {"tool-from-left": "tool-from-left", "tool-from-right": "tool-from-right"},
+        "hex-driver": {
+            "tool-from-left": "hex-driver-from-left",
+            "tool-from-right": "hex-driver-from-right",
+        },
+        "tin-red": {"tool-from-left": "tin-from-left", "tool-from-right": "tin-from-right"},
+    }
+    model = fetch_model(
+        "tin-red", load_robot("fetch"), np.zeros(3), load_object("tin-red"),
+        view_appearances=labels["tin-red"],
+    )  # fmt: skip
+    assert model.aspect("tool-from-left").appearance == "tin-from-left"
+    assert model.aspect("tool-from-above").appearance == "tool-from-above"
