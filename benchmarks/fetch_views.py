@@ -1,14 +1,17 @@
 """How well each of the Fetch's head views tells two library objects apart (decision 0051).
 
-As sim_worker.objects.lookalike does for the torso (decision 0031): each object's view is
-marked once in the ideal world (the build's draw, arm parked, the head at the view's pose), then
-for each trial seed the robot of a `realistic` trial looks at the true object from the same pose
-and sim_worker.vision.likelihood scores its frame against both objects' marked views. The ratio
-is the true object's likelihood over the other's, both ways: near 1 the view cannot tell the
-pair apart. Also printed: how many of the object's points the view keeps (object_centre_m's
-band), so a view that loses the object is seen.
+As sim_worker.objects.lookalike does for the torso (decision 0031): each object's view is marked
+once in the ideal world on the build's draw (the arm parked, the head at the view's pose), as
+build_fetch_demonstration marks it; then for each trial seed the robot of a `realistic` trial
+looks at the true object from the same pose, and sim_worker.vision.likelihood scores its frame
+against both objects' marked views. The ratio is the true object's likelihood over the other's,
+every seed, both ways: the smallest below 1 means the view can rank the wrong object first.
+Also printed: in how many seeds the robot still finds the object's cloud at the view
+(object_centre_m), so a view that loses the object shows.
 
-    python -m benchmarks.fetch_views [--seeds 5] [--views default:0,0.7 left:0.15,0.7 ...]
+    python -m benchmarks.fetch_views [--seeds 5] [--views default:0,0.7 left:0.3,0.7 ...]
+
+The default views are the default head pose and FETCH_VIEWS. The last line is one JSON object.
 """
 
 from __future__ import annotations
@@ -17,15 +20,21 @@ import argparse
 import itertools
 import json
 import os
-import sys
+from collections.abc import Sequence
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 OBJECTS = ("screwdriver", "awl", "chisel", "hex-driver", "tin-blue", "tin-red")
+#: {view: (pan_rad, tilt_rad)}
+Heads = dict[str, tuple[float, float]]
 
 
-def _observe_views(name: str, heads: dict[str, tuple[float, float]], profile_name: str, seeds, save_dir=None):
-    """{view: [target per seed]} and {view: [object points per seed]} of object `name`."""
+def observe_views(
+    name: str, heads: Heads, profile_name: str, seeds: Sequence[int]
+) -> tuple[dict[str, list[Any]], dict[str, int]]:
+    """{view: [the robot's keypoint target per seed]} of object `name` under the profile, and
+    {view: seeds in which the object's cloud was found}."""
     from planner.noise_profile import PROFILES
     from planner.objects import load_object
     from sim_worker.actions.fetch_motion import object_centre_m
@@ -41,61 +50,85 @@ def _observe_views(name: str, heads: dict[str, tuple[float, float]], profile_nam
     obj = load_object(name)
     profile = PROFILES[profile_name]
     scene = FetchScene(obj, fetch_description(load_robot("fetch")), profile)
-    targets: dict[str, list] = {v: [] for v in heads}
-    visible: dict[str, list[float]] = {v: [] for v in heads}
+    targets: dict[str, list[Any]] = {v: [] for v in heads}
+    found = dict.fromkeys(heads, 0)
     try:
         for seed in seeds:
             scene.reset(draw_trial_errors(profile, seed, len(scene.qpos_index)))
             for view, (pan, tilt) in heads.items():
                 scene.look(pan, tilt)
-                targets[view].append(as_target(observe(HeadView(scene), with_truth=False),
-                                               TARGET_KEYPOINTS))
-                centre = object_centre_m(scene, obj)
-                visible[view].append(0.0 if centre is None else 1.0)
-                if save_dir and seed == seeds[0]:
-                    import cv2
-
-                    cv2.imwrite(f"{save_dir}/{name}-{view}.png", scene.rgbd_frame()[0][:, :, ::-1])
+                observation = observe(HeadView(scene), with_truth=False)
+                targets[view].append(as_target(observation, TARGET_KEYPOINTS))
+                found[view] += object_centre_m(scene, obj) is not None
     finally:
         scene.close()
-    return targets, visible
+    return targets, found
+
+
+def pair_ratios(
+    marked: dict[str, dict[str, list[Any]]],
+    seen: dict[str, dict[str, list[Any]]],
+    view: str,
+    pair: tuple[str, str],
+) -> list[float]:
+    """The true object's likelihood over the other's at `view`, each seed, both ways."""
+    from sim_worker.vision.likelihood import observation_likelihoods
+
+    ratios = []
+    for true, other in (pair, pair[::-1]):
+        for current in seen[true][view]:
+            p = observation_likelihoods(
+                current, {"true": marked[true][view][0], "other": marked[other][view][0]}
+            )
+            ratios.append(p["true"] / p["other"])
+    return ratios
+
+
+def default_heads() -> Heads:
+    from sim_worker.sim.fetch_scene import HEAD_LOOK_TILT_RAD
+    from sim_worker.trial.fetch_demonstration import FETCH_VIEWS, TOOL_IN_VIEW
+
+    heads = {TOOL_IN_VIEW: (0.0, HEAD_LOOK_TILT_RAD)}
+    heads.update({v.name: (v.pan_rad, v.tilt_rad) for v in FETCH_VIEWS})
+    return heads
 
 
 def main(argv: list[str] | None = None) -> int:
     from sim_worker.trial.demonstration import BUILD_SEED_BASE
-    from sim_worker.vision.likelihood import observation_likelihoods
 
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, default=5)
-    p.add_argument("--objects", nargs="+", default=list(OBJECTS))
-    p.add_argument("--views", nargs="+", default=["default:0,0.7"])
-    p.add_argument("--save", default=None)
-    args = p.parse_args(argv)
-    heads = {}
-    for v in args.views:
-        n, pt = v.split(":")
-        pan, tilt = (float(x) for x in pt.split(","))
-        heads[n] = (pan, tilt)
-    marked = {o: _observe_views(o, heads, "ideal", [BUILD_SEED_BASE], args.save)[0] for o in args.objects}
-    seen, found = {}, {}
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.fetch_views", description=__doc__)
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--objects", nargs="+", default=list(OBJECTS), choices=OBJECTS)
+    parser.add_argument("--views", nargs="+", help="name:pan_rad,tilt_rad (default FETCH_VIEWS)")
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error("--seeds: must be >= 1")
+    heads = default_heads()
+    if args.views:
+        try:
+            heads = {
+                n: (float(pt.split(",")[0]), float(pt.split(",")[1]))
+                for n, pt in (v.split(":") for v in args.views)
+            }
+        except (ValueError, IndexError):
+            parser.error("--views: each is name:pan_rad,tilt_rad, e.g. left:0.3,0.7")
+    marked = {o: observe_views(o, heads, "ideal", [BUILD_SEED_BASE])[0] for o in args.objects}
+    seen: dict[str, dict[str, list[Any]]] = {}
+    found: dict[str, dict[str, int]] = {}
     for o in args.objects:
-        seen[o], found[o] = _observe_views(o, heads, "realistic", range(args.seeds))
-        print(o, {v: sum(f) for v, f in found[o].items()}, "object found, of", args.seeds)
-    out = {}
-    for view in heads:
-        print(f"## {view} {heads[view]}")
-        for a, b in itertools.combinations(args.objects, 2):
-            ratios = []
-            for true, other in ((a, b), (b, a)):
-                for cur in seen[true][view]:
-                    lk = observation_likelihoods(
-                        cur, {"t": marked[true][view][0], "o": marked[other][view][0]}
-                    )
-                    ratios.append(lk["t"] / lk["o"])
-            out[f"{view}|{a}/{b}"] = (min(ratios), max(ratios))
-            print(f"  {a:11s}/{b:11s} {min(ratios):8.2f} - {max(ratios):8.2f}")
-        sys.stdout.flush()
-    print(json.dumps(out))
+        seen[o], found[o] = observe_views(o, heads, "realistic", range(args.seeds))
+    table: dict[str, dict[str, list[float]]] = {}
+    print("| pair | " + " | ".join(heads) + " |")
+    print("|---|" + "---|" * len(heads))
+    for pair in itertools.combinations(args.objects, 2):
+        cells = []
+        for view in heads:
+            r = pair_ratios(marked, seen, view, pair)
+            table.setdefault(view, {})[f"{pair[0]}/{pair[1]}"] = [min(r), max(r)]
+            cells.append(f"{min(r):.2f}-{max(r):.2f}")
+        print(f"| {pair[0]} / {pair[1]} | " + " | ".join(cells) + " |")
+    out = {"heads": heads, "seeds": args.seeds, "object_found": found, "ratios": table}
+    print(json.dumps(out, sort_keys=True))
     return 0
 
 

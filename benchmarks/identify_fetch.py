@@ -6,7 +6,8 @@ policy one identify-then-manipulate trial is submitted, realistic profile, all s
 candidates, the object as the scene object, goal `placed`. `atg-worker run --workers N` runs
 them. Per policy it reports:
 - accuracy: the identified model is the scene's object (the service's `correct`);
-- mean actions: the identification's actions (each one the service proposed and the robot ran);
+- mean actions: the identification's actions (each one the service proposed and the robot ran),
+  and how many of them were head looks (decision 0051);
 - not back in place: ground truth's `tool_out_of_stand` at the end (a topple is one);
 - identify, then grasp and lift: correct, the robot grasped and lifted (as identification
   actions or as the identified model's plan) and the trial succeeded (every action the robot
@@ -34,6 +35,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 OBJECTS = ("screwdriver", "awl", "chisel", "hex-driver", "tin-blue", "tin-red")
 POLICIES = ("entropy", "random")
 MAX_ACTIONS = 10
+#: The Fetch models' look actions (sim_worker.trial.fetch_demonstration's views and look-ahead).
+LOOKS = frozenset({"look-left", "look-right", "look-down", "look-ahead"})
 
 
 def build_model(url: str, name: str) -> int:
@@ -79,6 +82,8 @@ def row_of(trial: dict[str, Any], costs_s: dict[int, dict[str, float]]) -> dict[
         "policy": trial["policy"],
         "correct": bool(found.get("correct")),
         "actions": len(actions),
+        # Head views' looks (decision 0051), counted among the actions.
+        "looks": sum(a in LOOKS for a in actions),
         "stop_reason": found.get("stop_reason"),
         "out_of_place": result.get("tool_out_of_stand") is not False,
         "grasp_lift": bool(found.get("correct"))
@@ -104,6 +109,7 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return {
         "accuracy": rate("correct"),
         "mean_actions": sum(r["actions"] for r in rows) / max(1, n),
+        "mean_looks": sum(r["looks"] for r in rows) / max(1, n),
         "out_of_place": rate("out_of_place"),
         "identify_grasp_lift": rate("grasp_lift"),
         "mean_robot_s": sum(r["robot_s"] for r in rows) / max(1, n),

@@ -34,7 +34,7 @@ from planner import Action, ActionEdge, ActionKind, Aspect, ObjectModel, Outcome
 from planner.enums import Controller
 from planner.inspection import Signature, signature_parameters
 from planner.noise_profile import IDEAL, REALISTIC
-from planner.objects import ObjectSpec, library_names, load_pair
+from planner.objects import ObjectSpec
 from sim_worker.actions.fetch_motion import Outcome, object_centre_m
 from sim_worker.actions.grasp import grasp, pregrasp
 from sim_worker.actions.inspect import INSPECT_HEIGHT_PX, INSPECT_WIDTH_PX, inspect
@@ -78,22 +78,31 @@ HOME_VIEW_ACTION = "look-ahead"
 @dataclass(frozen=True, slots=True)
 class FetchView:
     """A head view of the parked arm's scene: its aspect, its look action, the head's joint
-    targets (pan left positive, tilt down positive, rad) and whether its appearance may be per
-    object (decision 0051: only where the measured likelihood ratios tell objects apart)."""
+    targets (pan left positive, tilt down positive, rad) and the library objects' own labels at
+    it, ((object, appearance), ...): only objects that the measured likelihood ratios tell
+    apart from the rest (decision 0051); every other object's appearance is the view's name."""
 
     name: str
     action: str
     pan_rad: float
     tilt_rad: float
-    distinct: bool
+    labels: tuple[tuple[str, str], ...] = ()
 
 
 #: The Fetch's head views (decision 0051, benchmarks.fetch_views): the torso's three directions,
-#: turned far enough to change what the camera sees and keep the object and stand in view.
+#: turned far enough to change what the camera sees and keep the object and stand in view. Only
+#: the right view tells a group apart by D0051's rule (every ratio, both ways, at least 2): the
+#: tins from the tools; the tins from each other nowhere.
 FETCH_VIEWS: tuple[FetchView, ...] = (
-    FetchView("tool-from-left", "look-left", 0.3, HEAD_LOOK_TILT_RAD, True),
-    FetchView("tool-from-right", "look-right", -0.3, HEAD_LOOK_TILT_RAD, True),
-    FetchView("tool-from-above", "look-down", 0.0, HEAD_LOOK_TILT_RAD + 0.25, False),
+    FetchView("tool-from-left", "look-left", 0.3, HEAD_LOOK_TILT_RAD),
+    FetchView(
+        "tool-from-right",
+        "look-right",
+        -0.3,
+        HEAD_LOOK_TILT_RAD,
+        (("tin-blue", "tin-from-right"), ("tin-red", "tin-from-right")),
+    ),
+    FetchView("tool-from-above", "look-down", 0.0, HEAD_LOOK_TILT_RAD + 0.25),
 )
 #: The aspects' ε-regions where no slide ends, m (the gripper's steps are certified by their
 #: statistics, not by a region: decision 0043).
@@ -232,15 +241,9 @@ def _with_views(
 
 
 def view_appearances(obj: ObjectSpec) -> dict[str, str]:
-    """{view: appearance} of the distinct FETCH_VIEWS: the object's demo.yaml label of the view
-    of the same name (decision 0051 measured the Fetch's left and right views to group the
-    library as the torso's do); empty for an object outside the library (no labels
-    measured: every view's appearance is then shared)."""
-    if obj.name not in library_names():
-        return {}
-    demo = load_pair(obj.name)[1]
-    labels = {v.name: v.appearance or v.name for v in demo.views}
-    return {v.name: labels[v.name] for v in FETCH_VIEWS if v.distinct and v.name in labels}
+    """{view: appearance} where FETCH_VIEWS give obj its own label (decision 0051); every
+    other view's appearance is its name, shared by every object."""
+    return {v.name: dict(v.labels)[obj.name] for v in FETCH_VIEWS if obj.name in dict(v.labels)}
 
 
 def _marked_views(

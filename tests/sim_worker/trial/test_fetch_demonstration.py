@@ -10,6 +10,7 @@ import pytest
 
 from planner import ActionKind
 from planner.inspection import signature_from_parameters
+from planner.plan import plan
 from planner.objects import load_object
 from sim_worker.robots import load_robot
 from sim_worker.trial.fetch_demonstration import (
@@ -82,20 +83,25 @@ def test_a_failed_demonstrated_place_starts_the_place_edge_with_a_failure() -> N
 
 
 def test_the_fetch_s_views_are_labelled_per_object_only_where_measured_apart() -> None:
-    # decision 0051's ratios: the hex driver and the tins apart from the stand tools at the
-    # side views, the look-alikes (three stand tools; two tins) not, nothing from above
+    # decision 0051's ratios: only the right view tells a group apart (the tins from the
+    # tools); the look-alikes (three stand tools; two tins) and the hex driver share the rest
     labels = {n: view_appearances(load_object(n)) for n in ("awl", "hex-driver", "tin-red")}
     assert labels == {
-        "awl": {"tool-from-left": "tool-from-left", "tool-from-right": "tool-from-right"},
-        "hex-driver": {
-            "tool-from-left": "hex-driver-from-left",
-            "tool-from-right": "hex-driver-from-right",
-        },
-        "tin-red": {"tool-from-left": "tin-from-left", "tool-from-right": "tin-from-right"},
+        "awl": {},
+        "hex-driver": {},
+        "tin-red": {"tool-from-right": "tin-from-right"},
     }
+    assert view_appearances(load_object("tin-blue")) == labels["tin-red"]
     model = fetch_model(
         "tin-red", load_robot("fetch"), np.zeros(3), load_object("tin-red"),
         view_appearances=labels["tin-red"],
     )  # fmt: skip
-    assert model.aspect("tool-from-left").appearance == "tin-from-left"
+    assert model.aspect("tool-from-right").appearance == "tin-from-right"
+    assert model.aspect("tool-from-left").appearance == "tool-from-left"
     assert model.aspect("tool-from-above").appearance == "tool-from-above"
+    # the grasp trial's plan is unchanged by the views; from a view it looks back first
+    assert [s.action for s in plan(model, "placed", "slide-slide", "tool-in-view").steps] == [
+        "slide-to-pregrasp", "grasp", "lift", "place",
+    ]  # fmt: skip
+    from_view = plan(model, "placed", "slide-slide", "tool-from-above").steps
+    assert [s.action for s in from_view][:2] == ["look-ahead", "slide-to-pregrasp"]
