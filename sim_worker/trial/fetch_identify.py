@@ -2,15 +2,16 @@
 apart by lifting and inspecting it, then set down.
 
 The scene is a FetchScene of the trial's scene object (ground truth: the robot never reads it).
-As identify.py does for the torso, the worker posts the standing view's keypoint likelihood
+As identify.py does for the torso, the worker posts the current view's keypoint likelihood
 under every aspect of every candidate, asks the service for the next action (only runnable
 ones), predicts the belief with it, executes it by the Fetch's controllers (a look turns the
-head, decision 0051; slide to pregrasp, grasp, lift and hold, inspect, place) with the most likely candidate's object spec, and observes
-again, until the service's stop test or `max_actions`. After an inspect every candidate's
-aspects are also weighed by the reading's likelihood under that candidate's signature (its
-inspect action's parameters, planner/inspection.py). An identification that ends with the
-object in the hand sets it down by the identified model's place; identify-then-manipulate then
-plans the identified model from where the belief puts the robot to the trial's goal and runs it.
+head, decision 0051; slide to pregrasp, grasp, lift and hold, inspect, place) with the most
+likely candidate's object spec, and observes again, until the service's stop test or
+`max_actions`. After an inspect every candidate's aspects are also weighed by the reading's
+likelihood under that candidate's signature (its inspect action's parameters,
+planner/inspection.py). An identification that ends with the object in the hand sets it down
+by the identified model's place; identify-then-manipulate then plans the identified model from
+where the belief puts the robot to the trial's goal and runs it.
 """
 
 from __future__ import annotations
@@ -132,7 +133,7 @@ class FetchRunner:
             # The pregrasp's approach is along the camera's line of sight to the cloud's centre,
             # as demonstrated from the default view: the head goes back there first.
             home = (0.0, HEAD_LOOK_TILT_RAD)
-            if not np.array_equal(s.data.qpos[s.head_qpos], home):
+            if not np.allclose(s.data.qpos[s.head_qpos], home, atol=1e-6):
                 s.look(*home)
             verdict, self.target = pregrasp(s, obj)
             return verdict

@@ -10,8 +10,8 @@ import pytest
 
 from planner import ActionKind
 from planner.inspection import signature_from_parameters
-from planner.plan import plan
 from planner.objects import load_object
+from planner.plan import plan
 from sim_worker.robots import load_robot
 from sim_worker.trial.fetch_demonstration import (
     build_fetch_demonstration,
