@@ -38,7 +38,7 @@ def test_the_fetch_lifts_and_inspects_a_look_alike_to_identify_it_then_places_it
     assert {"turn_0_rad", "width_0_m", "points_0"} <= set(inspect["parameters"])
     body = {
         "kind": "identify", "models": [ids["screwdriver"], ids["awl"]], "scene_object": "awl",
-        "max_actions": 6, "start": "tool-in-view", "goal": "placed", "structure": "slide-slide",
+        "max_actions": 10, "start": "tool-in-view", "goal": "placed", "structure": "slide-slide",
         "noise": {"profile": "realistic"}, "seed": 2,
     }  # fmt: skip
     response = httpx.post(f"{live_server.url}/trials", json=body, timeout=10)
@@ -51,10 +51,13 @@ def test_the_fetch_lifts_and_inspects_a_look_alike_to_identify_it_then_places_it
     assert trial["status"] == "done", trial
     found = result["identification"]
     actions = [a["action"] for a in found["actions"]]
-    # only runnable actions: the one path up to the inspection, which decides it
-    assert actions[:4] == ["slide-to-pregrasp", "grasp", "lift", "inspect"], found
+    # only runnable actions: head looks (decision 0051: they run, and the policy takes them,
+    # though no view tells these two apart), then the path to the inspection, which decides it
+    path = ["slide-to-pregrasp", "grasp", "lift", "inspect"]
+    assert actions[-4:] == path, found
+    assert all(a.startswith("look-") for a in actions[:-4]), found
     assert found["correct"] and found["identified_model_id"] == ids["awl"], found
-    assert found["stop_reason"] == "entropy" and found["actions"][3]["model_entropy_bits"] < 0.2
+    assert found["stop_reason"] == "entropy" and found["actions"][-1]["model_entropy_bits"] < 0.2
     assert result["outcome"] == "succeeded", result.get("reason")
     # set down by the identified model's place (not an identification action), upright in
     # its stand by ground truth
