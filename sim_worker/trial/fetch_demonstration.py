@@ -90,18 +90,13 @@ class FetchView:
 
 
 #: The Fetch's head views (decision 0051, benchmarks.fetch_views): the torso's three directions,
-#: turned far enough to change what the camera sees and keep the object and stand in view. Only
-#: the right view tells a group apart by D0051's rule (every ratio, both ways, at least 2): the
-#: tins from the tools; the tins from each other nowhere.
+#: turned far enough to change what the camera sees and keep the object and stand in view. No
+#: view has labels of its own: none tells apart what the default view (shared by every object,
+#: decision 0050) does not already; the right view's tins (least ratio 2.56 against the tools,
+#: 2.47 at the default view) were labelled, measured and taken back (decision 0051).
 FETCH_VIEWS: tuple[FetchView, ...] = (
     FetchView("tool-from-left", "look-left", 0.3, HEAD_LOOK_TILT_RAD),
-    FetchView(
-        "tool-from-right",
-        "look-right",
-        -0.3,
-        HEAD_LOOK_TILT_RAD,
-        (("tin-blue", "tin-from-right"), ("tin-red", "tin-from-right")),
-    ),
+    FetchView("tool-from-right", "look-right", -0.3, HEAD_LOOK_TILT_RAD),
     FetchView("tool-from-above", "look-down", 0.0, HEAD_LOOK_TILT_RAD + 0.25),
 )
 #: The aspects' ε-regions where no slide ends, m (the gripper's steps are certified by their

@@ -31,6 +31,7 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     }  # fmt: skip
     assert [a["name"] for a in model["aspects"]] == [
         "tool-in-view", "pregrasp", "grasped", "lifted", "inspected", "placed",
+        "tool-from-left", "tool-from-right", "tool-from-above",
     ]  # fmt: skip
     assert all(a["has_observation"] for a in model["aspects"])
     assert (tmp_path / "aspects" / "grasped.png").is_file()
@@ -69,7 +70,13 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     video = httpx.get(f"{live_server.url}/trials/{trial_id}/video", timeout=10)
     assert video.status_code == 200 and video.content[:4] == b"\x1a\x45\xdf\xa3"  # EBML
     after = httpx.get(f"{live_server.url}/models/{model_id}").json()
-    stats = {(e["source"], e["action"]): e["successes"] for e in after["edges"]}
+    stats = {
+        (e["source"], e["action"]): e["successes"]
+        for e in after["edges"]
+        if not e["action"].startswith("look-")
+    }
+    # the head views' looks (decision 0051) are not on its path: still unbooked, as the torso's
+    assert [e["successes"] for e in after["edges"] if e["action"].startswith("look-")] == [0] * 12
     # 1 + this trial on its path; the inspection's edges (decision 0050) are not on it
     assert stats == {
         ("tool-in-view", "slide-to-pregrasp"): 2, ("pregrasp", "grasp"): 2,

@@ -14,6 +14,7 @@ from planner.objects import load_object
 from planner.plan import plan
 from sim_worker.robots import load_robot
 from sim_worker.trial.fetch_demonstration import (
+    FETCH_VIEWS,
     build_fetch_demonstration,
     fetch_model,
     view_appearances,
@@ -83,22 +84,23 @@ def test_a_failed_demonstrated_place_starts_the_place_edge_with_a_failure() -> N
 
 
 def test_the_fetch_s_views_are_labelled_per_object_only_where_measured_apart() -> None:
-    # decision 0051's ratios: only the right view tells a group apart (the tins from the
-    # tools); the look-alikes (three stand tools; two tins) and the hex driver share the rest
-    labels = {n: view_appearances(load_object(n)) for n in ("awl", "hex-driver", "tin-red")}
-    assert labels == {
-        "awl": {},
-        "hex-driver": {},
-        "tin-red": {"tool-from-right": "tin-from-right"},
-    }
-    assert view_appearances(load_object("tin-blue")) == labels["tin-red"]
+    # decision 0051's ratios: no view tells apart what the default view does not already, so
+    # every library object shares every view's label
+    for name in ("awl", "hex-driver", "tin-red"):
+        assert view_appearances(load_object(name)) == {}
     model = fetch_model(
         "tin-red", load_robot("fetch"), np.zeros(3), load_object("tin-red"),
-        view_appearances=labels["tin-red"],
+        view_appearances={},
     )  # fmt: skip
-    assert model.aspect("tool-from-right").appearance == "tin-from-right"
-    assert model.aspect("tool-from-left").appearance == "tool-from-left"
-    assert model.aspect("tool-from-above").appearance == "tool-from-above"
+    assert [model.aspect(v.name).appearance for v in FETCH_VIEWS] == [
+        "tool-from-left", "tool-from-right", "tool-from-above",
+    ]  # fmt: skip
+    # a label of its own, where one is measured, is the view's appearance
+    own = fetch_model(
+        "x", load_robot("fetch"), np.zeros(3), load_object("tin-red"),
+        view_appearances={"tool-from-right": "tin-from-right"},
+    )  # fmt: skip
+    assert own.aspect("tool-from-right").appearance == "tin-from-right"
     # the grasp trial's plan is unchanged by the views; from a view it looks back first
     assert [s.action for s in plan(model, "placed", "slide-slide", "tool-in-view").steps] == [
         "slide-to-pregrasp", "grasp", "lift", "place",
