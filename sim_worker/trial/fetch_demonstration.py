@@ -15,6 +15,9 @@ sim_worker.vision.observation.observe):
 6. `placed`: set back where it was grasped, the hand backed out (`place`); when the robot's
    place fails (the hex driver's peg on the socket's rim, decision 0042), the demonstrator puts
    the object back by hand and the place edge starts with that failure.
+7. Head views (decision 0051): the object put back, the arm parked, the head turned to each of
+   FETCH_VIEWS' poses (`look-left`, `look-right`, `look-down`), each reached by its look from
+   tool-in-view and from every other view, and back by `look-ahead`.
 Each edge starts with the demonstration's outcome as its statistics (one success), and learns
 from every trial's outcome after.
 
@@ -30,6 +33,8 @@ no funnel, its plans slide-grasp-lift-place.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -47,9 +52,9 @@ from sim_worker.actions.place import place
 from sim_worker.errors import DemonstrationError, InvalidArgument
 from sim_worker.robots import LoadedRobot
 from sim_worker.servo import Calibration
-from sim_worker.sim.fetch_scene import FetchScene
+from sim_worker.sim.fetch_scene import HEAD_LOOK_TILT_RAD, FetchScene
 from sim_worker.sim.fetch_servo import HeadView
-from sim_worker.sim.sensor import draw_trial_errors
+from sim_worker.sim.sensor import TrialErrors, draw_trial_errors
 from sim_worker.trial.demonstration import (
     BUILD_SEED_BASE,
     DemoAspect,
@@ -80,6 +85,35 @@ PREGRASP_EPSILON_M = 0.01
 #: ε_u of the slide to pregrasp, m: its target is the depth cloud's centre, which the realistic
 #: profile's camera-pose error moves by a few millimetres.
 SLIDE_ERROR_BOUND_M = 0.005
+#: ε_u of the look edges, m (as a demo.yaml view's default error_bound_m).
+LOOK_ERROR_BOUND_M = 0.01
+HOME_VIEW_ACTION = "look-ahead"
+
+
+@dataclass(frozen=True, slots=True)
+class FetchView:
+    """A head view of the parked arm's scene: its aspect, its look action, the head's joint
+    targets (pan left positive, tilt down positive, rad) and the library objects' own labels at
+    it, ((object, appearance), ...): only objects that the measured likelihood ratios tell
+    apart from the rest (decision 0051); every other object's appearance is the view's name."""
+
+    name: str
+    action: str
+    pan_rad: float
+    tilt_rad: float
+    labels: tuple[tuple[str, str], ...] = ()
+
+
+#: The Fetch's head views (decision 0051, benchmarks.fetch_views): the torso's three directions,
+#: turned far enough to change what the camera sees and keep the object and stand in view. No
+#: view has labels of its own: none tells apart what the default view (shared by every object,
+#: decision 0050) does not already; the right view's tins (least ratio 2.56 against the tools,
+#: 2.47 at the default view) were labelled, measured and taken back (decision 0051).
+FETCH_VIEWS: tuple[FetchView, ...] = (
+    FetchView("tool-from-left", "look-left", 0.3, HEAD_LOOK_TILT_RAD),
+    FetchView("tool-from-right", "look-right", -0.3, HEAD_LOOK_TILT_RAD),
+    FetchView("tool-from-above", "look-down", 0.0, HEAD_LOOK_TILT_RAD + 0.25),
+)
 #: The aspects' ε-regions where no slide ends, m (the gripper's steps are certified by their
 #: statistics, not by a region: decision 0043).
 ASPECT_EPSILON_M = 0.002
@@ -118,6 +152,7 @@ def fetch_model(
     obj: ObjectSpec,
     placed: bool = True,
     signature: Signature | None = None,
+    view_appearances: Mapping[str, str] | None = None,
     funnel: bool = False,
 ) -> ObjectModel:
     """The Fetch's model `name` of `obj`: the five aspects, the slide (σ̃ = the pregrasp hand
@@ -125,7 +160,8 @@ def fetch_model(
     starting with the demonstration's outcome: one success (the place's one failure when the
     demonstration's place failed, `placed` false). With the inspection's `signature`, also the
     inspected aspect (appearance: obj's name), the inspect action carrying it and the edges
-    lifted -> inspected -> placed (lifted -> placed stays: the grasp trial's short path).
+    lifted -> inspected -> placed (lifted -> placed stays: the grasp trial's short path). With
+    `view_appearances` ({view: appearance}), also FETCH_VIEWS' aspects, looks and edges.
     `funnel`: the funnel action too, and the pregrasp's region of attraction PREGRASP_ROA_M
     (else 0: no funnel into it)."""
     dx, dy, dz = (float(v) for v in slide_offset_m)
@@ -181,7 +217,73 @@ def fetch_model(
             ActionEdge(LIFTED, INSPECTED, INSPECT, 0.0, once),
             ActionEdge(INSPECTED, PLACED, PLACE, 0.0, once if placed else OutcomeStats(failures=1)),
         )
+    if view_appearances is not None:
+        aspects, actions, edges = _with_views(aspects, actions, edges, view_appearances)
     return ObjectModel(name, aspects, actions, edges, robot=model_robot(robot))
+
+
+def _with_views(
+    aspects: tuple[Aspect, ...],
+    actions: tuple[Action, ...],
+    edges: tuple[ActionEdge, ...],
+    appearances: Mapping[str, str],
+) -> tuple[tuple[Aspect, ...], tuple[Action, ...], tuple[ActionEdge, ...]]:
+    """FETCH_VIEWS' aspects (appearance from `appearances`, else the view's name, shared by
+    every object), their looks (the head-viewpoint controller, σ̃ = the head's joint targets)
+    into each view from tool-in-view and every other view, and look-ahead back to tool-in-view,
+    as planner.objects.model does for the torso's demo.yaml views."""
+    head = ("head",)
+    for v in FETCH_VIEWS:
+        aspects += (
+            Aspect(
+                v.name,
+                epsilon_radius_m=ASPECT_EPSILON_M,
+                roa_radius_m=0.0,
+                appearance=appearances.get(v.name, v.name),
+            ),
+        )
+        actions += (
+            Action(
+                v.action,
+                ActionKind.SLIDE,
+                controller=Controller.HEAD_VIEWPOINT,
+                parameters={"pan_rad": v.pan_rad, "tilt_rad": v.tilt_rad},
+                motor_resources=head,
+            ),
+        )
+        for source in [TOOL_IN_VIEW] + [w.name for w in FETCH_VIEWS if w != v]:
+            edges += (ActionEdge(source, v.name, v.action, LOOK_ERROR_BOUND_M),)
+        edges += (ActionEdge(v.name, TOOL_IN_VIEW, HOME_VIEW_ACTION, LOOK_ERROR_BOUND_M),)
+    actions += (
+        Action(
+            HOME_VIEW_ACTION,
+            ActionKind.SLIDE,
+            controller=Controller.HEAD_VIEWPOINT,
+            parameters={"pan_rad": 0.0, "tilt_rad": HEAD_LOOK_TILT_RAD},
+            motor_resources=head,
+        ),
+    )
+    return aspects, actions, edges
+
+
+def view_appearances(obj: ObjectSpec) -> dict[str, str]:
+    """{view: appearance} where FETCH_VIEWS give obj its own label (decision 0051); every
+    other view's appearance is its name, shared by every object."""
+    return {v.name: dict(v.labels)[obj.name] for v in FETCH_VIEWS if obj.name in dict(v.labels)}
+
+
+def _marked_views(
+    scene: FetchScene, errors: TrialErrors, kind: str, max_features: int
+) -> list[DemoAspect]:
+    """FETCH_VIEWS' aspects: the scene reset (the object back in place, the arm parked), the
+    head turned to each view and marked, then back to its default view."""
+    scene.reset(errors)
+    marked = []
+    for v in FETCH_VIEWS:
+        scene.look(v.pan_rad, v.tilt_rad)
+        marked.append(_marked(scene, v.name, kind, max_features))
+    scene.look(0.0, HEAD_LOOK_TILT_RAD)
+    return marked
 
 
 def _inspect_action(signature: Signature) -> Action:
@@ -220,6 +322,37 @@ def demonstrated_signature(obj: ObjectSpec, robot: LoadedRobot, seed: int) -> Si
         scene.close()
 
 
+def _grasp_to_place(
+    scene: FetchScene,
+    obj: ObjectSpec,
+    target: np.ndarray,
+    errors: TrialErrors,
+    marked: list[DemoAspect],
+    kind: str,
+    max_features: int,
+) -> bool:
+    """Grasp at target (3,) m, lift and hold, inspect and place, marking grasped, lifted,
+    inspected and placed onto `marked`; whether the robot's place succeeded."""
+    outcome = grasp(scene, target, free=obj.rests_on == "table")
+    _check(outcome, "the grasp", obj)
+    grasp_pose, grasp_rotation = scene.believed_hand()
+    grasp_fingers = scene.finger_positions_m()
+    marked.append(_marked(scene, GRASPED, kind, max_features))
+    _check(lift(scene, obj, outcome.readings["empty_load_n"]), "the lift", obj)
+    _check(hold(scene, obj, HOLD_S), "the hold", obj)
+    marked.append(_marked(scene, LIFTED, kind, max_features))
+    _check(inspect(scene, obj, outcome.readings["empty_load_n"]).outcome, "the inspect", obj)
+    marked.append(_marked(scene, INSPECTED, kind, max_features))
+    placed = place(scene, obj, grasp_pose, grasp_fingers, grasp_rotation).ok
+    if not placed:
+        # The demonstrator puts the object back by hand (as it resets the scene between
+        # demonstrations), so the model still has its placed aspect; the place edge starts
+        # with this failure instead of a success.
+        scene.reset(errors)
+    marked.append(_marked(scene, PLACED, kind, max_features))
+    return placed
+
+
 def build_fetch_demonstration(
     obj: ObjectSpec,
     robot: LoadedRobot,
@@ -253,23 +386,9 @@ def build_fetch_demonstration(
         _check(outcome, "the slide to pregrasp", obj)
         assert target is not None  # an ok pregrasp found its target
         marked.append(_marked(scene, PREGRASP, kind, max_features))
-        outcome = grasp(scene, target, free=obj.rests_on == "table")
-        _check(outcome, "the grasp", obj)
-        grasp_pose, grasp_rotation = scene.believed_hand()
-        grasp_fingers = scene.finger_positions_m()
-        marked.append(_marked(scene, GRASPED, kind, max_features))
-        _check(lift(scene, obj, outcome.readings["empty_load_n"]), "the lift", obj)
-        _check(hold(scene, obj, HOLD_S), "the hold", obj)
-        marked.append(_marked(scene, LIFTED, kind, max_features))
-        _check(inspect(scene, obj, outcome.readings["empty_load_n"]).outcome, "the inspect", obj)
-        marked.append(_marked(scene, INSPECTED, kind, max_features))
-        placed = place(scene, obj, grasp_pose, grasp_fingers, grasp_rotation).ok
-        if not placed:
-            # The demonstrator puts the object back by hand (as it resets the scene between
-            # demonstrations), so the model still has its placed aspect; the place edge starts
-            # with this failure instead of a success.
-            scene.reset(errors)
-        marked.append(_marked(scene, PLACED, kind, max_features))
+        placed = _grasp_to_place(scene, obj, target, errors, marked, kind, max_features)
+        # Last, so the chain's aspects are observed as they always were.
+        views = _marked_views(scene, errors, kind, max_features)
     finally:
         scene.close()
     signature = demonstrated_signature(obj, robot, seed)
@@ -280,6 +399,7 @@ def build_fetch_demonstration(
         obj,
         placed,
         signature,
+        view_appearances(obj),
         funnel=funnel_profile is not None,
     )
     calibrations: dict[str, Calibration] = {}
@@ -289,7 +409,14 @@ def build_fetch_demonstration(
         calibrations[PREGRASP] = aspect.calibration
     marked[0] = dataclasses.replace(marked[0], cloud_centre_m=centre)
     return Demonstration(
-        model, tuple(marked), np.zeros(2), calibrations, IDEAL, seed=seed, object_spec=obj
+        model,
+        tuple(marked + views),
+        np.zeros(2),
+        calibrations,
+        IDEAL,
+        seed=seed,
+        object_spec=obj,
+        view_names=tuple(v.name for v in views),
     )
 
 

@@ -32,6 +32,7 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     }  # fmt: skip
     assert [a["name"] for a in model["aspects"]] == [
         "tool-in-view", "pregrasp", "grasped", "lifted", "inspected", "placed",
+        "tool-from-left", "tool-from-right", "tool-from-above",
     ]  # fmt: skip
     assert all(a["has_observation"] for a in model["aspects"])
     assert (tmp_path / "aspects" / "grasped.png").is_file()
@@ -96,7 +97,13 @@ def test_a_fetch_model_runs_a_grasp_trial_and_books_its_edges(
     slide_edge = funnelled_result["edge_outcomes"][0]
     assert slide_edge["landed_in_roa"] == funnel["converged"]
     after = httpx.get(f"{live_server.url}/models/{model_id}").json()
-    stats = {(e["source"], e["action"]): e["successes"] for e in after["edges"]}
+    stats = {
+        (e["source"], e["action"]): e["successes"]
+        for e in after["edges"]
+        if not e["action"].startswith("look-")
+    }
+    # the head views' looks (decision 0051) are not on its path: still unbooked, as the torso's
+    assert [e["successes"] for e in after["edges"] if e["action"].startswith("look-")] == [0] * 12
     # 1 + the two trials' slides; the gripper's steps on the path 1 + the slide-slide trial's at
     # least (the funnelled trial's grasp may fail); the inspection's edges (decision 0050) are
     # not on it
