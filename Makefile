@@ -55,10 +55,13 @@ lint: $(STAMP)
 # The whole suite (everything but -m slow), then the recorded values again under another CPU's
 # kernels (test-cpu): a test that would fail on another machine fails here. A test that hangs
 # fails after 10 minutes, far beyond any test's own time, instead of holding CI until it is
-# killed; the 20 slowest are listed at the end.
+# killed; the 20 slowest are listed at the end. Two worker processes (pytest-xdist), one per
+# core, each test file on one of them (its module fixtures built once); each worker has its own
+# PostgreSQL database (tests/conftest.py).
 PYTEST_BOUNDS := --timeout=600 --durations=20
+PYTEST_WORKERS := -n 2 --dist loadfile
 test: $(STAMP) lint
-	$(BIN)/python -m pytest -m "not slow" -q $(PYTEST_BOUNDS)
+	$(BIN)/python -m pytest -m "not slow" -q $(PYTEST_WORKERS) $(PYTEST_BOUNDS)
 	$(MAKE) --no-print-directory test-cpu
 
 # Values recorded on another machine (-m recorded) under OpenBLAS's Prescott kernels, which

@@ -75,6 +75,34 @@ POSTGRES_URL = os.environ.get("ATG_TEST_POSTGRES_URL")
 NO_POSTGRES = "ATG_TEST_POSTGRES_URL is unset: no PostgreSQL server to run on (.ci/run starts one)"
 
 
+def worker_postgres_url(url: str, worker: str) -> str:
+    """The database of one pytest-xdist worker (`make test` runs two): `<name>_<worker>` on
+    the same server, created when missing, so each worker empties and migrates its own."""
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.engine import make_url
+
+    base = make_url(url)
+    name = f"{base.database}_{worker}"
+    engine = create_engine(base, isolation_level="AUTOCOMMIT")
+    try:
+        with engine.connect() as conn:
+            found = conn.execute(text("SELECT 1 FROM pg_database WHERE datname = :n"), {"n": name})
+            if found.first() is None:
+                conn.execute(text(f'CREATE DATABASE "{name}"'))
+    finally:
+        engine.dispose()
+    return base.set(database=name).render_as_string(hide_password=False)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    global POSTGRES_URL
+    worker = getattr(config, "workerinput", {}).get("workerid")
+    if POSTGRES_URL and worker:  # an xdist worker (a plain pytest it starts has no workerinput)
+        POSTGRES_URL = worker_postgres_url(POSTGRES_URL, worker)
+        # the modules that read the variable, and the services tests start, see this worker's
+        os.environ["ATG_TEST_POSTGRES_URL"] = POSTGRES_URL
+
+
 @pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
 def backend(request: pytest.FixtureRequest) -> str:
     if request.param == "postgres" and not POSTGRES_URL:
