@@ -22,7 +22,7 @@ RUNTIME_PACKAGES = ("planner", "db", "service", "sim_worker")
 # starlette's TestClient prefers httpx2; SQLAlchemy loads psycopg; the rest are tools.
 NOT_IMPORTED = {
     "runtime": {"uvloop", "httptools"},
-    "dev": {"httpx2", "pytest-timeout", "ruff", "mypy"},
+    "dev": {"httpx2", "pytest-timeout", "pytest-xdist", "ruff", "mypy"},
     "postgres": {"psycopg"},
 }
 
