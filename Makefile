@@ -58,10 +58,15 @@ lint: $(STAMP)
 # killed; the 20 slowest are listed at the end. Two worker processes (pytest-xdist), one per
 # core, each test file on one of them (its module fixtures built once); each worker has its own
 # PostgreSQL database (tests/conftest.py).
+# Schemathesis gives all its API cases one node id, which pytest-xdist runs once: that file
+# runs after, in one process.
 PYTEST_BOUNDS := --timeout=600 --durations=20
 PYTEST_WORKERS := -n 2 --dist loadfile
+ONE_PROCESS_TESTS := tests/service/test_schemathesis.py
 test: $(STAMP) lint
-	$(BIN)/python -m pytest -m "not slow" -q $(PYTEST_WORKERS) $(PYTEST_BOUNDS)
+	$(BIN)/python -m pytest -m "not slow" -q $(PYTEST_WORKERS) $(PYTEST_BOUNDS) \
+	  --ignore=$(ONE_PROCESS_TESTS)
+	$(BIN)/python -m pytest -m "not slow" -q --timeout=600 $(ONE_PROCESS_TESTS)
 	$(MAKE) --no-print-directory test-cpu
 
 # Values recorded on another machine (-m recorded) under OpenBLAS's Prescott kernels, which
