@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from planner import ActionKind
+from planner.belief import SLIDE_SLIP
 from planner.contract import BeliefOut, EdgeOutcome, Likelihood, StepResult, TrialResultIn
 from planner.enums import Controller, IdentifyStop, Outcome, ProfileName, TrialKind
 from planner.errors import InvalidValue
@@ -50,6 +51,7 @@ from sim_worker.trial.execute import TrialAbandoned
 from sim_worker.trial.filters import ServiceFilter
 from sim_worker.trial.grasp_trial import HOLD_S, stands_where_it_rested
 from sim_worker.trial.identify import (
+    HEAD_SLIP,
     Identification,
     IdentifyStep,
     defined_at,
@@ -227,6 +229,9 @@ def identify_on_fetch(
             ctx.say(f"  {action}: not run, model {owner} has no such edge from {where}")
             stop_reason = IdentifyStop.NO_RUNNABLE_ACTION
             break
+        # A look lands where it is commanded, an arm action may slip (as identify.py predicts)
+        looks = ctx.assets[owner].model.action(action).controller == Controller.HEAD_VIEWPOINT
+        belief_filter.slip = HEAD_SLIP if looks else SLIDE_SLIP
         belief_filter.predict(action, ctx.spec.start)
         runner.run(ctx.assets[owner], action, ctx.objects[owner])
         weights = None if runner.seen is None else inspection_weights(runner.seen, stored)
