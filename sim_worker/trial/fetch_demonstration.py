@@ -107,8 +107,7 @@ class FetchView:
 #: The Fetch's head views (decision 0051, benchmarks.fetch_views): the torso's three directions,
 #: turned far enough to change what the camera sees and keep the object and stand in view. No
 #: view has labels of its own: none tells apart what the default view (shared by every object,
-#: decision 0050) does not already; the right view's tins (least ratio 2.56 against the tools,
-#: 2.47 at the default view) were labelled, measured and taken back (decision 0051).
+#: decision 0050) does not already (the measured ratios: decision 0051).
 FETCH_VIEWS: tuple[FetchView, ...] = (
     FetchView("tool-from-left", "look-left", 0.3, HEAD_LOOK_TILT_RAD),
     FetchView("tool-from-right", "look-right", -0.3, HEAD_LOOK_TILT_RAD),

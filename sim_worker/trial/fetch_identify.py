@@ -236,15 +236,7 @@ def identify_on_fetch(
         runner.run(ctx.assets[owner], action, ctx.objects[owner])
         weights = None if runner.seen is None else inspection_weights(runner.seen, stored)
         belief = belief_filter.update(keypoint_rows(ctx.scene, ctx.assets, weights))
-        steps.append(
-            IdentifyStep(
-                action=action,
-                model_entropy_bits=belief.model_entropy_bits,
-                decision_ms=decision.decision_ms,
-                expected_entropy_bits=decision.expected_entropy_bits,
-                request_ms=request_ms,
-            )
-        )
+        steps.append(IdentifyStep.after(action, belief, decision, request_ms))
         ctx.say(f"  action {len(steps)}: {action} -> model entropy {belief.model_entropy_bits:.3f}")
     found = Identification(tuple(steps), most_likely_model(belief), stop_reason, initial)
     return found, belief_filter

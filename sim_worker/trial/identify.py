@@ -28,6 +28,7 @@ from planner.contract import (
     IdentifyAction,
     Likelihood,
     ModelOut,
+    NextActionOut,
     TrialResultIn,
 )
 from planner.contract.trials import IDENTIFY_KINDS
@@ -73,6 +74,20 @@ class IdentifyStep:
     decision_ms: float
     expected_entropy_bits: float | None
     request_ms: float
+
+    @classmethod
+    def after(
+        cls, action: str, belief: BeliefOut, decision: NextActionOut, request_ms: float
+    ) -> IdentifyStep:
+        """The step of `action`, the service's `decision` for it (asked in request_ms), with
+        the belief after its observation."""
+        return cls(
+            action=action,
+            model_entropy_bits=belief.model_entropy_bits,
+            decision_ms=decision.decision_ms,
+            expected_entropy_bits=decision.expected_entropy_bits,
+            request_ms=request_ms,
+        )
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -233,15 +248,7 @@ def identify(
         belief_filter.predict(action, spec.start)
         runner.run(assets[owner], action, belief, owner)
         belief = belief_filter.update(likelihood_rows(robot, assets))
-        steps.append(
-            IdentifyStep(
-                action=action,
-                model_entropy_bits=belief.model_entropy_bits,
-                decision_ms=decision.decision_ms,
-                expected_entropy_bits=decision.expected_entropy_bits,
-                request_ms=request_ms,
-            )
-        )
+        steps.append(IdentifyStep.after(action, belief, decision, request_ms))
         say(
             f"  action {len(steps)}: {action} -> model entropy "
             f"{steps[-1].model_entropy_bits:.3f} bits"

@@ -5,6 +5,7 @@ parameters, stored with the model in one transaction and read back as posted; a 
 from __future__ import annotations
 
 import json
+import math
 from typing import Any
 
 import pytest
@@ -14,7 +15,7 @@ from planner.inspection import BandView, Signature, signature_from_parameters, s
 from tests.service.factories import grasping, table_dump
 
 SIGNATURE = Signature(
-    (-1.5707963267948966, -1.0471975511965976),
+    (-math.pi / 2.0, -math.pi / 3.0),
     (BandView(0.0061, (0.4, 0.35, 0.25), 120), BandView(0.0, None, 3)),
 )
 

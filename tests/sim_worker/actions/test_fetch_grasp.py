@@ -182,8 +182,8 @@ def test_a_finger_that_meets_nothing_still_brings_the_hand_over_the_handle(
     scene.reset(draw_trial_errors(REALISTIC, 3, 7))
     outcome, target = pregrasp(scene, scene.obj)
     assert outcome.ok and target is not None
-    # 12.5 mm off across the fingers (the misses measured lay 9-14 mm off): the near finger
-    # pushes the handle clear of the far one, which closes on nothing
+    # the hand well off the handle across the fingers, as in the place's misses (decision
+    # 0042): the near finger pushes the handle clear of the far one, which closes on nothing
     cartesian_move(scene, target + np.array([0.0, -0.003, 0.0]), SLIDE_SPEED_RAD_S)
     site = scene.grasp_site_id
     hand_rot = scene.data.site_xmat[site].reshape(3, 3)
