@@ -32,7 +32,7 @@ import numpy as np
 from planner.noise_profile import NoiseProfile
 from planner.objects import load_object
 from sim_worker.actions.grasp import pregrasp
-from sim_worker.servo import Epsilon, run_funnel
+from sim_worker.servo import Epsilon, FunnelConfig, run_funnel
 from sim_worker.sim.fetch_scene import FetchScene
 from sim_worker.sim.fetch_servo import FetchServoBody
 from sim_worker.sim.fetch_world import load_fetch
@@ -64,7 +64,7 @@ def hand_to_tool_m(scene: FetchScene) -> np.ndarray:
 
 def speed(scene: FetchScene, aspect: FunnelAspect, errors: Any) -> dict[str, float]:
     """Iterations per second of the funnel at the aspect (see the module docstring)."""
-    cfg = dataclasses.replace(aspect.config(), epsilon=Epsilon(potential=0.0, residual_px=0.0))
+    cfg = dataclasses.replace(FunnelConfig(), epsilon=Epsilon(potential=0.0, residual_px=0.0))
     best: dict[str, float] = {}
     for _ in range(SPEED_REPEATS):
         scene.reset(errors)

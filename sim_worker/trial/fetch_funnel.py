@@ -68,10 +68,6 @@ class FunnelAspect:
     hand_m: np.ndarray
     observation: Observation
 
-    def config(self) -> FunnelConfig:
-        """The funnel's parameters: the defaults with this aspect's ε thresholds."""
-        return dataclasses.replace(FunnelConfig(), epsilon=self.calibration.epsilon)
-
 
 def stable_mask(
     body: FetchServoBody,
